@@ -1,0 +1,241 @@
+"""Levenberg-Marquardt (the paper's M6): MAP on the identifiable subspace.
+
+The estimate minimises
+
+    |r(x) / sigma|^2 + |c(x)|^2 + |z|^2,     z = B w,   x = x_nominal + S z,
+
+over ``w``: ``r`` are the touch residuals (m), ``sigma`` the residual noise (m), ``c`` the
+stiff constraint rows, ``z`` the estimated parameters in units of their prior sigma
+``S``, and ``B`` an orthonormal basis of the identifiable directions (from
+:mod:`calib.identifiability`): unidentifiable combinations stay at their prior mean
+instead of wandering. The engine is ``scipy.optimize.least_squares(method='lm')``
+(MINPACK) with the analytic Jacobian.
+
+``noise='auto'`` re-estimates sigma from the post-fit residuals (dof-corrected) and
+refits when it differs from the assumed value by more than 1.5x either way, so the
+balance between data and prior, and the posterior covariance, follow the data.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+from typing import Literal
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from calib.errors import FitError, ProblemError
+from calib.identifiability import Identifiability, analyse
+from calib.kinematics import FloatArray
+from calib.problem import Problem
+
+Observer = Callable[[str, int, float, FloatArray], None]
+"""observer(method, iteration, cost, x): called once per iteration (cost = 0.5 |F|^2)."""
+
+
+@dataclass
+class Fit:
+    """The result of an estimator.
+
+    Attributes:
+        method: short name ('lm', ...).
+        x: (P,) SI full parameter vector (held parameters at nominal).
+        cov: (P, P) SI posterior covariance of x (zeros on held parameters), or None.
+        cost_history: 0.5 |F|^2 per iteration (F = weighted residuals + prior), first = start.
+        rms_history_mm: train residual RMS (mm) per iteration.
+        iterations: iterations (Jacobian evaluations for LM).
+        nfev: residual evaluations.
+        wall_time_s: wall time of the fit.
+        converged: True if the engine reported convergence.
+        message: the engine's message.
+        noise_m: residual sigma used for weighting at the end (m).
+        noise_estimated_m: sigma estimated from the post-fit residuals (m).
+        ident: the identifiability analysis the fit used.
+    """
+
+    method: str
+    x: FloatArray
+    cov: FloatArray | None
+    cost_history: list[float]
+    rms_history_mm: list[float]
+    iterations: int
+    nfev: int
+    wall_time_s: float
+    converged: bool
+    message: str
+    noise_m: float
+    noise_estimated_m: float
+    ident: Identifiability
+    extra: dict[str, object] = field(default_factory=dict)
+
+
+class _Objective:
+    """F(w) and its Jacobian with one shared evaluation per w."""
+
+    def __init__(self, problem: Problem, basis: FloatArray, noise: float) -> None:
+        self.problem = problem
+        self.basis = basis
+        self.noise = noise
+        idx = problem.space.free_index
+        self.idx = idx
+        self.sig = problem.space.sigma[idx]
+        self._w: FloatArray | None = None
+        self._f: FloatArray = np.zeros(0)
+        self._j: FloatArray = np.zeros((0, 0))
+        self.nfev = 0
+        self.cost: list[float] = []
+        self.rms: list[float] = []
+        self.xs: list[FloatArray] = []
+
+    def x(self, w: FloatArray) -> FloatArray:
+        return self.problem.space.x_from_z(self.basis @ w)
+
+    def _eval(self, w: FloatArray) -> None:
+        if self._w is not None and np.array_equal(w, self._w):
+            return
+        x = self.x(w)
+        r, jac = self.problem.jacobian(x)
+        c, jc = self.problem.constraint_residuals(x)
+        z = self.basis @ w
+        self._f = np.concatenate([r / self.noise, c, z])
+        jz = np.vstack([jac[:, self.idx] / self.noise, jc[:, self.idx]]) * self.sig
+        self._j = np.vstack([jz @ self.basis, self.basis])
+        self._w = w.copy()
+        self._r = r
+
+    def fun(self, w: FloatArray) -> FloatArray:
+        self.nfev += 1
+        self._eval(w)
+        if not np.all(np.isfinite(self._f)):
+            raise FitError("LM: residuals became non-finite (NaN/inf) during the fit")
+        return self._f
+
+    def jac(self, w: FloatArray) -> FloatArray:
+        self._eval(w)
+        self.cost.append(0.5 * float(self._f @ self._f))
+        self.rms.append(float(np.sqrt(np.mean(self._r**2)) * 1e3))
+        self.xs.append(self.x(w))
+        return self._j
+
+    def data_jacobian(self, w: FloatArray, noise: float) -> tuple[FloatArray, FloatArray]:
+        """Data rows (N, rank) and constraint rows (K, rank) of dF/dw at w."""
+        x = self.x(w)
+        _, jac = self.problem.jacobian(x)
+        _, jc = self.problem.constraint_residuals(x)
+        return (jac[:, self.idx] / noise * self.sig) @ self.basis, \
+            (jc[:, self.idx] * self.sig) @ self.basis
+
+
+def posterior(problem: Problem, ident: Identifiability, x: FloatArray,
+              noise: float) -> tuple[FloatArray, float]:
+    """Posterior covariance (P, P) SI of x and the effective number of parameters.
+
+    Identifiable directions: (A^T A + I)^-1 with A the data and constraint rows per
+    prior sigma; unidentifiable directions keep their prior (unit variance in z).
+    """
+    obj = _Objective(problem, ident.basis, noise)
+    w = ident.basis.T @ problem.space.z_from_x(x)
+    a, c = obj.data_jacobian(w, noise)
+    h_data = a.T @ a
+    h = h_data + c.T @ c + np.eye(a.shape[1])
+    cov_w = np.linalg.inv(h)
+    dof = float(np.trace(cov_w @ h_data))
+    nb = ident.null_basis
+    cov_z = ident.basis @ cov_w @ ident.basis.T + nb @ nb.T
+    idx = problem.space.free_index
+    sig = problem.space.sigma[idx]
+    cov = np.zeros((problem.n_params, problem.n_params))
+    cov[np.ix_(idx, idx)] = cov_z * np.outer(sig, sig)
+    return cov, dof
+
+
+def estimate_noise(problem: Problem, x: FloatArray, dof: float) -> float:
+    """Residual sigma (m) from the residuals at x, corrected for the fitted dof."""
+    r = problem.residuals(x)
+    return float(np.sqrt(np.sum(r**2) / max(r.size - dof, 1.0)))
+
+
+def fit_lm(
+    problem: Problem,
+    *,
+    ident: Identifiability | None = None,
+    x0: FloatArray | None = None,
+    noise: float | Literal["auto"] = "auto",
+    max_nfev: int = 200,
+    observer: Observer | None = None,
+) -> Fit:
+    """Levenberg-Marquardt MAP fit (see the module docstring).
+
+    Args:
+        problem: the training touches.
+        ident: identifiability at nominal; computed if None.
+        x0: start (P,) SI; default nominal.
+        noise: residual sigma (m) for weighting, or 'auto' (start from problem.noise).
+        max_nfev: evaluation budget per round; exceeding it is reported as not converged.
+        observer: called once per iteration.
+    """
+    t0 = time.perf_counter()
+    ident = ident or analyse(problem)
+    if len(problem.samples) < ident.rank:
+        raise ProblemError(
+            f"{len(problem.samples)} touches cannot identify {ident.rank} parameters: "
+            f"record at least {ident.rank} (several times that for a useful fit)"
+        )
+    sigma = problem.noise if noise == "auto" else float(noise)
+    x_start = problem.space.nominal if x0 is None else x0
+    w = ident.basis.T @ problem.space.z_from_x(x_start)
+    cost: list[float] = []
+    rms: list[float] = []
+    nfev = iters = 0
+    converged, message = False, ""
+    sigma_hat = sigma
+    for _round in range(4):
+        obj = _Objective(problem, ident.basis, sigma)
+        if ident.rank == 0:
+            break
+        res = least_squares(obj.fun, w, jac=obj.jac, method="lm", xtol=1e-10, ftol=1e-10,
+                            gtol=1e-10, max_nfev=max_nfev)
+        w = res.x
+        nfev += obj.nfev
+        iters += len(obj.cost)
+        cost += obj.cost
+        rms += obj.rms
+        if observer is not None:
+            for k, (c_k, x_k) in enumerate(zip(obj.cost, obj.xs, strict=True)):
+                observer("lm", len(cost) - len(obj.cost) + k, c_k, x_k)
+        converged = bool(res.status > 0)
+        message = str(res.message)
+        if not converged:
+            break
+        x = obj.x(w)
+        _, dof = posterior(problem, ident, x, sigma)
+        sigma_hat = estimate_noise(problem, x, dof)
+        if noise != "auto" or 1 / 1.5 <= sigma_hat / sigma <= 1.5:
+            break
+        sigma = sigma_hat
+    x = problem.space.x_from_z(ident.basis @ w)
+    if not np.all(np.isfinite(x)):
+        raise FitError("LM produced non-finite parameters")
+    cov, dof = posterior(problem, ident, x, sigma_hat if noise == "auto" else sigma)
+    if noise == "auto":
+        sigma_hat = estimate_noise(problem, x, dof)
+    # the final cost, if the engine's last Jacobian was not at the final point
+    r_end = problem.residuals(x)
+    final_rms = float(np.sqrt(np.mean(r_end**2)) * 1e3)
+    if not rms or abs(rms[-1] - final_rms) > 1e-12:
+        rms.append(final_rms)
+        f_end = np.concatenate([r_end / sigma, problem.constraint_residuals(x)[0],
+                                ident.basis @ w])
+        cost.append(0.5 * float(f_end @ f_end))
+    return Fit(
+        method="lm", x=x, cov=cov, cost_history=cost, rms_history_mm=rms, iterations=iters,
+        nfev=nfev, wall_time_s=time.perf_counter() - t0, converged=converged,
+        message=message, noise_m=sigma, noise_estimated_m=sigma_hat, ident=ident,
+    )
+
+
+def with_noise(problem: Problem, noise: float) -> Problem:
+    """A copy of the problem with another assumed residual sigma (m)."""
+    return replace(problem, noise=noise)

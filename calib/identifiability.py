@@ -1,0 +1,297 @@
+"""Which parameters the touches can identify, and which combinations they cannot.
+
+Method (NOTES.md). The weighted Jacobian of the residuals (and of the stiff constraint
+rows) with respect to the estimated parameters is evaluated with *consistent* readings:
+each reading is replaced by the one that makes the model's residual exactly zero, so
+the analysis is a property of the poses and the gauge, not of the current misfit (at a
+point with millimetre residuals the scale symmetry, for one, is only approximate).
+Columns are scaled to unit norm; SVD and QR with column pivoting rank it by a RELATIVE
+tolerance (``s_i / s_1``, ``|R_ii| / |R_11|``). The SVD null space is then named:
+first against the symmetries a co-estimated fixture cannot break (overall scale; a
+rotation about, and a translation along, the base z axis together with the faces),
+then the rest by its dominant parameters (e.g. ``d6 - tool_length``).
+
+Observability indices of the retained singular values ``s_1 >= ... >= s_L`` of the
+column-scaled Jacobian over ``m`` touches: O1 = (s_1...s_L)^(1/L) / sqrt(m) (Borm & Menq),
+O2 = s_L / s_1, O3 = s_L, O4 = s_L^2 / s_1 (Nahvi & Hollerbach).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+import scipy.linalg
+
+from calib.kinematics import I_TOOL, KIN_IS_LENGTH, N_KIN, FloatArray, flange, kin_index
+from calib.problem import Problem
+
+DEFAULT_RTOL = 1e-6
+#: A candidate direction counts as unidentifiable when this much of it lies in the null space.
+IN_NULL = 0.999
+
+
+@dataclass(frozen=True)
+class Identifiability:
+    """Result of :func:`analyse`.
+
+    Attributes:
+        names: estimated parameter names, in the problem's order.
+        singular_values: (n,) of the column-scaled Jacobian, descending.
+        rank: number of identifiable directions.
+        rtol: relative tolerance used.
+        base_parameters: names of a maximal identifiable subset (QR pivot order).
+        dependent: names of the estimated parameters outside that subset.
+        null_basis: (n, k) orthonormal basis (prior-scaled coordinates z) of the
+            unidentifiable directions.
+        basis: (n, rank) orthonormal basis (z coordinates) of the identifiable ones.
+        combinations: plain-words names of the unidentifiable directions.
+        condition_number: s_1 / s_L of the identifiable part (column-scaled).
+        observability: {'O1'..'O4'}.
+        n_touches: number of touches analysed.
+    """
+
+    names: tuple[str, ...]
+    singular_values: FloatArray
+    rank: int
+    rtol: float
+    base_parameters: tuple[str, ...]
+    dependent: tuple[str, ...]
+    null_basis: FloatArray
+    basis: FloatArray
+    combinations: tuple[str, ...]
+    condition_number: float
+    observability: dict[str, float]
+    n_touches: int
+
+    def unidentifiable(self, label: str) -> bool:
+        """True if a named combination starts with ``label`` (e.g. 'scale', 'theta1')."""
+        return any(c.startswith(label) for c in self.combinations)
+
+    def to_dict(self) -> dict[str, object]:
+        """JSON-ready summary."""
+        return {
+            "n_estimated": len(self.names),
+            "rank": self.rank,
+            "rtol": self.rtol,
+            "identifiable_set": list(self.base_parameters),
+            "dependent_parameters": list(self.dependent),
+            "unidentifiable_combinations": list(self.combinations),
+            "condition_number": self.condition_number,
+            "observability": self.observability,
+            "n_touches": self.n_touches,
+            "singular_values_relative": [float(s) for s in
+                                         self.singular_values / self.singular_values[0]],
+        }
+
+
+def consistent(problem: Problem, x: FloatArray) -> Problem:
+    """A copy of ``problem`` whose readings make every residual under ``x`` exactly zero."""
+    s = problem.samples
+    r, _ = problem.jacobian(x)
+    t = flange(x[:N_KIN], s.q)
+    n, _ = problem.face_normals(x)
+    nk = n[problem.faces.root] * problem.faces.sign[:, None]
+    # residual is linear in the reading: d r / d reading = -(1 + g) n . z6
+    slope = -(1.0 + x[I_TOOL + 3]) * np.sum(nk * t[:, :3, 2], axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        reading = np.where(np.abs(slope) > 1e-9, s.reading - r / slope, s.reading)
+    return problem.with_samples(replace(s, reading=reading))
+
+
+def weighted_jacobian(problem: Problem, x: FloatArray) -> FloatArray:
+    """Rows: touches / noise and constraint rows; columns: estimated parameters, per unit
+    of prior sigma. Shape (N + K, n_free)."""
+    _, jac = problem.jacobian(x)
+    _, jc = problem.constraint_residuals(x)
+    idx = problem.space.free_index
+    sig = problem.space.sigma[idx]
+    return np.vstack([jac[:, idx] / problem.noise, jc[:, idx]]) * sig
+
+
+def symmetry_directions(problem: Problem, x: FloatArray) -> dict[str, FloatArray]:
+    """Physical directions (P,) along which a co-estimated fixture may move with the robot.
+
+    'scale': every length, face offset and the indicator gain grow in proportion;
+    'theta1': the robot and the faces rotate together about base z;
+    'd1': the robot and the faces translate together along base z.
+    """
+    p = problem.n_params
+    out: dict[str, FloatArray] = {}
+    n, dn = problem.face_normals(x)
+    faces = [problem.gauge.faces[i] for i in problem.roots]
+    scale = np.zeros(p)
+    scale[:N_KIN] = np.where(KIN_IS_LENGTH, x[:N_KIN], 0.0)
+    scale[I_TOOL + 3] = 1.0 + x[I_TOOL + 3]
+    rot = np.zeros(p)
+    rot[kin_index("theta", 1)] = 1.0
+    trans = np.zeros(p)
+    trans[kin_index("d", 1)] = 1.0
+    z = np.array([0.0, 0.0, 1.0])
+    rb = problem.robot.tool.ball_radius
+    for k, f in enumerate(faces):
+        base = N_KIN + 3 * k
+        delta = x[base + 2]
+        scale[base + 2] = delta + rb + float(n[k] @ f.point)
+        tilt = np.linalg.lstsq(dn[k].T, np.cross(z, n[k]), rcond=None)[0]
+        rot[base: base + 2] = tilt
+        rot[base + 2] = float(n[k] @ np.cross(z, f.point + delta * n[k]))
+        trans[base + 2] = float(n[k] @ z)
+    out["scale"] = scale
+    out["theta1"] = rot
+    out["d1"] = trans
+    return out
+
+
+_SYMMETRY_WORDS = {
+    "scale": "scale (all lengths, face offsets and the indicator gain together)",
+    "theta1": "theta1 + fixture rotation about base z",
+    "d1": "d1 + fixture translation along base z",
+}
+
+
+def _name_combination(vec: FloatArray, names: tuple[str, ...]) -> str:
+    big = np.abs(vec) >= 0.1 * np.abs(vec).max()
+    order = np.argsort(-np.abs(vec))
+    lead = vec[order[0]]
+    terms = []
+    for i in order:
+        if not big[i]:
+            continue
+        c = vec[i] / lead
+        sign = "-" if c < 0 else "+"
+        mag = abs(c)
+        coef = "" if abs(mag - 1) < 0.05 else f"{mag:.2f}*"
+        terms.append(f"{sign} {coef}{names[i]}")
+    text = " ".join(terms)
+    return text[2:] if text.startswith("+ ") else text
+
+
+def analyse(problem: Problem, x: FloatArray | None = None,
+            rtol: float = DEFAULT_RTOL) -> Identifiability:
+    """Identifiability of the estimated parameters from the problem's touches at ``x``
+    (default: nominal)."""
+    x = problem.space.nominal if x is None else x
+    cons = consistent(problem, x)
+    jw = weighted_jacobian(cons, x)
+    names = problem.space.free_names
+    n = len(names)
+    norms = np.linalg.norm(jw, axis=0)
+    # a column that is zero but for rounding (e.g. theta1 on a horizontal face) is zero
+    zero_cols = norms <= 1e-10 * (norms.max() if norms.size else 0.0)
+    scale = np.where(zero_cols, 0.0, 1.0 / np.where(zero_cols, 1.0, norms))
+    js = jw * scale
+    if js.shape[0] == 0:
+        s = np.zeros(n)
+        vt = np.eye(n)
+    else:
+        _, s, vt = np.linalg.svd(js, full_matrices=True)
+        s = np.concatenate([s, np.zeros(n - s.shape[0])]) if s.shape[0] < n else s
+    s1 = s[0] if s.size and s[0] > 0 else 1.0
+    rank = int(np.sum(s > rtol * s1))
+    # null vectors in column-scaled coordinates -> z coordinates (per prior sigma)
+    null_s = vt[rank:].T
+    null_z = null_s * scale[:, None]
+    if np.any(zero_cols):
+        null_z[zero_cols] = 0.0
+        null_z = np.hstack([null_z, np.eye(n)[:, zero_cols]])
+    null_basis = _orthonormal(null_z)
+    basis = _complement(null_basis, n)
+    rank = basis.shape[1]
+    if js.shape[0]:
+        _, r_qr, piv = scipy.linalg.qr(js, pivoting=True, mode="economic")
+        diag = np.abs(np.diag(r_qr))
+        q_rank = int(np.sum(diag > rtol * (diag[0] if diag.size and diag[0] > 0 else 1.0)))
+        q_rank = min(q_rank, rank)
+        base_idx = sorted(piv[:q_rank].tolist())
+    else:
+        base_idx = []
+    base = tuple(names[i] for i in base_idx)
+    dependent = tuple(nm for nm in names if nm not in base)
+
+    combos: list[str] = []
+    matched: list[FloatArray] = []
+    idx = problem.space.free_index
+    for key, direction in symmetry_directions(problem, x).items():
+        held = np.delete(direction, idx)
+        if null_basis.shape[1] == 0 or np.any(
+            np.abs(held) > 1e-12 * max(1.0, np.abs(direction).max())
+        ):
+            continue
+        dz = direction[idx] / problem.space.sigma[idx]
+        if not np.any(dz):
+            continue
+        dz = dz / np.linalg.norm(dz)
+        if np.linalg.norm(null_basis.T @ dz) > IN_NULL:
+            combos.append(_SYMMETRY_WORDS[key])
+            matched.append(dz)
+    remaining = null_basis
+    if matched:
+        sym = _orthonormal(np.stack(matched, axis=1))
+        remaining = _orthonormal(null_basis - sym @ (sym.T @ null_basis),
+                                 drop=sym.shape[1])
+    if remaining.shape[1]:
+        # a sparse basis of what is left: pivot rows of the null space
+        _, _, piv = scipy.linalg.qr(remaining.T, pivoting=True)
+        lead = piv[: remaining.shape[1]]
+        coeffs = np.linalg.solve(remaining[lead].T, remaining.T).T  # (n, k), identity on lead
+        for j in range(coeffs.shape[1]):
+            combos.append(_name_combination(coeffs[:, j], names))
+    kept = s[:rank]
+    if rank:
+        o1 = float(np.exp(np.mean(np.log(kept))) / np.sqrt(max(cons.samples.q.shape[0], 1)))
+        obs = {"O1": o1, "O2": float(kept[-1] / kept[0]), "O3": float(kept[-1]),
+               "O4": float(kept[-1] ** 2 / kept[0])}
+        cond = float(kept[0] / kept[-1])
+    else:
+        obs = {"O1": 0.0, "O2": 0.0, "O3": 0.0, "O4": 0.0}
+        cond = float("inf")
+    return Identifiability(
+        names=names, singular_values=s, rank=rank, rtol=rtol, base_parameters=base,
+        dependent=dependent, null_basis=null_basis, basis=basis, combinations=tuple(combos),
+        condition_number=cond, observability=obs, n_touches=len(problem.samples),
+    )
+
+
+def _orthonormal(a: FloatArray, drop: int = 0) -> FloatArray:
+    """Orthonormal basis of the column space of a (n, k); ``drop`` smallest removed."""
+    if a.shape[1] == 0:
+        return a
+    u, s, _ = np.linalg.svd(a, full_matrices=False)
+    keep = int(np.sum(s > 1e-9 * max(s[0], 1e-300)))
+    keep = min(keep, a.shape[1] - drop)
+    return u[:, :keep]
+
+
+def _complement(basis: FloatArray, n: int) -> FloatArray:
+    """Orthonormal basis of the orthogonal complement of ``basis`` (n, k) in R^n."""
+    if basis.shape[1] == 0:
+        return np.eye(n)
+    full, _, _ = np.linalg.svd(np.eye(n) - basis @ basis.T)
+    return full[:, : n - basis.shape[1]]
+
+
+def warnings_for(problem: Problem, ident: Identifiability) -> list[str]:
+    """Plain-words warnings about what the gauge set-up cannot identify."""
+    out: list[str] = []
+    n_faces = len({str(f) for f in problem.samples.face})
+    if ident.unidentifiable("scale"):
+        if n_faces == 1:
+            out.append(
+                "one face only: scale, theta1 and d1 are not identifiable — add a second face "
+                "or a gauge block of known length"
+            )
+        else:
+            out.append(
+                "scale is not identifiable: no touched pair of parallel faces with a known "
+                "separation — touch both faces of a gauge block of known length"
+            )
+    elif n_faces == 1:
+        out.append("one face only: in-plane errors are poorly observed — add faces with "
+                   "other normals")
+    if ident.unidentifiable("theta1") or ident.unidentifiable("d1"):
+        out.append(
+            "theta1 and d1 trade against the co-estimated fixture's pose: the base frame "
+            "cannot be pinned (3-D accuracy is judged after a rigid alignment)"
+        )
+    return out

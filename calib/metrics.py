@@ -1,0 +1,106 @@
+"""Accuracy metrics: residual statistics, true 3-D error, predicted 3-D error.
+
+Residual statistics (NOTES.md fixes the paper's eqs. 29-31): RMSE = sqrt(mean r^2),
+MAE = mean |r|, STD = standard deviation of r, MAX = max |r|.
+
+True 3-D error (where the truth is known): the distance between the stylus-ball centres
+of two models at the same joint angles and readings, raw and after the best rigid
+alignment (Kabsch): a co-estimated fixture cannot pin the base frame (theta1 and d1
+trade against the fixture's pose), so only the aligned figure measures what a
+calibration can deliver; the raw one is reported beside it.
+
+Predicted 3-D error: the posterior covariance of the parameters propagated to the
+stylus position (first order), with the rigid-alignment directions projected out for
+the aligned figure. It needs no truth, so it judges a set-up on real hardware.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from calib.kinematics import N_KIN, FloatArray, stylus, stylus_jacobian
+from calib.robot import Robot
+
+
+def residual_metrics(r: FloatArray) -> dict[str, float]:
+    """RMSE, MAE, STD, MAX (mm) and count of residuals r (N,) m."""
+    r = np.asarray(r, dtype=float)
+    if r.size == 0:
+        return {"n": 0, "rmse_mm": float("nan"), "mae_mm": float("nan"),
+                "std_mm": float("nan"), "max_mm": float("nan")}
+    return {
+        "n": int(r.size),
+        "rmse_mm": float(np.sqrt(np.mean(r**2)) * 1e3),
+        "mae_mm": float(np.mean(np.abs(r)) * 1e3),
+        "std_mm": float(np.std(r) * 1e3),
+        "max_mm": float(np.max(np.abs(r)) * 1e3),
+    }
+
+
+def kabsch(a: FloatArray, b: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Rotation R (3, 3) and translation t (3,) minimising |R a_i + t - b_i| over points (N, 3)."""
+    ca, cb = a.mean(axis=0), b.mean(axis=0)
+    h = (a - ca).T @ (b - cb)
+    u, _, vt = np.linalg.svd(h)
+    d = np.sign(np.linalg.det(vt.T @ u.T))
+    rot = vt.T @ np.diag([1.0, 1.0, d]) @ u.T
+    return rot, cb - rot @ ca
+
+
+def position_error(model: Robot, truth: Robot, q: FloatArray,
+                   reading: FloatArray | None = None) -> dict[str, float]:
+    """True 3-D stylus error of ``model`` against ``truth`` at joint angles q (N, 6) rad.
+
+    Returns RMS and max (mm), raw and after the best rigid alignment of the point sets.
+    """
+    reading = np.zeros(q.shape[0]) if reading is None else reading
+    pm = stylus(model.kin_vector(), q, reading)
+    pt = stylus(truth.kin_vector(), q, reading)
+    raw = np.linalg.norm(pm - pt, axis=1)
+    rot, t = kabsch(pm, pt)
+    aligned = np.linalg.norm(pm @ rot.T + t - pt, axis=1)
+    return {
+        "n": int(q.shape[0]),
+        "raw_rms_mm": float(np.sqrt(np.mean(raw**2)) * 1e3),
+        "raw_max_mm": float(raw.max() * 1e3),
+        "aligned_rms_mm": float(np.sqrt(np.mean(aligned**2)) * 1e3),
+        "aligned_max_mm": float(aligned.max() * 1e3),
+    }
+
+
+def predicted_error(kin: FloatArray, cov_kin: FloatArray, q: FloatArray,
+                    reading: FloatArray | None = None) -> dict[str, float]:
+    """Predicted RMS 3-D stylus error (mm) from a kinematic covariance (N_KIN, N_KIN) SI.
+
+    The aligned figure projects the six rigid motions of the point set out of the
+    propagated covariance before taking its trace.
+    """
+    reading = np.zeros(q.shape[0]) if reading is None else reading
+    p, j_kin, _ = stylus_jacobian(kin, q, reading)
+    n = p.shape[0]
+    g = j_kin.reshape(3 * n, N_KIN)
+    # factor the covariance once: C = L L^T, then work with G L (3N, k)
+    w, v = np.linalg.eigh(0.5 * (cov_kin + cov_kin.T))
+    gl = g @ (v * np.sqrt(np.clip(w, 0.0, None)))
+    raw_ms = float(np.sum(gl**2) / n)
+    c = p - p.mean(axis=0)
+    rigid = np.zeros((3 * n, 6))
+    for k in range(3):
+        rigid[k::3, k] = 1.0
+    # rotations: omega x c
+    rigid[0::3, 4], rigid[0::3, 5] = c[:, 2], -c[:, 1]
+    rigid[1::3, 3], rigid[1::3, 5] = -c[:, 2], c[:, 0]
+    rigid[2::3, 3], rigid[2::3, 4] = c[:, 1], -c[:, 0]
+    qr, _ = np.linalg.qr(rigid)
+    gl_aligned = gl - qr @ (qr.T @ gl)
+    aligned_ms = float(np.sum(gl_aligned**2) / n)
+    return {
+        "n": int(n),
+        "raw_rms_mm": float(np.sqrt(raw_ms) * 1e3),
+        "aligned_rms_mm": float(np.sqrt(aligned_ms) * 1e3),
+    }
+
+
+def kin_covariance(cov_full: FloatArray) -> FloatArray:
+    """The kinematic block (N_KIN, N_KIN) of a full-vector covariance."""
+    return cov_full[:N_KIN, :N_KIN]

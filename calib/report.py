@@ -1,0 +1,208 @@
+"""Evaluate a fit and write the result files: ``report.json`` and ``robot_calibrated.yaml``.
+
+Report layout (version 1)::
+
+    {"format": "dialcal-report", "version": 1, "software": ..., "created": ...,
+     "inputs": {robot, gauge, samples: {path, sha256}, n_train, n_test, split},
+     "identifiability": {...},  "warnings": [...],  "notes": [...],
+     "methods": {"lm": {"converged", "message", "iterations", "nfev", "wall_time_s",
+                        "noise_assumed_mm", "noise_estimated_mm", "cost_history",
+                        "rms_history_mm", "parameters": {name: {...}},
+                        "residuals": {"before": {train, test}, "after": {train, test}},
+                        "predicted_error": {...}, "true_error": {...}}}}
+
+All lengths in mm, angles in degrees, with the unit in the key.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from calib import __version__
+from calib.fit import Fit
+from calib.identifiability import Identifiability, warnings_for
+from calib.io import sha256_file
+from calib.kinematics import FloatArray
+from calib.metrics import kin_covariance, position_error, predicted_error, residual_metrics
+from calib.problem import Problem
+from calib.robot import Robot, save_robot
+
+METRIC_NOTE = (
+    "Residual metrics: RMSE = sqrt(mean r^2), MAE = mean |r|, STD = standard deviation of r, "
+    "MAX = max |r| (the paper's eqs. 30-31 are mis-typed). 'train' touches were fitted, "
+    "'test' touches were held out."
+)
+ALIGN_NOTE = (
+    "A co-estimated fixture cannot pin the base frame (theta1 and d1 trade against the "
+    "fixture's pose): 3-D errors are given raw and after the best rigid alignment; the "
+    "aligned figure is what the calibration can deliver."
+)
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """Metrics of one fit (see :func:`evaluate`)."""
+
+    residuals: dict[str, dict[str, dict[str, float]]]
+    predicted: dict[str, dict[str, float]]
+    true_error: dict[str, dict[str, dict[str, float]]] | None
+
+
+def evaluate(train: Problem, test: Problem, fit: Fit, truth: Robot | None = None,
+             workspace_q: FloatArray | None = None) -> Evaluation:
+    """Residuals before/after on train and test, predicted and (with truth) true 3-D error.
+
+    3-D errors are evaluated at the held-out touch poses (with their readings) and, if
+    ``workspace_q`` (M, 6) rad is given, at those workspace poses (reading 0).
+    """
+    x0 = train.space.nominal
+    residuals = {
+        "before": {"train": residual_metrics(train.residuals(x0)),
+                   "test": residual_metrics(test.residuals(x0))},
+        "after": {"train": residual_metrics(train.residuals(fit.x)),
+                  "test": residual_metrics(test.residuals(fit.x))},
+    }
+    kin = fit.x[: len(train.robot.kin_vector())]
+    predicted: dict[str, dict[str, float]] = {}
+    sets: dict[str, tuple[FloatArray, FloatArray | None]] = {}
+    if len(test.samples):
+        sets["test_touches"] = (test.samples.q, test.samples.reading)
+    if workspace_q is not None:
+        sets["workspace"] = (workspace_q, None)
+    if fit.cov is not None:
+        cov = kin_covariance(fit.cov)
+        for key, (q, rd) in sets.items():
+            predicted[key] = predicted_error(kin, cov, q, rd)
+    true_error = None
+    if truth is not None:
+        calibrated = train.robot_at(fit.x)
+        true_error = {
+            key: {"before": position_error(train.robot, truth, q, rd),
+                  "after": position_error(calibrated, truth, q, rd)}
+            for key, (q, rd) in sets.items()
+        }
+    return Evaluation(residuals=residuals, predicted=predicted, true_error=true_error)
+
+
+def parameter_table(problem: Problem, fit: Fit) -> dict[str, dict[str, Any]]:
+    """Per parameter: nominal, estimate, change and posterior sigma in display units."""
+    sp = problem.space
+    out: dict[str, dict[str, Any]] = {}
+    sd = np.sqrt(np.clip(np.diag(fit.cov), 0, None)) if fit.cov is not None else None
+    for i, name in enumerate(sp.names):
+        nom, unit = sp.display(i, float(sp.nominal[i]))
+        est, _ = sp.display(i, float(fit.x[i]))
+        row: dict[str, Any] = {
+            f"nominal_{unit}": nom,
+            f"estimate_{unit}": est,
+            f"change_{unit}": est - nom,
+            "estimated": bool(sp.free[i]),
+        }
+        if sd is not None and sp.free[i]:
+            row[f"sigma_prior_{unit}"] = sp.display(i, float(sp.sigma[i]))[0]
+            row[f"sigma_posterior_{unit}"] = sp.display(i, float(sd[i]))[0]
+        out[name] = row
+    return out
+
+
+def method_entry(problem: Problem, fit: Fit, ev: Evaluation) -> dict[str, Any]:
+    """The report block of one method."""
+    entry: dict[str, Any] = {
+        "converged": fit.converged,
+        "message": fit.message,
+        "iterations": fit.iterations,
+        "nfev": fit.nfev,
+        "wall_time_s": fit.wall_time_s,
+        "noise_assumed_mm": fit.noise_m * 1e3,
+        "noise_estimated_mm": fit.noise_estimated_m * 1e3,
+        "cost_history": fit.cost_history,
+        "rms_history_mm": fit.rms_history_mm,
+        "residuals": ev.residuals,
+        "predicted_error": ev.predicted,
+        "parameters": parameter_table(problem, fit),
+    }
+    if ev.true_error is not None:
+        entry["true_error"] = ev.true_error
+    entry.update(fit.extra)
+    return entry
+
+
+def build_report(problem: Problem, ident: Identifiability, methods: dict[str, dict[str, Any]],
+                 inputs: dict[str, Any]) -> dict[str, Any]:
+    """The whole report mapping."""
+    notes = [METRIC_NOTE, ALIGN_NOTE,
+             "Predicted errors propagate the posterior covariance (data + prior) of the "
+             "parameters to the stylus; unidentifiable directions keep their prior."]
+    return {
+        "format": "dialcal-report",
+        "version": 1,
+        "software": f"dialcal {__version__}",
+        "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
+        "inputs": inputs,
+        "identifiability": ident.to_dict(),
+        "warnings": warnings_for(problem, ident),
+        "notes": notes,
+        "methods": methods,
+    }
+
+
+def inputs_block(robot_path: str | Path, gauge_path: str | Path, samples_path: str | Path,
+                 n_train: int, n_test: int, split: str) -> dict[str, Any]:
+    """Where the data came from, with hashes, for the report and the calibrated YAML."""
+    return {
+        "robot": {"path": str(robot_path), "sha256": sha256_file(robot_path)},
+        "gauge": {"path": str(gauge_path), "sha256": sha256_file(gauge_path)},
+        "samples": {"path": str(samples_path), "sha256": sha256_file(samples_path)},
+        "n_train": n_train,
+        "n_test": n_test,
+        "split": split,
+    }
+
+
+def write_results(out: str | Path, problem: Problem, fit: Fit, report: dict[str, Any],
+                  method: str) -> tuple[Path, Path]:
+    """Write ``report.json`` and ``robot_calibrated.yaml`` into ``out``; return both paths."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    rep_path = out / "report.json"
+    rep_path.write_text(json.dumps(report, indent=2, default=_json_default) + "\n")
+    entry = report["methods"][method]
+    test = entry["residuals"]["after"]["test"]
+    calibration = {
+        "method": method,
+        "date": report["created"],
+        "software": report["software"],
+        "samples_sha256": report["inputs"]["samples"]["sha256"],
+        "nominal_robot_sha256": report["inputs"]["robot"]["sha256"],
+        "gauge": report["inputs"]["gauge"]["path"],
+        "converged": fit.converged,
+        "identifiable_set": list(fit.ident.base_parameters),
+        "unidentifiable_combinations": list(fit.ident.combinations),
+        "metrics": {
+            "train_rmse_mm": entry["residuals"]["after"]["train"]["rmse_mm"],
+            "test_rmse_mm": test["rmse_mm"],
+            "test_max_mm": test["max_mm"],
+            "predicted_aligned_rms_mm": entry["predicted_error"].get("test_touches", {}).get(
+                "aligned_rms_mm"),
+        },
+    }
+    robot = problem.robot_at(fit.x)
+    yaml_path = out / "robot_calibrated.yaml"
+    save_robot(robot, yaml_path, calibration=calibration,
+               header=f"Calibrated by dialcal ({method}); feed back as a nominal model.\n"
+                      "Same schema as the input robot, plus the calibration: block.")
+    return rep_path, yaml_path
+
+
+def _json_default(obj: object) -> object:
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    raise TypeError(f"not JSON serialisable: {type(obj).__name__}")

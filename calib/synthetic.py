@@ -1,0 +1,302 @@
+"""Synthetic touches with a known truth, independent of MuJoCo (for tests and demos).
+
+A perturbed ("true") robot and gauge, touch poses planned by IK on the NOMINAL model
+within the joint limits and the indicator's range (as a real pose program would be),
+and readings computed exactly on the TRUE model plus noise and joint repeatability.
+This is not the twin: there is no dynamics, compliance or contact here.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from calib.gauge import Gauge
+from calib.kinematics import (
+    I_TOOL,
+    KIN_IS_ANGLE,
+    KIN_IS_LENGTH,
+    N_KIN,
+    FloatArray,
+    flange,
+    geometric_jacobian,
+    kin_index,
+)
+from calib.problem import Problem, kinematic_mask
+from calib.robot import Robot
+from calib.samples import Samples
+
+INDICATOR_RANGE = 0.0127
+
+
+@dataclass(frozen=True)
+class Truth:
+    """The true robot and the true full parameter vector (kinematics + faces)."""
+
+    robot: Robot
+    x: FloatArray
+    planes: dict[str, tuple[FloatArray, float]]
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A synthetic data set: nominal models, the truth, and the touches (with a split)."""
+
+    nominal: Robot
+    gauge: Gauge
+    truth: Truth
+    samples: Samples
+
+
+def solve_ik(
+    kin: FloatArray, target: FloatArray, seeds: FloatArray, iters: int = 80, tol: float = 1e-9
+) -> tuple[FloatArray, np.ndarray]:
+    """Batched damped-least-squares IK of the flange pose.
+
+    Args:
+        kin: (N_KIN,) kinematic parameters.
+        target: (N, 4, 4) desired flange frames.
+        seeds: (N, 6) initial joint angles, rad.
+    Returns:
+        q (N, 6) rad and a bool mask (N,) of converged rows (pose error < tol, m / rad).
+    """
+    q = seeds.copy()
+    lam2 = 1e-4
+    err = np.full(q.shape[0], np.inf)
+    for _ in range(iters):
+        t, jac = geometric_jacobian(kin, q)
+        e_p = target[:, :3, 3] - t[:, :3, 3]
+        e_o = 0.5 * np.sum(np.cross(t[:, :3, :3], target[:, :3, :3], axis=1), axis=2)
+        e = np.concatenate([e_p, e_o], axis=1)
+        err = np.linalg.norm(e, axis=1)
+        if np.all(err < tol):
+            break
+        jjt = jac @ np.swapaxes(jac, 1, 2) + lam2 * np.eye(6)
+        dq = np.einsum("nji,nj->ni", jac, np.linalg.solve(jjt, e[..., None])[..., 0])
+        step = np.linalg.norm(dq, axis=1, keepdims=True)
+        q = q + dq * np.minimum(1.0, 0.5 / np.maximum(step, 1e-12))
+    return q, err < tol
+
+
+def perturb_robot(
+    nominal: Robot,
+    rng: np.random.Generator,
+    sigma_length: float = 1e-3,
+    sigma_angle: float = float(np.radians(0.1)),
+    axis_misalignment: float = float(np.radians(0.05)),
+    sigma_gain: float = 1e-4,
+) -> Robot:
+    """A 'true' robot: nominal + Gaussian errors on the parameters a real arm has.
+
+    ``axis_misalignment`` (rad) is applied as beta on every Hayati joint (the parallel
+    pair is in truth not parallel).
+    """
+    kin = nominal.kin_vector()
+    mask = kinematic_mask(nominal)
+    sig = np.where(KIN_IS_LENGTH, sigma_length, np.where(KIN_IS_ANGLE, sigma_angle, sigma_gain))
+    kin = kin + np.where(mask, rng.normal(0.0, 1.0, N_KIN) * sig, 0.0)
+    for j, hay in enumerate(nominal.hayati):
+        if hay:
+            kin[kin_index("beta", j + 1)] = axis_misalignment
+    return nominal.with_kin_vector(kin)
+
+
+def _tool_frames(normal: FloatArray, u: FloatArray, v: FloatArray, tilt: FloatArray,
+                 azimuth: FloatArray, spin: FloatArray) -> FloatArray:
+    """Flange rotations (N, 3, 3) whose z axis points into the face, tilted from -normal."""
+    lateral = np.cos(azimuth)[:, None] * u + np.sin(azimuth)[:, None] * v
+    z = -(np.cos(tilt)[:, None] * normal + np.sin(tilt)[:, None] * lateral)
+    ref = np.where(np.abs(z[:, 2:3]) < 0.9, np.array([0.0, 0.0, 1.0]), np.array([1.0, 0.0, 0.0]))
+    x = np.cross(ref, z)
+    x /= np.linalg.norm(x, axis=1, keepdims=True)
+    y = np.cross(z, x)
+    c, s = np.cos(spin)[:, None], np.sin(spin)[:, None]
+    x, y = c * x + s * y, -s * x + c * y
+    return np.stack([x, y, z], axis=2)
+
+
+def plan_touches(
+    nominal: Robot,
+    gauge: Gauge,
+    face_id: str,
+    n: int,
+    rng: np.random.Generator,
+    tilt_max: float = float(np.radians(40)),
+    preload: tuple[float, float] = (0.003, 0.008),
+    patch: tuple[float, float] | None = None,
+    n_seeds: int = 6,
+    truth: Truth | None = None,
+) -> FloatArray:
+    """Joint angles (<= n, 6) rad for touches spread over a face, by IK on the nominal model.
+
+    Touch points are uniform over the face (or a centred ``patch`` of it, m), tool tilt
+    uniform in solid angle up to ``tilt_max``, random azimuth and spin; the planned
+    reading is uniform in the ``preload`` window (m). Poses that IK cannot reach within
+    the joint limits are skipped, so fewer than n may come back. With ``truth``, each
+    pose is then corrected along the tool axis until the TRUE reading equals the planned
+    one (what a session's approach-to-contact does), so the touches stay inside the
+    indicator's range whatever the errors.
+    """
+    face = gauge.faces[gauge.index(face_id)]
+    size = face.size if face.size is not None else np.array([0.1, 0.1])
+    if patch is not None:
+        size = np.minimum(size, np.asarray(patch))
+    m = 3 * n
+    su = rng.uniform(-0.5, 0.5, m) * size[0]
+    sv = rng.uniform(-0.5, 0.5, m) * size[1]
+    surface = face.point + su[:, None] * face.u + sv[:, None] * face.v
+    cos_t = rng.uniform(np.cos(tilt_max), 1.0, m)
+    rot = _tool_frames(face.normal, face.u, face.v, np.arccos(cos_t),
+                       rng.uniform(-np.pi, np.pi, m), rng.uniform(-np.pi, np.pi, m))
+    ball = surface + nominal.tool.ball_radius * face.normal
+    reading = rng.uniform(preload[0], preload[1], m)
+    t_tool = np.stack([np.full(m, nominal.tool.offset_x), np.full(m, nominal.tool.offset_y),
+                       nominal.tool.length - reading], axis=1)
+    target = np.tile(np.eye(4), (m, 1, 1))
+    target[:, :3, :3] = rot
+    target[:, :3, 3] = ball - np.einsum("nij,nj->ni", rot, t_tool)
+    lo, hi = nominal.joint_limits[:, 0], nominal.joint_limits[:, 1]
+    seeds = rng.uniform(np.maximum(lo, -np.pi), np.minimum(hi, np.pi), (n_seeds, m, 6))
+    seeds[..., 0] = np.arctan2(target[:, 1, 3], target[:, 0, 3])
+    q_all, ok = solve_ik(nominal.kin_vector(), np.tile(target, (n_seeds, 1, 1)),
+                         seeds.reshape(-1, 6))
+    q_all = (q_all + np.pi) % (2 * np.pi) - np.pi
+    ok &= nominal.within_limits(q_all)
+    # keep poses away from the wrist singularity (q5 near 0) for well-posed motion
+    ok &= np.abs(np.sin(q_all[:, 4])) > 0.05
+    ok = ok.reshape(n_seeds, m)
+    q_all = q_all.reshape(n_seeds, m, 6)
+    first = np.argmax(ok, axis=0)
+    reach = ok.any(axis=0)
+    q = q_all[first, np.arange(m)][reach]
+    if truth is not None and q.shape[0]:
+        target, reading = target[reach], reading[reach]
+        face_ids = np.full(q.shape[0], face_id)
+        for _ in range(2):
+            err = true_readings(truth, face_ids, q) - reading
+            err = np.where(np.isfinite(err), err, 0.0)
+            target = target.copy()
+            target[:, :3, 3] -= err[:, None] * target[:, :3, 2]
+            q, ok2 = solve_ik(nominal.kin_vector(), target, q)
+            keep = ok2 & nominal.within_limits(q)
+            q, target, reading, face_ids = q[keep], target[keep], reading[keep], face_ids[keep]
+    return q[:n]
+
+
+def true_readings(
+    truth: Truth, face: np.ndarray, q: FloatArray, rng: np.random.Generator | None = None,
+    noise: float = 0.0, repeatability: float = 0.0,
+) -> FloatArray:
+    """Readings (N,) m of the indicator at joint angles q on the TRUE robot and faces.
+
+    ``repeatability`` (rad, per joint) scatters the actual joint angles about the
+    recorded ones; ``noise`` (m) is added to the reading. NaN where the stylus line
+    misses the plane (parallel to it).
+    """
+    kin = truth.robot.kin_vector()
+    q_act = q if rng is None or repeatability == 0 else q + rng.normal(0, repeatability, q.shape)
+    t = flange(kin, q_act)
+    tool0 = np.array([kin[I_TOOL], kin[I_TOOL + 1], kin[I_TOOL + 2]])
+    p_free = t[:, :3, 3] + t[:, :3, :3] @ tool0
+    z6 = t[:, :3, 2]
+    n = np.array([truth.planes[str(f)][0] for f in face])
+    c = np.array([truth.planes[str(f)][1] for f in face])
+    d_free = np.sum(n * p_free, axis=1) - c - truth.robot.tool.ball_radius
+    denom = (1.0 + kin[I_TOOL + 3]) * np.sum(n * z6, axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = np.where(np.abs(denom) > 1e-9, d_free / denom, np.nan)
+    if rng is not None and noise > 0:
+        r = r + rng.normal(0.0, noise, r.shape)
+    return r
+
+
+def make_truth(nominal: Robot, gauge: Gauge, rng: np.random.Generator,
+               face_offset: float = 0.003, face_tilt: float = float(np.radians(0.3)),
+               **robot_errors: float) -> Truth:
+    """Draw a true robot and true face placements (constraints hold exactly)."""
+    true_robot = perturb_robot(nominal, rng, **robot_errors)
+    empty = Samples(np.array([], dtype=str), np.array([], dtype=str), np.zeros((0, 6)),
+                    np.zeros(0))
+    prob = Problem(nominal, gauge, empty)
+    x = prob.space.nominal.copy()
+    x[:N_KIN] = true_robot.kin_vector()
+    for k, i in enumerate(prob.roots):
+        if gauge.faces[i].known:
+            continue
+        x[N_KIN + 3 * k: N_KIN + 3 * k + 2] = rng.normal(0.0, face_tilt, 2)
+        x[N_KIN + 3 * k + 2] = rng.normal(0.0, face_offset)
+    return Truth(robot=true_robot, x=x, planes=prob.face_planes(x))
+
+
+def make_scenario(
+    nominal: Robot,
+    gauge: Gauge,
+    *,
+    n_train: int,
+    n_test: int,
+    seed: int = 0,
+    tilt_max_deg: float = 40.0,
+    patch_mm: tuple[float, float] | None = None,
+    noise: float = 1e-6,
+    repeatability: float = 1e-6,
+    faces: tuple[str, ...] | None = None,
+    truth: Truth | None = None,
+    **truth_args: float,
+) -> Scenario:
+    """A complete synthetic data set with a train/test split.
+
+    Touches are spread equally over ``faces`` (default: all of the gauge's faces);
+    test touches are drawn the same way as train touches (held out, not reused).
+    """
+    rng = np.random.default_rng(seed)
+    truth = truth or make_truth(nominal, gauge, rng, **truth_args)
+    faces = faces or gauge.ids
+    total = n_train + n_test
+    per = [total // len(faces) + (1 if i < total % len(faces) else 0) for i in range(len(faces))]
+    qs, fs = [], []
+    patch = None if patch_mm is None else (patch_mm[0] / 1000.0, patch_mm[1] / 1000.0)
+    rs = []
+    for fid, k in zip(faces, per, strict=True):
+        got, got_r = np.zeros((0, 6)), np.zeros(0)
+        for _ in range(6):
+            more = plan_touches(nominal, gauge, fid, k, rng, np.radians(tilt_max_deg),
+                                patch=patch, truth=truth)
+            r = true_readings(truth, np.full(more.shape[0], fid), more, rng, noise=noise,
+                              repeatability=repeatability)
+            keep = np.isfinite(r) & (r > 0) & (r < INDICATOR_RANGE)
+            got = np.concatenate([got, more[keep]])
+            got_r = np.concatenate([got_r, r[keep]])
+            if got.shape[0] >= k:
+                break
+        if got.shape[0] < k:
+            raise RuntimeError(f"face {fid}: only {got.shape[0]} of {k} touches reachable "
+                               "within the joint limits and the indicator's range")
+        qs.append(got[:k])
+        rs.append(got_r[:k])
+        fs += [fid] * k
+    q = np.concatenate(qs)
+    face = np.array(fs, dtype=str)
+    reading = np.concatenate(rs)
+    order = rng.permutation(q.shape[0])
+    q, face, reading = q[order], face[order], reading[order]
+    n = q.shape[0]
+    split = np.array(["train"] * n, dtype="<U5")
+    split[n - min(n_test, n // 2):] = "test"
+    samples = Samples(
+        sample_id=np.array([f"s{i:04d}" for i in range(n)]),
+        face=face,
+        q=q,
+        reading=reading,
+        split=split,
+    )
+    return Scenario(nominal=nominal, gauge=gauge, truth=truth, samples=samples)
+
+
+def workspace_poses(robot: Robot, n: int, seed: int = 0,
+                    margin: float = float(np.radians(10))) -> FloatArray:
+    """Random joint angles (n, 6) rad within the joint limits less a margin."""
+    rng = np.random.default_rng(seed)
+    lo = robot.joint_limits[:, 0] + margin
+    hi = robot.joint_limits[:, 1] - margin
+    return rng.uniform(lo, hi, (n, 6))

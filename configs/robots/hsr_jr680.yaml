@@ -1,0 +1,35 @@
+# HSR-JR680 (Huashu Robot), nominal standard D-H parameters.
+# Source: Table I of the seed paper (shared/reference/000_7ed3b9587ba5c294.txt),
+# whose caption wrongly says "ABB IRB120" (the numbers are the JR680's).
+#
+# a3: Table I prints -0.20614449 mm while the calibrated Table V gives -210.7932 mm.
+# A calibration does not move a length by 210 mm, so Table I is read here as a
+# unit slip: a3 = -206.14449 mm. Change it here if your controller says otherwise.
+#
+# ASSUMPTIONS (not public for the JR680; plausible for an 80 kg-class arm):
+#   - joint_limits_deg below;
+#   - the indicator: 120 mm from the flange to the stylus-ball centre at reading 0,
+#     on the flange axis, 1 mm ball (2 mm diameter stylus tip).
+# Joint 2 has alpha = 0 (axes 2 and 3 parallel): dialcal detects that and uses
+# Hayati's beta2 instead of d2 (see calib/robot.py).
+name: hsr_jr680
+convention: standard_dh
+joints:
+  - {alpha_deg: -90, a_mm: 249.85003, d_mm: 653.5, theta_deg: 0}
+  - {alpha_deg: 0, a_mm: 900.32123, d_mm: 0, theta_deg: -90}
+  - {alpha_deg: 90, a_mm: -206.14449, d_mm: 0, theta_deg: 180}
+  - {alpha_deg: -90, a_mm: 0, d_mm: 1030.37534, theta_deg: 0}
+  - {alpha_deg: 90, a_mm: 0, d_mm: 0, theta_deg: 90}
+  - {alpha_deg: 0, a_mm: 0, d_mm: 200.6, theta_deg: 0}
+tool:
+  length_mm: 120.0
+  offset_x_mm: 0.0
+  offset_y_mm: 0.0
+  ball_radius_mm: 1.0
+joint_limits_deg:   # ASSUMED
+  - [-170, 170]
+  - [-120, 90]
+  - [-90, 220]
+  - [-180, 180]
+  - [-125, 125]
+  - [-360, 360]

@@ -1,0 +1,1 @@
+"""dialcal.drivers — see DESIGN.md."""

@@ -1,0 +1,1 @@
+"""dialcal.rig — see DESIGN.md."""

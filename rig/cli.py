@@ -1,0 +1,244 @@
+"""The ``dialcal`` command: check a set-up, calibrate, make synthetic data.
+
+User errors (bad files, impossible problems) print one line and exit with status 2;
+no traceback. Set ``DIALCAL_DEBUG=1`` to see the traceback anyway.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+from rich.console import Console
+from rich.table import Table
+
+from calib.errors import DataError, DialcalError
+from calib.fit import fit_lm, posterior
+from calib.gauge import load_gauge
+from calib.identifiability import Identifiability, analyse, warnings_for
+from calib.metrics import kin_covariance, predicted_error
+from calib.problem import Problem
+from calib.report import build_report, evaluate, inputs_block, method_entry, write_results
+from calib.robot import Robot, load_robot, save_robot
+from calib.samples import Samples, load_samples, save_samples, seeded_split
+from calib.synthetic import make_scenario, workspace_poses
+
+METHODS = ("lm",)
+console = Console(highlight=False)
+
+
+def _noise(text: str) -> float | str:
+    if text == "auto":
+        return "auto"
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected 'auto' or a number in mm, got {text!r}") from None
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"noise must be positive (mm), got {text}")
+    return value
+
+
+def _split(samples: Samples, seed: int) -> tuple[Samples, Samples, str]:
+    if samples.split is not None:
+        return (samples.subset(samples.split == "train"), samples.subset(samples.split == "test"),
+                "split column of the samples file")
+    split = seeded_split(len(samples), 35, seed)
+    s = samples.with_split(split)
+    return (s.subset(split == "train"), s.subset(split == "test"),
+            f"seeded: {int(np.sum(split == 'test'))} of {len(samples)} held out (seed {seed})")
+
+
+def print_identifiability(ident: Identifiability, warnings: list[str]) -> None:
+    """Human summary of an identifiability analysis."""
+    console.print(f"[bold]Identifiability[/bold] of {len(ident.names)} estimated parameters "
+                  f"from {ident.n_touches} touches: rank {ident.rank} "
+                  f"(relative tolerance {ident.rtol:g})")
+    console.print(f"  condition number (column-scaled): {ident.condition_number:.3g}")
+    o = ident.observability
+    console.print(f"  observability: O1 {o['O1']:.3g}  O2 {o['O2']:.3g}  O3 {o['O3']:.3g}  "
+                  f"O4 {o['O4']:.3g}")
+    if ident.combinations:
+        console.print("  not identifiable (held at nominal):")
+        for c in ident.combinations:
+            console.print(f"    - {c}")
+    else:
+        console.print("  every estimated parameter is identifiable")
+    for w in warnings:
+        console.print(f"[yellow]warning:[/yellow] {w}")
+
+
+def _load(args: argparse.Namespace) -> tuple[Robot, Any, Samples]:
+    robot = load_robot(args.robot)
+    gauge = load_gauge(args.gauge)
+    samples = load_samples(args.samples)
+    return robot, gauge, samples
+
+
+def cmd_check(args: argparse.Namespace) -> int:
+    """Identifiability and predicted accuracy of a set of touches, before any fit."""
+    robot, gauge, samples = _load(args)
+    problem = Problem(robot, gauge, samples, noise=args.noise_mm / 1000.0)
+    ident = analyse(problem, rtol=args.rtol)
+    print_identifiability(ident, warnings_for(problem, ident))
+    if len(samples) < ident.rank:
+        console.print(f"[red]too few touches:[/red] {len(samples)} < {ident.rank} identifiable "
+                      "parameters")
+        return 1
+    cov, _ = posterior(problem, ident, problem.space.nominal, problem.noise)
+    kin = problem.space.nominal[: len(robot.kin_vector())]
+    at_touches = predicted_error(kin, kin_covariance(cov), samples.q, samples.reading)
+    ws = predicted_error(kin, kin_covariance(cov), workspace_poses(robot, 300, seed=0))
+    console.print(f"[bold]Predicted 3-D stylus error[/bold] after calibration "
+                  f"(noise {args.noise_mm:g} mm per touch, prior 1 mm / 0.1 deg):")
+    console.print(f"  at these touch poses: {at_touches['aligned_rms_mm']:.4f} mm RMS aligned "
+                  f"({at_touches['raw_rms_mm']:.3f} mm raw)")
+    console.print(f"  over the workspace:   {ws['aligned_rms_mm']:.4f} mm RMS aligned "
+                  f"({ws['raw_rms_mm']:.3f} mm raw)")
+    return 0
+
+
+def cmd_calibrate(args: argparse.Namespace) -> int:
+    """Fit, evaluate, write report.json and robot_calibrated.yaml."""
+    robot, gauge, samples = _load(args)
+    truth = load_robot(args.truth) if args.truth else None
+    train, test, split_text = _split(samples, args.seed)
+    noise = args.noise_mm if args.noise_mm == "auto" else float(args.noise_mm) / 1000.0
+    problem = Problem(robot, gauge, train)
+    test_problem = problem.with_samples(test)
+    ident = analyse(problem, rtol=args.rtol)
+    print_identifiability(ident, warnings_for(problem, ident))
+    t0 = time.perf_counter()
+    with console.status(f"fitting ({args.method}) ..."):
+        fit = fit_lm(problem, ident=ident, noise=noise)
+    ev = evaluate(problem, test_problem, fit, truth=truth,
+                  workspace_q=workspace_poses(robot, 500, seed=args.seed))
+    methods = {args.method: method_entry(problem, fit, ev)}
+    report = build_report(problem, ident, methods, inputs_block(
+        args.robot, args.gauge, args.samples, len(train), len(test), split_text))
+    rep, yml = write_results(args.out, problem, fit, report, args.method)
+    print_summary(args.method, fit.converged, ev, time.perf_counter() - t0, fit.iterations)
+    console.print(f"wrote {rep} and {yml}")
+    if not fit.converged:
+        console.print(f"[red]the fit did not converge:[/red] {fit.message}")
+        return 1
+    return 0
+
+
+def print_summary(method: str, converged: bool, ev: Any, seconds: float, iters: int) -> None:
+    """Before/after table of residuals and 3-D errors."""
+    t = Table(title=f"{method}: {'converged' if converged else 'NOT converged'} "
+                    f"in {iters} iterations, {seconds:.2f} s")
+    t.add_column("metric")
+    t.add_column("before", justify="right")
+    t.add_column("after", justify="right")
+    for part in ("train", "test"):
+        b, a = ev.residuals["before"][part], ev.residuals["after"][part]
+        for k in ("rmse_mm", "max_mm"):
+            t.add_row(f"{part} residual {k.replace('_mm', '')} (mm)", f"{b[k]:.4f}",
+                      f"{a[k]:.4f}")
+    for key, pred in ev.predicted.items():
+        t.add_row(f"predicted 3-D {key} aligned RMS (mm)", "", f"{pred['aligned_rms_mm']:.4f}")
+    if ev.true_error:
+        for key, d in ev.true_error.items():
+            for k in ("aligned_rms_mm", "raw_rms_mm"):
+                t.add_row(f"TRUE 3-D {key} {k.replace('_mm', '').replace('_', ' ')} (mm)",
+                          f"{d['before'][k]:.4f}", f"{d['after'][k]:.4f}")
+    console.print(t)
+
+
+def cmd_synth(args: argparse.Namespace) -> int:
+    """Write a synthetic data set with its truth (samples.csv, true_robot.yaml)."""
+    robot = load_robot(args.robot)
+    gauge = load_gauge(args.gauge)
+    sc = make_scenario(robot, gauge, n_train=args.n_train, n_test=args.n_test, seed=args.seed,
+                       tilt_max_deg=args.tilt_deg,
+                       patch_mm=tuple(args.patch_mm) if args.patch_mm else None,
+                       noise=args.noise_mm / 1000.0,
+                       repeatability=np.radians(args.repeatability_deg))
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    save_samples(sc.samples, out / "samples.csv")
+    save_robot(sc.truth.robot, out / "true_robot.yaml",
+               header=f"TRUTH of a synthetic data set (seed {args.seed}); for evaluation only.")
+    faces = {fid: {"normal": [round(float(v), 12) for v in n], "offset_mm": round(c * 1e3, 9)}
+             for fid, (n, c) in sc.truth.planes.items()}
+    (out / "true_faces.yaml").write_text(
+        "# TRUE face planes n . x = offset (base frame); for evaluation only\n"
+        + yaml.safe_dump(faces, sort_keys=False))
+    console.print(f"wrote {len(sc.samples)} touches to {out / 'samples.csv'} "
+                  f"(+ true_robot.yaml, true_faces.yaml)")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of the dialcal command."""
+    p = argparse.ArgumentParser(prog="dialcal", description=__doc__.splitlines()[0])
+    sub = p.add_subparsers(dest="command", required=True)
+
+    def common(sp: argparse.ArgumentParser) -> None:
+        sp.add_argument("--robot", required=True, help="nominal robot YAML")
+        sp.add_argument("--gauge", required=True, help="gauge YAML")
+        sp.add_argument("--samples", required=True, help="samples CSV")
+        sp.add_argument("--rtol", type=float, default=1e-6,
+                        help="relative singular-value tolerance for the rank (default 1e-6)")
+
+    c = sub.add_parser("check", help="identifiability and predicted accuracy, before a fit")
+    common(c)
+    c.add_argument("--noise-mm", type=float, default=0.005,
+                   help="expected residual noise per touch, mm (default 0.005)")
+    c.set_defaults(func=cmd_check)
+
+    k = sub.add_parser("calibrate", help="fit the robot's D-H errors from touches")
+    common(k)
+    k.add_argument("--out", required=True, help="output folder")
+    k.add_argument("--method", choices=METHODS, default="lm")
+    k.add_argument("--truth", help="TRUE robot YAML (synthetic data / twin) for true 3-D error")
+    k.add_argument("--noise-mm", type=_noise, default="auto",
+                   help="residual noise for weighting, mm, or 'auto' (default)")
+    k.add_argument("--seed", type=int, default=0, help="seed of the train/test split")
+    k.set_defaults(func=cmd_calibrate)
+
+    s = sub.add_parser("synth", help="make a synthetic data set with a known truth")
+    s.add_argument("--robot", required=True)
+    s.add_argument("--gauge", required=True)
+    s.add_argument("--out", required=True)
+    s.add_argument("--n-train", type=int, default=160)
+    s.add_argument("--n-test", type=int, default=40)
+    s.add_argument("--seed", type=int, default=1)
+    s.add_argument("--tilt-deg", type=float, default=40.0)
+    s.add_argument("--patch-mm", type=float, nargs=2, metavar=("U", "V"))
+    s.add_argument("--noise-mm", type=float, default=0.001)
+    s.add_argument("--repeatability-deg", type=float, default=float(np.degrees(1.5e-6)))
+    s.set_defaults(func=cmd_synth)
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``dialcal`` console command."""
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args.func(args))
+    except DialcalError as err:
+        if os.environ.get("DIALCAL_DEBUG"):
+            raise
+        print(f"dialcal: error: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("dialcal: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
+
+
+__all__ = ["DataError", "main"]

@@ -1,0 +1,1 @@
+"""dialcal.sim — see DESIGN.md."""
