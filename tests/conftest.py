@@ -1,0 +1,39 @@
+"""Shared fixtures: the shipped robot and gauges, synthetic scenarios (cached per session)."""
+
+from __future__ import annotations
+
+from functools import cache
+from pathlib import Path
+
+import pytest
+
+from calib.gauge import Gauge, load_gauge
+from calib.robot import Robot, load_robot
+from calib.synthetic import Scenario, make_scenario
+
+ROOT = Path(__file__).resolve().parents[1]
+ROBOT = ROOT / "configs" / "robots" / "hsr_jr680.yaml"
+GAUGES = ROOT / "configs" / "gauges"
+
+
+@pytest.fixture(scope="session")
+def jr680() -> Robot:
+    return load_robot(ROBOT)
+
+
+def gauge(name: str) -> Gauge:
+    return load_gauge(GAUGES / f"{name}.yaml")
+
+
+@cache
+def scenario(gauge_name: str, seed: int, n_train: int = 160, n_test: int = 40,
+             patch: tuple[float, float] | None = None, tilt: float = 40.0,
+             hayati: bool = True) -> Scenario:
+    """The issue-2 reference scenario: 1 mm / 0.1 deg D-H errors, 0.05 deg axis 2-3
+    misalignment, 1 um indicator noise, 1.5 urad joint repeatability (about 3 um at the
+    tool), faces a few mm / 0.3 deg off."""
+    robot = load_robot(ROBOT)
+    if not hayati:
+        robot = robot.with_hayati((False,) * 6)
+    return make_scenario(robot, gauge(gauge_name), n_train=n_train, n_test=n_test, seed=seed,
+                         patch_mm=patch, tilt_max_deg=tilt, noise=1e-6, repeatability=1.5e-6)
