@@ -84,6 +84,7 @@ class _Objective:
         self._w: FloatArray | None = None
         self._f: FloatArray = np.zeros(0)
         self._j: FloatArray = np.zeros((0, 0))
+        self._r: FloatArray = np.zeros(0)
         self.nfev = 0
         self.cost: list[float] = []
         self.rms: list[float] = []
@@ -119,6 +120,20 @@ class _Objective:
         self.xs.append(self.x(w))
         return self._j
 
+    def cached_residuals(self, w: FloatArray) -> FloatArray | None:
+        """Touch residuals (N,) m if the last evaluation was at w."""
+        if self._w is None or not np.array_equal(w, self._w):
+            return None
+        return self._r
+
+    def cached_rows(self, w: FloatArray) -> tuple[FloatArray, FloatArray] | None:
+        """(data rows, constraint rows) of dF/dw if the last evaluation was at w."""
+        if self._w is None or not np.array_equal(w, self._w):
+            return None
+        n = self.problem.samples.q.shape[0]
+        k = len(self.problem.gauge.perpendicular)
+        return self._j[:n], self._j[n: n + k]
+
     def data_jacobian(self, w: FloatArray, noise: float) -> tuple[FloatArray, FloatArray]:
         """Data rows (N, rank) and constraint rows (K, rank) of dF/dw at w."""
         x = self.x(w)
@@ -129,15 +144,20 @@ class _Objective:
 
 
 def posterior(problem: Problem, ident: Identifiability, x: FloatArray,
-              noise: float) -> tuple[FloatArray, float]:
+              noise: float, rows: tuple[FloatArray, FloatArray] | None = None,
+              ) -> tuple[FloatArray, float]:
     """Posterior covariance (P, P) SI of x and the effective number of parameters.
 
     Identifiable directions: (A^T A + I)^-1 with A the data and constraint rows per
     prior sigma; unidentifiable directions keep their prior (unit variance in z).
+    ``rows`` may pass (A, C) already evaluated at x with this noise.
     """
-    obj = _Objective(problem, ident.basis, noise)
-    w = ident.basis.T @ problem.space.z_from_x(x)
-    a, c = obj.data_jacobian(w, noise)
+    if rows is None:
+        obj = _Objective(problem, ident.basis, noise)
+        w = ident.basis.T @ problem.space.z_from_x(x)
+        a, c = obj.data_jacobian(w, noise)
+    else:
+        a, c = rows
     h_data = a.T @ a
     h = h_data + c.T @ c + np.eye(a.shape[1])
     cov_w = np.linalg.inv(h)
@@ -151,9 +171,10 @@ def posterior(problem: Problem, ident: Identifiability, x: FloatArray,
     return cov, dof
 
 
-def estimate_noise(problem: Problem, x: FloatArray, dof: float) -> float:
-    """Residual sigma (m) from the residuals at x, corrected for the fitted dof."""
-    r = problem.residuals(x)
+def estimate_noise(problem: Problem, x: FloatArray, dof: float,
+                   r: FloatArray | None = None) -> float:
+    """Residual sigma (m) from the residuals at x (or given r), corrected for the dof."""
+    r = problem.residuals(x) if r is None else r
     return float(np.sqrt(np.sum(r**2) / max(r.size - dof, 1.0)))
 
 
@@ -178,10 +199,13 @@ def fit_lm(
     """
     t0 = time.perf_counter()
     ident = ident or analyse(problem)
-    if len(problem.samples) < ident.rank:
+    n_touch, n_free = len(problem.samples), len(problem.space.free_names)
+    if n_touch <= ident.rank and n_touch < n_free:
+        # the rank is limited by the number of touches, not by the set-up
         raise ProblemError(
-            f"{len(problem.samples)} touches cannot identify {ident.rank} parameters: "
-            f"record at least {ident.rank} (several times that for a useful fit)"
+            f"{n_touch} touches cannot identify the parameters: {n_free} are estimated and "
+            f"the touches limit the rank to {ident.rank}; record at least {n_free} "
+            "(several times that for a useful fit)"
         )
     sigma = problem.noise if noise == "auto" else float(noise)
     x_start = problem.space.nominal if x0 is None else x0
@@ -191,6 +215,7 @@ def fit_lm(
     nfev = iters = 0
     converged, message = False, ""
     sigma_hat = sigma
+    last: _Objective | None = None
     for _round in range(4):
         obj = _Objective(problem, ident.basis, sigma)
         if ident.rank == 0:
@@ -210,19 +235,26 @@ def fit_lm(
         if not converged:
             break
         x = obj.x(w)
-        _, dof = posterior(problem, ident, x, sigma)
-        sigma_hat = estimate_noise(problem, x, dof)
+        _, dof = posterior(problem, ident, x, sigma, rows=obj.cached_rows(w))
+        last = obj
+        sigma_hat = estimate_noise(problem, x, dof, obj.cached_residuals(w))
         if noise != "auto" or 1 / 1.5 <= sigma_hat / sigma <= 1.5:
             break
         sigma = sigma_hat
     x = problem.space.x_from_z(ident.basis @ w)
     if not np.all(np.isfinite(x)):
         raise FitError("LM produced non-finite parameters")
-    cov, dof = posterior(problem, ident, x, sigma_hat if noise == "auto" else sigma)
+    final_sigma = sigma_hat if noise == "auto" else sigma
+    rows = last.cached_rows(w) if last is not None else None
+    if rows is not None and last is not None and final_sigma != last.noise:
+        rows = (rows[0] * (last.noise / final_sigma), rows[1])
+    cov, dof = posterior(problem, ident, x, final_sigma, rows=rows)
+    r_end = last.cached_residuals(w) if last is not None else None
+    if r_end is None:
+        r_end = problem.residuals(x)
     if noise == "auto":
-        sigma_hat = estimate_noise(problem, x, dof)
+        sigma_hat = estimate_noise(problem, x, dof, r_end)
     # the final cost, if the engine's last Jacobian was not at the final point
-    r_end = problem.residuals(x)
     final_rms = float(np.sqrt(np.mean(r_end**2)) * 1e3)
     if not rms or abs(rms[-1] - final_rms) > 1e-12:
         rms.append(final_rms)

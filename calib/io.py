@@ -90,7 +90,9 @@ def unit_hint(key: str, allowed: Sequence[str]) -> str | None:
 
 def pydantic_message(err: ValidationError, model: type[BaseModel]) -> str:
     """The first validation error as one line: where (key path) and what."""
-    first = err.errors()[0]
+    errors = err.errors()
+    # a key in the wrong unit shows up as 'extra' + 'missing': report the unit slip
+    first = next((e for e in errors if e.get("type") == "extra_forbidden"), errors[0])
     loc = list(first.get("loc", ()))
     where = ".".join(str(p) if not isinstance(p, int) else f"[{p}]" for p in loc)
     where = where.replace(".[", "[")

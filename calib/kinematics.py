@@ -59,6 +59,16 @@ def kin_index(field: str, joint: int) -> int:
     return (joint - 1) * len(DH_FIELDS) + DH_FIELDS.index(field)
 
 
+def cross(a: FloatArray, b: FloatArray) -> FloatArray:
+    """Row-wise cross product of (..., 3) arrays (numpy's np.cross costs ~50 us of
+    overhead per call, which dominated the fit)."""
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
+    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
+    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+    return out
+
+
 def _dh_constant(d: float, a: float, alpha: float, beta: float) -> FloatArray:
     """Tz(d) Tx(a) Rx(alpha) Ry(beta) as a 4x4 matrix."""
     ca, sa = np.cos(alpha), np.sin(alpha)
@@ -68,19 +78,6 @@ def _dh_constant(d: float, a: float, alpha: float, beta: float) -> FloatArray:
     out = np.eye(4)
     out[:3, :3] = rx @ ry
     out[:3, 3] = (a, 0.0, d)
-    return out
-
-
-def _rz(angle: FloatArray) -> FloatArray:
-    """Rotations about z, shape (N, 4, 4), for angles of shape (N,)."""
-    c, s = np.cos(angle), np.sin(angle)
-    out = np.zeros((angle.shape[0], 4, 4))
-    out[:, 0, 0] = c
-    out[:, 0, 1] = -s
-    out[:, 1, 0] = s
-    out[:, 1, 1] = c
-    out[:, 2, 2] = 1.0
-    out[:, 3, 3] = 1.0
     return out
 
 
@@ -101,24 +98,55 @@ class Chain:
     y_b: FloatArray
 
 
+def _dh_constants(kin: FloatArray) -> FloatArray:
+    """Tz(d) Tx(a) Rx(alpha) Ry(beta) of all six joints, shape (6, 4, 4)."""
+    dh = kin[: 5 * N_JOINTS].reshape(N_JOINTS, 5)
+    d, a, alpha, beta = dh[:, 1], dh[:, 2], dh[:, 3], dh[:, 4]
+    ca, sa, cb, sb = np.cos(alpha), np.sin(alpha), np.cos(beta), np.sin(beta)
+    out = np.zeros((N_JOINTS, 4, 4))
+    # Rx(alpha) Ry(beta)
+    out[:, 0, 0] = cb
+    out[:, 0, 2] = sb
+    out[:, 1, 0] = sa * sb
+    out[:, 1, 1] = ca
+    out[:, 1, 2] = -sa * cb
+    out[:, 2, 0] = -ca * sb
+    out[:, 2, 1] = sa
+    out[:, 2, 2] = ca * cb
+    out[:, 0, 3] = a
+    out[:, 2, 3] = d
+    out[:, 3, 3] = 1.0
+    return out
+
+
 def chain(kin: FloatArray, q: FloatArray) -> Chain:
-    """Forward kinematics of the arm (no tool) for joint angles ``q`` (N, 6) rad."""
+    """Forward kinematics of the arm (no tool) for joint angles ``q`` (N, 6) rad.
+
+    ``Rz(t) C`` for the constant part ``C = Tz(d) Tx(a) Rx(alpha) Ry(beta)`` mixes only
+    the first two rows of C: one batched product per joint. The axes the Jacobian needs
+    come for free: the origin after Tz Tx is the frame's origin (Rx, Ry do not move it)
+    and the y axis after Rx(alpha) is the frame's y (Ry keeps y).
+    """
     q = np.atleast_2d(np.asarray(q, dtype=float))
     n = q.shape[0]
     frames = np.empty((n, N_JOINTS + 1, 4, 4))
     frames[:, 0] = np.eye(4)
     x_a = np.empty((n, N_JOINTS, 3))
-    o_a = np.empty((n, N_JOINTS, 3))
-    y_b = np.empty((n, N_JOINTS, 3))
+    ang = kin[0 : 5 * N_JOINTS : 5] + q
+    cos, sin = np.cos(ang), np.sin(ang)
+    consts = _dh_constants(kin)
+    local = np.empty((n, 4, 4))
     for i in range(N_JOINTS):
-        theta, d, a, alpha, beta = kin[i * 5 : i * 5 + 5]
-        rot = frames[:, i] @ _rz(theta + q[:, i])
-        x_a[:, i] = rot[:, :3, 0]
-        o_a[:, i] = rot[:, :3, 3] + d * rot[:, :3, 2] + a * rot[:, :3, 0]
-        ca, sa = np.cos(alpha), np.sin(alpha)
-        # y axis after Rx(alpha): cos(alpha) y + sin(alpha) z of the rotated frame
-        y_b[:, i] = ca * rot[:, :3, 1] + sa * rot[:, :3, 2]
-        frames[:, i + 1] = rot @ _dh_constant(d, a, alpha, beta)
+        c0, c1 = consts[i, 0], consts[i, 1]
+        ci, si = cos[:, i, None], sin[:, i, None]
+        local[:, 0] = ci * c0 - si * c1
+        local[:, 1] = si * c0 + ci * c1
+        local[:, 2:] = consts[i, 2:]
+        prev = frames[:, i]
+        np.matmul(prev, local, out=frames[:, i + 1])
+        x_a[:, i] = ci * prev[:, :3, 0] + si * prev[:, :3, 1]
+    o_a = frames[:, 1:, :3, 3]
+    y_b = frames[:, 1:, :3, 1]
     return Chain(frames=frames, x_a=x_a, o_a=o_a, y_b=y_b)
 
 
@@ -160,19 +188,17 @@ def stylus_jacobian(
     r6 = t6[:, :3, :3]
     p = t6[:, :3, 3] + np.einsum("nij,nj->ni", r6, tool_vector(kin, reading))
     n = p.shape[0]
-    j_kin = np.zeros((n, 3, N_KIN))
-    j_q = np.empty((n, 3, N_JOINTS))
-    for i in range(N_JOINTS):
-        z_prev = ch.frames[:, i, :3, 2]
-        o_prev = ch.frames[:, i, :3, 3]
-        d_theta = np.cross(z_prev, p - o_prev)
-        j_q[:, :, i] = d_theta
-        base = i * 5
-        j_kin[:, :, base + 0] = d_theta
-        j_kin[:, :, base + 1] = z_prev
-        j_kin[:, :, base + 2] = ch.x_a[:, i]
-        j_kin[:, :, base + 3] = np.cross(ch.x_a[:, i], p - ch.o_a[:, i])
-        j_kin[:, :, base + 4] = np.cross(ch.y_b[:, i], p - ch.o_a[:, i])
+    j_kin = np.empty((n, 3, N_KIN))
+    z_prev = ch.frames[:, :-1, :3, 2]                      # (N, 6, 3)
+    o_prev = ch.frames[:, :-1, :3, 3]
+    d_theta = cross(z_prev, p[:, None, :] - o_prev)        # (N, 6, 3)
+    lever = p[:, None, :] - ch.o_a
+    j_q = np.swapaxes(d_theta, 1, 2)                        # (N, 3, 6)
+    j_kin[:, :, 0:I_TOOL:5] = j_q
+    j_kin[:, :, 1:I_TOOL:5] = np.swapaxes(z_prev, 1, 2)
+    j_kin[:, :, 2:I_TOOL:5] = np.swapaxes(ch.x_a, 1, 2)
+    j_kin[:, :, 3:I_TOOL:5] = np.swapaxes(cross(ch.x_a, lever), 1, 2)
+    j_kin[:, :, 4:I_TOOL:5] = np.swapaxes(cross(ch.y_b, lever), 1, 2)
     j_kin[:, :, I_TOOL + 0] = r6[:, :, 0]
     j_kin[:, :, I_TOOL + 1] = r6[:, :, 1]
     j_kin[:, :, I_TOOL + 2] = r6[:, :, 2]
@@ -194,6 +220,6 @@ def geometric_jacobian(kin: FloatArray, q: FloatArray) -> tuple[FloatArray, Floa
     jac = np.empty((o6.shape[0], 6, N_JOINTS))
     for i in range(N_JOINTS):
         z_prev = ch.frames[:, i, :3, 2]
-        jac[:, :3, i] = np.cross(z_prev, o6 - ch.frames[:, i, :3, 3])
+        jac[:, :3, i] = cross(z_prev, o6 - ch.frames[:, i, :3, 3])
         jac[:, 3:, i] = z_prev
     return t6, jac

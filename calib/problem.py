@@ -171,6 +171,10 @@ class Problem:
     space: ParamSpace = field(init=False)
     faces: FaceMap = field(init=False)
     roots: tuple[int, ...] = field(init=False)
+    _n0: FloatArray = field(init=False, repr=False)
+    _u: FloatArray = field(init=False, repr=False)
+    _v: FloatArray = field(init=False, repr=False)
+    _p0: FloatArray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         if not self.noise > 0:
@@ -209,6 +213,11 @@ class Problem:
             unit=tuple(unit),
         )
         self.faces = self._face_map(self.samples, root_pos)
+        root_faces = [gauge.faces[i] for i in self.roots]
+        self._n0 = np.array([f.normal for f in root_faces]).reshape(-1, 3)
+        self._u = np.array([f.u for f in root_faces]).reshape(-1, 3)
+        self._v = np.array([f.v for f in root_faces]).reshape(-1, 3)
+        self._p0 = np.array([f.point for f in root_faces]).reshape(-1, 3)
 
     def _face_map(self, samples: Samples, root_pos: dict[str, int]) -> FaceMap:
         gauge = self.gauge
@@ -228,7 +237,7 @@ class Problem:
             fid = str(samples.face[k])
             if fid not in lookup:
                 raise DataError(
-                    f"sample {samples.sample_id[k]!s} (row {k + 1}): unknown face '{fid}' "
+                    f"sample {samples.sample_id[k]!s}: unknown face '{fid}' "
                     f"(gauge {gauge.name} has: {', '.join(ids)})"
                 )
             root[k], sign[k], sep[k] = lookup[fid]
@@ -246,11 +255,8 @@ class Problem:
 
     def face_normals(self, x: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Root-face normals (F, 3) and their derivatives d n / d(tu, tv): (F, 2, 3)."""
-        faces = [self.gauge.faces[i] for i in self.roots]
-        n0 = np.array([f.normal for f in faces])
-        u = np.array([f.u for f in faces])
-        v = np.array([f.v for f in faces])
-        par = x[N_KIN:].reshape(len(faces), 3)
+        n0, u, v = self._n0, self._u, self._v
+        par = x[N_KIN:].reshape(len(self.roots), 3)
         m = n0 + par[:, :1] * u + par[:, 1:2] * v
         norm = np.linalg.norm(m, axis=1, keepdims=True)
         n = m / norm
@@ -277,9 +283,8 @@ class Problem:
         return out
 
     def _point_terms(self, x: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
-        faces = [self.gauge.faces[i] for i in self.roots]
-        p0 = np.array([f.point for f in faces])[self.faces.root]
-        offset = x[N_KIN:].reshape(len(faces), 3)[self.faces.root, 2]
+        p0 = self._p0[self.faces.root]
+        offset = x[N_KIN:].reshape(len(self.roots), 3)[self.faces.root, 2]
         return p0, offset, self.faces.sign
 
     def residuals(self, x: FloatArray) -> FloatArray:

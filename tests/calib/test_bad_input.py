@@ -1,0 +1,115 @@
+"""Bad input: one line naming file, row or key; exit status 2; no traceback."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import pytest
+
+from rig.cli import main
+from tests.conftest import GAUGES, ROBOT, ROOT
+
+EXAMPLE = ROOT / "examples" / "plate_block_angles" / "samples.csv"
+GAUGE = GAUGES / "plate_block_angles.yaml"
+
+
+def _run(capsys: pytest.CaptureFixture[str], *, robot: Path = ROBOT, gauge: Path = GAUGE,
+         samples: Path = EXAMPLE, out: Path) -> str:
+    code = main(["calibrate", "--robot", str(robot), "--gauge", str(gauge),
+                 "--samples", str(samples), "--out", str(out)])
+    err = capsys.readouterr().err
+    assert code == 2, err
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert len(lines) == 1, err
+    assert "Traceback" not in err
+    assert not (out / "report.json").exists()
+    return lines[0]
+
+
+def _edit_csv(tmp_path: Path, edit: object) -> Path:
+    rows = EXAMPLE.read_text().splitlines()
+    rows = edit(rows)  # type: ignore[operator]
+    path = tmp_path / "samples.csv"
+    path.write_text("\n".join(rows) + "\n")
+    return path
+
+
+def test_nan_in_csv_names_line_and_column(tmp_path: Path,
+                                          capsys: pytest.CaptureFixture[str]) -> None:
+    def edit(rows: list[str]) -> list[str]:
+        cells = rows[5].split(",")
+        cells[4] = "nan"
+        rows[5] = ",".join(cells)
+        return rows
+
+    msg = _run(capsys, samples=_edit_csv(tmp_path, edit), out=tmp_path / "o")
+    assert "samples.csv:6" in msg and "q3_deg" in msg and "finite" in msg
+
+
+def test_missing_column(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    def edit(rows: list[str]) -> list[str]:
+        return [",".join(r.split(",")[:-2] + r.split(",")[-1:]) for r in rows]  # drop reading
+
+    msg = _run(capsys, samples=_edit_csv(tmp_path, edit), out=tmp_path / "o")
+    assert "missing column" in msg and "reading_mm" in msg
+
+
+def test_wrong_unit_column(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    def edit(rows: list[str]) -> list[str]:
+        rows[0] = rows[0].replace("q2_deg", "q2_rad")
+        return rows
+
+    msg = _run(capsys, samples=_edit_csv(tmp_path, edit), out=tmp_path / "o")
+    assert "q2_rad" in msg and "radians" in msg and "q2_deg" in msg
+
+
+def test_wrong_unit_key_in_robot_yaml(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    robot = tmp_path / "robot.yaml"
+    robot.write_text(ROBOT.read_text().replace("a_mm: 900.32123", "a_m: 0.90032123"))
+    msg = _run(capsys, robot=robot, out=tmp_path / "o")
+    assert "robot.yaml" in msg and "joints[1]" in msg and "'a_m'" in msg and "a_mm" in msg
+
+
+def test_unknown_face_id(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    def edit(rows: list[str]) -> list[str]:
+        rows[3] = rows[3].replace(",angle_a,", ",angle_z,").replace(",plate,", ",angle_z,") \
+            .replace(",angle_b,", ",angle_z,").replace(",block_top,", ",angle_z,")
+        return rows
+
+    msg = _run(capsys, samples=_edit_csv(tmp_path, edit), out=tmp_path / "o")
+    assert "angle_z" in msg and "sample s0002" in msg and "plate_block_angles has" in msg
+
+
+def test_fewer_touches_than_identifiable_parameters(tmp_path: Path,
+                                                    capsys: pytest.CaptureFixture[str]) -> None:
+    def edit(rows: list[str]) -> list[str]:
+        return rows[:21]
+
+    msg = _run(capsys, samples=_edit_csv(tmp_path, edit), out=tmp_path / "o")
+    assert "touches cannot identify" in msg
+
+
+def test_yaml_that_is_not_a_robot(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    msg = _run(capsys, robot=GAUGE, out=tmp_path / "o")
+    assert "plate_block_angles.yaml" in msg and "gauge file" in msg
+    other = tmp_path / "list.yaml"
+    other.write_text("- 1\n- 2\n")
+    msg = _run(capsys, robot=other, out=tmp_path / "o")
+    assert "list.yaml" in msg and "expected a robot" in msg
+
+
+def test_garbled_yaml_names_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    bad = tmp_path / "gauge.yaml"
+    shutil.copy(GAUGE, bad)
+    bad.write_text(bad.read_text() + "faces: [oops\n")
+    msg = _run(capsys, gauge=bad, out=tmp_path / "o")
+    assert "gauge.yaml line" in msg and "not valid YAML" in msg
+
+
+def test_inconsistent_parallel_pair_is_refused(tmp_path: Path,
+                                               capsys: pytest.CaptureFixture[str]) -> None:
+    bad = tmp_path / "gauge.yaml"
+    bad.write_text(GAUGE.read_text().replace("separation_mm: 100", "separation_mm: -100"))
+    msg = _run(capsys, gauge=bad, out=tmp_path / "o")
+    assert "constraints[0]" in msg and "separation_mm" in msg

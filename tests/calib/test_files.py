@@ -1,0 +1,74 @@
+"""File formats: round trips, and the calibrate command's result files."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from calib.robot import Robot, load_robot, save_robot
+from calib.samples import load_samples, save_samples
+from rig.cli import main
+from tests.conftest import GAUGES, ROBOT, ROOT, scenario
+
+EXAMPLE = ROOT / "examples" / "plate_block_angles"
+
+
+def test_robot_yaml_round_trip(jr680: Robot, tmp_path: Path) -> None:
+    path = tmp_path / "r.yaml"
+    save_robot(jr680, path)
+    back = load_robot(path)
+    np.testing.assert_allclose(back.dh, jr680.dh, atol=1e-12)
+    np.testing.assert_allclose(back.joint_limits, jr680.joint_limits, atol=1e-12)
+    assert back.hayati == jr680.hayati and back.tool == jr680.tool
+
+
+def test_standard_convention_survives_a_round_trip(jr680: Robot, tmp_path: Path) -> None:
+    std = jr680.with_hayati((False,) * 6)
+    save_robot(std, tmp_path / "s.yaml")
+    assert load_robot(tmp_path / "s.yaml").hayati == (False,) * 6
+
+
+def test_samples_csv_round_trip(tmp_path: Path) -> None:
+    s = scenario("plate_block_angles", 1).samples
+    save_samples(s, tmp_path / "s.csv")
+    back = load_samples(tmp_path / "s.csv")
+    np.testing.assert_allclose(back.q, s.q, atol=1e-10)
+    np.testing.assert_allclose(back.reading, s.reading, atol=1e-9)
+    assert list(back.face) == list(s.face) and list(back.split) == list(s.split)  # type: ignore[arg-type]
+
+
+def test_calibrate_writes_report_and_a_reusable_robot(tmp_path: Path,
+                                                      capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "out"
+    code = main(["calibrate", "--robot", str(ROBOT), "--gauge",
+                 str(GAUGES / "plate_block_angles.yaml"), "--samples",
+                 str(EXAMPLE / "samples.csv"), "--truth", str(EXAMPLE / "true_robot.yaml"),
+                 "--out", str(out)])
+    text = capsys.readouterr().out
+    assert code == 0, text
+    assert "TRUE 3-D" in text and "predicted" in text
+    report = json.loads((out / "report.json").read_text())
+    assert report["format"] == "dialcal-report" and report["version"] == 1
+    lm = report["methods"]["lm"]
+    assert lm["converged"] is True
+    assert lm["residuals"]["after"]["test"]["rmse_mm"] < lm["residuals"]["before"]["test"][
+        "rmse_mm"] / 100
+    assert lm["true_error"]["test_touches"]["after"]["aligned_rms_mm"] <= 0.03
+    assert set(report["inputs"]) >= {"robot", "gauge", "samples", "n_train", "n_test"}
+    assert "d1 + fixture translation along base z" in report["identifiability"][
+        "unidentifiable_combinations"]
+    assert lm["parameters"]["beta2"]["estimated"] is True
+    # the calibrated robot is a valid nominal model, and it is the better one
+    calibrated = load_robot(out / "robot_calibrated.yaml")
+    assert calibrated.calibration is not None
+    assert calibrated.calibration["method"] == "lm"
+    assert calibrated.calibration["samples_sha256"] == report["inputs"]["samples"]["sha256"]
+    capsys.readouterr()
+    code = main(["check", "--robot", str(out / "robot_calibrated.yaml"), "--gauge",
+                 str(GAUGES / "plate_block_angles.yaml"), "--samples",
+                 str(EXAMPLE / "samples.csv")])
+    assert code == 0
+    assert "Predicted 3-D stylus error" in capsys.readouterr().out
