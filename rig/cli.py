@@ -24,7 +24,7 @@ from calib.fit import fit_lm, posterior
 from calib.gauge import load_gauge
 from calib.identifiability import Identifiability, analyse, warnings_for
 from calib.metrics import kin_covariance, predicted_error
-from calib.problem import Problem
+from calib.problem import Prior, Problem
 from calib.report import build_report, evaluate, inputs_block, method_entry, write_results
 from calib.robot import Robot, load_robot, save_robot
 from calib.samples import Samples, load_samples, save_samples, seeded_split
@@ -76,6 +76,16 @@ def print_identifiability(ident: Identifiability, warnings: list[str]) -> None:
         console.print(f"[yellow]warning:[/yellow] {w}")
 
 
+def _prior(args: argparse.Namespace) -> Prior:
+    for key in ("prior_length_mm", "prior_angle_deg", "prior_gain_ppm"):
+        if not getattr(args, key) > 0:
+            raise DataError(f"--{key.replace('_', '-')}: expected a positive number, "
+                            f"got {getattr(args, key)}")
+    return Prior(length=args.prior_length_mm / 1000.0,
+                 angle=float(np.radians(args.prior_angle_deg)),
+                 gain=args.prior_gain_ppm * 1e-6)
+
+
 def _load(args: argparse.Namespace) -> tuple[Robot, Any, Samples]:
     robot = load_robot(args.robot)
     gauge = load_gauge(args.gauge)
@@ -86,7 +96,7 @@ def _load(args: argparse.Namespace) -> tuple[Robot, Any, Samples]:
 def cmd_check(args: argparse.Namespace) -> int:
     """Identifiability and predicted accuracy of a set of touches, before any fit."""
     robot, gauge, samples = _load(args)
-    problem = Problem(robot, gauge, samples, noise=args.noise_mm / 1000.0)
+    problem = Problem(robot, gauge, samples, prior=_prior(args), noise=args.noise_mm / 1000.0)
     ident = analyse(problem, rtol=args.rtol)
     print_identifiability(ident, warnings_for(problem, ident))
     if len(samples) < ident.rank:
@@ -98,7 +108,8 @@ def cmd_check(args: argparse.Namespace) -> int:
     at_touches = predicted_error(kin, kin_covariance(cov), samples.q, samples.reading)
     ws = predicted_error(kin, kin_covariance(cov), workspace_poses(robot, 300, seed=0))
     console.print(f"[bold]Predicted 3-D stylus error[/bold] after calibration "
-                  f"(noise {args.noise_mm:g} mm per touch, prior 1 mm / 0.1 deg):")
+                  f"(noise {args.noise_mm:g} mm per touch, prior {args.prior_length_mm:g} mm / "
+                  f"{args.prior_angle_deg:g} deg):")
     console.print(f"  at these touch poses: {at_touches['aligned_rms_mm']:.4f} mm RMS aligned "
                   f"({at_touches['raw_rms_mm']:.3f} mm raw)")
     console.print(f"  over the workspace:   {ws['aligned_rms_mm']:.4f} mm RMS aligned "
@@ -112,7 +123,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     truth = load_robot(args.truth) if args.truth else None
     train, test, split_text = _split(samples, args.seed)
     noise = args.noise_mm if args.noise_mm == "auto" else float(args.noise_mm) / 1000.0
-    problem = Problem(robot, gauge, train)
+    problem = Problem(robot, gauge, train, prior=_prior(args))
     test_problem = problem.with_samples(test)
     ident = analyse(problem, rtol=args.rtol)
     print_identifiability(ident, warnings_for(problem, ident))
@@ -190,6 +201,12 @@ def build_parser() -> argparse.ArgumentParser:
         sp.add_argument("--samples", required=True, help="samples CSV")
         sp.add_argument("--rtol", type=float, default=1e-6,
                         help="relative singular-value tolerance for the rank (default 1e-6)")
+        sp.add_argument("--prior-length-mm", type=float, default=1.0,
+                        help="prior sigma of D-H and tool lengths, mm (default 1)")
+        sp.add_argument("--prior-angle-deg", type=float, default=0.1,
+                        help="prior sigma of D-H angles, deg (default 0.1)")
+        sp.add_argument("--prior-gain-ppm", type=float, default=200.0,
+                        help="prior sigma of the indicator span error, ppm (default 200)")
 
     c = sub.add_parser("check", help="identifiability and predicted accuracy, before a fit")
     common(c)
