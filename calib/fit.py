@@ -24,6 +24,7 @@ from dataclasses import dataclass, field, replace
 from typing import Literal
 
 import numpy as np
+import scipy.linalg
 from scipy.optimize import least_squares
 
 from calib.errors import FitError, ProblemError
@@ -74,8 +75,17 @@ class Fit:
 class _Objective:
     """F(w) and its Jacobian with one shared evaluation per w."""
 
-    def __init__(self, problem: Problem, basis: FloatArray, noise: float) -> None:
+    def __init__(self, problem: Problem, basis: FloatArray, noise: float,
+                 prior_w: tuple[FloatArray, FloatArray] | None = None) -> None:
         self.problem = problem
+        # prior on w: default N(0, I); else N(w0, S S^T) -> residual S^-1 (w - w0)
+        if prior_w is None:
+            self.w0: FloatArray = np.zeros(basis.shape[1])
+            self.s_inv: FloatArray | None = None
+        else:
+            self.w0 = prior_w[0]
+            self.s_inv = scipy.linalg.solve_triangular(prior_w[1], np.eye(basis.shape[1]),
+                                                       lower=True)
         self.basis = basis
         self.noise = noise
         idx = problem.space.free_index
@@ -99,10 +109,13 @@ class _Objective:
         x = self.x(w)
         r, jac = self.problem.jacobian(x)
         c, jc = self.problem.constraint_residuals(x)
-        z = self.basis @ w
-        self._f = np.concatenate([r / self.noise, c, z])
+        if self.s_inv is None:
+            prior_r, prior_j = w, np.eye(w.shape[0])
+        else:
+            prior_r, prior_j = self.s_inv @ (w - self.w0), self.s_inv
+        self._f = np.concatenate([r / self.noise, c, prior_r])
         jz = np.vstack([jac[:, self.idx] / self.noise, jc[:, self.idx]]) * self.sig
-        self._j = np.vstack([jz @ self.basis, self.basis])
+        self._j = np.vstack([jz @ self.basis, prior_j])
         self._w = w.copy()
         self._r = r
 
@@ -186,6 +199,7 @@ def fit_lm(
     noise: float | Literal["auto"] = "auto",
     max_nfev: int = 200,
     observer: Observer | None = None,
+    prior_w: tuple[FloatArray, FloatArray] | None = None,
 ) -> Fit:
     """Levenberg-Marquardt MAP fit (see the module docstring).
 
@@ -196,6 +210,8 @@ def fit_lm(
         noise: residual sigma (m) for weighting, or 'auto' (start from problem.noise).
         max_nfev: evaluation budget per round; exceeding it is reported as not converged.
         observer: called once per iteration.
+        prior_w: (mean, lower-triangular square-root covariance) of a prior on the
+            subspace coordinates replacing the default N(0, I) (used by SCKF+LM).
     """
     t0 = time.perf_counter()
     ident = ident or analyse(problem)
@@ -213,11 +229,12 @@ def fit_lm(
     cost: list[float] = []
     rms: list[float] = []
     nfev = iters = 0
+    xs: list[FloatArray] = []
     converged, message = False, ""
     sigma_hat = sigma
     last: _Objective | None = None
     for _round in range(4):
-        obj = _Objective(problem, ident.basis, sigma)
+        obj = _Objective(problem, ident.basis, sigma, prior_w)
         if ident.rank == 0:
             break
         res = least_squares(obj.fun, w, jac=obj.jac, method="lm", xtol=1e-10, ftol=1e-10,
@@ -227,6 +244,7 @@ def fit_lm(
         iters += len(obj.cost)
         cost += obj.cost
         rms += obj.rms
+        xs += obj.xs
         if observer is not None:
             for k, (c_k, x_k) in enumerate(zip(obj.cost, obj.xs, strict=True)):
                 observer("lm", len(cost) - len(obj.cost) + k, c_k, x_k)
@@ -244,7 +262,9 @@ def fit_lm(
     x = problem.space.x_from_z(ident.basis @ w)
     if not np.all(np.isfinite(x)):
         raise FitError("LM produced non-finite parameters")
-    final_sigma = sigma_hat if noise == "auto" else sigma
+    # the covariance follows the data: sigma estimated from the residuals, whatever
+    # sigma weighted the fit (with a fixed noise the two may differ)
+    final_sigma = sigma_hat
     rows = last.cached_rows(w) if last is not None else None
     if rows is not None and last is not None and final_sigma != last.noise:
         rows = (rows[0] * (last.noise / final_sigma), rows[1])
@@ -252,19 +272,20 @@ def fit_lm(
     r_end = last.cached_residuals(w) if last is not None else None
     if r_end is None:
         r_end = problem.residuals(x)
-    if noise == "auto":
-        sigma_hat = estimate_noise(problem, x, dof, r_end)
+    sigma_hat = estimate_noise(problem, x, dof, r_end)
     # the final cost, if the engine's last Jacobian was not at the final point
     final_rms = float(np.sqrt(np.mean(r_end**2)) * 1e3)
     if not rms or abs(rms[-1] - final_rms) > 1e-12:
         rms.append(final_rms)
-        f_end = np.concatenate([r_end / sigma, problem.constraint_residuals(x)[0],
-                                ident.basis @ w])
+        prior_end = w if prior_w is None else scipy.linalg.solve_triangular(
+            prior_w[1], w - prior_w[0], lower=True)
+        f_end = np.concatenate([r_end / sigma, problem.constraint_residuals(x)[0], prior_end])
         cost.append(0.5 * float(f_end @ f_end))
     return Fit(
         method="lm", x=x, cov=cov, cost_history=cost, rms_history_mm=rms, iterations=iters,
         nfev=nfev, wall_time_s=time.perf_counter() - t0, converged=converged,
         message=message, noise_m=sigma, noise_estimated_m=sigma_hat, ident=ident,
+        extra={"x_history": xs},
     )
 
 

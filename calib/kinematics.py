@@ -99,77 +99,93 @@ class Chain:
 
 
 def _dh_constants(kin: FloatArray) -> FloatArray:
-    """Tz(d) Tx(a) Rx(alpha) Ry(beta) of all six joints, shape (6, 4, 4)."""
-    dh = kin[: 5 * N_JOINTS].reshape(N_JOINTS, 5)
-    d, a, alpha, beta = dh[:, 1], dh[:, 2], dh[:, 3], dh[:, 4]
+    """Tz(d) Tx(a) Rx(alpha) Ry(beta) of all six joints: (6, 4, 4) for kin (N_KIN,),
+    (M, 6, 4, 4) for kin (M, N_KIN)."""
+    dh = kin[..., : 5 * N_JOINTS].reshape(*kin.shape[:-1], N_JOINTS, 5)
+    d, a, alpha, beta = dh[..., 1], dh[..., 2], dh[..., 3], dh[..., 4]
     ca, sa, cb, sb = np.cos(alpha), np.sin(alpha), np.cos(beta), np.sin(beta)
-    out = np.zeros((N_JOINTS, 4, 4))
-    # Rx(alpha) Ry(beta)
-    out[:, 0, 0] = cb
-    out[:, 0, 2] = sb
-    out[:, 1, 0] = sa * sb
-    out[:, 1, 1] = ca
-    out[:, 1, 2] = -sa * cb
-    out[:, 2, 0] = -ca * sb
-    out[:, 2, 1] = sa
-    out[:, 2, 2] = ca * cb
-    out[:, 0, 3] = a
-    out[:, 2, 3] = d
-    out[:, 3, 3] = 1.0
+    out = np.zeros((*dh.shape[:-1], 4, 4))
+    # Rx(alpha) Ry(beta) and the translation (a, 0, d)
+    out[..., 0, 0] = cb
+    out[..., 0, 2] = sb
+    out[..., 1, 0] = sa * sb
+    out[..., 1, 1] = ca
+    out[..., 1, 2] = -sa * cb
+    out[..., 2, 0] = -ca * sb
+    out[..., 2, 1] = sa
+    out[..., 2, 2] = ca * cb
+    out[..., 0, 3] = a
+    out[..., 2, 3] = d
+    out[..., 3, 3] = 1.0
     return out
 
 
 def chain(kin: FloatArray, q: FloatArray) -> Chain:
-    """Forward kinematics of the arm (no tool) for joint angles ``q`` (N, 6) rad.
+    """Forward kinematics of the arm (no tool).
+
+    ``q`` is (N, 6) rad and ``kin`` one vector (N_KIN,) for all rows; or any leading
+    batch shapes that broadcast, e.g. kin (K, 1, N_KIN) with q (N, 6) gives (K, N, ...)
+    for K parameter vectors at once. Outputs carry the batch shape in front.
 
     ``Rz(t) C`` for the constant part ``C = Tz(d) Tx(a) Rx(alpha) Ry(beta)`` mixes only
     the first two rows of C: one batched product per joint. The axes the Jacobian needs
     come for free: the origin after Tz Tx is the frame's origin (Rx, Ry do not move it)
     and the y axis after Rx(alpha) is the frame's y (Ry keeps y).
     """
-    q = np.atleast_2d(np.asarray(q, dtype=float))
-    n = q.shape[0]
-    frames = np.empty((n, N_JOINTS + 1, 4, 4))
-    frames[:, 0] = np.eye(4)
-    x_a = np.empty((n, N_JOINTS, 3))
-    ang = kin[0 : 5 * N_JOINTS : 5] + q
+    q = np.asarray(q, dtype=float)
+    if q.ndim == 1:
+        q = q[None]
+    ang = kin[..., 0 : 5 * N_JOINTS : 5] + q
+    batch = ang.shape[:-1]
+    frames = np.empty((*batch, N_JOINTS + 1, 4, 4))
+    frames[..., 0, :, :] = np.eye(4)
     cos, sin = np.cos(ang), np.sin(ang)
-    consts = _dh_constants(kin)
-    local = np.empty((n, 4, 4))
+    consts = _dh_constants(kin)                      # (..., 6, 4, 4)
+    # the six local transforms at once (few numpy calls: small batches are
+    # call-overhead bound)
+    local = np.empty((*batch, N_JOINTS, 4, 4))
+    c, s = cos[..., None], sin[..., None]
+    local[..., 0, :] = c * consts[..., 0, :] - s * consts[..., 1, :]
+    local[..., 1, :] = s * consts[..., 0, :] + c * consts[..., 1, :]
+    local[..., 2:, :] = consts[..., 2:, :]
     for i in range(N_JOINTS):
-        c0, c1 = consts[i, 0], consts[i, 1]
-        ci, si = cos[:, i, None], sin[:, i, None]
-        local[:, 0] = ci * c0 - si * c1
-        local[:, 1] = si * c0 + ci * c1
-        local[:, 2:] = consts[i, 2:]
-        prev = frames[:, i]
-        np.matmul(prev, local, out=frames[:, i + 1])
-        x_a[:, i] = ci * prev[:, :3, 0] + si * prev[:, :3, 1]
-    o_a = frames[:, 1:, :3, 3]
-    y_b = frames[:, 1:, :3, 1]
+        np.matmul(frames[..., i, :, :], local[..., i, :, :], out=frames[..., i + 1, :, :])
+    prev = frames[..., :-1, :3, :]
+    x_a = c * prev[..., 0] + s * prev[..., 1]
+    o_a = frames[..., 1:, :3, 3]
+    y_b = frames[..., 1:, :3, 1]
     return Chain(frames=frames, x_a=x_a, o_a=o_a, y_b=y_b)
 
 
 def flange(kin: FloatArray, q: FloatArray) -> FloatArray:
     """Flange frames T_06, shape (N, 4, 4)."""
-    return chain(kin, q).frames[:, -1]
+    return chain(kin, q).frames[..., -1, :, :]
 
 
 def tool_vector(kin: FloatArray, reading: FloatArray) -> FloatArray:
-    """Stylus-ball centre in the flange frame, (N, 3) m, for readings (N,) m."""
-    tx, ty, length, gain = kin[I_TOOL : I_TOOL + 4]
+    """Stylus-ball centre in the flange frame, (N, 3) m, for readings (N,) m
+    (kin (N_KIN,) or one per row (N, N_KIN))."""
+    tx, ty, length, gain = (kin[..., I_TOOL + k] for k in range(4))
     reading = np.asarray(reading, dtype=float)
-    out = np.empty((reading.shape[0], 3))
-    out[:, 0] = tx
-    out[:, 1] = ty
-    out[:, 2] = length - (1.0 + gain) * reading
+    z = length - (1.0 + gain) * reading
+    out = np.empty((*z.shape, 3))
+    out[..., 0] = tx
+    out[..., 1] = ty
+    out[..., 2] = z
     return out
 
 
 def stylus(kin: FloatArray, q: FloatArray, reading: FloatArray) -> FloatArray:
     """Stylus-ball centre in the base frame, (N, 3) m."""
     t = flange(kin, q)
-    return t[:, :3, 3] + np.einsum("nij,nj->ni", t[:, :3, :3], tool_vector(kin, reading))
+    return t[..., :3, 3] + np.einsum("...ij,...j->...i", t[..., :3, :3],
+                                     tool_vector(kin, reading))
+
+
+def stylus_many(kins: FloatArray, q: FloatArray, reading: FloatArray) -> FloatArray:
+    """Stylus-ball centres for K parameter vectors at once: kins (K, N_KIN), q (N, 6),
+    reading (N,) -> (K, N, 3) m, in one batched chain (populations, cubature points)."""
+    return stylus(kins[:, None, :], q, reading)
 
 
 def stylus_jacobian(

@@ -45,6 +45,7 @@ from calib.kinematics import (
     FloatArray,
     stylus,
     stylus_jacobian,
+    stylus_many,
 )
 from calib.robot import Robot
 from calib.samples import Samples
@@ -296,6 +297,24 @@ class Problem:
         p0, offset, sign = self._point_terms(x)
         dist = np.sum(nk * (p - p0), axis=1) - offset - self.faces.separation
         return sign * dist - self.robot.tool.ball_radius
+
+    def residuals_many(self, xs: FloatArray, rows: NDArray[np.intp] | slice | None = None
+                       ) -> FloatArray:
+        """Residuals (K, n) m of K full parameter vectors xs (K, P) at once, for the touches
+        ``rows`` (default all): one batched forward-kinematics call."""
+        sel = slice(None) if rows is None else rows
+        q, reading = self.samples.q[sel], self.samples.reading[sel]
+        root, sign = self.faces.root[sel], self.faces.sign[sel]
+        sep = self.faces.separation[sel]
+        p = stylus_many(xs[:, :N_KIN], q, reading)                     # (K, n, 3)
+        k = xs.shape[0]
+        par = xs[:, N_KIN:].reshape(k, len(self.roots), 3)
+        m = (self._n0[None] + par[:, :, :1] * self._u[None] + par[:, :, 1:2] * self._v[None])
+        n = m / np.linalg.norm(m, axis=2, keepdims=True)             # (K, F, 3)
+        nk = n[:, root]                                               # (K, n, 3)
+        d = p - self._p0[root][None]
+        dist = np.sum(nk * d, axis=2) - par[:, root, 2] - sep[None]
+        return sign[None] * dist - self.robot.tool.ball_radius
 
     def jacobian(self, x: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Residuals (N,) m and their analytic Jacobian (N, P) w.r.t. the full vector."""

@@ -129,7 +129,7 @@ def method_entry(problem: Problem, fit: Fit, ev: Evaluation) -> dict[str, Any]:
     }
     if ev.true_error is not None:
         entry["true_error"] = ev.true_error
-    entry.update(fit.extra)
+    entry.update({k: v for k, v in fit.extra.items() if k != "x_history"})
     return entry
 
 

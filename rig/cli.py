@@ -144,6 +144,66 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_compare(args: argparse.Namespace) -> int:
+    """All seven estimators on one split: tables, report, calibrated robot, .rrd."""
+    import json
+
+    from rich.progress import Progress
+
+    from calib.compare import log_to_rerun, markdown, run_comparison, table_rows
+    from calib.estimators import METHODS as ALL
+    from calib.rerun_log import RerunObserver, open_recording
+
+    robot, gauge, samples = _load(args)
+    truth = load_robot(args.truth) if args.truth else None
+    methods = args.methods.split(",") if args.methods else list(ALL)
+    for m in methods:
+        if m not in ALL:
+            raise DataError(f"--methods: unknown method '{m}' (known: {', '.join(ALL)})")
+    if args.method not in methods:
+        raise DataError(f"--method {args.method} must be one of the compared methods")
+    train, test, split_text = _split(samples, args.seed)
+    problem = Problem(robot, gauge, train, prior=_prior(args), noise=args.noise_mm / 1000.0)
+    test_problem = problem.with_samples(test)
+    ident = analyse(problem, rtol=args.rtol)
+    print_identifiability(ident, warnings_for(problem, ident))
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    rec = open_recording(out / "calibration.rrd")
+    with Progress(console=console, transient=True) as bar:
+        task = bar.add_task("estimators", total=len(methods))
+
+        def progress(m: str) -> None:
+            bar.update(task, description=f"{m} ({ALL[m].split(' (')[0]})", advance=0)
+
+        outcomes = {}
+        for m in methods:
+            progress(m)
+            outcomes.update(run_comparison(
+                problem, test_problem, ident, [m], seed=args.seed, truth=truth,
+                workspace_q=workspace_poses(robot, 500, seed=args.seed),
+                observer=RerunObserver(rec)))
+            bar.advance(task)
+    log_to_rerun(rec, outcomes, test_problem)
+    rec.flush()
+    rows = table_rows(outcomes)
+    md = markdown(rows)
+    (out / "comparison.md").write_text(md)
+    (out / "comparison.json").write_text(json.dumps(rows, indent=2) + "\n")
+    entries = {m: method_entry(problem, o.fit, o.evaluation) for m, o in outcomes.items()}
+    report = build_report(problem, ident, entries, inputs_block(
+        args.robot, args.gauge, args.samples, len(train), len(test), split_text))
+    rep, yml = write_results(out, problem, outcomes[args.method].fit, report, args.method)
+    console.print(md)
+    console.print(f"wrote {out / 'comparison.md'}, {out / 'comparison.json'}, {rep}, {yml} "
+                  f"(from {args.method}) and {out / 'calibration.rrd'} "
+                  f"(open it with: rerun {out / 'calibration.rrd'})")
+    failed = [m for m, o in outcomes.items() if not o.fit.converged]
+    if failed:
+        console.print(f"[yellow]not converged:[/yellow] {', '.join(failed)} (see the table)")
+    return 0
+
+
 def print_summary(method: str, converged: bool, ev: Any, seconds: float, iters: int) -> None:
     """Before/after table of residuals and 3-D errors."""
     t = Table(title=f"{method}: {'converged' if converged else 'NOT converged'} "
@@ -223,6 +283,18 @@ def build_parser() -> argparse.ArgumentParser:
                    help="residual noise for weighting, mm, or 'auto' (default)")
     k.add_argument("--seed", type=int, default=0, help="seed of the train/test split")
     k.set_defaults(func=cmd_calibrate)
+
+    m = sub.add_parser("compare", help="run the seven estimators of the paper side by side")
+    common(m)
+    m.add_argument("--out", required=True, help="output folder")
+    m.add_argument("--truth", help="TRUE robot YAML (synthetic data / twin) for true 3-D error")
+    m.add_argument("--methods", help="comma-separated subset (default: all seven)")
+    m.add_argument("--method", default="sckf+lm",
+                   help="whose result becomes robot_calibrated.yaml (default sckf+lm)")
+    m.add_argument("--noise-mm", type=float, default=0.005,
+                   help="residual noise all methods weight with, mm (default 0.005)")
+    m.add_argument("--seed", type=int, default=0, help="seed of the split and the methods")
+    m.set_defaults(func=cmd_compare)
 
     s = sub.add_parser("synth", help="make a synthetic data set with a known truth")
     s.add_argument("--robot", required=True)

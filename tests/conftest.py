@@ -5,6 +5,7 @@ from __future__ import annotations
 from functools import cache
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from calib.gauge import Gauge, load_gauge
@@ -28,12 +29,14 @@ def gauge(name: str) -> Gauge:
 @cache
 def scenario(gauge_name: str, seed: int, n_train: int = 160, n_test: int = 40,
              patch: tuple[float, float] | None = None, tilt: float = 40.0,
-             hayati: bool = True) -> Scenario:
+             hayati: bool = True, error_scale: float = 1.0) -> Scenario:
     """The issue-2 reference scenario: 1 mm / 0.1 deg D-H errors, 0.05 deg axis 2-3
     misalignment, 1 um indicator noise, 1.5 urad joint repeatability (about 3 um at the
-    tool), faces a few mm / 0.3 deg off."""
+    tool), faces a few mm / 0.3 deg off. ``error_scale`` scales the D-H error sigmas."""
     robot = load_robot(ROBOT)
     if not hayati:
         robot = robot.with_hayati((False,) * 6)
     return make_scenario(robot, gauge(gauge_name), n_train=n_train, n_test=n_test, seed=seed,
-                         patch_mm=patch, tilt_max_deg=tilt, noise=1e-6, repeatability=1.5e-6)
+                         patch_mm=patch, tilt_max_deg=tilt, noise=1e-6, repeatability=1.5e-6,
+                         sigma_length=1e-3 * error_scale,
+                         sigma_angle=float(np.radians(0.1)) * error_scale)

@@ -1,0 +1,143 @@
+"""The paper's comparison (Tables III-IV, Figs. 3-5), reproduced and extended with the
+true 3-D error where the truth is known.
+
+All methods see the same train/test split, the same prior and the same residual noise;
+each is judged on held-out residuals and, with a truth, on the true 3-D stylus error
+at the held-out touch poses and over the workspace (raw and rigidly aligned).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from calib.estimators import METHODS, PAPER_LABEL, fit
+from calib.fit import Fit, Observer
+from calib.identifiability import Identifiability
+from calib.kinematics import FloatArray
+from calib.problem import Problem
+from calib.report import Evaluation, evaluate
+from calib.robot import Robot
+
+
+@dataclass
+class Outcome:
+    """One method's fit and its evaluation."""
+
+    fit: Fit
+    evaluation: Evaluation
+
+
+def run_comparison(
+    train: Problem,
+    test: Problem,
+    ident: Identifiability,
+    methods: list[str] | None = None,
+    *,
+    seed: int = 0,
+    truth: Robot | None = None,
+    workspace_q: FloatArray | None = None,
+    observer: Observer | None = None,
+    progress: Callable[[str], None] | None = None,
+    noise: float | None = None,
+) -> dict[str, Outcome]:
+    """Run the methods (default all seven, in the paper's order) and evaluate each."""
+    out: dict[str, Outcome] = {}
+    for m in methods or list(METHODS):
+        if progress is not None:
+            progress(m)
+        f = fit(train, m, seed=seed, ident=ident, observer=observer, noise=noise)
+        out[m] = Outcome(f, evaluate(train, test, f, truth=truth, workspace_q=workspace_q))
+    return out
+
+
+def _f(v: float, digits: int = 4) -> str:
+    return "n/a" if v is None or not np.isfinite(v) else f"{v:.{digits}f}"
+
+
+def table_rows(outcomes: dict[str, Outcome]) -> list[dict[str, Any]]:
+    """One row per method plus 'before' (nominal model): the comparison as data."""
+    rows: list[dict[str, Any]] = []
+    first = next(iter(outcomes.values())).evaluation
+    before: dict[str, Any] = {"method": "before", "label": "Before calibration"}
+    d: Any
+    for part in ("train", "test"):
+        for k, v in first.residuals["before"][part].items():
+            before[f"{part}_{k}"] = v
+    if first.true_error:
+        for where, d in first.true_error.items():
+            for k, v in d["before"].items():
+                before[f"true_{where}_{k}"] = v
+    rows.append(before)
+    for m, o in outcomes.items():
+        row: dict[str, Any] = {"method": m, "label": f"{PAPER_LABEL[m]} {m.upper()}",
+                               "converged": o.fit.converged, "message": o.fit.message,
+                               "iterations": o.fit.iterations, "nfev": o.fit.nfev,
+                               "time_s": o.fit.wall_time_s}
+        for part in ("train", "test"):
+            for k, v in o.evaluation.residuals["after"][part].items():
+                row[f"{part}_{k}"] = v
+        for where, d in o.evaluation.predicted.items():
+            row[f"predicted_{where}_aligned_rms_mm"] = d["aligned_rms_mm"]
+        if o.evaluation.true_error:
+            for where, d in o.evaluation.true_error.items():
+                for k, v in d["after"].items():
+                    row[f"true_{where}_{k}"] = v
+        rows.append(row)
+    return rows
+
+
+def markdown(rows: list[dict[str, Any]]) -> str:
+    """Tables in the shape of the paper's III (accuracy) and IV (time), plus true error."""
+    lines = ["## Residuals (mm) — cf. the paper's Table III", "",
+             "Signed point-to-plane residuals. RMSE = sqrt(mean r^2), MAE = mean |r|, "
+             "STD = standard deviation, MAX = max |r|. Test touches were held out.", "",
+             "| Model | train RMSE | test RMSE | test MAE | test STD | test MAX |",
+             "|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r['label']} | {_f(r['train_rmse_mm'])} | {_f(r['test_rmse_mm'])} | "
+                     f"{_f(r['test_mae_mm'])} | {_f(r['test_std_mm'])} | "
+                     f"{_f(r['test_max_mm'])} |")
+    lines += ["", "## Time — cf. the paper's Table IV", "",
+              "| Model | time (s) | iterations | evaluations | converged |",
+              "|---|---|---|---|---|"]
+    for r in rows[1:]:
+        conv = "yes" if r["converged"] else f"NO: {r['message']}"
+        lines.append(f"| {r['label']} | {r['time_s']:.3f} | {r['iterations']} | {r['nfev']} | "
+                     f"{conv} |")
+    if any("true_test_touches_aligned_rms_mm" in r for r in rows):
+        lines += ["", "## True 3-D stylus error (mm) — what the paper could not measure", "",
+                  "Aligned = after the best rigid alignment (a co-estimated fixture cannot "
+                  "pin the base frame); raw beside it. Predicted = posterior covariance.", "",
+                  "| Model | held-out aligned RMS | max | raw RMS | predicted | "
+                  "workspace aligned RMS | raw RMS |", "|---|---|---|---|---|---|---|"]
+        for r in rows:
+            lines.append(
+                f"| {r['label']} | {_f(r.get('true_test_touches_aligned_rms_mm', np.nan))} | "
+                f"{_f(r.get('true_test_touches_aligned_max_mm', np.nan))} | "
+                f"{_f(r.get('true_test_touches_raw_rms_mm', np.nan))} | "
+                f"{_f(r.get('predicted_test_touches_aligned_rms_mm', np.nan))} | "
+                f"{_f(r.get('true_workspace_aligned_rms_mm', np.nan))} | "
+                f"{_f(r.get('true_workspace_raw_rms_mm', np.nan))} |")
+    return "\n".join(lines) + "\n"
+
+
+def log_to_rerun(rec: Any, outcomes: dict[str, Outcome], test: Problem) -> None:
+    """Fig. 3 (metric bars), Fig. 4 (cost curves, if not logged live) and Fig. 5
+    (held-out residuals before/after) into a recording."""
+    from calib import rerun_log
+
+    rows = table_rows(outcomes)
+    methods = [r["method"] for r in rows]
+    metrics: dict[str, dict[str, float]] = {}
+    for key in ("test_rmse_mm", "test_std_mm", "test_max_mm", "train_rmse_mm",
+                "true_test_touches_aligned_rms_mm", "true_workspace_aligned_rms_mm"):
+        if key in rows[-1]:
+            metrics[key] = {r["method"]: float(r.get(key, np.nan)) for r in rows}
+    rerun_log.log_metric_bars(rec, methods, metrics)
+    rerun_log.log_residuals(rec, "before", test.residuals(test.space.nominal))
+    for m, o in outcomes.items():
+        rerun_log.log_residuals(rec, m, test.residuals(o.fit.x))

@@ -1,0 +1,99 @@
+"""Sequential estimators over the touches: the square-root cubature Kalman filter (M5),
+the extended Kalman filter (M3), and the generic filter steps they are built on.
+
+Parameter estimation as filtering (NOTES.md, Arasaratnam & Haykin 2009): the state is
+the parameter vector with a random walk ``x_k = x_{k-1} + w_k`` (Q = 0 by default, so
+the time update is only ``S = Tria([S, S_Q])``), and each touch is one scalar
+measurement ``z_k = 0 = h_k(x) + v_k`` with ``h_k`` its plane residual. One pass over
+the data: repeated passes would over-count the information.
+
+Square-root CKF measurement update (n states, m = 2n cubature points
+``xi_i = sqrt(n) [I, -I]_i``, weights 1/m, ``Tria(A)``: the lower-triangular S with
+``S S^T = A A^T`` from an economy QR of ``A^T``)::
+
+    X_i = S xi_i + x;  Z_i = h(X_i);  z^ = mean Z_i
+    Xc = [X_i - x] / sqrt(m);  Zc = [Z_i - z^] / sqrt(m)
+    S_zz = Tria([Zc, S_R]);  P_xz = Xc Zc^T;  K = P_xz S_zz^-T S_zz^-1
+    x <- x + K (z - z^);  S <- Tria([Xc - K Zc, K S_R])
+
+The EKF uses the linearised ``H_k`` (1 x n) and the Joseph form
+``P <- (I - K H) P (I - K H)^T + K R K^T``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from calib.kinematics import FloatArray
+
+
+def tria(a: FloatArray) -> FloatArray:
+    """Lower-triangular S (n, n) with S S^T = A A^T, for A (n, k), k >= 1.
+
+    Economy QR of A^T; the signs are fixed so that diag(S) >= 0 (unique factor)."""
+    r: FloatArray = np.asarray(np.linalg.qr(a.T, mode="r"))
+    n = a.shape[0]
+    if r.shape[0] < n:
+        r = np.vstack([r, np.zeros((n - r.shape[0], n))])
+    s = r[:n].T
+    signs = np.where(np.diag(s) < 0, -1.0, 1.0)
+    return s * signs
+
+
+def cubature_points(x: FloatArray, s: FloatArray) -> FloatArray:
+    """The 2n cubature points (2n, n) of mean x (n,) and square-root covariance S."""
+    sn = np.sqrt(x.shape[0]) * s.T                     # rows: sqrt(n) S e_i
+    return np.concatenate([x + sn, x - sn])
+
+
+def sckf_update(
+    x: FloatArray,
+    s: FloatArray,
+    h: Callable[[FloatArray], FloatArray],
+    z: float,
+    s_r: float,
+) -> tuple[FloatArray, FloatArray, float]:
+    """One scalar square-root CKF measurement update.
+
+    Args:
+        x: (n,) state mean.  s: (n, n) lower-triangular square root of its covariance.
+        h: maps cubature points (2n, n) to predicted measurements (2n,) in ONE call.
+        z: the measurement.  s_r: square root of the measurement noise variance.
+    Returns:
+        the updated mean, square-root factor, and the innovation z - z^.
+    """
+    pts = cubature_points(x, s)
+    m = pts.shape[0]
+    zs = h(pts)
+    z_hat = float(np.mean(zs))
+    xc = (pts - x).T / np.sqrt(m)                    # (n, m)
+    zc = ((zs - z_hat) / np.sqrt(m))[None, :]        # (1, m)
+    # Tria of a single row is its norm: no QR needed for a scalar measurement
+    s_zz = float(np.sqrt(zc @ zc.T + s_r * s_r)[0, 0])
+    p_xz = xc @ zc.T                                 # (n, 1)
+    k = p_xz / (s_zz * s_zz)                         # (n, 1)
+    innovation = z - z_hat
+    x_new = x + k[:, 0] * innovation
+    s_new = tria(np.hstack([xc - k @ zc, k * s_r]))
+    return x_new, s_new, innovation
+
+
+def sckf_time_update(s: FloatArray, s_q: FloatArray | None) -> FloatArray:
+    """Random-walk time update S <- Tria([S, S_Q]) (identity when S_Q is None)."""
+    return s if s_q is None else tria(np.hstack([s, s_q]))
+
+
+def ekf_update(
+    x: FloatArray, p: FloatArray, h_val: float, h_row: FloatArray, z: float, r: float
+) -> tuple[FloatArray, FloatArray, float]:
+    """One scalar EKF update in Joseph form. h_row (n,) is dh/dx at x."""
+    ph = p @ h_row
+    s = float(h_row @ ph + r)
+    k = ph / s
+    innovation = z - h_val
+    x_new = x + k * innovation
+    a = np.eye(x.shape[0]) - np.outer(k, h_row)
+    p_new = a @ p @ a.T + r * np.outer(k, k)
+    return x_new, 0.5 * (p_new + p_new.T), innovation

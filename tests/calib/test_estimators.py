@@ -1,0 +1,165 @@
+"""The seven estimators: the paper's comparison reproduced, and judged on true accuracy."""
+
+from __future__ import annotations
+
+import json
+from functools import cache
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from calib.compare import Outcome, run_comparison
+from calib.estimators import METHODS, fit
+from calib.identifiability import analyse
+from calib.problem import Problem
+from calib.synthetic import workspace_poses
+from rig.cli import main
+from tests.conftest import GAUGES, ROBOT, ROOT, scenario
+
+
+@cache
+def _paper() -> tuple[dict[str, Outcome], float]:
+    """One face, 120 train + 35 test, before-calibration residual RMSE about 2.3 mm."""
+    sc = scenario("single_face", 1, n_train=120, n_test=35, error_scale=0.5)
+    s = sc.samples
+    train = Problem(sc.nominal, sc.gauge, s.subset(s.split == "train"))
+    test = train.with_samples(s.subset(s.split == "test"))
+    before = float(np.sqrt(np.mean(test.residuals(test.space.nominal) ** 2)) * 1e3)
+    return run_comparison(train, test, analyse(train), seed=0, truth=sc.truth.robot), before
+
+
+@cache
+def _multi() -> dict[str, Outcome]:
+    sc = scenario("plate_block_angles", 1)
+    s = sc.samples
+    train = Problem(sc.nominal, sc.gauge, s.subset(s.split == "train"))
+    test = train.with_samples(s.subset(s.split == "test"))
+    return run_comparison(train, test, analyse(train), seed=0, truth=sc.truth.robot,
+                          workspace_q=workspace_poses(sc.nominal, 200, seed=3))
+
+
+def _test_rmse(o: Outcome) -> float:
+    return float(o.evaluation.residuals["after"]["test"]["rmse_mm"])
+
+
+def test_paper_setup_every_method_lowers_held_out_residual() -> None:
+    outcomes, before = _paper()
+    assert 1.8 < before < 2.8
+    assert set(outcomes) == set(METHODS)
+    for m, o in outcomes.items():
+        assert o.evaluation.residuals["before"]["test"]["rmse_mm"] == pytest.approx(before)
+        assert _test_rmse(o) < 0.5 * before, m
+
+
+def test_paper_setup_ranking_m7_m6_m5() -> None:
+    """M7 <= M6 <= M5 on the held-out RMSE, to the resolution 35 touches allow.
+
+    On exact synthetic data all three reach the noise floor (about 2.2 um here: 1 um
+    indicator noise + ~2 um repeatability). An RMSE from n = 35 touches has a standard
+    error of about rmse / sqrt(2 n) = 0.27 um, while the three differ by 0.1-0.3 um
+    (measured: M6 2.24, M7 2.35, M5 2.57 um), so their order is not resolvable and is
+    not asserted beyond that error; what is asserted is that none of them is worse than
+    another by more than 3 standard errors, and that all sit at the noise floor."""
+    outcomes, _ = _paper()
+    m5, m6, m7 = (_test_rmse(outcomes[m]) for m in ("sckf", "lm", "sckf+lm"))
+    n_test = outcomes["lm"].evaluation.residuals["after"]["test"]["n"]
+    se = m6 / np.sqrt(2 * n_test)
+    assert m6 <= m5 + 3 * se, (m5, m6, se)
+    assert m7 <= m6 + 3 * se, (m6, m7, se)
+    assert m7 <= m5 + 3 * se, (m5, m7, se)
+    assert max(m5, m6, m7) < 0.004
+
+
+def test_paper_setup_residuals_lie() -> None:
+    """Residuals at the noise floor, but the true error stays far above it (NOTES.md)."""
+    outcomes, _ = _paper()
+    o = outcomes["sckf+lm"]
+    assert o.evaluation.true_error is not None
+    true = o.evaluation.true_error["test_touches"]["after"]["aligned_rms_mm"]
+    assert true > 10 * _test_rmse(o)
+
+
+def test_multi_face_true_error_of_every_method_and_lm_targets() -> None:
+    outcomes = _multi()
+    for m, o in outcomes.items():
+        te = o.evaluation.true_error
+        assert te is not None, m
+        for where in ("test_touches", "workspace"):
+            for k in ("aligned_rms_mm", "raw_rms_mm", "aligned_max_mm"):
+                assert np.isfinite(te[where]["after"][k]), (m, where, k)
+    for m in ("lm", "sckf+lm"):
+        te = outcomes[m].evaluation.true_error
+        assert te is not None
+        assert te["test_touches"]["after"]["aligned_rms_mm"] <= 0.05, m
+
+
+def test_filters_and_lm_converge_population_methods_say_when_not() -> None:
+    outcomes = _multi()
+    for m in ("ekf", "sckf", "lm", "sckf+lm"):
+        assert outcomes[m].fit.converged, (m, outcomes[m].fit.message)
+    for o in outcomes.values():
+        assert o.fit.message
+        assert len(o.fit.cost_history) >= 2
+        assert o.fit.cost_history[-1] < o.fit.cost_history[0]
+
+
+def test_a_starved_method_reports_non_convergence() -> None:
+    sc = scenario("plate_block_angles", 1)
+    train = Problem(sc.nominal, sc.gauge, sc.samples.subset(sc.samples.split == "train"))
+    ident = analyse(train)
+    from calib.estimators import Context, fit_de, fit_pso
+
+    ctx = Context(train, ident, train.noise)
+    pso = fit_pso(ctx, 0, iterations=3)
+    assert not pso.converged and "budget" in pso.message
+    de = fit_de(ctx, 0, maxiter=2)
+    assert not de.converged
+
+
+@pytest.mark.parametrize("method", ["pso", "de", "sa"])
+def test_stochastic_methods_are_deterministic_for_a_seed(method: str) -> None:
+    sc = scenario("single_face", 1, n_train=40, n_test=0, error_scale=0.5)
+    train = Problem(sc.nominal, sc.gauge, sc.samples)
+    ident = analyse(train)
+    a = fit(train, method, seed=7, ident=ident)
+    b = fit(train, method, seed=7, ident=ident)
+    np.testing.assert_array_equal(a.x, b.x)
+
+
+def test_compare_command_writes_tables_report_and_rrd(tmp_path: Path,
+                                                      capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "cmp"
+    example = ROOT / "examples" / "plate_block_angles"
+    code = main(["compare", "--robot", str(ROBOT), "--gauge",
+                 str(GAUGES / "plate_block_angles.yaml"), "--samples",
+                 str(example / "samples.csv"), "--truth", str(example / "true_robot.yaml"),
+                 "--out", str(out), "--methods", "ekf,sckf,lm,sckf+lm"])
+    assert code == 0, capsys.readouterr().err
+    md = (out / "comparison.md").read_text()
+    assert "M5 SCKF" in md and "Table III" in md and "True 3-D" in md
+    rows = json.loads((out / "comparison.json").read_text())
+    assert [r["method"] for r in rows] == ["before", "ekf", "sckf", "lm", "sckf+lm"]
+    report = json.loads((out / "report.json").read_text())
+    assert set(report["methods"]) == {"ekf", "sckf", "lm", "sckf+lm"}
+    from rerun.chunk import RrdReader
+
+    chunks = RrdReader(str(out / "calibration.rrd")).stream().to_chunks()
+    paths: dict[str, int] = {}
+    for c in chunks:
+        paths[str(c.entity_path)] = paths.get(str(c.entity_path), 0) + c.num_rows
+    for m in ("ekf", "sckf", "lm", "sckf_lm"):
+        assert paths.get(f"/fit/cost/{m}", 0) >= 2, sorted(paths)
+        assert paths[f"/fit/residuals/{m}"] == report["inputs"]["n_test"]
+    assert paths["/fit/residuals/before"] == report["inputs"]["n_test"]
+    assert "/fit/metrics/test_rmse_mm" in paths
+
+
+def test_unknown_method_is_a_one_line_error(tmp_path: Path,
+                                            capsys: pytest.CaptureFixture[str]) -> None:
+    example = ROOT / "examples" / "plate_block_angles"
+    code = main(["compare", "--robot", str(ROBOT), "--gauge",
+                 str(GAUGES / "plate_block_angles.yaml"), "--samples",
+                 str(example / "samples.csv"), "--out", str(tmp_path), "--methods", "lm,ga"])
+    err = capsys.readouterr().err
+    assert code == 2 and "unknown method 'ga'" in err and len(err.strip().splitlines()) == 1
