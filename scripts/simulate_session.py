@@ -3,8 +3,9 @@
 
 Until the MuJoCo twin lands (issue 5), this calibrates the example data set shipped in
 ``examples/plate_block_angles`` (synthetic touches with a known truth, made by
-``dialcal synth``): identifiability check, LM fit, report and calibrated robot in
-``out/demo``. The twin session, the comparison of methods and the .rrd join it later.
+``dialcal synth``): identifiability check, the seven estimators of the paper side by
+side, the report, the calibrated robot (from SCKF+LM) and the .rrd in ``out/demo``.
+The twin session joins it later.
 
     ./run demo [--out DIR]
 """
@@ -28,7 +29,7 @@ def main(argv: list[str]) -> int:
     print(f"dialcal demo: calibrating the example data set {example.relative_to(ROOT)} "
           "(synthetic touches, truth known)\n")
     return dialcal([
-        "calibrate",
+        "compare",
         "--robot", str(ROOT / "configs/robots/hsr_jr680.yaml"),
         "--gauge", str(ROOT / "configs/gauges/plate_block_angles.yaml"),
         "--samples", str(example / "samples.csv"),
