@@ -27,3 +27,35 @@ class ProblemError(DialcalError, ValueError):
 
 class FitError(DialcalError, RuntimeError):
     """An estimator failed (did not converge, produced non-finite numbers)."""
+
+
+class DeviceError(DialcalError):
+    """A device (indicator, robot controller) failed or reported a fault."""
+
+
+class DeviceTimeout(DeviceError, TimeoutError):
+    """A device did not answer in time."""
+
+
+class ProtocolError(DeviceError):
+    """A frame that does not decode (garbled, truncated, unknown)."""
+
+
+class ErrorFrame(ProtocolError):
+    """The device sent a well-formed error frame (e.g. Sylvac ``ERR3``)."""
+
+    def __init__(self, message: str, code: str = "") -> None:
+        super().__init__(message)
+        self.code = code
+
+
+class RangeError(DeviceError):
+    """A value outside the device's measuring range (e.g. plunger saturated)."""
+
+
+class LinkLost(DeviceError):
+    """The link to a device went away (unplugged, heartbeat missing, port closed)."""
+
+
+class SafetyError(DialcalError):
+    """A command refused before anything was sent (limit, state, speed)."""

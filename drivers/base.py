@@ -1,0 +1,395 @@
+"""The hardware interfaces: :class:`Indicator` and :class:`RobotLink`.
+
+Template methods (python-can's ``BusABC.recv`` / ``_recv_internal``): the public methods
+here own the lifecycle checks, timeouts, range and limit checks and time-stamping once;
+a backend implements only the small ``_``-methods that move bytes. Time is passed in:
+every device takes a ``clock`` (seconds, monotonic) and a ``sleep``, so the twin can run
+them on simulation time and tests are deterministic.
+
+Lifecycle (ros2_control): a device is created closed; ``open()`` (indicator) or
+``configure()`` (robot link) brings the link up; a robot link then refuses motion until
+``activate()``. ``close()`` is idempotent; ``with`` works; a device garbage-collected
+while open warns.
+"""
+
+from __future__ import annotations
+
+import enum
+import time
+import warnings
+from abc import ABC, abstractmethod
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from types import TracebackType
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from calib.errors import DeviceError, DeviceTimeout, RangeError, SafetyError
+
+FloatArray = NDArray[np.float64]
+Clock = Callable[[], float]
+Sleep = Callable[[float], None]
+
+
+@dataclass(frozen=True)
+class Reading:
+    """One indicator reading.
+
+    Attributes:
+        value: displacement in metres (positive = plunger pushed in).
+        host_time: s, the clock of the host when the frame was complete.
+        device_time: s from the device, if it sends one.
+        raw: the frame bytes as received.
+    """
+
+    value: float
+    host_time: float
+    raw: bytes
+    device_time: float | None = None
+
+
+@dataclass(frozen=True)
+class DeviceInfo:
+    """What a device says about itself (plus what its configuration says)."""
+
+    backend: str
+    model: str
+    port: str
+    details: dict[str, Any] = field(default_factory=dict)
+
+
+class _Lifecycle:
+    """Idempotent close, context manager, warning when dropped open."""
+
+    _open = False
+    name = "device"
+
+    def __enter__(self) -> Any:
+        self.open()
+        return self
+
+    def __exit__(self, et: type[BaseException] | None, ev: BaseException | None,
+                 tb: TracebackType | None) -> None:
+        self.close()
+
+    def open(self) -> None:  # pragma: no cover - overridden
+        raise NotImplementedError
+
+    def close(self) -> None:  # pragma: no cover - overridden
+        raise NotImplementedError
+
+    def __del__(self) -> None:
+        if getattr(self, "_open", False):
+            warnings.warn(f"{self.name} was not closed", ResourceWarning, stacklevel=1)
+
+
+class Indicator(_Lifecycle, ABC):
+    """A dial indicator. Backends implement ``_open``, ``_close``, ``_read_frame``.
+
+    Args:
+        range_m: (min, max) measuring range in metres; readings outside raise RangeError.
+        resolution_m: the display resolution (m).
+        clock, sleep: time source and wait (default: wall clock).
+    """
+
+    backend = "abstract"
+
+    def __init__(self, *, range_m: tuple[float, float] = (0.0, 0.0127),
+                 resolution_m: float = 1e-6, clock: Clock = time.monotonic,
+                 sleep: Sleep = time.sleep) -> None:
+        self.range_m = (float(range_m[0]), float(range_m[1]))
+        self.resolution_m = float(resolution_m)
+        self.clock = clock
+        self.sleep = sleep
+        self._open = False
+        self.name = f"indicator ({self.backend})"
+
+    # ---- lifecycle
+    def open(self) -> None:
+        """Bring the link up (no-op when already open)."""
+        if not self._open:
+            self._open_device()
+            self._open = True
+
+    def close(self) -> None:
+        """Close the link; safe to call twice."""
+        if self._open:
+            self._open = False
+            self._close_device()
+
+    @property
+    def is_open(self) -> bool:
+        return self._open
+
+    # ---- the template
+    def read(self, timeout: float = 1.0) -> Reading:
+        """The next fresh reading (stale frames already buffered are discarded).
+
+        Raises DeviceTimeout past ``timeout`` s, ProtocolError / ErrorFrame on bad or
+        error frames, RangeError outside ``range_m``, LinkLost when the port goes away.
+        """
+        if not self._open:
+            raise DeviceError(f"{self.name}: read() on a closed device: call open() first")
+        deadline = self.clock() + timeout
+        value, raw, device_time = self._read_frame(deadline)
+        lo, hi = self.range_m
+        if not lo <= value <= hi:
+            raise RangeError(f"{self.name}: reading {value * 1e3:.4f} mm outside the range "
+                             f"{lo * 1e3:g}..{hi * 1e3:g} mm (plunger saturated or free?)")
+        return Reading(value=value, host_time=self.clock(), raw=raw, device_time=device_time)
+
+    def zero(self) -> None:
+        """Set the present position as zero, where the device supports it."""
+        if not self._open:
+            raise DeviceError(f"{self.name}: zero() on a closed device")
+        self._zero()
+
+    def info(self) -> DeviceInfo:
+        """Identity of the device and the link."""
+        return self._info()
+
+    # ---- backend hooks
+    @abstractmethod
+    def _open_device(self) -> None: ...
+
+    @abstractmethod
+    def _close_device(self) -> None: ...
+
+    @abstractmethod
+    def _read_frame(self, deadline: float) -> tuple[float, bytes, float | None]:
+        """Return (value m, raw frame, device time or None) before ``deadline``."""
+
+    def _zero(self) -> None:
+        raise DeviceError(f"{self.name}: this device cannot be zeroed from the host")
+
+    @abstractmethod
+    def _info(self) -> DeviceInfo: ...
+
+
+# ------------------------------------------------------------------------------ robot
+class LinkState(enum.Enum):
+    """ros2_control-like states of a robot link."""
+
+    UNCONFIGURED = "unconfigured"
+    CONFIGURED = "configured"   # link up, state readable, motion refused
+    ACTIVE = "active"           # motion accepted
+    FAULT = "fault"
+
+
+@dataclass(frozen=True)
+class JointState:
+    """Joint angles (6,) rad, velocities (6,) rad/s, host time s, status flags."""
+
+    q: FloatArray
+    dq: FloatArray
+    time: float
+    flags: frozenset[str] = frozenset()
+
+
+@dataclass(frozen=True)
+class Limits:
+    """Motion limits, checked before anything is sent (rad, rad/s, rad/s^2)."""
+
+    q_min: FloatArray
+    q_max: FloatArray
+    speed_max: FloatArray
+    accel_max: FloatArray
+
+    def check_target(self, q: FloatArray, where: str) -> None:
+        """SafetyError naming the joint if a target is outside the joint range."""
+        q = np.asarray(q, dtype=float)
+        if q.shape != self.q_min.shape or not np.all(np.isfinite(q)):
+            raise SafetyError(f"{where}: expected {self.q_min.size} finite joint angles, "
+                              f"got {np.asarray(q).tolist()}")
+        bad = np.flatnonzero((q < self.q_min) | (q > self.q_max))
+        if bad.size:
+            j = int(bad[0])
+            raise SafetyError(
+                f"{where}: joint {j + 1} target {np.degrees(q[j]):.3f} deg is outside its "
+                f"limits [{np.degrees(self.q_min[j]):.3f}, {np.degrees(self.q_max[j]):.3f}] "
+                "deg; nothing was sent")
+
+    def check_speed(self, speed: FloatArray, where: str) -> None:
+        """SafetyError if a speed (per joint or scalar, rad/s) exceeds the limits."""
+        sp = np.broadcast_to(np.asarray(speed, dtype=float), self.speed_max.shape)
+        if not np.all(np.isfinite(sp)) or np.any(sp <= 0):
+            raise SafetyError(f"{where}: speed must be positive and finite, got {sp.tolist()}")
+        bad = np.flatnonzero(sp > self.speed_max * (1 + 1e-12))
+        if bad.size:
+            j = int(bad[0])
+            raise SafetyError(
+                f"{where}: joint {j + 1} speed {np.degrees(sp[j]):.3f} deg/s exceeds its limit "
+                f"{np.degrees(self.speed_max[j]):.3f} deg/s; nothing was sent")
+
+
+@dataclass(frozen=True)
+class MoveResult:
+    """How a move ended: 'reached', 'fault' or 'timeout', with the last state."""
+
+    outcome: str
+    state: JointState
+    message: str = ""
+
+    @property
+    def reached(self) -> bool:
+        return self.outcome == "reached"
+
+
+class RobotLink(_Lifecycle, ABC):
+    """The robot controller. Backends implement ``_connect``, ``_disconnect``,
+    ``_enable``, ``_disable``, ``_read_state``, ``_send_target``, ``_send_stop``.
+
+    Args:
+        limits: joint range, speed and acceleration limits (checked here, before sending).
+        tolerance: joint distance (rad) that counts as the target reached.
+        clock, sleep: time source and wait.
+    """
+
+    backend = "abstract"
+
+    def __init__(self, *, limits: Limits, tolerance: float = 1e-5,
+                 clock: Clock = time.monotonic, sleep: Sleep = time.sleep,
+                 poll: float = 0.01) -> None:
+        self.limits = limits
+        self.tolerance = tolerance
+        self.clock = clock
+        self.sleep = sleep
+        self.poll = poll
+        self.state = LinkState.UNCONFIGURED
+        self._open = False
+        self.name = f"robot link ({self.backend})"
+
+    # ---- lifecycle
+    def configure(self) -> None:
+        """Link up: joint state readable, motion still refused."""
+        if self.state is LinkState.UNCONFIGURED:
+            self._connect()
+            self._open = True
+            self.state = LinkState.CONFIGURED
+
+    def activate(self) -> None:
+        """Enable the drives: motion accepted from now on."""
+        self.configure()
+        if self.state is LinkState.FAULT:
+            raise DeviceError(f"{self.name}: in fault; close and configure again")
+        if self.state is not LinkState.ACTIVE:
+            self._enable()
+            self.state = LinkState.ACTIVE
+
+    def deactivate(self) -> None:
+        """Disable the drives (motion refused again)."""
+        if self.state is LinkState.ACTIVE:
+            self._disable()
+            self.state = LinkState.CONFIGURED
+
+    def open(self) -> None:
+        self.configure()
+
+    def close(self) -> None:
+        """Stop, disable and disconnect; safe to call twice."""
+        if self.state is LinkState.UNCONFIGURED:
+            return
+        try:
+            if self.state is LinkState.ACTIVE:
+                try:
+                    self._send_stop()
+                finally:
+                    self._disable()
+        finally:
+            self.state = LinkState.UNCONFIGURED
+            self._open = False
+            self._disconnect()
+
+    # ---- state
+    def joint_state(self) -> JointState:
+        """Joint angles, velocities, time and flags."""
+        if self.state is LinkState.UNCONFIGURED:
+            raise DeviceError(f"{self.name}: joint_state() before configure()")
+        return self._read_state()
+
+    def is_stationary(self, speed_tol: float = 1e-4) -> bool:
+        """All joint speeds below ``speed_tol`` rad/s."""
+        return bool(np.all(np.abs(self.joint_state().dq) < speed_tol))
+
+    # ---- motion (checks first, then the backend)
+    def move_to(self, q: FloatArray, speed: float | FloatArray, timeout: float = 60.0,
+                wait: bool = True) -> MoveResult:
+        """Move to joint angles q (6,) rad at ``speed`` rad/s (scalar or per joint).
+
+        Refused with SafetyError before anything is sent when the link is not active or
+        a target or speed breaks a limit. With ``wait``, returns when the target is
+        reached (within ``tolerance`` and stationary), on a fault, or at ``timeout`` s.
+        """
+        where = f"{self.name}: move_to"
+        if self.state is not LinkState.ACTIVE:
+            raise SafetyError(f"{where}: refused, the link is {self.state.value} "
+                              "(activate() first); nothing was sent")
+        q = np.asarray(q, dtype=float)
+        self.limits.check_target(q, where)
+        self.limits.check_speed(np.asarray(speed, dtype=float), where)
+        self._send_target(q, np.broadcast_to(np.asarray(speed, dtype=float),
+                                             q.shape).astype(float))
+        if not wait:
+            return MoveResult("sent", self._read_state())
+        deadline = self.clock() + timeout
+        while True:
+            st = self._read_state()
+            if "fault" in st.flags:
+                self.state = LinkState.FAULT
+                return MoveResult("fault", st, f"{where}: controller fault {sorted(st.flags)}")
+            if np.max(np.abs(st.q - q)) <= self.tolerance and np.all(np.abs(st.dq) < 1e-4):
+                return MoveResult("reached", st)
+            if self.clock() >= deadline:
+                self._send_stop()
+                return MoveResult("timeout", st, f"{where}: target not reached in {timeout} s")
+            self.sleep(self.poll)
+
+    def jog(self, dq: FloatArray, speed: float | FloatArray, timeout: float = 30.0
+            ) -> MoveResult:
+        """Relative move by dq (6,) rad from the present angles."""
+        return self.move_to(self.joint_state().q + np.asarray(dq, dtype=float), speed, timeout)
+
+    def stop(self) -> None:
+        """Stop motion now (allowed in any configured state)."""
+        if self.state is not LinkState.UNCONFIGURED:
+            self._send_stop()
+
+    def info(self) -> DeviceInfo:
+        return self._info()
+
+    # ---- backend hooks
+    @abstractmethod
+    def _connect(self) -> None: ...
+
+    @abstractmethod
+    def _disconnect(self) -> None: ...
+
+    @abstractmethod
+    def _enable(self) -> None: ...
+
+    @abstractmethod
+    def _disable(self) -> None: ...
+
+    @abstractmethod
+    def _read_state(self) -> JointState: ...
+
+    @abstractmethod
+    def _send_target(self, q: FloatArray, speed: FloatArray) -> None: ...
+
+    @abstractmethod
+    def _send_stop(self) -> None: ...
+
+    @abstractmethod
+    def _info(self) -> DeviceInfo: ...
+
+
+def wait_until(cond: Callable[[], bool], timeout: float, clock: Clock, sleep: Sleep,
+               poll: float, what: str) -> None:
+    """Poll ``cond`` until true, else DeviceTimeout naming ``what``."""
+    deadline = clock() + timeout
+    while not cond():
+        if clock() >= deadline:
+            raise DeviceTimeout(f"{what}: no answer within {timeout} s")
+        sleep(poll)

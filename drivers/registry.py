@@ -1,0 +1,69 @@
+"""Backends chosen by name from the rig YAML, imported lazily (python-can's BACKENDS,
+pyserial's ``serial_for_url``): a missing optional dependency only fails the backend
+that needs it, with a message that says so.
+
+Rig YAML (``configs/rigs/<name>.yaml``)::
+
+    indicator: {driver: serial-mitutoyo, port: /dev/ttyUSB0, mode: request}
+    robot:     {driver: canopen, interface: socketcan, channel: can0, node_id: 1,
+                counts_per_rev: [...], heartbeat_ms: 100}
+    limits:    {joint_limits_deg: [[-170, 170], ...], speed_deg_s: [...],
+                accel_deg_s2: [...]}
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+from calib.errors import ConfigError
+from drivers.base import Indicator, RobotLink
+
+#: name -> (module, factory). The factory takes the YAML options as keyword arguments.
+INDICATORS: dict[str, tuple[str, str]] = {
+    "serial-mitutoyo": ("drivers.serial_indicator", "mitutoyo"),
+    "serial-sylvac": ("drivers.serial_indicator", "sylvac"),
+    "sim": ("sim.backends", "sim_indicator"),
+}
+ROBOT_LINKS: dict[str, tuple[str, str]] = {
+    "canopen": ("drivers.canopen_link", "from_options"),
+    "sim": ("sim.backends", "sim_robot_link"),
+}
+
+
+def _factory(kind: str, table: dict[str, tuple[str, str]], options: dict[str, Any],
+             where: str) -> Any:
+    if not isinstance(options, dict) or "driver" not in options:
+        raise ConfigError(f"{where}: expected a mapping with a 'driver' key "
+                          f"(one of: {', '.join(table)})")
+    name = options["driver"]
+    if name not in table:
+        raise ConfigError(f"{where}: unknown {kind} driver '{name}' (known: {', '.join(table)})")
+    module, attr = table[name]
+    try:
+        mod = importlib.import_module(module)
+    except ImportError as err:
+        raise ConfigError(f"{where}: {kind} driver '{name}' is not available here: "
+                          f"{err} (install the package it needs)") from err
+    return getattr(mod, attr)
+
+
+def make_indicator(options: dict[str, Any], where: str = "indicator", **extra: Any
+                   ) -> Indicator:
+    """An (unopened) indicator from its rig-YAML options."""
+    factory = _factory("indicator", INDICATORS, options, where)
+    opts = {k: v for k, v in options.items() if k != "driver"}
+    try:
+        return factory(**opts, **extra)
+    except TypeError as err:
+        raise ConfigError(f"{where}: bad options for '{options['driver']}': {err}") from err
+
+
+def make_robot_link(options: dict[str, Any], where: str = "robot", **extra: Any) -> RobotLink:
+    """An (unconfigured) robot link from its rig-YAML options."""
+    factory = _factory("robot", ROBOT_LINKS, options, where)
+    opts = {k: v for k, v in options.items() if k != "driver"}
+    try:
+        return factory(**opts, **extra)
+    except TypeError as err:
+        raise ConfigError(f"{where}: bad options for '{options['driver']}': {err}") from err

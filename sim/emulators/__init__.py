@@ -1,0 +1,1 @@
+"""Wire-level device emulators (pty serial indicator, virtual-CAN controller)."""

@@ -1,0 +1,204 @@
+"""One contract for every Indicator backend: the pty emulators always, real hardware
+when DIALCAL_HW=1 (DIALCAL_HW_INDICATOR=family:port, e.g. mitutoyo:/dev/ttyUSB0).
+The twin joins this list when it lands."""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass
+
+import pytest
+
+from calib.errors import DeviceError, DeviceTimeout, ErrorFrame, LinkLost, RangeError
+from drivers.base import Indicator
+from drivers.registry import make_indicator
+from drivers.serial_indicator import SerialIndicator
+from sim.emulators.indicator import Fault, FaultPlan, IndicatorEmulator, scripted
+
+VALUES = [0.001234, 0.0050, 0.006789, 0.0031]
+
+
+@dataclass
+class Backend:
+    indicator: Indicator
+    values: list[float] | None  # what it will read, where known
+
+
+def _emulated(family: str, mode: str) -> Iterator[Backend]:
+    with IndicatorEmulator(family, scripted(VALUES * 50), mode=mode) as emu:
+        ind = make_indicator({"driver": f"serial-{family}", "port": emu.port, "mode": mode})
+        yield Backend(ind, VALUES if mode == "request" else None)
+        ind.close()
+
+
+PARAMS = [("mitutoyo", "request"), ("mitutoyo", "stream"), ("sylvac", "request"),
+          ("sylvac", "stream")]
+if os.environ.get("DIALCAL_HW") == "1":
+    PARAMS.append(("hardware", "request"))
+
+
+@pytest.fixture(params=PARAMS, ids=[f"{f}-{m}" for f, m in PARAMS])
+def backend(request: pytest.FixtureRequest) -> Iterator[Backend]:
+    family, mode = request.param
+    if family == "hardware":
+        fam, _, port = os.environ["DIALCAL_HW_INDICATOR"].partition(":")
+        ind = make_indicator({"driver": f"serial-{fam}", "port": port})
+        yield Backend(ind, None)
+        ind.close()
+        return
+    yield from _emulated(family, mode)
+
+
+def test_read_gives_metres_with_timestamps_and_raw_frame(backend: Backend) -> None:
+    ind = backend.indicator
+    with ind:
+        t0 = ind.clock()
+        readings = [ind.read(timeout=1.0) for _ in range(3)]
+    for r in readings:
+        assert 0.0 <= r.value <= 0.0127
+        assert r.host_time >= t0 and r.raw.endswith(b"\r")
+    assert readings[0].host_time <= readings[1].host_time <= readings[2].host_time
+    if backend.values is not None:
+        assert [r.value for r in readings] == pytest.approx(backend.values[:3], abs=1e-9)
+
+
+def test_lifecycle_is_idempotent_and_reads_need_open(backend: Backend) -> None:
+    ind = backend.indicator
+    with pytest.raises(DeviceError, match="closed"):
+        ind.read()
+    ind.open()
+    ind.open()
+    assert ind.is_open
+    ind.close()
+    ind.close()
+    assert not ind.is_open
+    time.sleep(0.02)  # the pty emulator restores its line between clients (see its doc)
+    with ind:  # reopen after close
+        assert ind.read(1.0).value >= 0
+
+
+def test_info_names_backend_and_port(backend: Backend) -> None:
+    info = backend.indicator.info()
+    assert info.backend.startswith("serial-") and info.port
+    assert info.details["range_mm"] == [0.0, 12.7]
+
+
+# ---------------------------------------------------------------- faults (emulator only)
+def _with_faults(family: str, faults: list[Fault], mode: str = "request",
+                 values: list[float] | None = None) -> tuple[IndicatorEmulator, SerialIndicator]:
+    emu = IndicatorEmulator(family, scripted(values or VALUES * 20), mode=mode,
+                            faults=FaultPlan(faults)).start()
+    return emu, SerialIndicator(emu.port, family, mode=mode)
+
+
+@pytest.mark.parametrize("family", ["mitutoyo", "sylvac"])
+def test_garbled_and_split_frames_recover(family: str) -> None:
+    emu, ind = _with_faults(family, [Fault("garble", at=0), Fault("split", at=1)])
+    with ind:
+        assert ind.read(1.0).value == pytest.approx(VALUES[0])
+        assert ind.read(1.0).value == pytest.approx(VALUES[1])
+        assert ind.garbage >= 1
+    emu.stop()
+
+
+@pytest.mark.parametrize("family", ["mitutoyo", "sylvac"])
+def test_dropped_and_stalled_frames_time_out_then_recover(family: str) -> None:
+    emu, ind = _with_faults(family, [Fault("drop", at=0), Fault("stall", at=1, seconds=0.3)])
+    with ind:
+        for _ in range(2):
+            t0 = time.monotonic()
+            with pytest.raises(DeviceTimeout):
+                ind.read(timeout=0.15)
+            assert time.monotonic() - t0 < 0.4
+        time.sleep(0.3)
+        assert ind.read(1.0).value == pytest.approx(VALUES[2])
+    emu.stop()
+
+
+def test_delayed_frame_within_timeout_is_read() -> None:
+    emu, ind = _with_faults("mitutoyo", [Fault("delay", at=0, seconds=0.1)])
+    with ind:
+        assert ind.read(1.0).value == pytest.approx(VALUES[0])
+    emu.stop()
+
+
+def test_saturated_plunger_is_a_range_error_not_a_number() -> None:
+    emu, ind = _with_faults("sylvac", [Fault("saturate", at=0)])
+    with ind:
+        with pytest.raises(RangeError, match="outside the range"):
+            ind.read(1.0)
+        assert ind.read(1.0).value == pytest.approx(VALUES[1])
+    emu.stop()
+
+
+def test_error_frame_is_raised_as_such() -> None:
+    emu, ind = _with_faults("sylvac", [Fault("error", at=0)])
+    with ind:
+        with pytest.raises(ErrorFrame, match="ERR3"):
+            ind.read(1.0)
+    emu.stop()
+
+
+@pytest.mark.parametrize("mode", ["request", "stream"])
+def test_pulled_indicator_is_link_lost_and_driver_reopens(mode: str) -> None:
+    emu, ind = _with_faults("mitutoyo", [Fault("disconnect", at=2)], mode=mode)
+    ind.open()
+    ind.read(1.0)
+    t0 = time.monotonic()
+    with pytest.raises(LinkLost, match="link lost"):
+        for _ in range(5):
+            ind.read(1.0)
+    assert time.monotonic() - t0 < 1.5
+    assert not ind.is_open  # the driver closed itself; nothing half-open
+    emu.stop()
+    # the device is plugged back in (a new pty): the same driver class reopens
+    emu2 = IndicatorEmulator("mitutoyo", scripted(VALUES), mode=mode).start()
+    ind2 = SerialIndicator(emu2.port, "mitutoyo", mode=mode)
+    with ind2:
+        assert ind2.read(1.0).value >= 0
+    emu2.stop()
+
+
+def test_stale_stream_frames_are_discarded() -> None:
+    """Frames buffered before read() was called are not returned."""
+    ticks = iter(range(10_000))
+    emu = IndicatorEmulator("mitutoyo", lambda: next(ticks) * 1e-6, mode="stream",
+                            period=0.01).start()
+    ind = SerialIndicator(emu.port, "mitutoyo", mode="stream")
+    with ind:
+        ind.read(1.0)
+        time.sleep(0.2)  # several frames pile up in the port
+        sent = emu.frames_sent
+        later = ind.read(1.0).value
+    emu.stop()
+    assert sent >= 6
+    assert later >= (sent - 1) * 1e-6  # not one of the piled-up frames
+
+
+def test_sylvac_zero_is_sent_and_mitutoyo_refuses() -> None:
+    emu = IndicatorEmulator("sylvac", lambda: 0.004, mode="request").start()
+    ind = SerialIndicator(emu.port, "sylvac")
+    with ind:
+        ind.zero()
+        time.sleep(0.05)
+        assert emu.zeroed == 1
+        assert ind.read(1.0).value == pytest.approx(0.0)
+    emu.stop()
+    with pytest.raises(DeviceError, match="zeroed on the instrument"):
+        m = SerialIndicator("loop://", "mitutoyo")
+        with m:
+            m.zero()
+
+
+def test_unknown_driver_lists_the_known_ones() -> None:
+    from calib.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="known: serial-mitutoyo, serial-sylvac"):
+        make_indicator({"driver": "serial-keyence", "port": "x"})
+    with pytest.raises(ConfigError, match="bad options for 'serial-mitutoyo'"):
+        make_indicator({"driver": "serial-mitutoyo", "port": "/dev/nonexistent", "baud": 1})
+    ind = make_indicator({"driver": "serial-mitutoyo", "port": "/dev/nonexistent"})
+    with pytest.raises(DeviceError, match="cannot open port '/dev/nonexistent'"):
+        ind.open()
