@@ -1,0 +1,296 @@
+"""A robot-controller emulator: one CANopen node (canopen ``LocalNode``) on a python-can
+bus, CiA 402 multi-axis, with a simple joint motion model, heartbeat and EMCY.
+
+Wire behaviour (see :mod:`drivers.canopen_od`): TPDO1-3 send the six position actual
+values every ``period`` s; RPDO1-3 receive the six target positions; controlwords,
+modes and profile velocities arrive by SDO and drive a CiA 402 state machine per axis
+(switch on disabled -> ready to switch on -> switched on -> operation enabled, fault and
+fault reset). In profile-position mode a rising new-set-point bit (controlword bit 4)
+starts a move to the target at the profile velocity; bit 8 (halt) stops.
+
+Motion model: each axis moves at its profile velocity with a finite acceleration
+(``accel`` counts/s^2), trapezoidal, no overshoot. The position source is pluggable:
+``position_source(axis_positions_counts) -> counts`` may replace the model (the twin
+later).
+
+Fault plan: ``silence_after`` s (heartbeat and PDOs stop: the link is lost),
+``fault_on_move`` n (the n-th move, 1-based, ends in an EMCY and axis fault).
+
+What it does NOT model: bus-off and error frames (python-can's virtual bus has none),
+SYNC, node guarding, drive dynamics beyond the trapezoid, homing.
+"""
+
+from __future__ import annotations
+
+import struct
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import canopen
+
+from drivers.canopen_od import (
+    CONTROLWORD,
+    MODE,
+    MODE_DISPLAY,
+    N_AXES,
+    POSITION_ACTUAL,
+    PROFILE_POSITION,
+    PROFILE_VELOCITY,
+    STATUSWORD,
+    TARGET_POSITION,
+    VELOCITY_ACTUAL,
+)
+
+EDS = Path(__file__).resolve().parents[2] / "configs" / "canopen" / "robot_controller.eds"
+
+SW_SWITCH_ON_DISABLED = 0x0040
+SW_READY = 0x0021
+SW_SWITCHED_ON = 0x0023
+SW_OPERATION_ENABLED = 0x0027
+SW_FAULT = 0x0008
+SW_TARGET_REACHED = 0x0400
+SW_SETPOINT_ACK = 0x1000
+
+
+@dataclass
+class ControllerFaults:
+    """Faults of one emulator run (None = off)."""
+
+    silence_after: float | None = None
+    fault_on_move: int | None = None
+    emcy_code: int = 0x8611  # following error
+
+
+class _Axis:
+    def __init__(self) -> None:
+        self.status = SW_SWITCH_ON_DISABLED
+        self.control = 0
+        self.mode = 0
+        self.pos = 0.0
+        self.vel = 0.0
+        self.target = 0.0
+        self.profile_velocity = 0.0
+        self.moving = False
+
+
+class ControllerEmulator:
+    """Run with ``start()``; the driver connects to the same ``interface``/``channel``."""
+
+    def __init__(self, *, channel: str = "dialcal", interface: str = "virtual",
+                 node_id: int = 1, heartbeat_ms: int = 100, period: float = 0.005,
+                 accel: float = 2.0e6, initial_counts: list[int] | None = None,
+                 faults: ControllerFaults | None = None,
+                 position_source: Callable[[list[float]], list[float]] | None = None) -> None:
+        self.channel = channel
+        self.interface = interface
+        self.node_id = node_id
+        self.heartbeat_ms = heartbeat_ms
+        self.period = period
+        self.accel = accel
+        self.faults = faults or ControllerFaults()
+        self.position_source = position_source
+        self.axes = [_Axis() for _ in range(N_AXES)]
+        for a, c in zip(self.axes, initial_counts or [0] * N_AXES, strict=True):
+            a.pos = a.target = float(c)
+        self.moves = 0
+        self.emcy_sent = 0
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._threads: list[threading.Thread] = []
+        self.network: canopen.Network | None = None
+        self.node: canopen.LocalNode | None = None
+        self._t0 = 0.0
+
+    # ---- lifecycle
+    def start(self) -> ControllerEmulator:
+        self.network = canopen.Network()
+        self.network.NOTIFIER_CYCLE = 0.05
+        self.network.connect(interface=self.interface, channel=self.channel)
+        od = canopen.import_od(str(EDS), node_id=self.node_id)
+        self.node = canopen.LocalNode(self.node_id, od)
+        self.network.add_node(self.node)
+        self.node.add_write_callback(self._on_write)
+        self.node.add_read_callback(self._on_read)
+        for k in range(3):
+            self.network.subscribe(0x200 + 0x100 * k + self.node_id, self._on_rpdo(k))
+        self._t0 = time.monotonic()
+        self._stop.clear()
+        for fn in (self._heartbeat_loop, self._motion_loop):
+            t = threading.Thread(target=fn, daemon=True, name=f"emu-can-{fn.__name__}")
+            t.start()
+            self._threads.append(t)
+        return self
+
+    def stop(self) -> None:
+        self._stop.set()
+        for t in self._threads:
+            t.join(timeout=2.0)
+        self._threads.clear()
+        if self.network is not None:
+            self.network.disconnect()
+            self.network = None
+
+    def __enter__(self) -> ControllerEmulator:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    def silent(self) -> bool:
+        s = self.faults.silence_after
+        return s is not None and time.monotonic() - self._t0 >= s
+
+    # ---- object dictionary access
+    def _axis_of(self, idx: int) -> tuple[int, int] | None:
+        for a in range(N_AXES):
+            base = idx - 0x800 * a
+            if base in (CONTROLWORD, STATUSWORD, MODE, MODE_DISPLAY, POSITION_ACTUAL,
+                        VELOCITY_ACTUAL, TARGET_POSITION, PROFILE_VELOCITY):
+                return a, base
+        return None
+
+    def _on_read(self, index: int, subindex: int, od: object) -> int | None:
+        hit = self._axis_of(index)
+        if hit is None:
+            return None
+        a, base = hit
+        ax = self.axes[a]
+        with self._lock:
+            if base == STATUSWORD:
+                return ax.status
+            if base == MODE_DISPLAY:
+                return ax.mode
+            if base == POSITION_ACTUAL:
+                return round(ax.pos)
+            if base == VELOCITY_ACTUAL:
+                return round(ax.vel)
+            if base == TARGET_POSITION:
+                return round(ax.target)
+            if base == PROFILE_VELOCITY:
+                return round(ax.profile_velocity)
+            if base == MODE:
+                return ax.mode
+            if base == CONTROLWORD:
+                return ax.control
+        return None
+
+    def _on_write(self, index: int, subindex: int, od: object, data: bytes) -> None:
+        hit = self._axis_of(index)
+        if hit is None:
+            return
+        a, base = hit
+        ax = self.axes[a]
+        value = int.from_bytes(data, "little", signed=base in (MODE, TARGET_POSITION))
+        with self._lock:
+            if base == CONTROLWORD:
+                self._control(a, ax, value)
+            elif base == MODE:
+                ax.mode = value
+            elif base == TARGET_POSITION:
+                ax.target = float(value)
+            elif base == PROFILE_VELOCITY:
+                ax.profile_velocity = float(value)
+
+    def _on_rpdo(self, k: int) -> Callable[[int, bytearray, float], None]:
+        def handler(can_id: int, data: bytearray, timestamp: float) -> None:
+            t1, t2 = struct.unpack("<ii", bytes(data[:8]))
+            with self._lock:
+                self.axes[2 * k].target = float(t1)
+                self.axes[2 * k + 1].target = float(t2)
+        return handler
+
+    def _control(self, a: int, ax: _Axis, cw: int) -> None:
+        """CiA 402 state machine of one axis (called with the lock held)."""
+        rising = cw & ~ax.control
+        ax.control = cw
+        state = ax.status & 0x006F
+        if ax.status & SW_FAULT:
+            if rising & 0x0080:
+                ax.status = SW_SWITCH_ON_DISABLED
+            return
+        cmd = cw & 0x008F
+        if cmd & 0x0002 == 0:                         # disable voltage
+            ax.status = SW_SWITCH_ON_DISABLED
+            ax.moving = False
+        elif cmd & 0x000F == 0x0006:                  # shutdown
+            ax.status = SW_READY
+            ax.moving = False
+        elif cmd & 0x000F == 0x0007 and state in (SW_READY & 0x6F, SW_SWITCHED_ON & 0x6F,
+                                                   SW_OPERATION_ENABLED & 0x6F):
+            ax.status = SW_SWITCHED_ON
+            ax.moving = False
+        elif cmd & 0x000F == 0x000F and state in (SW_SWITCHED_ON & 0x6F,
+                                                   SW_OPERATION_ENABLED & 0x6F):
+            ax.status = (ax.status & ~0x006F) | SW_OPERATION_ENABLED
+        if ax.status & 0x006F == SW_OPERATION_ENABLED:
+            if cw & 0x0100:                           # halt
+                ax.target = ax.pos
+                ax.moving = False
+            elif rising & 0x0010 and ax.mode == PROFILE_POSITION:
+                ax.moving = True
+                ax.status = (ax.status | SW_SETPOINT_ACK) & ~SW_TARGET_REACHED
+                if a == 0:
+                    self.moves += 1
+            elif not cw & 0x0010:
+                ax.status &= ~SW_SETPOINT_ACK
+
+    # ---- loops
+    def _heartbeat_loop(self) -> None:
+        while not self._stop.is_set():
+            if not self.silent() and self.network is not None:
+                self.network.send_message(0x700 + self.node_id, bytes([0x05]))  # operational
+            self._stop.wait(self.heartbeat_ms / 1000.0)
+
+    def _motion_loop(self) -> None:
+        last = time.monotonic()
+        while not self._stop.is_set():
+            now = time.monotonic()
+            dt, last = now - last, now
+            fault_now = False
+            with self._lock:
+                for ax in self.axes:
+                    self._step(ax, dt)
+                if (self.faults.fault_on_move is not None
+                        and self.moves >= self.faults.fault_on_move and not self.emcy_sent):
+                    for ax in self.axes:
+                        ax.status = SW_FAULT
+                        ax.moving = False
+                        ax.vel = 0.0
+                    fault_now = True
+                if self.position_source is not None:
+                    for ax, p in zip(self.axes, self.position_source([a.pos for a in self.axes]),
+                                     strict=True):
+                        ax.pos = p
+                positions = [round(ax.pos) for ax in self.axes]
+            if fault_now and self.node is not None:
+                self.emcy_sent += 1
+                self.node.emcy.send(self.faults.emcy_code, 0x01)
+            if not self.silent() and self.network is not None:
+                for k in range(3):
+                    self.network.send_message(
+                        0x180 + 0x100 * k + self.node_id,
+                        struct.pack("<ii", positions[2 * k], positions[2 * k + 1]))
+            self._stop.wait(self.period)
+
+    def _step(self, ax: _Axis, dt: float) -> None:
+        if not ax.moving:
+            ax.vel = 0.0
+            return
+        err = ax.target - ax.pos
+        vmax = max(ax.profile_velocity, 1.0)
+        # trapezoid: the speed that still stops on target, capped by the profile speed
+        v_stop = (2.0 * self.accel * abs(err)) ** 0.5
+        v_want = min(vmax, v_stop) * (1.0 if err > 0 else -1.0)
+        dv = max(-self.accel * dt, min(self.accel * dt, v_want - ax.vel))
+        ax.vel += dv
+        step = ax.vel * dt
+        if abs(step) >= abs(err) or abs(err) < 0.5:
+            ax.pos = ax.target
+            ax.vel = 0.0
+            ax.moving = False
+            ax.status |= SW_TARGET_REACHED
+        else:
+            ax.pos += step
