@@ -30,6 +30,14 @@ UNIT_SUFFIXES = {
     "mrad": "milliradians",
     "urad": "microradians",
     "ppm": "parts per million",
+    "deg_s": "degrees per second",
+    "deg_s2": "degrees per second squared",
+    "rad_s": "radians per second",
+    "rad_s2": "radians per second squared",
+    "mm_s": "millimetres per second",
+    "m_s": "metres per second",
+    "ms": "milliseconds",
+    "s": "seconds",
 }
 
 
@@ -61,9 +69,9 @@ def load_yaml_mapping(path: str | Path, what: str) -> dict[str, Any]:
 
 
 def _unit_of(key: str) -> tuple[str, str] | None:
-    stem, _, suffix = key.rpartition("_")
-    if stem and suffix in UNIT_SUFFIXES:
-        return stem, suffix
+    for suffix in sorted(UNIT_SUFFIXES, key=len, reverse=True):
+        if key.endswith("_" + suffix) and len(key) > len(suffix) + 1:
+            return key[: -len(suffix) - 1], suffix
     return None
 
 
@@ -74,7 +82,7 @@ def unit_hint(key: str, allowed: Sequence[str]) -> str | None:
         candidates = [a for a in allowed if (_unit_of(a) or ("", ""))[0] == key]
         if candidates:
             want = candidates[0]
-            unit = UNIT_SUFFIXES[want.rpartition("_")[2]]
+            unit = UNIT_SUFFIXES[(_unit_of(want) or ("", "mm"))[1]]
             return f"key '{key}' has no unit: expected '{want}' ({unit})"
         return None
     stem, suffix = split

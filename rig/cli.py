@@ -204,6 +204,32 @@ def cmd_compare(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_devices(args: argparse.Namespace) -> int:
+    """Open the rig's devices, print identity, one reading and the joint state, close."""
+    from rig.config import load_rig
+    from rig.devices import rig_devices
+
+    rig = load_rig(args.rig)
+    console.print(f"[bold]rig[/bold] {rig.name} ({rig.path})"
+                  + (" — emulated devices" if rig.emulate else ""))
+    with rig_devices(rig) as dev:
+        dev.indicator.open()
+        info = dev.indicator.info()
+        console.print(f"indicator: {info.backend} {info.model} on {info.port} {info.details}")
+        r = dev.indicator.read(timeout=args.timeout)
+        console.print(f"  reading: {r.value * 1e3:.4f} mm (raw frame {r.raw!r})")
+        dev.robot.configure()
+        rinfo = dev.robot.info()
+        console.print(f"robot link: {rinfo.backend} {rinfo.model} on {rinfo.port} "
+                      f"{rinfo.details}")
+        st = dev.robot.joint_state()
+        q = ", ".join(f"{v:.4f}" for v in np.degrees(st.q))
+        console.print(f"  joints (deg): [{q}]  flags: {sorted(st.flags) or 'none'}  "
+                      f"state: {dev.robot.state.value} (motion refused until activated)")
+    console.print("devices closed")
+    return 0
+
+
 def print_summary(method: str, converged: bool, ev: Any, seconds: float, iters: int) -> None:
     """Before/after table of residuals and 3-D errors."""
     t = Table(title=f"{method}: {'converged' if converged else 'NOT converged'} "
@@ -295,6 +321,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="residual noise all methods weight with, mm (default 0.005)")
     m.add_argument("--seed", type=int, default=0, help="seed of the split and the methods")
     m.set_defaults(func=cmd_compare)
+
+    d = sub.add_parser("devices", help="open the rig's devices, show identity and one reading")
+    d.add_argument("--rig", required=True, help="rig YAML (configs/rigs/)")
+    d.add_argument("--timeout", type=float, default=2.0, help="reading timeout, s")
+    d.set_defaults(func=cmd_devices)
 
     s = sub.add_parser("synth", help="make a synthetic data set with a known truth")
     s.add_argument("--robot", required=True)

@@ -1,0 +1,83 @@
+"""The rig YAML: which backends, their options, and the motion limits.
+
+Schema (``configs/rigs/<name>.yaml``; mm, degrees, unit in the key)::
+
+    name: emulated
+    emulate: true        # start the wire-level emulators and point the drivers at them
+    indicator: {driver: serial-mitutoyo, port: /dev/ttyUSB0, mode: request}
+    robot: {driver: canopen, interface: socketcan, channel: can0, node_id: 1,
+            counts_per_rev: [...], heartbeat_ms: 100}
+    limits: {joint_limits_deg: [[-170, 170], ...], speed_deg_s: [...], accel_deg_s2: [...]}
+
+The drivers' own options are passed through to the backend chosen by ``driver``
+(see :mod:`drivers.registry`); unknown ones are refused there.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from pydantic import BaseModel, ConfigDict, Field, field_validator
+
+from calib.errors import ConfigError
+from calib.io import load_yaml_mapping, validate
+from drivers.base import Limits
+from drivers.canopen_link import limits_from_options
+
+
+class _Limits(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    joint_limits_deg: list[tuple[float, float]]
+    speed_deg_s: list[float] = Field(min_length=6, max_length=6)
+    accel_deg_s2: list[float] = Field(min_length=6, max_length=6)
+
+    @field_validator("joint_limits_deg")
+    @classmethod
+    def _six(cls, v: list[tuple[float, float]]) -> list[tuple[float, float]]:
+        if len(v) != 6 or any(not lo < hi for lo, hi in v):
+            raise ValueError("expected six [min, max] pairs with min < max")
+        return v
+
+    @field_validator("speed_deg_s", "accel_deg_s2")
+    @classmethod
+    def _positive(cls, v: list[float]) -> list[float]:
+        if any(not x > 0 for x in v):
+            raise ValueError("expected six positive values")
+        return v
+
+
+class _Rig(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    name: str
+    emulate: bool = False
+    indicator: dict[str, Any]
+    robot: dict[str, Any]
+    limits: _Limits
+
+
+@dataclass(frozen=True)
+class RigConfig:
+    """A loaded rig: backend options and limits (SI)."""
+
+    name: str
+    emulate: bool
+    indicator: dict[str, Any]
+    robot: dict[str, Any]
+    limits: Limits
+    path: Path
+    text: str
+
+
+def load_rig(path: str | Path) -> RigConfig:
+    """Load and validate a rig YAML; errors are one line naming the file and key."""
+    path = Path(path)
+    data = load_yaml_mapping(path, "rig")
+    r: _Rig = validate(_Rig, data, path)
+    for key, opts in (("indicator", r.indicator), ("robot", r.robot)):
+        if "driver" not in opts:
+            raise ConfigError(f"{path}: {key}: missing key 'driver'")
+    limits = limits_from_options(r.limits.model_dump(), where=f"{path}: limits")
+    return RigConfig(name=r.name, emulate=r.emulate, indicator=dict(r.indicator),
+                     robot=dict(r.robot), limits=limits, path=path, text=path.read_text())

@@ -1,0 +1,56 @@
+"""Opening the rig's devices (and, for an emulated rig, the emulators behind them)."""
+
+from __future__ import annotations
+
+import contextlib
+from collections.abc import Iterator
+from dataclasses import dataclass
+from typing import Any
+
+from drivers.base import Indicator, RobotLink
+from drivers.registry import make_indicator, make_robot_link
+from rig.config import RigConfig
+
+
+@dataclass
+class Devices:
+    """The rig's indicator and robot link (unopened), and any emulators running."""
+
+    indicator: Indicator
+    robot: RobotLink
+    emulators: list[Any]
+
+
+@contextlib.contextmanager
+def rig_devices(rig: RigConfig, indicator_source: Any = None) -> Iterator[Devices]:
+    """Devices of a rig; with ``emulate: true`` the emulators are started first (and
+    stopped last), fed by ``indicator_source`` (default: a fixed 5 mm reading)."""
+    emulators: list[Any] = []
+    ind_opts, robot_opts = dict(rig.indicator), dict(rig.robot)
+    try:
+        if rig.emulate:
+            from sim.emulators.controller import ControllerEmulator
+            from sim.emulators.indicator import IndicatorEmulator
+
+            family = str(ind_opts["driver"]).removeprefix("serial-")
+            emu = IndicatorEmulator(family, indicator_source or (lambda: 0.005),
+                                    mode=str(ind_opts.get("mode", "request"))).start()
+            emulators.append(emu)
+            ind_opts["port"] = emu.port
+            ctl = ControllerEmulator(channel=str(robot_opts.get("channel", "dialcal")),
+                                     interface=str(robot_opts.get("interface", "virtual")),
+                                     node_id=int(robot_opts.get("node_id", 1)),
+                                     heartbeat_ms=int(robot_opts.get("heartbeat_ms", 100))
+                                     ).start()
+            emulators.append(ctl)
+        indicator = make_indicator(ind_opts, where=f"{rig.path}: indicator")
+        robot = make_robot_link(robot_opts, where=f"{rig.path}: robot", limits=rig.limits)
+        devices = Devices(indicator, robot, emulators)
+        try:
+            yield devices
+        finally:
+            indicator.close()
+            robot.close()
+    finally:
+        for e in reversed(emulators):
+            e.stop()
