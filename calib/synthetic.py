@@ -127,12 +127,14 @@ def plan_touches(
     patch: tuple[float, float] | None = None,
     n_seeds: int = 6,
     truth: Truth | None = None,
+    margin: float = 0.0,
 ) -> FloatArray:
     """Joint angles (<= n, 6) rad for touches spread over a face, by IK on the nominal model.
 
     Touch points are uniform over the face (or a centred ``patch`` of it, m), tool tilt
     uniform in solid angle up to ``tilt_max``, random azimuth and spin; the planned
-    reading is uniform in the ``preload`` window (m). Poses that IK cannot reach within
+    reading is uniform in the ``preload`` window (m); ``margin`` keeps the points that
+    far inside the face's edges. Poses that IK cannot reach within
     the joint limits are skipped, so fewer than n may come back. With ``truth``, each
     pose is then corrected along the tool axis until the TRUE reading equals the planned
     one (what a session's approach-to-contact does), so the touches stay inside the
@@ -142,6 +144,8 @@ def plan_touches(
     size = face.size if face.size is not None else np.array([0.1, 0.1])
     if patch is not None:
         size = np.minimum(size, np.asarray(patch))
+    # keep the touch points ``margin`` m inside the edges (robot errors move them)
+    size = np.maximum(size - 2 * margin, 0.0)
     m = 3 * n
     su = rng.uniform(-0.5, 0.5, m) * size[0]
     sv = rng.uniform(-0.5, 0.5, m) * size[1]

@@ -4,6 +4,8 @@ Schema (``configs/rigs/<name>.yaml``; mm, degrees, unit in the key)::
 
     name: emulated
     emulate: true        # start the wire-level emulators and point the drivers at them
+    twin: {robot: configs/robots/hsr_jr680.yaml, gauge: configs/gauges/...yaml,
+           profile: configs/twins/default.yaml, seed: 1}   # for driver: sim
     indicator: {driver: serial-mitutoyo, port: /dev/ttyUSB0, mode: request}
     robot: {driver: canopen, interface: socketcan, channel: can0, node_id: 1,
             counts_per_rev: [...], heartbeat_ms: 100}
@@ -52,6 +54,7 @@ class _Rig(BaseModel):
     model_config = ConfigDict(extra="forbid")
     name: str
     emulate: bool = False
+    twin: dict[str, Any] | None = None
     indicator: dict[str, Any]
     robot: dict[str, Any]
     limits: _Limits
@@ -68,6 +71,7 @@ class RigConfig:
     limits: Limits
     path: Path
     text: str
+    twin: dict[str, Any] | None = None
 
 
 def load_rig(path: str | Path) -> RigConfig:
@@ -79,5 +83,11 @@ def load_rig(path: str | Path) -> RigConfig:
         if "driver" not in opts:
             raise ConfigError(f"{path}: {key}: missing key 'driver'")
     limits = limits_from_options(r.limits.model_dump(), where=f"{path}: limits")
+    if r.twin is not None:
+        for key in ("robot", "gauge", "profile"):
+            if key not in r.twin:
+                raise ConfigError(f"{path}: twin: missing key '{key}' (robot, gauge and "
+                                  "profile YAML paths)")
     return RigConfig(name=r.name, emulate=r.emulate, indicator=dict(r.indicator),
-                     robot=dict(r.robot), limits=limits, path=path, text=path.read_text())
+                     robot=dict(r.robot), limits=limits, path=path, text=path.read_text(),
+                     twin=dict(r.twin) if r.twin else None)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 from collections.abc import Iterator
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 from drivers.base import Indicator, RobotLink
@@ -21,6 +22,16 @@ class Devices:
     emulators: list[Any]
 
 
+def _resolve(base: Path, text: str) -> Path:
+    """A path from a rig YAML: as written if it exists, else relative to the YAML, else
+    relative to the repository root."""
+    p = Path(text)
+    for cand in (p, base / p, Path(__file__).resolve().parents[1] / p):
+        if cand.exists():
+            return cand
+    return p
+
+
 @contextlib.contextmanager
 def rig_devices(rig: RigConfig, indicator_source: Any = None) -> Iterator[Devices]:
     """Devices of a rig; with ``emulate: true`` the emulators are started first (and
@@ -28,6 +39,17 @@ def rig_devices(rig: RigConfig, indicator_source: Any = None) -> Iterator[Device
     emulators: list[Any] = []
     ind_opts, robot_opts = dict(rig.indicator), dict(rig.robot)
     try:
+        if rig.twin is not None:
+            from calib.gauge import load_gauge
+            from calib.robot import load_robot
+            from sim.backends import register_twin
+            from sim.twin import Twin, load_profile
+
+            base = rig.path.parent
+            paths = {k: _resolve(base, rig.twin[k]) for k in ("robot", "gauge", "profile")}
+            twin = Twin(load_robot(paths["robot"]), load_gauge(paths["gauge"]),
+                        load_profile(paths["profile"]), seed=rig.twin.get("seed"))
+            register_twin(str(rig.twin.get("name", "main")), twin)
         if rig.emulate:
             from sim.emulators.controller import ControllerEmulator
             from sim.emulators.indicator import IndicatorEmulator

@@ -1,0 +1,13 @@
+# The MuJoCo twin in-process (driver: sim): the fast path for rehearsals and CI.
+name: twin
+twin:
+  robot: configs/robots/hsr_jr680.yaml
+  gauge: configs/gauges/plate_block_angles.yaml
+  profile: configs/twins/default.yaml
+  seed: 1
+indicator: {driver: sim, twin: main}
+robot: {driver: sim, twin: main}
+limits:
+  joint_limits_deg: [[-170, 170], [-120, 90], [-90, 220], [-180, 180], [-125, 125], [-360, 360]]
+  speed_deg_s: [30, 30, 30, 60, 60, 90]
+  accel_deg_s2: [100, 100, 100, 200, 200, 300]
