@@ -293,7 +293,7 @@ class Contact:
 class Twin:
     """The simulated cell. Advance it with :meth:`step`; command it with :meth:`command`."""
 
-    control_period = 0.002
+    control_period = 0.01  # servo set-points at 100 Hz; physics at 2 kHz
 
     def __init__(self, nominal: Robot, gauge: Gauge, profile: TwinProfile,
                  seed: int | None = None, initial_q: FloatArray | None = None) -> None:
