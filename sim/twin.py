@@ -46,7 +46,8 @@ from calib.synthetic import Truth, make_truth
 PLUNGER_RANGE = 0.0127
 SPRING_FORCE_REST = 1.0
 SPRING_FORCE_FULL = 1.5
-#: ASSUMED link masses (kg) of an 80 kg-payload arm, joints 1..6 (the flange carries 6).
+#: Defaults of the profile's physics: ASSUMED link masses (kg) of an 80 kg-payload arm,
+#: joints 1..6 (the flange carries 6).
 LINK_MASS_KG = (300.0, 180.0, 120.0, 45.0, 20.0, 8.0)
 #: ASSUMED reflected rotor inertia (kg m^2) per joint (geared servo motors).
 ARMATURE = (60.0, 60.0, 30.0, 5.0, 5.0, 2.0)
@@ -78,6 +79,8 @@ class _Effects(BaseModel):
 class _Physics(BaseModel):
     model_config = ConfigDict(extra="forbid")
     timestep_s: float = Field(gt=0, le=0.002)
+    link_mass_kg: list[float] = Field(default=list(LINK_MASS_KG), min_length=6, max_length=6)
+    armature_kgm2: list[float] = Field(default=list(ARMATURE), min_length=6, max_length=6)
 
 
 class _Profile(BaseModel):
@@ -186,7 +189,7 @@ def build_mjcf(robot: Robot, gauge: Gauge, planes: dict[str, tuple[FloatArray, f
         else:
             _, dp, ap, alp, bep = kin[(i - 1) * 5: i * 5]
             pos, rot = np.array([ap, 0.0, dp]), _rx(alp) @ _ry(bep) @ _rz(theta)
-        m = LINK_MASS_KG[i]
+        m = profile.physics.link_mass_kg[i]
         seg = np.array([a, 0.0, d])
         length = max(float(np.linalg.norm(seg)), 0.15)
         r = 0.08 if i < 3 else 0.05
@@ -195,7 +198,7 @@ def build_mjcf(robot: Robot, gauge: Gauge, planes: dict[str, tuple[FloatArray, f
         lines += [f'{indent}<body name="link{i + 1}" pos="{_v(pos)}" quat="{_quat(rot)}" '
                   f'gravcomp="{gravcomp}">',
                   f'{indent}  <joint name="j{i + 1}" type="hinge" axis="0 0 1" '
-                  f'armature="{ARMATURE[i]}"/>',
+                  f'armature="{profile.physics.armature_kgm2[i]}"/>',
                   f'{indent}  <inertial pos="{_v(seg / 2)}" mass="{m}" '
                   f'diaginertia="{inertia:.6g} {inertia:.6g} {m * r * r / 2:.6g}"/>']
         if np.linalg.norm(seg) > 1e-6:
@@ -229,7 +232,7 @@ def build_mjcf(robot: Robot, gauge: Gauge, planes: dict[str, tuple[FloatArray, f
     lines.append("  <actuator>")
     for i in range(N_JOINTS):
         kp = eff.joint_stiffness_Nm_rad[i]
-        inertia = ARMATURE[i] + LINK_MASS_KG[i] * 0.5
+        inertia = profile.physics.armature_kgm2[i] + profile.physics.link_mass_kg[i] * 0.5
         kv = 2.0 * np.sqrt(kp * inertia)
         lines.append(f'    <position name="servo{i + 1}" joint="j{i + 1}" kp="{kp:.9g}" '
                      f'kv="{kv:.9g}"/>')

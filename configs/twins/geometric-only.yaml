@@ -22,3 +22,7 @@ effects:
   drift_mm_per_h: 0.0
 physics:
   timestep_s: 0.0005
+  # ASSUMED (not public for the JR680): link masses of an 80 kg-payload arm and the
+  # reflected rotor inertia of its geared joints
+  link_mass_kg: [300, 180, 120, 45, 20, 8]
+  armature_kgm2: [60, 60, 30, 5, 5, 2]

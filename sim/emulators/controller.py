@@ -10,8 +10,10 @@ starts a move to the target at the profile velocity; bit 8 (halt) stops.
 
 Motion model: each axis moves at its profile velocity with a finite acceleration
 (``accel`` counts/s^2), trapezoidal, no overshoot. The position source is pluggable:
-``position_source(axis_positions_counts) -> counts`` may replace the model (the twin
-later).
+``position_source(axis_positions_counts) -> counts`` replaces the model's positions,
+``on_move(targets, velocities)`` / ``on_halt()`` hand the commands on, and
+``fault_source()`` true (a protective stop of the twin) faults every axis with an EMCY
+(see :mod:`sim.emulators.twin_bridge`).
 
 Fault plan: ``silence_after`` s (heartbeat and PDOs stop: the link is lost),
 ``fault_on_move`` n (the n-th move, 1-based, ends in an EMCY and axis fault).
@@ -83,7 +85,10 @@ class ControllerEmulator:
                  node_id: int = 1, heartbeat_ms: int = 100, period: float = 0.005,
                  accel: float = 2.0e6, initial_counts: list[int] | None = None,
                  faults: ControllerFaults | None = None,
-                 position_source: Callable[[list[float]], list[float]] | None = None) -> None:
+                 position_source: Callable[[list[float]], list[float]] | None = None,
+                 on_move: Callable[[list[float], list[float]], None] | None = None,
+                 on_halt: Callable[[], None] | None = None,
+                 fault_source: Callable[[], bool] | None = None) -> None:
         self.channel = channel
         self.interface = interface
         self.node_id = node_id
@@ -92,6 +97,9 @@ class ControllerEmulator:
         self.accel = accel
         self.faults = faults or ControllerFaults()
         self.position_source = position_source
+        self.on_move = on_move
+        self.on_halt = on_halt
+        self.fault_source = fault_source
         self.axes = [_Axis() for _ in range(N_AXES)]
         for a, c in zip(self.axes, initial_counts or [0] * N_AXES, strict=True):
             a.pos = a.target = float(c)
@@ -229,11 +237,17 @@ class ControllerEmulator:
             if cw & 0x0100:                           # halt
                 ax.target = ax.pos
                 ax.moving = False
+                if a == N_AXES - 1 and self.on_halt is not None:
+                    self.on_halt()
             elif rising & 0x0010 and ax.mode == PROFILE_POSITION:
                 ax.moving = True
                 ax.status = (ax.status | SW_SETPOINT_ACK) & ~SW_TARGET_REACHED
                 if a == 0:
                     self.moves += 1
+                if a == N_AXES - 1 and self.on_move is not None:
+                    # the last axis got its set-point: the whole move is known
+                    self.on_move([x.target for x in self.axes],
+                                 [x.profile_velocity for x in self.axes])
             elif not cw & 0x0010:
                 ax.status &= ~SW_SETPOINT_ACK
 
@@ -253,8 +267,10 @@ class ControllerEmulator:
             with self._lock:
                 for ax in self.axes:
                     self._step(ax, dt)
-                if (self.faults.fault_on_move is not None
-                        and self.moves >= self.faults.fault_on_move and not self.emcy_sent):
+                source_fault = self.fault_source is not None and self.fault_source()
+                if not self.emcy_sent and (source_fault or (
+                        self.faults.fault_on_move is not None
+                        and self.moves >= self.faults.fault_on_move)):
                     for ax in self.axes:
                         ax.status = SW_FAULT
                         ax.moving = False
