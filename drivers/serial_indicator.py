@@ -46,12 +46,14 @@ class SerialIndicator(Indicator):
         mode: 'request' or 'stream'.
         unit: 'mm' or 'inch' (Sylvac frames without a unit suffix).
         baudrate: override the family's default.
+        range_m: readings outside raise RangeError (default -0.1..12.7 mm: a free
+            plunger zeroed at rest may show a few negative micrometres).
     """
 
     backend = "serial"
 
     def __init__(self, port: str, family: str, *, mode: str = "request", unit: str = "mm",
-                 baudrate: int | None = None, range_m: tuple[float, float] = (0.0, 0.0127),
+                 baudrate: int | None = None, range_m: tuple[float, float] = (-1e-4, 0.0127),
                  resolution_m: float = 1e-6, clock: Clock = time.monotonic,
                  sleep: Sleep = time.sleep) -> None:
         if family not in FAMILIES:

@@ -34,11 +34,14 @@ def _resolve(base: Path, text: str) -> Path:
 
 @contextlib.contextmanager
 def rig_devices(rig: RigConfig, indicator_source: Any = None) -> Iterator[Devices]:
-    """Devices of a rig; with ``emulate: true`` the emulators are started first (and
-    stopped last), fed by ``indicator_source`` (default: a fixed 5 mm reading)."""
+    """Devices of a rig. With a ``twin:`` key the twin is built and registered (for
+    ``driver: sim``); with ``emulate: true`` the wire-level emulators are started first
+    (and stopped last), fed by the twin when there is one (hardware-in-the-loop), else
+    by ``indicator_source`` (default: a fixed 5 mm reading) and their own motion model."""
     emulators: list[Any] = []
     ind_opts, robot_opts = dict(rig.indicator), dict(rig.robot)
     try:
+        twin = None
         if rig.twin is not None:
             from calib.gauge import load_gauge
             from calib.robot import load_robot
@@ -54,16 +57,28 @@ def rig_devices(rig: RigConfig, indicator_source: Any = None) -> Iterator[Device
             from sim.emulators.controller import ControllerEmulator
             from sim.emulators.indicator import IndicatorEmulator
 
+            hooks: dict[str, Any] = {}
+            source = indicator_source or (lambda: 0.005)
+            if twin is not None:
+                # hardware-in-the-loop: the emulators serve the twin's values
+                from sim.emulators.twin_bridge import TwinBridge
+
+                bridge = TwinBridge(twin, list(robot_opts["counts_per_rev"]),
+                                    rig.limits.accel_max).start()
+                emulators.append(bridge)
+                source = bridge.indicator_source
+                hooks = {"position_source": bridge.positions, "on_move": bridge.on_move,
+                         "on_halt": bridge.on_halt, "fault_source": bridge.faulted}
             family = str(ind_opts["driver"]).removeprefix("serial-")
-            emu = IndicatorEmulator(family, indicator_source or (lambda: 0.005),
+            emu = IndicatorEmulator(family, source,
                                     mode=str(ind_opts.get("mode", "request"))).start()
             emulators.append(emu)
             ind_opts["port"] = emu.port
             ctl = ControllerEmulator(channel=str(robot_opts.get("channel", "dialcal")),
                                      interface=str(robot_opts.get("interface", "virtual")),
                                      node_id=int(robot_opts.get("node_id", 1)),
-                                     heartbeat_ms=int(robot_opts.get("heartbeat_ms", 100))
-                                     ).start()
+                                     heartbeat_ms=int(robot_opts.get("heartbeat_ms", 100)),
+                                     **hooks).start()
             emulators.append(ctl)
         indicator = make_indicator(ind_opts, where=f"{rig.path}: indicator")
         robot = make_robot_link(robot_opts, where=f"{rig.path}: robot", limits=rig.limits)

@@ -57,7 +57,7 @@ def test_read_gives_metres_with_timestamps_and_raw_frame(backend: Backend) -> No
         t0 = ind.clock()
         readings = [ind.read(timeout=1.0) for _ in range(3)]
     for r in readings:
-        assert 0.0 <= r.value <= 0.0127
+        assert -1e-4 <= r.value <= 0.0127
         assert r.host_time >= t0 and r.raw.endswith(b"\r")
     assert readings[0].host_time <= readings[1].host_time <= readings[2].host_time
     if backend.values is not None:
@@ -82,7 +82,7 @@ def test_lifecycle_is_idempotent_and_reads_need_open(backend: Backend) -> None:
 def test_info_names_backend_and_port(backend: Backend) -> None:
     info = backend.indicator.info()
     assert info.backend.startswith("serial-") and info.port
-    assert info.details["range_mm"] == [0.0, 12.7]
+    assert info.details["range_mm"] == [-0.1, 12.7]  # a free plunger may read -0.001
 
 
 # ---------------------------------------------------------------- faults (emulator only)

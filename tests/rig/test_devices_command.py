@@ -35,3 +35,12 @@ def test_bad_rig_yaml_is_one_line_before_any_device(tmp_path: Path, edit: object
     err = capsys.readouterr().err
     assert code == 2
     assert match in err and "rig.yaml" in err and len(err.strip().splitlines()) == 1
+
+
+def test_devices_on_the_twin_in_process_and_through_the_emulators(
+        capsys: pytest.CaptureFixture[str]) -> None:
+    for rig in ("twin.yaml", "twin_emulated.yaml"):
+        code = main(["devices", "--rig", str(RIGS / rig)])
+        out = capsys.readouterr().out
+        assert code == 0, out
+        assert "reading:" in out and "joints (deg)" in out and "devices closed" in out

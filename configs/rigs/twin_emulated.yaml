@@ -1,0 +1,24 @@
+# Hardware-in-the-loop rehearsal: the REAL serial and CANopen drivers, through the
+# wire-level emulators, drive the MuJoCo twin (its values feed the emulators).
+name: twin_emulated
+emulate: true
+twin:
+  robot: configs/robots/hsr_jr680.yaml
+  gauge: configs/gauges/plate_block_angles.yaml
+  profile: configs/twins/default.yaml
+  seed: 1
+indicator:
+  driver: serial-mitutoyo
+  port: emulated
+  mode: request
+robot:
+  driver: canopen
+  interface: virtual
+  channel: dialcal-twin
+  node_id: 1
+  heartbeat_ms: 100
+  counts_per_rev: [4194304, 4194304, 4194304, 4194304, 4194304, 4194304]
+limits:
+  joint_limits_deg: [[-170, 170], [-120, 90], [-90, 220], [-180, 180], [-125, 125], [-360, 360]]
+  speed_deg_s: [30, 30, 30, 60, 60, 90]
+  accel_deg_s2: [100, 100, 100, 200, 200, 300]
