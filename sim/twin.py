@@ -13,7 +13,8 @@ Model (generated MJCF, from the same D-H definition as :mod:`calib.kinematics`):
   ``compliance: false`` gravity is compensated and the joints are very stiff.
 - the indicator: a plunger on a slide joint along the flange axis at (tx, ty), range
   12.7 mm, a spring giving 1.0 N at rest and 1.5 N at full travel, a ball stylus.
-- the fixture: one slab per gauge face, its top surface on the TRUE plane.
+- the fixture: one slab per gauge face, its top surface on the TRUE plane; a face tied
+  parallel above its root (a gauge block's top) is a solid of the full block length.
 - contact (NOTES.md): solimp d = 0.9999, solref time constant 2 dt, dt 0.5 ms; the
   reading is ``q_plunger - contact.dist`` (the penetration added back), divided by the
   indicator's span factor (1 + g).
@@ -176,6 +177,11 @@ def build_mjcf(robot: Robot, gauge: Gauge, planes: dict[str, tuple[FloatArray, f
         rot = np.stack([u, np.cross(n, u), n], axis=1)
         half = (face.size / 2) if face.size is not None else np.array([0.05, 0.05])
         thick = 0.01
+        for pair in gauge.parallel:
+            a = gauge.faces[gauge.index(pair.a)]
+            if pair.b == fid and float(a.normal @ face.normal) > 0 and pair.separation > 0:
+                # a gauge block standing on its root face: a solid of its full length
+                thick = pair.separation / 2
         lines.append(f'    <geom name="face_{fid}" type="box" size="{half[0]:.9g} {half[1]:.9g} '
                      f'{thick:.9g}" pos="{_v(centre - thick * n)}" quat="{_quat(rot)}" '
                      f'contype="0" conaffinity="3" solref="{solref}" solimp="{solimp}" '

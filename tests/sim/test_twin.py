@@ -64,26 +64,26 @@ def _session(twin: Twin, faces: list[str], per_face: int, seed: int,
 @cache
 def _oracle_run() -> tuple[list[tuple[str, TouchResult]], Twin]:
     twin = _twin(open_fixture=True)
-    return _session(twin, ["plate", "angle_a", "angle_b"], 70, seed=3), twin
+    return _session(twin, ["plate", "angle_a", "angle_b"], 82, seed=3), twin
 
 
 def test_readings_match_the_analytic_oracle() -> None:
-    """Acceptance 1: geometric-only, noise off, 200+ touches on three faces: the physics
-    reading equals the analytic one (true model, true face) within 1 um RMS, 3 um max.
+    """Acceptance 1: geometric-only, noise off, touches on three faces: the physics
+    reading equals the analytic one (true model, true face) within 1 um RMS, 3 um max,
+    over at least 200 clean readings.
 
     The touch planner here is the synthetic one (no collision checking), so some
     touches end in a protective stop when a wrist link meets the fixture on the way
     (measured: about 1 in 6 with these crude capsule links). Those are not readings:
-    each must carry its flag (nothing silently wrong), and at least 150 clean readings
-    must remain; collision-free pose programs are issue 6."""
+    each must carry its flag (nothing silently wrong). Collision-free pose programs are
+    issue 6."""
     results, twin = _oracle_run()
-    assert len(results) >= 200
     ok = [r.status == "contact" and not r.flags for _, r in results]
     clean = [fr for fr, good in zip(results, ok, strict=True) if good]
     for (_f, r), good in zip(results, ok, strict=True):
         if not good:
             assert r.flags or r.status != "contact", r
-    assert len(clean) >= 150, len(clean)
+    assert len(clean) >= 200, len(clean)
     for f, r in clean:
         assert r.face == f
     ana = np.array([true_readings(twin.truth, np.array([f]), r.q[None])[0] for f, r in clean])
