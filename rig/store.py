@@ -1,0 +1,133 @@
+"""The session store: one SQLite file per session (WAL), crash-safe.
+
+Tables:
+- ``meta(key, value)``: configs as text, software version, seeds, backend identities.
+- ``touches``: one row per attempted touch, committed before it is counted or shown:
+  program index (unique: a resumed session never repeats a committed touch), sample id,
+  face, joint angles (deg), reading (mm), status ('ok', 'no contact', 'saturated',
+  'collision', 'unstable', 'fault'), sim/host time (s), raw device frames, flags.
+
+Export (:meth:`SessionStore.export_samples`) writes the samples CSV of DESIGN.md with
+the 'ok' touches only.
+"""
+
+from __future__ import annotations
+
+import json
+import sqlite3
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from calib.errors import DataError
+from calib.samples import Samples, save_samples, seeded_split
+
+SCHEMA_VERSION = 1
+_SCHEMA = """
+CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
+CREATE TABLE IF NOT EXISTS touches (
+    id INTEGER PRIMARY KEY AUTOINCREMENT,
+    program_index INTEGER NOT NULL UNIQUE,
+    sample_id TEXT NOT NULL UNIQUE,
+    face TEXT NOT NULL,
+    q1_deg REAL, q2_deg REAL, q3_deg REAL, q4_deg REAL, q5_deg REAL, q6_deg REAL,
+    reading_mm REAL,
+    status TEXT NOT NULL,
+    timestamp_s REAL NOT NULL,
+    raw_indicator BLOB,
+    flags TEXT NOT NULL DEFAULT '[]'
+);
+"""
+
+
+@dataclass(frozen=True)
+class TouchRecord:
+    """One attempted touch as stored (SI in memory; the table holds deg and mm)."""
+
+    program_index: int
+    sample_id: str
+    face: str
+    q: np.ndarray
+    reading: float | None
+    status: str
+    timestamp: float
+    raw: bytes = b""
+    flags: tuple[str, ...] = ()
+
+
+class SessionStore:
+    """Open (or create) a session file. ``meta`` is written once, on creation."""
+
+    def __init__(self, path: str | Path, meta: dict[str, Any] | None = None) -> None:
+        self.path = Path(path)
+        new = not self.path.exists()
+        try:
+            self.db = sqlite3.connect(str(self.path), isolation_level=None)
+            self.db.execute("PRAGMA journal_mode=WAL")
+            self.db.execute("PRAGMA synchronous=FULL")
+            self.db.executescript(_SCHEMA)
+        except sqlite3.DatabaseError as err:
+            raise DataError(f"{self.path}: not a dialcal session file ({err})") from err
+        if new:
+            with self.db:
+                self._put("schema_version", str(SCHEMA_VERSION))
+                for k, v in (meta or {}).items():
+                    self._put(k, v if isinstance(v, str) else json.dumps(v))
+        elif self.meta().get("schema_version") != str(SCHEMA_VERSION):
+            raise DataError(f"{self.path}: session schema "
+                            f"{self.meta().get('schema_version')!r}, expected {SCHEMA_VERSION}")
+
+    def _put(self, key: str, value: str) -> None:
+        self.db.execute("INSERT OR REPLACE INTO meta(key, value) VALUES (?, ?)", (key, value))
+
+    def meta(self) -> dict[str, str]:
+        return dict(self.db.execute("SELECT key, value FROM meta").fetchall())
+
+    def add(self, rec: TouchRecord) -> None:
+        """Commit one touch (a single transaction, durable before this returns)."""
+        q = np.degrees(np.asarray(rec.q, dtype=float))
+        with self.db:
+            self.db.execute(
+                "INSERT INTO touches(program_index, sample_id, face, q1_deg, q2_deg, q3_deg, "
+                "q4_deg, q5_deg, q6_deg, reading_mm, status, timestamp_s, raw_indicator, flags)"
+                " VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?,?)",
+                (rec.program_index, rec.sample_id, rec.face, *map(float, q),
+                 None if rec.reading is None else rec.reading * 1e3, rec.status,
+                 rec.timestamp, rec.raw, json.dumps(list(rec.flags))))
+
+    def done(self) -> set[int]:
+        """Program indices already committed (a resume skips them)."""
+        return {int(r[0]) for r in self.db.execute("SELECT program_index FROM touches")}
+
+    def records(self) -> list[TouchRecord]:
+        rows = self.db.execute(
+            "SELECT program_index, sample_id, face, q1_deg, q2_deg, q3_deg, q4_deg, q5_deg, "
+            "q6_deg, reading_mm, status, timestamp_s, raw_indicator, flags FROM touches "
+            "ORDER BY program_index").fetchall()
+        return [TouchRecord(int(r[0]), r[1], r[2], np.radians(np.array(r[3:9], dtype=float)),
+                            None if r[9] is None else r[9] / 1e3, r[10], r[11], r[12] or b"",
+                            tuple(json.loads(r[13]))) for r in rows]
+
+    def counts(self) -> dict[str, int]:
+        return dict(self.db.execute(
+            "SELECT status, COUNT(*) FROM touches GROUP BY status").fetchall())
+
+    def export_samples(self, path: str | Path, n_test: int = 0, seed: int = 0) -> Samples:
+        """The 'ok' touches as a samples CSV (with a seeded split if ``n_test``)."""
+        ok = [r for r in self.records() if r.status == "ok"]
+        if not ok:
+            raise DataError(f"{self.path}: no successful touches to export")
+        s = Samples(sample_id=np.array([r.sample_id for r in ok]),
+                    face=np.array([r.face for r in ok]),
+                    q=np.array([r.q for r in ok]),
+                    reading=np.array([r.reading for r in ok], dtype=float),
+                    timestamp=np.array([r.timestamp for r in ok]))
+        if n_test:
+            s = s.with_split(seeded_split(len(s), n_test, seed))
+        save_samples(s, path)
+        return s
+
+    def close(self) -> None:
+        self.db.close()

@@ -1,0 +1,49 @@
+"""A short session on the twin: every touch committed once, resume repeats nothing,
+the export feeds the calibration."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from calib.gauge import load_gauge
+from calib.robot import load_robot
+from calib.samples import load_samples
+from rig.config import load_rig
+from rig.devices import rig_devices
+from rig.session import Session, generate_program
+from rig.store import SessionStore
+from tests.conftest import GAUGES, ROBOT, ROOT
+
+
+def test_session_commits_every_touch_once_and_resumes(tmp_path: Path) -> None:
+    rig = load_rig(ROOT / "configs" / "rigs" / "twin.yaml")
+    nominal, gauge = load_robot(ROBOT), load_gauge(GAUGES / "plate_block_angles.yaml")
+    program = generate_program(nominal, gauge, 12, seed=3, faces=["plate", "angle_b"])
+    db = tmp_path / "s.sqlite"
+    seen: list[int] = []
+    with rig_devices(rig) as dev:
+        store = SessionStore(db, meta={"rig": rig.text})
+        first = Session(dev.indicator, dev.robot, program[:7], store,
+                        speed=rig.limits.speed_max,
+                        progress=lambda r: seen.append(r.program_index))
+        first.run()
+        assert store.done() == set(range(7)) and seen == list(range(7))
+        store.close()
+        # a crash after 7 touches: reopen the file and run the whole program
+        store = SessionStore(db)
+        again = Session(dev.indicator, dev.robot, program, store, speed=rig.limits.speed_max,
+                        progress=lambda r: seen.append(r.program_index))
+        counts = again.run()
+    assert seen == list(range(len(program)))  # nothing repeated, nothing lost
+    assert sum(counts.values()) == len(program)
+    assert counts.get("ok", 0) >= len(program) // 2, counts
+    assert store.meta()["rig"] == rig.text
+    ok = [r for r in store.records() if r.status == "ok"]
+    for r in ok:
+        assert 0.003 <= r.reading <= 0.008 and r.raw  # type: ignore[operator]
+    s = store.export_samples(tmp_path / "samples.csv", n_test=2)
+    back = load_samples(tmp_path / "samples.csv")
+    np.testing.assert_allclose(back.q, s.q, atol=1e-9)
+    assert set(back.face) <= {"plate", "angle_b"} and back.split is not None
