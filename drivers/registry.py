@@ -48,22 +48,22 @@ def _factory(kind: str, table: dict[str, tuple[str, str]], options: dict[str, An
     return getattr(mod, attr)
 
 
-def make_indicator(options: dict[str, Any], where: str = "indicator", **extra: Any
-                   ) -> Indicator:
-    """An (unopened) indicator from its rig-YAML options."""
-    factory = _factory("indicator", INDICATORS, options, where)
+def _make(kind: str, table: dict[str, tuple[str, str]], options: dict[str, Any], where: str,
+          extra: dict[str, Any]) -> Any:
+    factory = _factory(kind, table, options, where)
     opts = {k: v for k, v in options.items() if k != "driver"}
     try:
         return factory(**opts, **extra)
     except TypeError as err:
         raise ConfigError(f"{where}: bad options for '{options['driver']}': {err}") from err
+
+
+def make_indicator(options: dict[str, Any], where: str = "indicator", **extra: Any
+                   ) -> Indicator:
+    """An (unopened) indicator from its rig-YAML options."""
+    return _make("indicator", INDICATORS, options, where, extra)
 
 
 def make_robot_link(options: dict[str, Any], where: str = "robot", **extra: Any) -> RobotLink:
     """An (unconfigured) robot link from its rig-YAML options."""
-    factory = _factory("robot", ROBOT_LINKS, options, where)
-    opts = {k: v for k, v in options.items() if k != "driver"}
-    try:
-        return factory(**opts, **extra)
-    except TypeError as err:
-        raise ConfigError(f"{where}: bad options for '{options['driver']}': {err}") from err
+    return _make("robot", ROBOT_LINKS, options, where, extra)
