@@ -31,6 +31,22 @@ ROBOT_LINKS: dict[str, tuple[str, str]] = {
 }
 
 
+#: services a rig may need behind its devices (the twin, the emulators), by name
+SERVICES: dict[str, tuple[str, str]] = {"sim": ("sim.services", "start_for_rig")}
+
+
+def start_services(name: str, **options: Any) -> Any:
+    """Start the named services of a rig (imported lazily, like the backends)."""
+    if name not in SERVICES:
+        raise ConfigError(f"unknown rig service '{name}' (known: {', '.join(SERVICES)})")
+    module, attr = SERVICES[name]
+    try:
+        mod = importlib.import_module(module)
+    except ImportError as err:
+        raise ConfigError(f"rig service '{name}' is not available here: {err}") from err
+    return getattr(mod, attr)(**options)
+
+
 def _factory(kind: str, table: dict[str, tuple[str, str]], options: dict[str, Any],
              where: str) -> Any:
     if not isinstance(options, dict) or "driver" not in options:

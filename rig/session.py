@@ -32,6 +32,7 @@ import numpy as np
 from calib.errors import DeviceError, RangeError, SafetyError
 from calib.gauge import Gauge
 from calib.kinematics import FloatArray
+from calib.poses import lift, standoff
 from calib.robot import Robot
 from calib.synthetic import plan_touches
 from drivers.base import Indicator, LinkState, RobotLink
@@ -56,8 +57,6 @@ def generate_program(nominal: Robot, gauge: Gauge, n_touches: int, seed: int = 0
                      margin: float = 0.01, small_face_margin: float = 0.003,
                      window: tuple[float, float] = (0.003, 0.008)) -> list[TouchTarget]:
     """Touches spread over the faces (equal shares), planned on the nominal model."""
-    from sim.touch import lift, standoff  # pure kinematics helpers (IK on the nominal)
-
     rng = np.random.default_rng(seed)
     faces = faces or list(gauge.ids)
     per = [n_touches // len(faces) + (1 if i < n_touches % len(faces) else 0)

@@ -73,11 +73,9 @@ def main(argv: list[str]) -> int:
         session = Session(dev.indicator, dev.robot, program, store,
                           speed=rig.limits.speed_max, progress=progress)
         counts = session.run()
-        from sim.backends import TWINS
-
-        twin = TWINS[str(rig.twin.get("name", "main"))]
-        truth_robot, _ = twin.write_truth(out)
-        sim_time = twin.time
+        assert dev.truth_writer is not None
+        truth_robot = dev.truth_writer(out)
+        sim_time = dev.robot.clock()
     wall = time.perf_counter() - t0
     console.print(f"session: {counts} in {sim_time:.0f} s of simulated cell time "
                   f"({wall:.1f} s wall)")

@@ -11,33 +11,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from calib.kinematics import FloatArray, flange
-from calib.robot import Robot
-from calib.synthetic import solve_ik
+from calib.kinematics import FloatArray
+from calib.poses import lift, standoff
 from sim.twin import Twin
 
-
-def standoff(nominal: Robot, q: FloatArray, distance: float) -> FloatArray:
-    """Joint angles (N, 6) with the flange moved back ``distance`` m along its axis."""
-    q = np.atleast_2d(q)
-    t = flange(nominal.kin_vector(), q).copy()
-    t[:, :3, 3] -= distance * t[:, :3, 2]
-    out, ok = solve_ik(nominal.kin_vector(), t, q)
-    if not np.all(ok):
-        raise RuntimeError("stand-off pose not reachable")
-    return out
-
-
-def lift(nominal: Robot, q: FloatArray, normal: FloatArray, distance: float) -> FloatArray:
-    """Joint angles (N, 6) with the flange moved ``distance`` m along a face normal
-    (same orientation): the travel pose between touches, clear of the face."""
-    q = np.atleast_2d(q)
-    t = flange(nominal.kin_vector(), q).copy()
-    t[:, :3, 3] += distance * np.asarray(normal)
-    out, ok = solve_ik(nominal.kin_vector(), t, q)
-    if not np.all(ok):
-        raise RuntimeError("lift pose not reachable")
-    return out
+__all__ = ["TouchResult", "lift", "standoff", "touch"]
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,81 @@
+"""What a rig asks of ``sim`` by name (through :func:`drivers.registry.start_services`),
+so that ``rig`` never imports ``sim``: build and register the twin of a rig's ``twin:``
+key, and start the wire-level emulators of ``emulate: true`` (fed by the twin when
+there is one: hardware-in-the-loop).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from calib.gauge import load_gauge
+from calib.robot import load_robot
+from drivers.base import Limits
+
+
+@dataclass
+class Services:
+    """Running helpers of a rig: stop them last; ``truth_writer`` exists with a twin."""
+
+    indicator_options: dict[str, Any]
+    robot_options: dict[str, Any]
+    running: list[Any] = field(default_factory=list)
+    truth_writer: Callable[[Path], Path] | None = None
+    describe: dict[str, Any] = field(default_factory=dict)
+
+
+def _resolve(base: Path, text: str) -> Path:
+    """A path from a rig YAML: as written if it exists, else relative to the YAML, else
+    relative to the repository root."""
+    p = Path(text)
+    for cand in (p, base / p, Path(__file__).resolve().parents[1] / p):
+        if cand.exists():
+            return cand
+    return p
+
+
+def start_for_rig(*, twin: dict[str, Any] | None, emulate: bool, indicator: dict[str, Any],
+                  robot: dict[str, Any], limits: Limits, base: Path,
+                  indicator_source: Callable[[], float] | None = None) -> Services:
+    """Start the twin and/or the emulators of a rig; return the options to open with."""
+    from sim.backends import register_twin
+    from sim.twin import Twin, load_profile
+
+    svc = Services(dict(indicator), dict(robot))
+    cell = None
+    if twin is not None:
+        paths = {k: _resolve(base, twin[k]) for k in ("robot", "gauge", "profile")}
+        cell = Twin(load_robot(paths["robot"]), load_gauge(paths["gauge"]),
+                    load_profile(paths["profile"]), seed=twin.get("seed"))
+        register_twin(str(twin.get("name", "main")), cell)
+        svc.truth_writer = lambda folder: cell.write_truth(folder)[0]
+        svc.describe = cell.describe()
+    if emulate:
+        from sim.emulators.controller import ControllerEmulator
+        from sim.emulators.indicator import IndicatorEmulator
+
+        hooks: dict[str, Any] = {}
+        source = indicator_source or (lambda: 0.005)
+        if cell is not None:
+            from sim.emulators.twin_bridge import TwinBridge
+
+            bridge = TwinBridge(cell, list(svc.robot_options["counts_per_rev"]),
+                                limits.accel_max).start()
+            svc.running.append(bridge)
+            source = bridge.indicator_source
+            hooks = {"position_source": bridge.positions, "on_move": bridge.on_move,
+                     "on_halt": bridge.on_halt, "fault_source": bridge.faulted}
+        ind, rob = svc.indicator_options, svc.robot_options
+        family = str(ind["driver"]).removeprefix("serial-")
+        emu = IndicatorEmulator(family, source, mode=str(ind.get("mode", "request"))).start()
+        svc.running.append(emu)
+        ind["port"] = emu.port
+        ctl = ControllerEmulator(channel=str(rob.get("channel", "dialcal")),
+                                 interface=str(rob.get("interface", "virtual")),
+                                 node_id=int(rob.get("node_id", 1)),
+                                 heartbeat_ms=int(rob.get("heartbeat_ms", 100)), **hooks).start()
+        svc.running.append(ctl)
+    return svc
