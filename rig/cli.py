@@ -186,6 +186,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
             bar.advance(task)
     log_to_rerun(rec, outcomes, test_problem)
     rec.flush()
+    rec.disconnect()  # closes the file sink (writes the .rrd footer)
     rows = table_rows(outcomes)
     md = markdown(rows)
     (out / "comparison.md").write_text(md)

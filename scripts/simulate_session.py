@@ -8,7 +8,8 @@
    ``<out>/session.sqlite`` before it is counted (``--resume`` continues a session);
 4. export ``samples.csv`` (with a seeded held-out split) and the twin's truth;
 5. the seven estimators side by side with the true 3-D error: ``comparison.md``,
-   ``report.json``, ``robot_calibrated.yaml`` and ``calibration.rrd``.
+   ``report.json``, ``robot_calibrated.yaml`` and ``calibration.rrd`` (the session
+   itself is in ``session.rrd`` beside it).
 
     ./run demo [--touches 100] [--out out/demo] [--seed 1] [--resume]
 """
@@ -29,6 +30,7 @@ from calib.robot import load_robot
 from rig.cli import main as dialcal
 from rig.config import load_rig
 from rig.devices import rig_devices
+from rig.rerun_session import SessionLogger, chained
 from rig.session import Session, generate_program
 from rig.store import SessionStore, TouchRecord
 
@@ -70,9 +72,11 @@ def main(argv: list[str]) -> int:
             bar.update(task, advance=1, description=f"touch {rec.program_index:3d} "
                        f"{rec.face:9s} {rec.status}")
 
+        logger = SessionLogger(out / "session.rrd", nominal, gauge)
         session = Session(dev.indicator, dev.robot, program, store,
-                          speed=rig.limits.speed_max, progress=progress)
+                          speed=rig.limits.speed_max, progress=chained(progress, logger))
         counts = session.run()
+        logger.close()
         assert dev.truth_writer is not None
         truth_robot = dev.truth_writer(out)
         sim_time = dev.robot.clock()

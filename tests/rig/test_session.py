@@ -12,6 +12,7 @@ from calib.robot import load_robot
 from calib.samples import load_samples
 from rig.config import load_rig
 from rig.devices import rig_devices
+from rig.rerun_session import SessionLogger, chained
 from rig.session import Session, generate_program
 from rig.store import SessionStore
 from tests.conftest import GAUGES, ROBOT, ROOT
@@ -23,19 +24,21 @@ def test_session_commits_every_touch_once_and_resumes(tmp_path: Path) -> None:
     program = generate_program(nominal, gauge, 12, seed=3, faces=["plate", "angle_b"])
     db = tmp_path / "s.sqlite"
     seen: list[int] = []
+    logger = SessionLogger(tmp_path / "session.rrd", nominal, gauge)
     with rig_devices(rig) as dev:
         store = SessionStore(db, meta={"rig": rig.text})
         first = Session(dev.indicator, dev.robot, program[:7], store,
                         speed=rig.limits.speed_max,
-                        progress=lambda r: seen.append(r.program_index))
+                        progress=chained(lambda r: seen.append(r.program_index), logger))
         first.run()
         assert store.done() == set(range(7)) and seen == list(range(7))
         store.close()
         # a crash after 7 touches: reopen the file and run the whole program
         store = SessionStore(db)
         again = Session(dev.indicator, dev.robot, program, store, speed=rig.limits.speed_max,
-                        progress=lambda r: seen.append(r.program_index))
+                        progress=chained(lambda r: seen.append(r.program_index), logger))
         counts = again.run()
+    logger.close()
     assert seen == list(range(len(program)))  # nothing repeated, nothing lost
     assert sum(counts.values()) == len(program)
     assert counts.get("ok", 0) >= len(program) // 2, counts
@@ -47,3 +50,15 @@ def test_session_commits_every_touch_once_and_resumes(tmp_path: Path) -> None:
     back = load_samples(tmp_path / "samples.csv")
     np.testing.assert_allclose(back.q, s.q, atol=1e-9)
     assert set(back.face) <= {"plate", "angle_b"} and back.split is not None
+    # the .rrd holds the expected entities: one reading per ok touch, joints per touch
+    from rerun.chunk import RrdReader
+
+    rows: dict[str, int] = {}
+    for c in RrdReader(str(tmp_path / "session.rrd")).stream().to_chunks():
+        rows[str(c.entity_path)] = rows.get(str(c.entity_path), 0) + c.num_rows
+    n = len(program)
+    assert rows["/session/joints/q1_deg"] == n and rows["/session/robot/stylus"] == n
+    assert rows["/session/reading_mm"] == sum(1 for r in store.records()
+                                              if r.reading is not None)
+    assert rows["/session/touches/ok"] == counts["ok"]
+    assert {"/session/gauge/plate", "/session/gauge/angle_b"} <= set(rows)

@@ -1,0 +1,84 @@
+"""Rerun logging of a session (file sink; rerun imported lazily).
+
+Entity paths (timeline ``touch`` = program index):
+
+- ``session/gauge/<face>`` (static): the nominal face outlines.
+- ``session/robot/links``: the arm's joint origins as a line strip, nominal model at the
+  recorded joint angles.
+- ``session/robot/stylus``: the stylus-ball centre (nominal model, recorded reading).
+- ``session/touches/<status>``: every touch point so far, one colour per status.
+- ``session/reading_mm``, ``session/joints/q<k>_deg``: time series.
+
+Positions are in metres (Rerun's 3-D view), readings and angles in the units in the
+path.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from calib.gauge import Gauge
+from calib.kinematics import chain, stylus
+from calib.robot import Robot
+from rig.store import TouchRecord
+
+COLOURS = {"ok": (40, 180, 60), "no contact": (120, 120, 120), "saturated": (220, 40, 40),
+           "fault": (230, 140, 20), "refused": (150, 60, 200), "unstable": (230, 200, 30),
+           "out of window": (60, 120, 230)}
+
+
+class SessionLogger:
+    """Progress callback for :class:`rig.session.Session` that logs to an .rrd file."""
+
+    def __init__(self, path: str | Path, nominal: Robot, gauge: Gauge) -> None:
+        import rerun as rr
+
+        self.rr = rr
+        self.rec = rr.RecordingStream("dialcal_session")
+        self.rec.set_sinks(rr.FileSink(str(path)))
+        self.nominal = nominal
+        self.points: dict[str, list[np.ndarray]] = {}
+        for face in gauge.faces:
+            size = face.size if face.size is not None else np.array([0.1, 0.1])
+            u, v = face.u * size[0] / 2, face.v * size[1] / 2
+            c = face.point
+            corners = np.array([c - u - v, c + u - v, c + u + v, c - u + v, c - u - v])
+            self.rec.log(f"session/gauge/{face.id}", rr.LineStrips3D([corners]), static=True)
+
+    def __call__(self, rec: TouchRecord) -> None:
+        rr = self.rr
+        self.rec.set_time("touch", sequence=rec.program_index)
+        kin = self.nominal.kin_vector()
+        q = np.asarray(rec.q, dtype=float)[None]
+        frames = chain(kin, q).frames[0]
+        reading = 0.0 if rec.reading is None else rec.reading
+        tip = stylus(kin, q, np.array([reading]))[0]
+        self.rec.log("session/robot/links",
+                     rr.LineStrips3D([np.vstack([frames[:, :3, 3], tip])]))
+        self.rec.log("session/robot/stylus", rr.Points3D([tip], radii=0.004))
+        self.points.setdefault(rec.status, []).append(tip)
+        colour = COLOURS.get(rec.status, (0, 0, 0))
+        key = rec.status.replace(" ", "_")
+        self.rec.log(f"session/touches/{key}",
+                     rr.Points3D(np.array(self.points[rec.status]), colors=[colour],
+                                 radii=0.003))
+        if rec.reading is not None:
+            self.rec.log("session/reading_mm", rr.Scalars(rec.reading * 1e3))
+        for k, v in enumerate(np.degrees(rec.q)):
+            self.rec.log(f"session/joints/q{k + 1}_deg", rr.Scalars(float(v)))
+
+    def close(self) -> None:
+        """Flush and close the file (disconnect writes the .rrd footer)."""
+        self.rec.flush()
+        self.rec.disconnect()
+
+
+def chained(*callbacks: Any) -> Any:
+    """One progress callback calling several."""
+    def call(rec: TouchRecord) -> None:
+        for cb in callbacks:
+            cb(rec)
+    return call
