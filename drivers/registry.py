@@ -35,16 +35,22 @@ ROBOT_LINKS: dict[str, tuple[str, str]] = {
 SERVICES: dict[str, tuple[str, str]] = {"sim": ("sim.services", "start_for_rig")}
 
 
-def start_services(name: str, **options: Any) -> Any:
-    """Start the named services of a rig (imported lazily, like the backends)."""
-    if name not in SERVICES:
-        raise ConfigError(f"unknown rig service '{name}' (known: {', '.join(SERVICES)})")
-    module, attr = SERVICES[name]
+def _lookup(table: dict[str, tuple[str, str]], name: str, what: str, where: str) -> Any:
+    """The callable registered under ``name``, imported lazily; one-line errors."""
+    if name not in table:
+        raise ConfigError(f"{where}: unknown {what} '{name}' (known: {', '.join(table)})")
+    module, attr = table[name]
     try:
         mod = importlib.import_module(module)
     except ImportError as err:
-        raise ConfigError(f"rig service '{name}' is not available here: {err}") from err
-    return getattr(mod, attr)(**options)
+        raise ConfigError(f"{where}: {what} '{name}' is not available here: "
+                          f"{err} (install the package it needs)") from err
+    return getattr(mod, attr)
+
+
+def start_services(name: str, **options: Any) -> Any:
+    """Start the named services of a rig (imported lazily, like the backends)."""
+    return _lookup(SERVICES, name, "rig service", "rig")(**options)
 
 
 def _factory(kind: str, table: dict[str, tuple[str, str]], options: dict[str, Any],
@@ -52,16 +58,7 @@ def _factory(kind: str, table: dict[str, tuple[str, str]], options: dict[str, An
     if not isinstance(options, dict) or "driver" not in options:
         raise ConfigError(f"{where}: expected a mapping with a 'driver' key "
                           f"(one of: {', '.join(table)})")
-    name = options["driver"]
-    if name not in table:
-        raise ConfigError(f"{where}: unknown {kind} driver '{name}' (known: {', '.join(table)})")
-    module, attr = table[name]
-    try:
-        mod = importlib.import_module(module)
-    except ImportError as err:
-        raise ConfigError(f"{where}: {kind} driver '{name}' is not available here: "
-                          f"{err} (install the package it needs)") from err
-    return getattr(mod, attr)
+    return _lookup(table, options["driver"], f"{kind} driver", where)
 
 
 def _make(kind: str, table: dict[str, tuple[str, str]], options: dict[str, Any], where: str,

@@ -362,4 +362,4 @@ if __name__ == "__main__":
     raise SystemExit(main())
 
 
-__all__ = ["DataError", "main"]
+__all__ = ["main"]
