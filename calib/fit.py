@@ -28,9 +28,10 @@ import scipy.linalg
 from scipy.optimize import least_squares
 
 from calib.errors import FitError, ProblemError
-from calib.identifiability import Identifiability, analyse
+from calib.identifiability import Identifiability, analyse, consistent, weighted_jacobian
 from calib.kinematics import FloatArray
 from calib.problem import Problem
+from calib.samples import Samples
 
 Observer = Callable[[str, int, float, FloatArray], None]
 """observer(method, iteration, cost, x): called once per iteration (cost = 0.5 |F|^2)."""
@@ -292,3 +293,54 @@ def fit_lm(
 def with_noise(problem: Problem, noise: float) -> Problem:
     """A copy of the problem with another assumed residual sigma (m)."""
     return replace(problem, noise=noise)
+
+
+@dataclass(frozen=True)
+class Screening:
+    """Touches kept and rejected as gross errors (sample id, residual mm, score)."""
+
+    kept: Samples
+    rejected: tuple[tuple[str, float, float], ...]
+    threshold: float
+    sigma_m: float
+
+
+def _robust_sigma(r: FloatArray) -> float:
+    return float(1.4826 * np.median(np.abs(r - np.median(r))))
+
+
+def screen_outliers(problem: Problem, *, threshold: float = 6.0, max_fraction: float = 0.05,
+                    noise: float | Literal["auto"] = "auto") -> Screening:
+    """Reject gross errors one at a time: fit (LM), score every touch by its residual
+    over a robust sigma (1.4826 MAD, floored at ``problem.noise``) and its leverage,
+    ``|r| / (sigma sqrt(1 - h))`` (a leave-one-out residual: a designed program's
+    touches carry high leverage and would otherwise hide their own errors), drop the
+    worst above ``threshold``, refit; at most ``max_fraction`` of the touches.
+
+    A touch that slipped off a small face's edge, or a gross reading error, leaves a
+    residual of tenths of mm against um for the others: one such touch among 80 can
+    pull the fit 0.4 mm away at other poses (measured on the twin)."""
+    samples = problem.samples
+    keep = np.ones(len(samples), dtype=bool)
+    rejected: list[tuple[str, float, float]] = []
+    sigma = problem.noise
+    limit = int(np.floor(max_fraction * len(samples)))
+    while True:
+        prob = problem.with_samples(samples.subset(keep))
+        fit = fit_lm(prob, noise=noise)
+        r = prob.residuals(fit.x)
+        sigma = max(_robust_sigma(r), problem.noise)
+        jw = weighted_jacobian(consistent(prob, fit.x), fit.x)
+        n = len(prob.samples)
+        jd = jw[:n] * (problem.noise / sigma)  # rows per unit of the robust sigma
+        info = np.eye(jw.shape[1]) + jw[n:].T @ jw[n:] + jd.T @ jd
+        h = np.einsum("ij,ij->i", jd, np.linalg.solve(info, jd.T).T)
+        score = np.abs(r) / (sigma * np.sqrt(np.clip(1.0 - h, 1e-6, None)))
+        worst = int(np.argmax(score)) if n else 0
+        if n == 0 or score[worst] <= threshold or len(rejected) >= limit:
+            break
+        idx = np.flatnonzero(keep)[worst]
+        rejected.append((str(samples.sample_id[idx]), float(r[worst] * 1e3),
+                         float(score[worst])))
+        keep[idx] = False
+    return Screening(samples.subset(keep), tuple(rejected), threshold, sigma)

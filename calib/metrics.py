@@ -83,15 +83,7 @@ def predicted_error(kin: FloatArray, cov_kin: FloatArray, q: FloatArray,
     w, v = np.linalg.eigh(0.5 * (cov_kin + cov_kin.T))
     gl = g @ (v * np.sqrt(np.clip(w, 0.0, None)))
     raw_ms = float(np.sum(gl**2) / n)
-    c = p - p.mean(axis=0)
-    rigid = np.zeros((3 * n, 6))
-    for k in range(3):
-        rigid[k::3, k] = 1.0
-    # rotations: omega x c
-    rigid[0::3, 4], rigid[0::3, 5] = c[:, 2], -c[:, 1]
-    rigid[1::3, 3], rigid[1::3, 5] = -c[:, 2], c[:, 0]
-    rigid[2::3, 3], rigid[2::3, 4] = c[:, 1], -c[:, 0]
-    qr, _ = np.linalg.qr(rigid)
+    qr = rigid_basis(p)
     gl_aligned = gl - qr @ (qr.T @ gl)
     aligned_ms = float(np.sum(gl_aligned**2) / n)
     return {
@@ -99,6 +91,22 @@ def predicted_error(kin: FloatArray, cov_kin: FloatArray, q: FloatArray,
         "raw_rms_mm": float(np.sqrt(raw_ms) * 1e3),
         "aligned_rms_mm": float(np.sqrt(aligned_ms) * 1e3),
     }
+
+
+def rigid_basis(p: FloatArray) -> FloatArray:
+    """Orthonormal basis (3N, 6) of the rigid motions of points p (N, 3): three
+    translations and the rotations omega x (p - centroid), rows stacked x, y, z per
+    point."""
+    n = p.shape[0]
+    c = p - p.mean(axis=0)
+    rigid = np.zeros((3 * n, 6))
+    for k in range(3):
+        rigid[k::3, k] = 1.0
+    rigid[0::3, 4], rigid[0::3, 5] = c[:, 2], -c[:, 1]
+    rigid[1::3, 3], rigid[1::3, 5] = -c[:, 2], c[:, 0]
+    rigid[2::3, 3], rigid[2::3, 4] = c[:, 1], -c[:, 0]
+    qr, _ = np.linalg.qr(rigid)
+    return np.asarray(qr)
 
 
 def kin_covariance(cov_full: FloatArray) -> FloatArray:

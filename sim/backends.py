@@ -60,7 +60,8 @@ class SimIndicator(Indicator):
             self.twin.step(rest)
         value, contact = self.twin.indicator_value(window)
         self.last_status = contact.status
-        raw = f"{value * 1e3:+.4f} {contact.status}".encode()
+        # the twin knows which face the ball touches: kept in the raw frame (evaluation)
+        raw = f"{value * 1e3:+.4f} {contact.status} {contact.face or '-'}".encode()
         return value, raw, self.twin.time
 
     def _info(self) -> DeviceInfo:

@@ -38,6 +38,13 @@ import numpy as np
 import yaml
 from pydantic import BaseModel, ConfigDict, Field
 
+from calib.clearance import (
+    LINK_RADIUS_M,
+    LINK_SPAN,
+    TOOL_RADIUS_M,
+    TOOL_TIP_CLEARANCE_M,
+    fixture_boxes,
+)
 from calib.gauge import Gauge
 from calib.io import load_yaml_mapping, validate
 from calib.kinematics import I_TOOL, N_JOINTS, FloatArray, kin_index
@@ -169,21 +176,9 @@ def build_mjcf(robot: Robot, gauge: Gauge, planes: dict[str, tuple[FloatArray, f
              "  <worldbody>"]
     solref = f"{2 * dt:.6g} 1"
     solimp = "0.9999 0.9999 0.001 0.5 2"
-    for fid, (n, c) in planes.items():
-        face = gauge.faces[gauge.index(fid)]
-        centre = face.point + (c - float(n @ face.point)) * n
-        u = face.u - n * float(n @ face.u)
-        u /= np.linalg.norm(u)
-        rot = np.stack([u, np.cross(n, u), n], axis=1)
-        half = (face.size / 2) if face.size is not None else np.array([0.05, 0.05])
-        thick = 0.01
-        for pair in gauge.parallel:
-            a = gauge.faces[gauge.index(pair.a)]
-            if pair.b == fid and float(a.normal @ face.normal) > 0 and pair.separation > 0:
-                # a gauge block standing on its root face: a solid of its full length
-                thick = pair.separation / 2
-        lines.append(f'    <geom name="face_{fid}" type="box" size="{half[0]:.9g} {half[1]:.9g} '
-                     f'{thick:.9g}" pos="{_v(centre - thick * n)}" quat="{_quat(rot)}" '
+    for box in fixture_boxes(gauge, planes):
+        lines.append(f'    <geom name="face_{box.face}" type="box" size="{_v(box.half)}" '
+                     f'pos="{_v(box.centre)}" quat="{_quat(box.rot)}" '
                      f'contype="0" conaffinity="3" solref="{solref}" solimp="{solimp}" '
                      'rgba="0.6 0.6 0.7 1"/>')
     kin = robot.kin_vector()
@@ -198,7 +193,7 @@ def build_mjcf(robot: Robot, gauge: Gauge, planes: dict[str, tuple[FloatArray, f
         m = profile.physics.link_mass_kg[i]
         seg = np.array([a, 0.0, d])
         length = max(float(np.linalg.norm(seg)), 0.15)
-        r = 0.08 if i < 3 else 0.05
+        r = LINK_RADIUS_M[i]
         inertia = m * (3 * r * r + length * length) / 12.0
         gravcomp = "0" if eff.compliance else "1"
         lines += [f'{indent}<body name="link{i + 1}" pos="{_v(pos)}" quat="{_quat(rot)}" '
@@ -209,7 +204,7 @@ def build_mjcf(robot: Robot, gauge: Gauge, planes: dict[str, tuple[FloatArray, f
                   f'diaginertia="{inertia:.6g} {inertia:.6g} {m * r * r / 2:.6g}"/>']
         if np.linalg.norm(seg) > 1e-6:
             lines.append(f'{indent}  <geom name="link{i + 1}_geom" type="capsule" size="{r}" '
-                         f'fromto="{_v(seg * 0.15)} {_v(seg * 0.85)}" contype="2" '
+                         f'fromto="{_v(seg * LINK_SPAN[0])} {_v(seg * LINK_SPAN[1])}" contype="2" '
                          'rgba="0.9 0.5 0.1 1"/>')
         indent += "  "
     _, d6, a6, al6, be6 = kin[25:30]
@@ -219,6 +214,9 @@ def build_mjcf(robot: Robot, gauge: Gauge, planes: dict[str, tuple[FloatArray, f
     springref = -SPRING_FORCE_REST / k
     lines += [f'{indent}<body name="flange" pos="{_v(np.array([a6, 0.0, d6]))}" '
               f'quat="{_quat(_rx(al6) @ _ry(be6))}">',
+              f'{indent}  <geom name="tool_geom" type="capsule" size="{TOOL_RADIUS_M}" '
+              f'fromto="{tx:.9g} {ty:.9g} 0 {tx:.9g} {ty:.9g} '
+              f'{length - TOOL_TIP_CLEARANCE_M:.9g}" contype="2" rgba="0.3 0.3 0.3 1"/>',
               f'{indent}  <body name="plunger" pos="{_v(np.array([tx, ty, 0.0]))}" gravcomp="1">',
               f'{indent}    <joint name="plunger" type="slide" axis="0 0 -1" limited="true" '
               f'range="0 {PLUNGER_RANGE}" stiffness="{k:.9g}" springref="{springref:.9g}" '
@@ -323,6 +321,7 @@ class Twin:
                        for f in gauge.ids}
         self._links = {mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM,
                                          f"link{i + 1}_geom") for i in range(N_JOINTS)} - {-1}
+        self._links.add(mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, "tool_geom"))
         q0 = np.zeros(N_JOINTS) if initial_q is None else np.asarray(initial_q, dtype=float)
         self.motor = q0.copy()
         self.offset = np.zeros(N_JOINTS)  # repeatability: unobserved motor-to-link offset
@@ -350,6 +349,34 @@ class Twin:
         for _ in range(2000):
             mujoco.mj_step(self.model, self.data)
         self.data.time = 0.0
+
+    def rest(self, key: int) -> None:
+        """Put the cell at rest at the present motor command, as if it had waited there
+        long (plunger free, sagged servo equilibrium), and re-seed the twin's random
+        effects from (seed, key). A session calls this at the start of touch ``key`` so
+        that every touch is a function of the program and the seed only: a session
+        resumed after a crash gives the samples of an uninterrupted one. Simulation time
+        runs on (it is not part of a sample)."""
+        if self.traj is not None:
+            # a finished move ends at its target; an unfinished one (the retract after a
+            # fault did not complete) stops where the motors are
+            if self.time >= self.traj.end - 1e-9:
+                self.motor = self.traj.at(self.traj.end)[0]
+            self.traj = None
+        t = self.time
+        self.rng = np.random.default_rng([self.seed, 1_000_003, int(key)])
+        rep = np.radians(self.profile.effects.repeatability_deg)
+        self.offset = self.rng.normal(0.0, rep, N_JOINTS) if rep > 0 else np.zeros(N_JOINTS)
+        mujoco.mj_resetData(self.model, self.data)
+        self.data.qpos[:N_JOINTS] = self.motor + self.offset
+        self.data.ctrl[:N_JOINTS] = self.motor + self.offset
+        mujoco.mj_forward(self.model, self.data)
+        self._settle_static()
+        self.data.time = t
+        self.halted = False
+        self._sat_guard = True
+        self._col_guard = True
+        self.flags.clear()
 
     def step(self, duration: float) -> None:
         """Advance by ``duration`` s of simulation, following the commanded trajectory."""

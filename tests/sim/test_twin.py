@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 import yaml
 
+from calib.clearance import clearance, fixture_boxes, path_clearance
 from calib.gauge import Gauge, load_gauge
 from calib.synthetic import plan_touches, true_readings
 from sim.touch import TouchResult, lift, standoff, touch
@@ -47,7 +48,7 @@ def _twin(profile: str = "geometric-only", seed: int = 1, open_fixture: bool = F
 
 
 def _session(twin: Twin, faces: list[str], per_face: int, seed: int,
-             margin: float = 0.010) -> list[tuple[str, TouchResult]]:
+             margin: float = 0.010, clear: bool = False) -> list[tuple[str, TouchResult]]:
     rng = np.random.default_rng(seed)
     out = []
     for f in faces:
@@ -55,6 +56,14 @@ def _session(twin: Twin, faces: list[str], per_face: int, seed: int,
         q = plan_touches(twin.nominal, twin.gauge, f, per_face, rng, truth=twin.truth,
                          margin=margin)
         so, li = standoff(twin.nominal, q, 0.02), lift(twin.nominal, q, normal, 0.15)
+        if clear:
+            # keep the arm and the indicator body 15 mm off the fixture (nominal model)
+            boxes = fixture_boxes(twin.gauge)
+            own = np.array([[b.face == f for b in boxes]] * q.shape[0])
+            keep = ((clearance(twin.nominal, q, boxes, tool_skip=own, tool_min=0.005) >= 0.015)
+                    & (path_clearance(twin.nominal, li, so, boxes, tool_skip=own,
+                                      tool_min=0.005) >= 0.015))
+            q, so, li = q[keep], so[keep], li[keep]
         for k in range(q.shape[0]):
             out.append((f, touch(twin, q[k], so[k], speed=SPEED, accel=ACCEL, q_lift=li[k],
                                  settle=0.25)))
@@ -64,7 +73,7 @@ def _session(twin: Twin, faces: list[str], per_face: int, seed: int,
 @cache
 def _oracle_run() -> tuple[list[tuple[str, TouchResult]], Twin]:
     twin = _twin(open_fixture=True)
-    return _session(twin, ["plate", "angle_a", "angle_b"], 82, seed=3), twin
+    return _session(twin, ["plate", "angle_a", "angle_b"], 90, seed=3, clear=True), twin
 
 
 def test_readings_match_the_analytic_oracle() -> None:
@@ -72,12 +81,11 @@ def test_readings_match_the_analytic_oracle() -> None:
     reading equals the analytic one (true model, true face) within 1 um RMS, 3 um max,
     over at least 200 clean readings.
 
-    The touch planner here is the synthetic one (no collision checking), so some
-    touches end in a protective stop when a wrist link meets the fixture on the way
-    (measured: about 1 in 6 with these crude capsule links). Those are not readings:
-    each must carry its flag (nothing silently wrong). Collision-free pose programs are
-    issue 6."""
+    The poses come from the synthetic planner, kept 15 mm clear of the fixture on the
+    nominal model (:mod:`calib.clearance`); a touch that still ends in a protective
+    stop is not a reading and must carry its flag (nothing silently wrong)."""
     results, twin = _oracle_run()
+    print(f"oracle: {len(results)} attempted")
     ok = [r.status == "contact" and not r.flags for _, r in results]
     clean = [fr for fr, good in zip(results, ok, strict=True) if good]
     for (_f, r), good in zip(results, ok, strict=True):

@@ -1,0 +1,249 @@
+"""Optimal design of a touch program: which touches to make, chosen on the NOMINAL model.
+
+1. :func:`candidate_touches`: a large feasible set — touch points spread over every
+   face, tool tilt up to ``tilt_max`` with random azimuth and wrist spin, IK on the
+   nominal model within the joint limits (:func:`calib.synthetic.plan_touches`).
+   Feasibility beyond that (stand-off, collisions) is the caller's filter.
+2. :func:`greedy_design`: picks touches one at a time from the candidates, each time
+   the one that most improves the criterion, with rank-one updates of the posterior
+   covariance (prior included, so the first picks are well defined):
+
+   - ``"aligned"`` (default): the predicted RMS 3-D stylus error, after the best rigid
+     alignment, over evaluation poses (default: all candidates) — the figure the
+     true-accuracy check of a calibration reports (I-optimality);
+   - ``"D"``: the log-determinant of the information (D-optimality; O1 grows with it).
+
+3. :func:`check_program`: the identifiability and predicted accuracy of a program,
+   printed before the first motion.
+
+Units: SI inside (m, rad); the check's figures are in mm.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from calib.gauge import Gauge
+from calib.identifiability import Identifiability, analyse, consistent, weighted_jacobian
+from calib.kinematics import N_KIN, FloatArray, stylus_jacobian
+from calib.metrics import rigid_basis
+from calib.problem import Problem
+from calib.robot import Robot
+from calib.samples import Samples
+from calib.synthetic import plan_touches
+
+CRITERIA = ("aligned", "D")
+
+
+@dataclass(frozen=True)
+class Candidates:
+    """Candidate touches: face ids (C,), joint angles (C, 6) rad, planned readings (C,) m."""
+
+    face: np.ndarray
+    q: FloatArray
+    reading: FloatArray
+
+    def __len__(self) -> int:
+        return int(self.q.shape[0])
+
+    def subset(self, idx: np.ndarray) -> Candidates:
+        return Candidates(self.face[idx], self.q[idx], self.reading[idx])
+
+    def samples(self) -> Samples:
+        """As (planned) samples, for a Problem."""
+        n = len(self)
+        return Samples(sample_id=np.array([f"c{i:05d}" for i in range(n)]),
+                       face=np.asarray(self.face, dtype=str), q=self.q,
+                       reading=np.asarray(self.reading, dtype=float))
+
+
+def candidate_touches(nominal: Robot, gauge: Gauge, per_face: int, rng: np.random.Generator,
+                      *, tilt_max: float = float(np.radians(40)), margin: float = 0.01,
+                      small_face_margin: float = 0.003,
+                      preload: tuple[float, float] = (0.0, 0.0),
+                      faces: list[str] | None = None) -> Candidates:
+    """Up to ``per_face`` reachable touches per face (fewer where IK fails); a face
+    smaller than 4 margins uses ``small_face_margin`` (a gauge block's top)."""
+    faces = faces or list(gauge.ids)
+    fs, qs, rs = [], [], []
+    for fid in faces:
+        face = gauge.faces[gauge.index(fid)]
+        small = face.size is not None and float(np.min(face.size)) < 4 * margin
+        q = plan_touches(nominal, gauge, fid, per_face, rng, tilt_max, preload=preload,
+                         margin=small_face_margin if small else margin)
+        fs.append(np.full(q.shape[0], fid))
+        qs.append(q)
+        rs.append(np.full(q.shape[0], 0.5 * (preload[0] + preload[1])))
+    return Candidates(np.concatenate(fs), np.concatenate(qs).reshape(-1, 6),
+                      np.concatenate(rs))
+
+
+def _aligned_stylus_jacobian(problem: Problem, q: FloatArray, reading: FloatArray
+                             ) -> FloatArray:
+    """Stylus-point Jacobian (3E, n_free) per prior sigma, rigid motions projected out."""
+    kin = problem.space.nominal[:N_KIN]
+    p, j_kin, _ = stylus_jacobian(kin, q, reading)
+    e = p.shape[0]
+    g = np.zeros((3 * e, problem.n_params))
+    g[:, :N_KIN] = j_kin.reshape(3 * e, N_KIN)
+    idx = problem.space.free_index
+    g = g[:, idx] * problem.space.sigma[idx]
+    qr = rigid_basis(p)
+    return np.asarray(g - qr @ (qr.T @ g))
+
+
+@dataclass
+class Design:
+    """The chosen candidate indices, in pick order, and the criterion after each pick."""
+
+    picks: list[int]
+    criterion: str
+    history: list[float] = field(default_factory=list)
+    unit: str = ""
+
+
+def greedy_design(problem: Problem, candidates: Candidates, n: int, *,
+                  criterion: str = "aligned", eval_q: FloatArray | None = None,
+                  eval_reading: FloatArray | None = None,
+                  required: list[int] | None = None, exchange: int = 400) -> Design:
+    """Pick ``n`` candidates greedily (a candidate at most once).
+
+    ``problem`` gives the parameter space, prior, noise and constraint rows (its own
+    samples are ignored). ``required`` candidates are taken first. History: for
+    'aligned' the predicted aligned RMS error over the evaluation poses (mm), for 'D'
+    the log-determinant of the posterior information per prior sigma. The 'aligned'
+    design starts from the D-optimal greedy and improves it by up to ``exchange`` swaps.
+    """
+    if criterion not in CRITERIA:
+        raise ValueError(f"criterion must be one of {CRITERIA}, got '{criterion}'")
+    cand = problem.with_samples(candidates.samples())
+    x0 = problem.space.nominal
+    rows = weighted_jacobian(consistent(cand, x0), x0)       # (C + K, n) per sigma
+    n_c = len(candidates)
+    j, jc = rows[:n_c], rows[n_c:]
+    nf = j.shape[1]
+    info = np.eye(nf) + jc.T @ jc
+    p: FloatArray = np.asarray(np.linalg.inv(info), dtype=float)
+    if criterion == "aligned":
+        eq = candidates.q if eval_q is None else eval_q
+        er = candidates.reading if eval_reading is None else eval_reading
+        g = _aligned_stylus_jacobian(problem, eq, np.zeros(eq.shape[0]) if er is None else er)
+        a = g.T @ g / eq.shape[0]                             # mean square per unit P
+    taken = np.zeros(n_c, dtype=bool)
+    design = Design([], criterion, unit="mm" if criterion == "aligned" else "")
+
+    def take(k: int) -> None:
+        nonlocal p
+        pj = p @ j[k]
+        p = p - np.outer(pj, pj) / (1.0 + j[k] @ pj)
+        taken[k] = True
+        design.picks.append(int(k))
+        if criterion == "aligned":
+            design.history.append(float(np.sqrt(max(np.sum(a * p), 0.0)) * 1e3))
+        else:
+            design.history.append(float(-np.linalg.slogdet(p)[1]))
+
+    for k in required or []:
+        take(k)
+    # greedy on D first: it spreads the touches over every direction (a greedy on the
+    # aligned error alone is myopic: on the reference gauge it put 77 of 80 touches on
+    # one face, predicting 0.074 mm against 0.009 mm for 80 random ones)
+    while len(design.picks) < min(n, n_c):
+        pj = j @ p                                            # (C, n)
+        gain = np.log(1.0 + np.sum(pj * j, axis=1))           # increase of log det
+        gain[taken] = -np.inf
+        take(int(np.argmax(gain)))
+    if criterion == "aligned":
+        p = _exchange(j, p, a, taken, design, fixed=len(required or []), rounds=exchange)
+        design.history.append(float(np.sqrt(max(np.sum(a * p), 0.0)) * 1e3))
+    return design
+
+
+def _exchange(j: FloatArray, p: FloatArray, a: FloatArray, taken: np.ndarray, design: Design,
+              fixed: int, rounds: int) -> FloatArray:
+    """Fedorov-style exchange on trace(A P): swap the design point whose removal costs
+    least for the candidate whose addition gains most, while that lowers the criterion.
+    Rank-one down- and up-dates of P; ``design.picks`` is edited in place."""
+    for _ in range(rounds):
+        picks = np.array(design.picks[fixed:], dtype=int)
+        if picks.size == 0:
+            break
+        pj = j[picks] @ p
+        lev = np.sum(pj * j[picks], axis=1)
+        loss = np.sum((pj @ a) * pj, axis=1) / np.maximum(1.0 - lev, 1e-12)
+        out = int(np.argmin(loss))
+        k_out = int(picks[out])
+        v = pj[out]
+        p_minus = p + np.outer(v, v) / max(1.0 - lev[out], 1e-12)
+        qj = j @ p_minus
+        gain = np.sum((qj @ a) * qj, axis=1) / (1.0 + np.sum(qj * j, axis=1))
+        gain[taken] = -np.inf
+        k_in = int(np.argmax(gain))
+        if not gain[k_in] > loss[out] * (1.0 + 1e-9):
+            break
+        w = qj[k_in]
+        p = p_minus - np.outer(w, w) / (1.0 + w @ j[k_in])
+        taken[k_out], taken[k_in] = False, True
+        design.picks[fixed + out] = k_in
+    return p
+
+
+@dataclass(frozen=True)
+class ProgramCheck:
+    """What a program can identify and how well, before any motion."""
+
+    ident: Identifiability
+    predicted_aligned_mm: float
+    predicted_raw_mm: float
+    noise_mm: float
+    n_touches: int
+    missing: tuple[str, ...]
+
+    def lines(self) -> list[str]:
+        """Human-readable summary (units in the text)."""
+        out = [f"program: {self.n_touches} touches; {self.ident.rank} of "
+               f"{len(self.ident.names)} estimated parameters identifiable "
+               f"(condition {self.ident.condition_number:.3g})"]
+        if self.ident.combinations:
+            out.append("not identifiable (held at the prior): "
+                       + "; ".join(self.ident.combinations))
+        out.append(f"predicted 3-D error at the touch poses after calibration: "
+                   f"{self.predicted_aligned_mm:.4f} mm RMS after the best rigid alignment "
+                   f"(noise {self.noise_mm * 1e3:.1f} um per touch; geometric errors only)")
+        if self.missing:
+            out.append("LOST compared with the whole candidate set: " + "; ".join(self.missing))
+        return out
+
+
+def check_program(problem: Problem, samples: Samples, reference: Identifiability | None = None
+                  ) -> ProgramCheck:
+    """Identifiability of ``samples`` (planned touches) in ``problem``'s space and the
+    predicted error of the fit at those poses. ``reference`` (e.g. the analysis of the
+    whole candidate set) names what the program loses against it."""
+    prob = problem.with_samples(samples)
+    x0 = prob.space.nominal
+    ident = analyse(prob, x0)
+    jw = weighted_jacobian(consistent(prob, x0), x0)
+    nf = jw.shape[1]
+    p = np.linalg.inv(np.eye(nf) + jw.T @ jw)
+    g = _aligned_stylus_jacobian(prob, samples.q, samples.reading)
+    e = samples.q.shape[0]
+    aligned = float(np.sqrt(max(np.sum((g @ p) * g) / max(e, 1), 0.0)) * 1e3)
+    kin = x0[:N_KIN]
+    _, jk, _ = stylus_jacobian(kin, samples.q, samples.reading)
+    idx = prob.space.free_index
+    graw = np.zeros((3 * e, prob.n_params))
+    graw[:, :N_KIN] = jk.reshape(3 * e, N_KIN)
+    graw = graw[:, idx] * prob.space.sigma[idx]
+    raw = float(np.sqrt(max(np.sum((graw @ p) * graw) / max(e, 1), 0.0)) * 1e3)
+    missing: tuple[str, ...] = ()
+    if reference is not None and e < reference.rank:
+        missing = (f"{e} touches cannot identify the {reference.rank} parameters the gauge "
+                   f"can (plan {2 * reference.rank} or more)",)
+    elif reference is not None and ident.rank < reference.rank:
+        ref = set(reference.combinations)
+        missing = tuple(c for c in ident.combinations if c not in ref) or (
+            f"rank {ident.rank} < {reference.rank}",)
+    return ProgramCheck(ident, aligned, raw, problem.noise * 1e3, e, missing)
