@@ -57,6 +57,38 @@ def _split(samples: Samples, seed: int) -> tuple[Samples, Samples, str]:
             f"seeded: {int(np.sum(split == 'test'))} of {len(samples)} held out (seed {seed})")
 
 
+def _screen(args: argparse.Namespace, problem: Problem, test: Samples
+            ) -> tuple[Problem, Samples, dict[str, Any]]:
+    """Gross-error screening of the training touches (and the held-out ones against the
+    screened fit); prints what was rejected and why, returns what the report keeps."""
+    from calib.fit import screen_outliers
+
+    info: dict[str, Any] = {"reject_sigma": args.reject_sigma, "rejected_train": [],
+                            "rejected_test": []}
+    if not args.reject_sigma or args.reject_sigma <= 0:
+        return problem, test, info
+    with console.status("screening for gross errors ..."):
+        sc = screen_outliers(problem, threshold=args.reject_sigma)
+    clean = problem.with_samples(sc.kept)
+    info["robust_sigma_mm"] = sc.sigma_m * 1e3
+    info["rejected_train"] = [{"sample_id": i, "residual_mm": r, "score": z}
+                              for i, r, z in sc.rejected]
+    if len(test):
+        fit = fit_lm(clean, noise="auto")
+        r = clean.with_samples(test).residuals(fit.x)
+        bad = np.abs(r) > args.reject_sigma * sc.sigma_m
+        info["rejected_test"] = [{"sample_id": str(test.sample_id[k]),
+                                  "residual_mm": float(r[k] * 1e3)} for k in np.flatnonzero(bad)]
+        test = test.subset(~bad)
+    for key, what in (("rejected_train", "training"), ("rejected_test", "held-out")):
+        for e in info[key]:
+            console.print(f"[yellow]rejected[/yellow] {what} touch {e['sample_id']}: residual "
+                          f"{e['residual_mm']:+.4f} mm, over {args.reject_sigma:g} robust "
+                          f"sigma ({sc.sigma_m * 1e3:.4f} mm) — a gross error (e.g. off a "
+                          "face's edge)")
+    return clean, test, info
+
+
 def print_identifiability(ident: Identifiability, warnings: list[str]) -> None:
     """Human summary of an identifiability analysis."""
     console.print(f"[bold]Identifiability[/bold] of {len(ident.names)} estimated parameters "
@@ -124,6 +156,8 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     train, test, split_text = _split(samples, args.seed)
     noise = args.noise_mm if args.noise_mm == "auto" else float(args.noise_mm) / 1000.0
     problem = Problem(robot, gauge, train, prior=_prior(args))
+    problem, test, screening = _screen(args, problem, test)
+    train = problem.samples
     test_problem = problem.with_samples(test)
     ident = analyse(problem, rtol=args.rtol)
     print_identifiability(ident, warnings_for(problem, ident))
@@ -135,6 +169,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     methods = {args.method: method_entry(problem, fit, ev)}
     report = build_report(problem, ident, methods, inputs_block(
         args.robot, args.gauge, args.samples, len(train), len(test), split_text))
+    report["screening"] = screening
     rep, yml = write_results(args.out, problem, fit, report, args.method)
     print_summary(args.method, fit.converged, ev, time.perf_counter() - t0, fit.iterations)
     console.print(f"wrote {rep} and {yml}")
@@ -164,6 +199,8 @@ def cmd_compare(args: argparse.Namespace) -> int:
         raise DataError(f"--method {args.method} must be one of the compared methods")
     train, test, split_text = _split(samples, args.seed)
     problem = Problem(robot, gauge, train, prior=_prior(args), noise=args.noise_mm / 1000.0)
+    problem, test, screening = _screen(args, problem, test)
+    train = problem.samples
     test_problem = problem.with_samples(test)
     ident = analyse(problem, rtol=args.rtol)
     print_identifiability(ident, warnings_for(problem, ident))
@@ -194,6 +231,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
     entries = {m: method_entry(problem, o.fit, o.evaluation) for m, o in outcomes.items()}
     report = build_report(problem, ident, entries, inputs_block(
         args.robot, args.gauge, args.samples, len(train), len(test), split_text))
+    report["screening"] = screening
     rep, yml = write_results(out, problem, outcomes[args.method].fit, report, args.method)
     console.print(md)
     console.print(f"wrote {out / 'comparison.md'}, {out / 'comparison.json'}, {rep}, {yml} "
@@ -228,6 +266,45 @@ def cmd_devices(args: argparse.Namespace) -> int:
         console.print(f"  joints (deg): [{q}]  flags: {sorted(st.flags) or 'none'}  "
                       f"state: {dev.robot.state.value} (motion refused until activated)")
     console.print("devices closed")
+    return 0
+
+
+def review_rrd(path: Path) -> tuple[dict[str, int], set[str]]:
+    """Rows per entity path and the timelines of an .rrd file."""
+    from rerun.chunk import RrdReader
+
+    if not path.exists():
+        raise DataError(f"{path}: no such recording")
+    rows: dict[str, int] = {}
+    timelines: set[str] = set()
+    try:
+        for c in RrdReader(str(path)).stream().to_chunks():
+            rows[str(c.entity_path)] = rows.get(str(c.entity_path), 0) + c.num_rows
+            timelines.update(c.timeline_names)
+    except Exception as err:  # rerun raises its own error types for a damaged file
+        raise DataError(f"{path}: not a readable Rerun recording ({err})") from None
+    return rows, timelines
+
+
+def cmd_review(args: argparse.Namespace) -> int:
+    """What a session's (or a calibration's) .rrd holds, and how to open it."""
+    path = Path(args.rrd)
+    rows, timelines = review_rrd(path)
+    t = Table(title=f"{path}: {len(rows)} entities, timelines {', '.join(sorted(timelines))}")
+    t.add_column("entity path")
+    t.add_column("rows", justify="right")
+    for k in sorted(rows):
+        t.add_row(k, str(rows[k]))
+    console.print(t)
+    rerun_bin = Path(sys.executable).with_name("rerun")
+    console.print(
+        "open it:\n"
+        f"  on a desktop:        {rerun_bin} {path}\n"
+        f"  in a browser:        {rerun_bin} --serve-web {path}   (then the printed "
+        "http://localhost URL; forward the port from a headless machine)\n"
+        "  the session's 3-D view: session/robot (arm capsules, stylus), session/gauge "
+        "(faces, solids), session/touches/<status>; time series: session/reading_mm, "
+        "session/joints; timeline 'touch' = program index")
     return 0
 
 
@@ -308,6 +385,9 @@ def build_parser() -> argparse.ArgumentParser:
     k.add_argument("--truth", help="TRUE robot YAML (synthetic data / twin) for true 3-D error")
     k.add_argument("--noise-mm", type=_noise, default="auto",
                    help="residual noise for weighting, mm, or 'auto' (default)")
+    k.add_argument("--reject-sigma", type=float, default=6.0,
+                   help="reject touches whose leave-one-out residual exceeds this many "
+                   "robust sigmas, one at a time, at most 5%% (0 = keep all; default 6)")
     k.add_argument("--seed", type=int, default=0, help="seed of the train/test split")
     k.set_defaults(func=cmd_calibrate)
 
@@ -320,6 +400,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="whose result becomes robot_calibrated.yaml (default sckf+lm)")
     m.add_argument("--noise-mm", type=float, default=0.005,
                    help="residual noise all methods weight with, mm (default 0.005)")
+    m.add_argument("--reject-sigma", type=float, default=6.0,
+                   help="reject touches whose leave-one-out residual exceeds this many "
+                   "robust sigmas, one at a time, at most 5%% (0 = keep all; default 6)")
     m.add_argument("--seed", type=int, default=0, help="seed of the split and the methods")
     m.set_defaults(func=cmd_compare)
 
@@ -327,6 +410,10 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--rig", required=True, help="rig YAML (configs/rigs/)")
     d.add_argument("--timeout", type=float, default=2.0, help="reading timeout, s")
     d.set_defaults(func=cmd_devices)
+
+    r = sub.add_parser("review", help="list what an .rrd recording holds, and how to open it")
+    r.add_argument("rrd", help="session.rrd or calibration.rrd")
+    r.set_defaults(func=cmd_review)
 
     s = sub.add_parser("synth", help="make a synthetic data set with a known truth")
     s.add_argument("--robot", required=True)

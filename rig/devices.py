@@ -26,6 +26,11 @@ class Devices:
         """Writes the twin's truth (evaluation only), where the rig has a twin."""
         return getattr(self.services, "truth_writer", None)
 
+    @property
+    def begin_touch(self) -> Callable[[int], None] | None:
+        """A twin's per-touch reset (repeatable sessions); None on hardware."""
+        return getattr(self.services, "begin_touch", None)
+
 
 @contextlib.contextmanager
 def rig_devices(rig: RigConfig, indicator_source: Any = None) -> Iterator[Devices]:

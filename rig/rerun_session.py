@@ -2,15 +2,19 @@
 
 Entity paths (timeline ``touch`` = program index):
 
-- ``session/gauge/<face>`` (static): the nominal face outlines.
+- ``session/gauge/<face>`` (static): the nominal face outlines;
+  ``session/gauge/solids`` (static): the fixture boxes the planner keeps clear of.
 - ``session/robot/links``: the arm's joint origins as a line strip, nominal model at the
-  recorded joint angles.
+  recorded joint angles; ``session/robot/arm``: the arm's collision capsules (links and
+  indicator body, :mod:`calib.clearance`) at the same angles.
 - ``session/robot/stylus``: the stylus-ball centre (nominal model, recorded reading).
 - ``session/touches/<status>``: every touch point so far, one colour per status.
 - ``session/reading_mm``, ``session/joints/q<k>_deg``: time series.
 
 Positions are in metres (Rerun's 3-D view), readings and angles in the units in the
-path.
+path. The file sink is always on; ``viewer`` (a Rerun gRPC URL, e.g.
+``rerun+http://127.0.0.1:9876/proxy`` of a running ``rerun`` viewer) streams the same
+recording live.
 """
 
 from __future__ import annotations
@@ -20,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from calib.clearance import fixture_boxes, link_segments
 from calib.gauge import Gauge
 from calib.kinematics import chain, stylus
 from calib.robot import Robot
@@ -33,12 +38,16 @@ COLOURS = {"ok": (40, 180, 60), "no contact": (120, 120, 120), "saturated": (220
 class SessionLogger:
     """Progress callback for :class:`rig.session.Session` that logs to an .rrd file."""
 
-    def __init__(self, path: str | Path, nominal: Robot, gauge: Gauge) -> None:
+    def __init__(self, path: str | Path, nominal: Robot, gauge: Gauge,
+                 viewer: str | None = None) -> None:
         import rerun as rr
 
         self.rr = rr
         self.rec = rr.RecordingStream("dialcal_session")
-        self.rec.set_sinks(rr.FileSink(str(path)))
+        sinks: list[Any] = [rr.FileSink(str(path))]
+        if viewer:
+            sinks.append(rr.GrpcSink(viewer))
+        self.rec.set_sinks(*sinks)
         self.nominal = nominal
         self.points: dict[str, list[np.ndarray]] = {}
         for face in gauge.faces:
@@ -47,6 +56,11 @@ class SessionLogger:
             c = face.point
             corners = np.array([c - u - v, c + u - v, c + u + v, c - u + v, c - u - v])
             self.rec.log(f"session/gauge/{face.id}", rr.LineStrips3D([corners]), static=True)
+        boxes = fixture_boxes(gauge)
+        self.rec.log("session/gauge/solids", rr.Boxes3D(
+            centers=[b.centre for b in boxes], half_sizes=[b.half for b in boxes],
+            quaternions=[_quat_xyzw(b.rot) for b in boxes], labels=[b.face for b in boxes],
+            colors=[(150, 150, 170)]), static=True)
 
     def __call__(self, rec: TouchRecord) -> None:
         rr = self.rr
@@ -59,6 +73,8 @@ class SessionLogger:
         self.rec.log("session/robot/links",
                      rr.LineStrips3D([np.vstack([frames[:, :3, 3], tip])]))
         self.rec.log("session/robot/stylus", rr.Points3D([tip], radii=0.004))
+        a, b, r = link_segments(self.nominal, q)
+        self.rec.log("session/robot/arm", _capsules(rr, a[0], b[0], r))
         self.points.setdefault(rec.status, []).append(tip)
         colour = COLOURS.get(rec.status, (0, 0, 0))
         key = rec.status.replace(" ", "_")
@@ -74,6 +90,26 @@ class SessionLogger:
         """Flush and close the file (disconnect writes the .rrd footer)."""
         self.rec.flush()
         self.rec.disconnect()
+
+
+def _quat_xyzw(rot: np.ndarray) -> np.ndarray:
+    """Quaternion (x, y, z, w) of a rotation matrix (3, 3)."""
+    from scipy.spatial.transform import Rotation
+
+    return np.asarray(Rotation.from_matrix(rot).as_quat())
+
+
+def _capsules(rr: Any, a: np.ndarray, b: np.ndarray, r: np.ndarray) -> Any:
+    """Rerun capsules from segments a -> b (K, 3) with radii (K,)."""
+    from scipy.spatial.transform import Rotation
+
+    d = b - a
+    length = np.linalg.norm(d, axis=1)
+    z = np.array([0.0, 0.0, 1.0])
+    quats = [Rotation.align_vectors([di / max(li, 1e-12)], [z])[0].as_quat()
+             for di, li in zip(d, length, strict=True)]
+    return rr.Capsules3D(lengths=length, radii=r, translations=a, quaternions=quats,
+                         colors=[(230, 130, 30)])
 
 
 def chained(*callbacks: Any) -> Any:

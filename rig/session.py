@@ -1,11 +1,8 @@
 """The jog-and-measure session, automated: one ``Session`` drives any backend set.
 
-A pose program is planned on the NOMINAL model only (the session never sees a truth):
-for each touch, the pose where the nominal stylus just touches the nominal face, a
-stand-off 10 mm back along the tool axis, an end pose 12 mm past the touch, and a lift
-pose clear of the face. A touch then is:
+The program (:mod:`rig.program`) is planned on the NOMINAL model. A touch is:
 
-1. travel: lift pose, stand-off (fast);
+1. travel: via poses (if any), lift pose, stand-off (fast);
 2. approach: along the stand-off -> end line in 1 mm steps while watching the
    indicator; at the first contact (> 0.2 mm) one move of the remaining distance to the
    target preload (inside the window, default 3-8 mm of the 12.7 mm travel);
@@ -17,80 +14,35 @@ No contact along the whole line is 'no contact'; an over-range reading is 'satur
 a motion the limits refuse is 'refused' (nothing was sent);
 a controller fault (e.g. the twin's protective stop on a collision) is 'fault' and the
 link is re-activated. None of these stops the session.
-
-This is the first slice of issue 6: no optimal design of the program yet (touches are
-spread at random over each face), no manual jog mode, no live Rerun logging.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
 
 import numpy as np
 
 from calib.errors import DeviceError, RangeError, SafetyError
-from calib.gauge import Gauge
 from calib.kinematics import FloatArray
-from calib.poses import lift, standoff
-from calib.robot import Robot
-from calib.synthetic import plan_touches
 from drivers.base import Indicator, LinkState, RobotLink
+from rig.program import Program, TouchTarget, generate_program
 from rig.store import SessionStore, TouchRecord
-
-
-@dataclass(frozen=True)
-class TouchTarget:
-    """One planned touch (joint angles rad)."""
-
-    index: int
-    face: str
-    q_touch: FloatArray
-    q_standoff: FloatArray
-    q_end: FloatArray
-    q_lift: FloatArray
-    preload: float
-
-
-def generate_program(nominal: Robot, gauge: Gauge, n_touches: int, seed: int = 0, *,
-                     faces: list[str] | None = None, tilt_max_deg: float = 40.0,
-                     margin: float = 0.01, small_face_margin: float = 0.003,
-                     window: tuple[float, float] = (0.003, 0.008)) -> list[TouchTarget]:
-    """Touches spread over the faces (equal shares), planned on the nominal model."""
-    rng = np.random.default_rng(seed)
-    faces = faces or list(gauge.ids)
-    per = [n_touches // len(faces) + (1 if i < n_touches % len(faces) else 0)
-           for i in range(len(faces))]
-    out: list[TouchTarget] = []
-    for fid, k in zip(faces, per, strict=True):
-        face = gauge.faces[gauge.index(fid)]
-        small = face.size is not None and float(np.min(face.size)) < 4 * margin
-        q = plan_touches(nominal, gauge, fid, k, rng, np.radians(tilt_max_deg),
-                         preload=(0.0, 0.0), margin=small_face_margin if small else margin)
-        so = standoff(nominal, q, 0.010)
-        end = standoff(nominal, q, -0.012)
-        li = lift(nominal, q, face.normal, 0.12)
-        # every pose of a touch must be inside the joint limits, or the touch is dropped
-        ok = (nominal.within_limits(so) & nominal.within_limits(end)
-              & nominal.within_limits(li))
-        q, so, end, li = q[ok], so[ok], end[ok], li[ok]
-        for i in range(q.shape[0]):
-            out.append(TouchTarget(len(out), fid, q[i], so[i], end[i], li[i],
-                                   float(rng.uniform(window[0] + 0.0005, window[1] - 0.0005))))
-    return out
 
 
 class Session:
     """Run a program on an indicator and a robot link, into a store."""
 
-    def __init__(self, indicator: Indicator, robot: RobotLink, program: list[TouchTarget],
+    def __init__(self, indicator: Indicator, robot: RobotLink,
+                 program: Program | list[TouchTarget],
                  store: SessionStore, *, speed: FloatArray, approach_speed: float = 0.05,
                  window: tuple[float, float] = (0.003, 0.008), contact_mm: float = 0.2,
                  stable_k: int = 3, stable_tol: float = 2e-6, settle_timeout: float = 3.0,
-                 progress: Callable[[TouchRecord], None] | None = None) -> None:
+                 progress: Callable[[TouchRecord], None] | None = None,
+                 begin_touch: Callable[[int], None] | None = None,
+                 home: FloatArray | None = None) -> None:
         self.indicator = indicator
         self.robot = robot
-        self.program = program
+        self.program = list(program)
         self.store = store
         self.speed = np.asarray(speed, dtype=float)
         self.approach_speed = approach_speed
@@ -100,19 +52,38 @@ class Session:
         self.stable_tol = stable_tol
         self.settle_timeout = settle_timeout
         self.progress = progress
+        self.begin_touch = begin_touch
+        self.home = np.zeros(6) if home is None else np.asarray(home, dtype=float)
+        self.interrupted = False
 
     def run(self) -> dict[str, int]:
-        """All touches not yet in the store (a resume continues where it stopped)."""
+        """All touches not yet in the store (a resume continues where it stopped).
+
+        On a resume the robot first goes to where the interrupted run was between
+        touches (the lift pose of the last touch before the first missing one), so each
+        touch starts from the same pose either way. Ctrl-C (KeyboardInterrupt) stops the
+        robot first; the touch in progress is not recorded, every committed one stays,
+        and the interrupt is re-raised (``interrupted`` is set)."""
         done = self.store.done()
         self.indicator.open()
         self.robot.activate()
-        for t in self.program:
-            if t.index in done:
-                continue
-            rec = self._touch(t)
-            self.store.add(rec)  # committed before it is counted or shown
-            if self.progress is not None:
-                self.progress(rec)
+        todo = [t for t in self.program if t.index not in done]
+        try:
+            if todo and done:
+                before = [t for t in self.program if t.index < todo[0].index]
+                if before:
+                    self._move(before[-1].q_lift, self.speed)
+            for t in todo:
+                if self.begin_touch is not None:
+                    self.begin_touch(t.index)
+                rec = self._touch(t)
+                self.store.add(rec)  # committed before it is counted or shown
+                if self.progress is not None:
+                    self.progress(rec)
+        except KeyboardInterrupt:
+            self.interrupted = True
+            self.robot.stop()   # motion first: the store has every committed touch already
+            raise
         return self.store.counts()
 
     # ------------------------------------------------------------------ one touch
@@ -148,7 +119,7 @@ class Session:
         return rec
 
     def _approach(self, t: TouchTarget) -> TouchRecord:
-        for q in (t.q_lift, t.q_standoff):
+        for q in (*t.via, t.q_lift, t.q_standoff):
             if not self._move(q, self.speed):
                 return self._record(t, "fault", None, flags=("travel",))
         path = t.q_end - t.q_standoff
@@ -168,18 +139,30 @@ class Session:
         return self._record(t, "no contact", None)
 
     def _settle(self, t: TouchTarget) -> TouchRecord:
-        t0 = self.robot.clock()
-        values: list[float] = []
-        raw = b""
-        while self.robot.clock() - t0 < self.settle_timeout:
-            r = self.indicator.read()
-            raw = r.raw
-            values.append(r.value)
-            recent = values[-self.stable_k:]
-            if (len(recent) == self.stable_k and max(recent) - min(recent) <= self.stable_tol
-                    and self.robot.is_stationary()):
-                value = float(np.mean(recent))
-                lo, hi = self.window
-                status = "ok" if lo <= value <= hi else "out of window"
-                return self._record(t, status, value, raw)
-        return self._record(t, "unstable", values[-1] if values else None, raw)
+        status, value, raw = settle(self.indicator, self.robot, k=self.stable_k,
+                                    tol=self.stable_tol, timeout=self.settle_timeout,
+                                    window=self.window)
+        return self._record(t, status, value, raw)
+
+
+def settle(indicator: Indicator, robot: RobotLink, *, k: int, tol: float, timeout: float,
+           window: tuple[float, float]) -> tuple[str, float | None, bytes]:
+    """Wait until the robot is stationary and ``k`` consecutive readings agree within
+    ``tol`` m (then their mean), at most ``timeout`` s on the robot's clock. Status
+    'ok', 'out of window' (stable, outside the preload window) or 'unstable' (then the
+    last reading); also the last raw frame."""
+    t0 = robot.clock()
+    values: list[float] = []
+    raw = b""
+    while robot.clock() - t0 < timeout:
+        r = indicator.read()
+        raw = r.raw
+        values.append(r.value)
+        recent = values[-k:]
+        if len(recent) == k and max(recent) - min(recent) <= tol and robot.is_stationary():
+            value = float(np.mean(recent))
+            return ("ok" if window[0] <= value <= window[1] else "out of window"), value, raw
+    return "unstable", (values[-1] if values else None), raw
+
+
+__all__ = ["Session", "TouchTarget", "generate_program", "settle"]

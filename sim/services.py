@@ -24,6 +24,8 @@ class Services:
     robot_options: dict[str, Any]
     running: list[Any] = field(default_factory=list)
     truth_writer: Callable[[Path], Path] | None = None
+    #: the twin's per-touch reset (:meth:`sim.twin.Twin.rest`), for repeatable sessions
+    begin_touch: Callable[[int], None] | None = None
     describe: dict[str, Any] = field(default_factory=dict)
 
 
@@ -52,6 +54,7 @@ def start_for_rig(*, twin: dict[str, Any] | None, emulate: bool, indicator: dict
                     load_profile(paths["profile"]), seed=twin.get("seed"))
         register_twin(str(twin.get("name", "main")), cell)
         svc.truth_writer = lambda folder: cell.write_truth(folder)[0]
+        svc.begin_touch = cell.rest
         svc.describe = cell.describe()
     if emulate:
         from sim.emulators.controller import ControllerEmulator

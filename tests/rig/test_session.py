@@ -27,7 +27,7 @@ def test_session_commits_every_touch_once_and_resumes(tmp_path: Path) -> None:
     logger = SessionLogger(tmp_path / "session.rrd", nominal, gauge)
     with rig_devices(rig) as dev:
         store = SessionStore(db, meta={"rig": rig.text})
-        first = Session(dev.indicator, dev.robot, program[:7], store,
+        first = Session(dev.indicator, dev.robot, program.touches[:7], store,
                         speed=rig.limits.speed_max,
                         progress=chained(lambda r: seen.append(r.program_index), logger))
         first.run()
@@ -51,14 +51,13 @@ def test_session_commits_every_touch_once_and_resumes(tmp_path: Path) -> None:
     np.testing.assert_allclose(back.q, s.q, atol=1e-9)
     assert set(back.face) <= {"plate", "angle_b"} and back.split is not None
     # the .rrd holds the expected entities: one reading per ok touch, joints per touch
-    from rerun.chunk import RrdReader
+    from rig.cli import review_rrd
 
-    rows: dict[str, int] = {}
-    for c in RrdReader(str(tmp_path / "session.rrd")).stream().to_chunks():
-        rows[str(c.entity_path)] = rows.get(str(c.entity_path), 0) + c.num_rows
+    rows, timelines = review_rrd(tmp_path / "session.rrd")
     n = len(program)
     assert rows["/session/joints/q1_deg"] == n and rows["/session/robot/stylus"] == n
+    assert rows["/session/robot/arm"] == n and "touch" in timelines
     assert rows["/session/reading_mm"] == sum(1 for r in store.records()
                                               if r.reading is not None)
     assert rows["/session/touches/ok"] == counts["ok"]
-    assert {"/session/gauge/plate", "/session/gauge/angle_b"} <= set(rows)
+    assert {"/session/gauge/plate", "/session/gauge/angle_b", "/session/gauge/solids"} <= set(rows)

@@ -1,0 +1,100 @@
+#!/usr/bin/env python3
+"""Study (issue 6, target 2): a DESIGNED program of 80 touches against 160 and 80
+random touches from the same feasible candidate set, each run as a session on the twin
+(default profile: sag, scatter, noise, outliers) and calibrated with LM.
+
+The figure is the true 3-D stylus error (mm RMS, after the best rigid alignment) at a
+common held-out set of feasible touch poses, medians over program seeds; the baseline
+(random 160) runs in the same process on the same twin truth.
+
+    .venv/bin/python benchmarks/design_study.py [--seeds 3] [--n 80]
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from calib.fit import fit_lm, screen_outliers
+from calib.gauge import load_gauge
+from calib.metrics import position_error
+from calib.problem import Problem
+from calib.robot import load_robot
+from rig.config import load_rig
+from rig.devices import rig_devices
+from rig.program import generate_program, program_check, reference_candidates
+from rig.session import Session
+from rig.store import SessionStore
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def run(design: str, n: int, seed: int, rig_path: Path, eval_q: np.ndarray,
+        eval_r: np.ndarray) -> dict[str, float]:
+    rig = load_rig(rig_path)
+    assert rig.twin is not None
+    nominal = load_robot(ROOT / rig.twin["robot"])
+    gauge = load_gauge(ROOT / rig.twin["gauge"])
+    program = generate_program(nominal, gauge, n, seed=seed, design=design)
+    predicted = program_check(nominal, gauge, program).predicted_aligned_mm
+    with tempfile.TemporaryDirectory() as tmp, rig_devices(rig) as dev:
+        store = SessionStore(Path(tmp) / "s.sqlite")
+        t0 = time.perf_counter()
+        counts = Session(dev.indicator, dev.robot, program, store,
+                         speed=rig.limits.speed_max, begin_touch=dev.begin_touch).run()
+        wall = time.perf_counter() - t0
+        cell = dev.robot.clock()
+        truth = load_robot(dev.truth_writer(Path(tmp)))  # type: ignore[misc]
+        samples = store.export_samples(Path(tmp) / "samples.csv", n_test=0)
+        store.close()
+    # as dialcal calibrate does: gross errors (a touch off the block's edge) rejected first
+    screened = screen_outliers(Problem(nominal, gauge, samples))
+    problem = Problem(nominal, gauge, screened.kept)
+    fit = fit_lm(problem, noise="auto")
+    err = position_error(problem.robot_at(fit.x), truth, eval_q, eval_r)
+    return {"ok": counts.get("ok", 0), "faults": counts.get("fault", 0),
+            "rejected": len(screened.rejected),
+            "aligned_mm": err["aligned_rms_mm"], "predicted_mm": predicted,
+            "cell_s": cell, "wall_s": wall}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seeds", type=int, default=5)
+    ap.add_argument("--n", type=int, default=80)
+    ap.add_argument("--rig", default=str(ROOT / "configs/rigs/twin.yaml"))
+    args = ap.parse_args()
+    rig = load_rig(args.rig)
+    assert rig.twin is not None
+    nominal = load_robot(ROOT / rig.twin["robot"])
+    gauge = load_gauge(ROOT / rig.twin["gauge"])
+    held = reference_candidates(nominal, gauge, seed=1000, per_face=60)
+    print(f"held-out evaluation: {len(held)} feasible touch poses (seed 1000)")
+    cases = [("aligned", args.n), ("random", 2 * args.n), ("random", args.n)]
+    results: dict[str, list[dict[str, float]]] = {}
+    for design, n in cases:
+        key = f"{design} {n}"
+        for seed in range(args.seeds):
+            r = run(design, n, seed + 1, Path(args.rig), held.q, held.reading + 0.0055)
+            results.setdefault(key, []).append(r)
+            print(f"{key:12s} seed {seed + 1}: ok {r['ok']:3.0f}, faults {r['faults']:2.0f}, "
+                  f"rejected {r['rejected']:.0f}, "
+                  f"true aligned {r['aligned_mm']:.4f} mm (predicted {r['predicted_mm']:.4f}),"
+                  f" cell {r['cell_s']:.0f} s, wall {r['wall_s']:.1f} s", flush=True)
+    print("\n| program | ok touches | true aligned error, median (mm) | cell time (s) |")
+    print("|---|---|---|---|")
+    base = statistics.median(r["aligned_mm"] for r in results[f"random {2 * args.n}"])
+    for key, rs in results.items():
+        med = statistics.median(r["aligned_mm"] for r in rs)
+        print(f"| {key} | {statistics.median(r['ok'] for r in rs):.0f} | {med:.4f} "
+              f"({med / base:.2f}x random {2 * args.n}) | "
+              f"{statistics.median(r['cell_s'] for r in rs):.0f} |")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,314 @@
+"""Pose programs: what a session touches, in which order, and by which path.
+
+A program is planned on the NOMINAL model only (the session never sees a truth). For
+each touch: the pose where the nominal stylus just touches the nominal face, a stand-off
+10 mm back along the tool axis, an end pose 12 mm past the touch (the end of the
+approach search), a lift pose 120 mm off the face, and via poses for the travel from the
+previous touch when the direct joint move would pass too close to the fixture.
+
+Programs come from:
+
+- :func:`generate_program`: candidates spread over every face (tilt up to 40 deg,
+  varied azimuth and wrist spin), filtered for joint limits and clearance, then chosen
+  by :func:`calib.design.greedy_design` (``design="aligned"``: the predicted aligned
+  3-D error; ``"D"``; or ``"random"``: a uniform draw from the same feasible set, the
+  baseline);
+- :func:`load_program`: a YAML list of touch joint configurations (``face``,
+  ``q_deg``), written by :func:`save_program` or by hand; every entry is checked the
+  same way and an unreachable one is a one-line error naming it, before any motion.
+
+Clearance (m) is the surface distance of the arm's capsules (and the indicator body)
+to the fixture boxes of :mod:`calib.clearance` on the nominal model; travel asks for
+:data:`TRAVEL_CLEARANCE`, the approach line for :data:`APPROACH_CLEARANCE`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+from pydantic import BaseModel, ConfigDict, Field
+
+from calib.clearance import Box, clearance, fixture_boxes, path_clearance
+from calib.design import Candidates, ProgramCheck, candidate_touches, check_program, greedy_design
+from calib.errors import ConfigError
+from calib.gauge import Gauge
+from calib.identifiability import analyse
+from calib.io import load_yaml_mapping, validate
+from calib.kinematics import FloatArray
+from calib.poses import lift, standoff
+from calib.problem import Problem
+from calib.robot import Robot
+from calib.samples import Samples
+
+STANDOFF = 0.010
+OVERTRAVEL = 0.012
+LIFT = 0.12
+TRAVEL_CLEARANCE = 0.015
+APPROACH_CLEARANCE = 0.005
+DESIGNS = ("aligned", "D", "random")
+
+
+@dataclass(frozen=True)
+class TouchTarget:
+    """One planned touch (joint angles rad); ``via``: poses passed before ``q_lift``."""
+
+    index: int
+    face: str
+    q_touch: FloatArray
+    q_standoff: FloatArray
+    q_end: FloatArray
+    q_lift: FloatArray
+    preload: float
+    via: tuple[FloatArray, ...] = ()
+
+
+@dataclass
+class Program:
+    """A planned program and how it was made."""
+
+    touches: list[TouchTarget]
+    source: str
+    dropped: dict[str, int] = field(default_factory=dict)
+    n_candidates: int = 0
+
+    def __len__(self) -> int:
+        return len(self.touches)
+
+    def __iter__(self):  # type: ignore[no-untyped-def]
+        return iter(self.touches)
+
+    def samples(self) -> Samples:
+        """The planned touches as samples (reading = planned preload)."""
+        return Samples(np.array([f"t{t.index:04d}" for t in self.touches]),
+                       np.array([t.face for t in self.touches]),
+                       np.array([t.q_touch for t in self.touches]).reshape(-1, 6),
+                       np.array([t.preload for t in self.touches]))
+
+
+@dataclass(frozen=True)
+class _Poses:
+    q: FloatArray
+    so: FloatArray
+    end: FloatArray
+    li: FloatArray
+
+
+def _poses(nominal: Robot, gauge: Gauge, face: np.ndarray, q: FloatArray) -> _Poses:
+    so = standoff(nominal, q, STANDOFF)
+    end = standoff(nominal, q, -OVERTRAVEL)
+    li = np.zeros_like(q)
+    for fid in np.unique(face):
+        m = face == fid
+        li[m] = lift(nominal, q[m], gauge.faces[gauge.index(str(fid))].normal, LIFT)
+    return _Poses(q, so, end, li)
+
+
+def feasible(nominal: Robot, gauge: Gauge, face: np.ndarray, q: FloatArray,
+             boxes: list[Box] | None = None) -> tuple[np.ndarray, _Poses, dict[str, int]]:
+    """Which touches (N,) can be made: every pose within the joint limits, the touch
+    pose, lift -> stand-off and the approach line clear of the fixture. Also the poses
+    and the count of rejections per reason."""
+    boxes = boxes if boxes is not None else fixture_boxes(gauge)
+    p = _poses(nominal, gauge, face, q)
+    lim = (nominal.within_limits(p.so) & nominal.within_limits(p.end)
+           & nominal.within_limits(p.li))
+    # the indicator comes close to the face it touches by design: there it only has to
+    # stay APPROACH_CLEARANCE off; everything else keeps TRAVEL_CLEARANCE
+    own = np.array([[b.face == f for b in boxes] for f in face]).reshape(len(face), len(boxes))
+    near = APPROACH_CLEARANCE
+    c_touch = clearance(nominal, q, boxes, tool_skip=own, tool_min=near) >= TRAVEL_CLEARANCE
+    c_travel = path_clearance(nominal, p.li, p.so, boxes, tool_skip=own,
+                              tool_min=near) >= TRAVEL_CLEARANCE
+    c_approach = path_clearance(nominal, p.so, p.end, boxes, tool_skip=own,
+                                tool_min=near) >= APPROACH_CLEARANCE
+    reasons = {"joint limits": int(np.sum(~lim)),
+               "touch pose near the fixture": int(np.sum(lim & ~c_touch)),
+               "lift -> stand-off near the fixture": int(np.sum(lim & c_touch & ~c_travel)),
+               "approach line near the fixture": int(np.sum(lim & c_touch & c_travel
+                                                            & ~c_approach))}
+    return lim & c_touch & c_travel & c_approach, p, reasons
+
+
+def _order(start: FloatArray, q: FloatArray) -> list[int]:
+    """Nearest-neighbour tour in joint space (largest joint change), from ``start``."""
+    left = list(range(q.shape[0]))
+    out: list[int] = []
+    cur = start
+    while left:
+        d = np.abs(q[left] - cur).max(axis=1)
+        k = left.pop(int(np.argmin(d)))
+        out.append(k)
+        cur = q[k]
+    return out
+
+
+def assemble(nominal: Robot, gauge: Gauge, face: np.ndarray, p: _Poses, preload: FloatArray,
+             *, home: FloatArray | None = None, order: bool = True,
+             boxes: list[Box] | None = None) -> tuple[list[TouchTarget], int]:
+    """Touch targets in travel order, with a via-home where the direct transit between
+    lift poses is too close to the fixture; touches whose transit is blocked even via
+    home are dropped (their count returned)."""
+    boxes = boxes if boxes is not None else fixture_boxes(gauge)
+    home = np.zeros(6) if home is None else np.asarray(home, dtype=float)
+    seq = _order(home, p.li) if order else list(range(p.q.shape[0]))
+    out: list[TouchTarget] = []
+    prev = home
+    dropped = 0
+    for k in seq:
+        via: tuple[FloatArray, ...] = ()
+        if path_clearance(nominal, prev, p.li[k], boxes)[0] < TRAVEL_CLEARANCE:
+            ok = (path_clearance(nominal, prev, home, boxes)[0] >= TRAVEL_CLEARANCE
+                  and path_clearance(nominal, home, p.li[k], boxes)[0] >= TRAVEL_CLEARANCE)
+            if not ok:
+                dropped += 1
+                continue
+            via = (home.copy(),)
+        out.append(TouchTarget(len(out), str(face[k]), p.q[k], p.so[k], p.end[k], p.li[k],
+                               float(preload[k]), via))
+        prev = p.li[k]
+    return out, dropped
+
+
+def generate_program(nominal: Robot, gauge: Gauge, n_touches: int, seed: int = 0, *,
+                     design: str = "aligned", faces: list[str] | None = None,
+                     tilt_max_deg: float = 40.0, per_face: int = 150, noise: float = 2e-6,
+                     window: tuple[float, float] = (0.003, 0.008),
+                     progress: Callable[[str], None] | None = None) -> Program:
+    """A program of up to ``n_touches`` feasible touches (see the module docstring)."""
+    if design not in DESIGNS:
+        raise ConfigError(f"program design must be one of {', '.join(DESIGNS)}, got "
+                          f"'{design}'")
+    say = progress or (lambda _msg: None)
+    rng = np.random.default_rng(seed)
+    say(f"planning candidates on the nominal model ({per_face} per face)")
+    cand = candidate_touches(nominal, gauge, per_face, rng, tilt_max=np.radians(tilt_max_deg),
+                             faces=faces, preload=window)
+    boxes = fixture_boxes(gauge)
+    ok, poses, reasons = feasible(nominal, gauge, cand.face, cand.q, boxes)
+    idx = np.flatnonzero(ok)
+    say(f"{idx.size} of {len(cand)} candidates feasible")
+    feas = cand.subset(idx)
+    pz = _Poses(poses.q[idx], poses.so[idx], poses.end[idx], poses.li[idx])
+    if design == "random":
+        picks = rng.permutation(idx.size)[:n_touches]
+    else:
+        say(f"choosing {n_touches} touches ({design}-optimal design)")
+        prob = Problem(nominal, gauge, _empty(), noise=noise)
+        picks = np.array(greedy_design(prob, feas, n_touches, criterion=design).picks, dtype=int)
+    preload = rng.uniform(window[0] + 0.0005, window[1] - 0.0005, idx.size)
+    sub = _Poses(pz.q[picks], pz.so[picks], pz.end[picks], pz.li[picks])
+    touches, blocked = assemble(nominal, gauge, feas.face[picks], sub, preload[picks],
+                                boxes=boxes)
+    reasons["transit blocked"] = blocked
+    return Program(touches, f"generated ({design}, seed {seed})", reasons, len(cand))
+
+
+def _empty() -> Samples:
+    return Samples(np.array([], dtype=str), np.array([], dtype=str), np.zeros((0, 6)),
+                   np.zeros(0))
+
+
+def reference_candidates(nominal: Robot, gauge: Gauge, seed: int = 0, per_face: int = 60
+                         ) -> Candidates:
+    """A feasible spread of touches: what the gauge can identify at best."""
+    cand = candidate_touches(nominal, gauge, per_face, np.random.default_rng(seed + 7))
+    ok, _, _ = feasible(nominal, gauge, cand.face, cand.q)
+    return cand.subset(np.flatnonzero(ok))
+
+
+def program_check(nominal: Robot, gauge: Gauge, program: Program, *, noise: float = 2e-6,
+                  reference: Candidates | None = None) -> ProgramCheck:
+    """Identifiability and predicted accuracy of a program; with ``reference``, what it
+    cannot identify that the reference set can."""
+    prob = Problem(nominal, gauge, _empty(), noise=noise)
+    ref = None
+    if reference is not None and len(reference):
+        ref = analyse(prob.with_samples(reference.samples()))
+    return check_program(prob, program.samples(), ref)
+
+
+# ---------------------------------------------------------------- YAML programs
+class _Touch(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    face: str
+    q_deg: list[float] = Field(min_length=6, max_length=6)
+    preload_mm: float | None = None
+
+
+class _ProgramFile(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    name: str = "program"
+    touches: list[_Touch] = Field(min_length=1)
+
+
+def load_program(path: str | Path, nominal: Robot, gauge: Gauge,
+                 window: tuple[float, float] = (0.003, 0.008), text: str | None = None
+                 ) -> Program:
+    """A program YAML (``touches: [{face, q_deg: [6], preload_mm}]``) checked like a
+    generated one; the first unreachable entry is a one-line ConfigError. With ``text``
+    the YAML is that text and ``path`` only names it in messages (e.g. a session file's
+    stored program)."""
+    path = Path(path)
+    if text is None:
+        raw = load_yaml_mapping(path, "program")
+    else:
+        try:
+            raw = yaml.safe_load(text)
+        except yaml.YAMLError as err:
+            raise ConfigError(f"{path}: stored program is not valid YAML ({err})") from None
+        if not isinstance(raw, dict):
+            raise ConfigError(f"{path}: stored program is not a YAML mapping")
+    data: _ProgramFile = validate(_ProgramFile, raw, path)
+    face = np.array([t.face for t in data.touches])
+    for k, f in enumerate(face):
+        if str(f) not in gauge.ids:
+            raise ConfigError(f"{path}: touches[{k}]: unknown face '{f}' (gauge {gauge.name} "
+                              f"has: {', '.join(gauge.ids)})")
+    q = np.radians(np.array([t.q_deg for t in data.touches]))
+    lim = nominal.within_limits(q)
+    if not np.all(lim):
+        k = int(np.argmin(lim))
+        raise ConfigError(f"{path}: touches[{k}]: q_deg outside the robot's joint limits")
+    try:
+        ok, poses, reasons = feasible(nominal, gauge, face, q)
+    except RuntimeError as err:
+        raise ConfigError(f"{path}: a stand-off or lift pose is unreachable: {err}") from None
+    if not np.all(ok):
+        k = int(np.argmin(ok))
+        why = next(r for r, n in reasons.items() if n)
+        raise ConfigError(f"{path}: touches[{k}] (face {face[k]}): unreachable: {why}")
+    mid = 0.5 * (window[0] + window[1])
+    preload = np.array([mid if t.preload_mm is None else t.preload_mm / 1e3
+                        for t in data.touches])
+    bad = (preload < window[0]) | (preload > window[1])
+    if np.any(bad):
+        k = int(np.argmax(bad))
+        raise ConfigError(f"{path}: touches[{k}]: preload_mm {preload[k] * 1e3:g} outside "
+                          f"the window {window[0] * 1e3:g}-{window[1] * 1e3:g} mm")
+    touches, blocked = assemble(nominal, gauge, face, poses, preload, order=False)
+    if blocked:
+        raise ConfigError(f"{path}: {blocked} touches cannot be reached from the previous "
+                          "one even via home without passing the fixture")
+    return Program(touches, f"file {path}", {}, len(touches))
+
+
+def program_yaml(program: Program) -> str:
+    """A program as YAML text (degrees, mm), loadable by :func:`load_program`. The
+    joint angles are written in full (repr) precision, so a loaded program plans the
+    very same poses."""
+    doc: dict[str, Any] = {"name": program.source, "touches": [
+        {"face": t.face, "q_deg": [float(v) for v in np.degrees(t.q_touch)],
+         "preload_mm": float(t.preload * 1e3)} for t in program.touches]}
+    return yaml.safe_dump(doc, sort_keys=False)
+
+
+def save_program(program: Program, path: str | Path) -> Path:
+    """Write :func:`program_yaml` to ``path``."""
+    path = Path(path)
+    path.write_text(program_yaml(program))
+    return path

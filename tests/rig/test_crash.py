@@ -1,0 +1,104 @@
+"""Acceptance 2 of issue 6: kill -9 the session process at random touches, resume, and
+get exactly the samples of an uninterrupted run with the same seed.
+
+The session runs as a real subprocess (``scripts/jog_and_measure.py`` on the twin rig);
+the test watches the session file (SQLite WAL: a reader never blocks the writer) and
+sends SIGKILL once a random number of touches is committed. Timestamps are not
+compared: they are when a touch was made, which a crash legitimately changes.
+"""
+
+from __future__ import annotations
+
+import csv
+import os
+import signal
+import sqlite3
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from calib.gauge import load_gauge
+from calib.robot import load_robot
+from rig.program import generate_program, save_program
+from tests.conftest import GAUGES, ROBOT, ROOT
+
+SCRIPT = ROOT / "scripts" / "jog_and_measure.py"
+RIG = ROOT / "configs" / "rigs" / "twin.yaml"
+
+
+def _start(*args: str) -> subprocess.Popen[bytes]:
+    env = dict(os.environ, PYTHONPATH=str(ROOT), COLUMNS="120")
+    return subprocess.Popen([sys.executable, str(SCRIPT), "--rig", str(RIG), *args],
+                            cwd=ROOT, env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT)
+
+
+def _committed(db: Path) -> int:
+    if not db.exists():
+        return 0
+    try:
+        con = sqlite3.connect(f"file:{db}?mode=ro", uri=True, timeout=1.0)
+        try:
+            return int(con.execute("SELECT COUNT(*) FROM touches").fetchone()[0])
+        finally:
+            con.close()
+    except sqlite3.OperationalError:  # the schema is not there yet
+        return 0
+
+
+def _kill_at(proc: subprocess.Popen[bytes], db: Path, k: int, timeout: float = 120.0) -> int:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        n = _committed(db)
+        if n >= k:
+            proc.send_signal(signal.SIGKILL)
+            proc.wait(10)
+            return _committed(db)
+        if proc.poll() is not None:
+            raise AssertionError(f"session ended before touch {k}: "
+                                 f"{proc.stdout.read().decode()[-2000:]}")  # type: ignore[union-attr]
+        time.sleep(0.02)
+    proc.kill()
+    raise AssertionError(f"no {k} touches within {timeout} s")
+
+
+def _rows(path: Path) -> list[dict[str, str]]:
+    with path.open() as fh:
+        rows = list(csv.DictReader(line for line in fh if not line.startswith("#")))
+    for r in rows:
+        r.pop("timestamp_s", None)
+    return rows
+
+
+def test_kill_9_and_resume_give_the_uninterrupted_samples(tmp_path: Path) -> None:
+    nominal, gauge = load_robot(ROBOT), load_gauge(GAUGES / "plate_block_angles.yaml")
+    program = generate_program(nominal, gauge, 14, seed=5, per_face=40)
+    prog = save_program(program, tmp_path / "program.yaml")
+    n = len(program)
+    ref = _start("--program", str(prog), "--force", "--out", str(tmp_path / "ref"))
+    out_ref = ref.communicate(timeout=300)[0].decode()
+    assert ref.returncode == 0, out_ref[-3000:]
+
+    crash = tmp_path / "crash"
+    db = crash / "session.sqlite"
+    rng = np.random.default_rng(11)
+    k1, k2 = sorted(rng.choice(np.arange(1, n - 1), 2, replace=False))
+    p = _start("--program", str(prog), "--force", "--out", str(crash))
+    got1 = _kill_at(p, db, int(k1))
+    p = _start("--resume", str(db), "--force")
+    got2 = _kill_at(p, db, int(k2))
+    assert got1 >= k1 and got2 >= max(k2, got1)
+    p = _start("--resume", str(db), "--force")
+    out = p.communicate(timeout=300)[0].decode()
+    assert p.returncode == 0, out[-3000:]
+
+    con = sqlite3.connect(db)
+    idx = [r[0] for r in con.execute("SELECT program_index FROM touches ORDER BY rowid")]
+    con.close()
+    assert sorted(idx) == list(range(n))      # every touch exactly once
+    a, b = _rows(tmp_path / "ref" / "samples.csv"), _rows(crash / "samples.csv")
+    assert len(a) >= n // 2
+    assert a == b   # the same touches, joints, readings and split, digit for digit
