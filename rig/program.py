@@ -39,7 +39,7 @@ from calib.errors import ConfigError
 from calib.gauge import Gauge
 from calib.identifiability import analyse
 from calib.io import load_yaml_mapping, validate
-from calib.kinematics import FloatArray
+from calib.kinematics import FloatArray, stylus
 from calib.poses import lift, standoff
 from calib.problem import Problem
 from calib.robot import Robot
@@ -186,8 +186,10 @@ def generate_program(nominal: Robot, gauge: Gauge, n_touches: int, seed: int = 0
     say = progress or (lambda _msg: None)
     rng = np.random.default_rng(seed)
     say(f"planning candidates on the nominal model ({per_face} per face)")
+    # touch poses where the nominal ball just meets the face (reading 0); the approach
+    # line runs from the stand-off through them
     cand = candidate_touches(nominal, gauge, per_face, rng, tilt_max=np.radians(tilt_max_deg),
-                             faces=faces, preload=window)
+                             faces=faces)
     boxes = fixture_boxes(gauge)
     ok, poses, reasons = feasible(nominal, gauge, cand.face, cand.q, boxes)
     idx = np.flatnonzero(ok)
@@ -249,10 +251,11 @@ class _ProgramFile(BaseModel):
 def load_program(path: str | Path, nominal: Robot, gauge: Gauge,
                  window: tuple[float, float] = (0.003, 0.008), text: str | None = None
                  ) -> Program:
-    """A program YAML (``touches: [{face, q_deg: [6], preload_mm}]``) checked like a
-    generated one; the first unreachable entry is a one-line ConfigError. With ``text``
-    the YAML is that text and ``path`` only names it in messages (e.g. a session file's
-    stored program)."""
+    """A program YAML (``touches: [{face, q_deg: [6], preload_mm}]``; ``q_deg`` is the
+    pose where the nominal ball just meets the face) checked like a generated one; the
+    first unreachable entry is a one-line ConfigError. With ``text`` the YAML is that
+    text and ``path`` only names it in messages (e.g. a session file's stored program).
+    """
     path = Path(path)
     if text is None:
         raw = load_yaml_mapping(path, "program")
@@ -274,6 +277,19 @@ def load_program(path: str | Path, nominal: Robot, gauge: Gauge,
     if not np.all(lim):
         k = int(np.argmin(lim))
         raise ConfigError(f"{path}: touches[{k}]: q_deg outside the robot's joint limits")
+    # a touch pose puts the nominal stylus ball on the nominal face, inside its edges
+    ball = stylus(nominal.kin_vector(), q, np.zeros(q.shape[0]))
+    for k, f in enumerate(face):
+        fc = gauge.faces[gauge.index(str(f))]
+        off = float(fc.normal @ (ball[k] - fc.point)) - nominal.tool.ball_radius
+        d = ball[k] - fc.point
+        half = fc.size / 2 if fc.size is not None else np.array([np.inf, np.inf])
+        inside = abs(float(d @ fc.u)) <= half[0] and abs(float(d @ fc.v)) <= half[1]
+        if abs(off) > 0.002 or not inside:
+            raise ConfigError(f"{path}: touches[{k}]: not a touch of face {f}: the nominal "
+                              f"stylus is {off * 1e3:.1f} mm from its plane"
+                              + ("" if inside else " and outside its edges")
+                              + " (expected on the face, within 2 mm)")
     try:
         ok, poses, reasons = feasible(nominal, gauge, face, q)
     except RuntimeError as err:

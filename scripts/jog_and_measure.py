@@ -87,8 +87,8 @@ def main(argv: list[str]) -> int:
             return 2
         result = run(rig, nominal, gauge, p, out, resume=bool(args.resume), seed=seed,
                      viewer=args.viewer, console=console)
-    except DialcalError as err:
-        console.print(f"[red]error:[/red] {err}")
+    except DialcalError as err:  # one line, unwrapped, before any motion
+        print(f"jog_and_measure: error: {err}", file=sys.stderr)
         return 2
     if result.interrupted:
         return 130

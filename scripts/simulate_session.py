@@ -70,8 +70,8 @@ def main(argv: list[str]) -> int:
             return 2
         result = run(rig, nominal, gauge, p, out, resume=args.resume, seed=seed,
                      console=console)
-    except DialcalError as err:
-        console.print(f"[red]error:[/red] {err}")
+    except DialcalError as err:  # one line, unwrapped, before any motion
+        print(f"simulate_session: error: {err}", file=sys.stderr)
         return 2
     if result.interrupted:
         return 130

@@ -102,3 +102,68 @@ def test_kill_9_and_resume_give_the_uninterrupted_samples(tmp_path: Path) -> Non
     a, b = _rows(tmp_path / "ref" / "samples.csv"), _rows(crash / "samples.csv")
     assert len(a) >= n // 2
     assert a == b   # the same touches, joints, readings and split, digit for digit
+
+
+def test_ctrl_c_stops_the_robot_then_saves(tmp_path: Path) -> None:
+    """SIGINT mid-session: exit status 130, the robot halted before the store closes,
+    every committed touch kept, and the session resumable to the end."""
+    nominal, gauge = load_robot(ROBOT), load_gauge(GAUGES / "plate_block_angles.yaml")
+    prog = save_program(generate_program(nominal, gauge, 8, seed=6, per_face=30),
+                        tmp_path / "program.yaml")
+    db = tmp_path / "s" / "session.sqlite"
+    p = _start("--program", str(prog), "--force", "--out", str(tmp_path / "s"))
+    deadline = time.monotonic() + 120
+    while _committed(db) < 3 and time.monotonic() < deadline:
+        time.sleep(0.02)
+    p.send_signal(signal.SIGINT)
+    out = p.communicate(timeout=60)[0].decode()
+    assert p.returncode == 130, out[-2000:]
+    assert "stopped by the operator: robot halted" in out, out[-2000:]
+    kept = _committed(db)
+    assert kept >= 3
+    p = _start("--resume", str(db), "--force")
+    out = p.communicate(timeout=300)[0].decode()
+    assert p.returncode == 0, out[-2000:]
+    assert _committed(db) == 8
+
+
+def test_session_halts_the_robot_on_keyboard_interrupt(tmp_path: Path) -> None:
+    """In-process: the interrupt lands inside a touch (an indicator read); the robot
+    gets a stop before the exception leaves the session, nothing half-made is stored."""
+    from rig.config import load_rig
+    from rig.devices import rig_devices
+    from rig.session import Session
+    from rig.store import SessionStore
+
+    nominal, gauge = load_robot(ROBOT), load_gauge(GAUGES / "plate_block_angles.yaml")
+    program = generate_program(nominal, gauge, 4, seed=6, per_face=30)
+    rig = load_rig(RIG)
+    with rig_devices(rig) as dev:
+        calls: list[str] = []
+        reads = {"n": 0}
+        real_read, real_stop = dev.indicator.read, dev.robot.stop
+
+        def read(*a, **k):  # type: ignore[no-untyped-def]
+            reads["n"] += 1
+            if reads["n"] == 30:
+                calls.append("interrupt")
+                raise KeyboardInterrupt
+            return real_read(*a, **k)
+
+        def stop() -> None:
+            calls.append("stop")
+            real_stop()
+
+        dev.indicator.read = read  # type: ignore[method-assign]
+        dev.robot.stop = stop  # type: ignore[method-assign]
+        store = SessionStore(tmp_path / "s.sqlite")
+        s = Session(dev.indicator, dev.robot, program, store, speed=rig.limits.speed_max)
+        try:
+            s.run()
+            raise AssertionError("the interrupt did not propagate")
+        except KeyboardInterrupt:
+            pass
+        assert calls == ["interrupt", "stop"] and s.interrupted
+        assert not dev.robot.twin.moving  # type: ignore[attr-defined]
+        n = len(store.records())
+        assert 0 < n < len(program)

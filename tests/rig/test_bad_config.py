@@ -1,0 +1,107 @@
+"""Acceptance 5 of issue 6: a bad rig or program is one line naming what was expected
+and where, exit status 2, before any device is opened or any motion."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+from typing import Any
+
+import pytest
+import yaml
+
+from calib.gauge import load_gauge
+from calib.robot import load_robot
+from rig.program import generate_program, save_program
+from tests.conftest import GAUGES, ROBOT, ROOT
+
+spec = importlib.util.spec_from_file_location("jog_and_measure",
+                                              ROOT / "scripts" / "jog_and_measure.py")
+assert spec is not None and spec.loader is not None
+jam = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(jam)
+
+
+def _rig(tmp: Path, edit: Any) -> Path:
+    data = yaml.safe_load((ROOT / "configs" / "rigs" / "twin.yaml").read_text())
+    for key in ("robot", "gauge", "profile"):
+        data["twin"][key] = str(ROOT / data["twin"][key])
+    edit(data)
+    path = tmp / "rig.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+def _no_devices(monkeypatch: pytest.MonkeyPatch) -> list[str]:
+    opened: list[str] = []
+    import rig.runner
+
+    def fail(*_a: Any, **_k: Any) -> Any:
+        opened.append("devices")
+        raise AssertionError("devices opened")
+
+    monkeypatch.setattr(rig.runner, "rig_devices", fail)
+    return opened
+
+
+@pytest.mark.parametrize("edit, match", [
+    (lambda d: d["limits"].pop("speed_deg_s"), "speed_deg_s"),
+    (lambda d: d["limits"].update(speed_rad_s=d["limits"].pop("speed_deg_s")), "speed_deg_s"),
+    (lambda d: d.pop("indicator"), "indicator"),
+])
+def test_bad_rig_is_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                             monkeypatch: pytest.MonkeyPatch, edit: Any, match: str) -> None:
+    opened = _no_devices(monkeypatch)
+    rc = jam.main(["--rig", str(_rig(tmp_path, edit)), "--touches", "60",
+                   "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and len(err.splitlines()) == 1 and match in err, err
+    assert "rig.yaml" in err and not opened
+    assert not (tmp_path / "o" / "session.sqlite").exists()
+
+
+def test_unknown_backend_fails_before_motion(tmp_path: Path,
+                                             capsys: pytest.CaptureFixture[str]) -> None:
+    rc = jam.main(["--rig", str(_rig(tmp_path, lambda d: d["robot"].update(driver="kuka"))),
+                   "--touches", "60", "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and len(err.splitlines()) == 1 and "kuka" in err and "known" in err, err
+    assert not (tmp_path / "o" / "session.sqlite").exists()  # no session file left behind
+
+
+def _program(tmp: Path, edit: Any) -> Path:
+    nominal, gauge = load_robot(ROBOT), load_gauge(GAUGES / "plate_block_angles.yaml")
+    path = save_program(generate_program(nominal, gauge, 4, seed=1, per_face=20),
+                        tmp / "p.yaml")
+    data = yaml.safe_load(path.read_text())
+    edit(data["touches"])
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+@pytest.mark.parametrize("edit, match", [
+    (lambda t: t[2].update(q_deg=[0, 0, 0, 0, 0, 0]), "touches[2]: not a touch of face"),
+    (lambda t: t[1]["q_deg"].__setitem__(4, 170.0), "touches[1]: q_deg outside"),
+    (lambda t: t[0].update(face="side"), "unknown face 'side'"),
+    (lambda t: t[3].update(preload_mm=11.0), "touches[3]: preload_mm 11"),
+    (lambda t: t[0].update(q_rad=[0] * 6), "q_rad"),
+])
+def test_unreachable_or_wrong_program_is_one_line(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch,
+        edit: Any, match: str) -> None:
+    opened = _no_devices(monkeypatch)
+    rc = jam.main(["--rig", str(ROOT / "configs" / "rigs" / "twin.yaml"), "--program",
+                   str(_program(tmp_path, edit)), "--force", "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and len(err.splitlines()) == 1 and match in err and "p.yaml" in err, err
+    assert not opened
+
+
+def test_too_small_a_program_is_refused_before_motion(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str],
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    opened = _no_devices(monkeypatch)
+    rc = jam.main(["--rig", str(ROOT / "configs" / "rigs" / "twin.yaml"), "--program",
+                   str(_program(tmp_path, lambda t: None)), "--out", str(tmp_path / "o")])
+    out = capsys.readouterr().out
+    assert rc == 2 and "refused" in out and "--force" in out and not opened
