@@ -393,3 +393,21 @@ def wait_until(cond: Callable[[], bool], timeout: float, clock: Clock, sleep: Sl
         if clock() >= deadline:
             raise DeviceTimeout(f"{what}: no answer within {timeout} s")
         sleep(poll)
+
+
+def to_counts(q: FloatArray, counts_per_rev: FloatArray) -> FloatArray:
+    """Joint angles (6,) rad -> whole encoder counts (as floats). The one formula every
+    counts-based backend and emulator uses, so that a twin behind the CANopen link and
+    the twin in-process see bit-identical commands."""
+    return np.round(np.asarray(q, dtype=float) * counts_per_rev / (2 * np.pi))
+
+
+def to_rad(counts: FloatArray, counts_per_rev: FloatArray) -> FloatArray:
+    """Encoder counts (6,) -> joint angles rad (see :func:`to_counts`)."""
+    return np.asarray(counts, dtype=float) * (2 * np.pi) / counts_per_rev
+
+
+def speed_counts(speed: FloatArray, counts_per_rev: FloatArray) -> FloatArray:
+    """Joint speeds rad/s -> whole counts/s, at least 1 (a profile velocity)."""
+    return np.maximum(1, np.round(np.asarray(speed, dtype=float) * counts_per_rev
+                                  / (2 * np.pi)))

@@ -27,7 +27,17 @@ import canopen
 import numpy as np
 
 from calib.errors import ConfigError, DeviceError, DeviceTimeout, LinkLost
-from drivers.base import Clock, DeviceInfo, JointState, Limits, RobotLink, Sleep
+from drivers.base import (
+    Clock,
+    DeviceInfo,
+    JointState,
+    Limits,
+    RobotLink,
+    Sleep,
+    speed_counts,
+    to_counts,
+    to_rad,
+)
 from drivers.canopen_od import (
     CONTROLWORD,
     MODE,
@@ -94,11 +104,11 @@ class CanopenRobotLink(RobotLink):
     # ---- unit conversion, in one place
     def to_counts(self, q: np.ndarray) -> np.ndarray:
         """Joint angles (6,) rad -> encoder counts (rounded)."""
-        return np.round(np.asarray(q) * self.counts_per_rev / (2 * np.pi))
+        return to_counts(q, self.counts_per_rev)
 
     def to_rad(self, counts: np.ndarray) -> np.ndarray:
         """Encoder counts (6,) -> joint angles rad."""
-        return np.asarray(counts, dtype=float) * (2 * np.pi) / self.counts_per_rev
+        return to_rad(counts, self.counts_per_rev)
 
     # ---- callbacks (notifier thread)
     def _on_tpdo(self, k: int) -> Any:
@@ -249,7 +259,7 @@ class CanopenRobotLink(RobotLink):
     def _send_target(self, q: np.ndarray, speed: np.ndarray) -> None:
         self._check_heartbeat()
         counts = self.to_counts(q).astype(np.int64)
-        vel = np.maximum(1, np.round(speed * self.counts_per_rev / (2 * np.pi))).astype(np.int64)
+        vel = speed_counts(speed, self.counts_per_rev).astype(np.int64)
         for a in range(N_AXES):
             self._sdo_write(PROFILE_VELOCITY, a, int(vel[a]))
         for k in range(3):

@@ -320,7 +320,7 @@ def program_yaml(program: Program) -> str:
     doc: dict[str, Any] = {"name": program.source, "touches": [
         {"face": t.face, "q_deg": [float(v) for v in np.degrees(t.q_touch)],
          "preload_mm": float(t.preload * 1e3)} for t in program.touches]}
-    return yaml.safe_dump(doc, sort_keys=False)
+    return yaml.safe_dump(doc, sort_keys=False, default_flow_style=None, width=200)
 
 
 def save_program(program: Program, path: str | Path) -> Path:

@@ -14,8 +14,21 @@ from typing import Any
 import numpy as np
 
 from calib.errors import ConfigError
-from drivers.base import DeviceInfo, Indicator, JointState, Limits, RobotLink
+from drivers.base import (
+    DeviceInfo,
+    Indicator,
+    JointState,
+    Limits,
+    RobotLink,
+    speed_counts,
+    to_counts,
+    to_rad,
+)
+from drivers.frames import decode_mitutoyo, decode_sylvac, encode_mitutoyo, encode_sylvac
 from sim.twin import PLUNGER_RANGE, Twin
+
+#: the twin's protective stops, a controller fault on either path (in-process, CANopen)
+PROTECTIVE_STOPS = frozenset({"collision", "saturated"})
 
 #: twins by name, so that the indicator and the robot link of one rig share one cell
 TWINS: dict[str, Twin] = {}
@@ -34,17 +47,62 @@ def _twin(name: str) -> Twin:
     return TWINS[name]
 
 
+def display_value(value: float, family: str = "mitutoyo") -> float:
+    """What a digital indicator of ``family`` reports for ``value`` m: the value of its
+    data frame (mm with 3 decimals), so that the in-process indicator and a serial
+    driver reading the emulator agree to the last bit."""
+    if family == "mitutoyo":
+        return decode_mitutoyo(encode_mitutoyo(value))
+    if family == "sylvac":
+        return decode_sylvac(encode_sylvac(value))
+    raise ConfigError(f"sim indicator: frame_family must be mitutoyo or sylvac, got {family!r}")
+
+
+def twin_reading(twin: Twin, sample_period: float) -> tuple[float, str, str | None]:
+    """One indicator reading of the twin: ``sample_period`` s of simulation, the last
+    10 ms averaged (:meth:`Twin.indicator_value`). Value m, contact status, face."""
+    window = max(1, round(0.01 / twin.dt))
+    rest = sample_period - window * twin.dt
+    if rest > 0:
+        twin.step(rest)
+    value, contact = twin.indicator_value(window)
+    return value, contact.status, contact.face
+
+
+def settle_move(twin: Twin, target: np.ndarray, read_q, tolerance: float,  # type: ignore[no-untyped-def]
+                poll: float, timeout: float = 60.0) -> str:
+    """Step the twin in ``poll`` s until the encoders (``read_q()``) are within
+    ``tolerance`` rad of ``target`` and stationary, or a protective stop, or
+    ``timeout``: the loop of :meth:`drivers.base.RobotLink.move_to`, so that a move
+    commanded through the CANopen emulator steps the twin exactly as in-process."""
+    t_end = twin.time + timeout
+    while True:
+        q, dq = read_q()
+        if twin.flags & PROTECTIVE_STOPS:
+            return "fault"
+        if np.max(np.abs(q - target)) <= tolerance and np.all(np.abs(dq) < 1e-4):
+            return "reached"
+        if twin.time >= t_end:
+            twin.halt()
+            return "timeout"
+        twin.step(poll)
+
+
 class SimIndicator(Indicator):
-    """The twin's dial indicator. A reading takes ``sample_period`` s of simulation."""
+    """The twin's dial indicator. A reading takes ``sample_period`` s of simulation and
+    reports what the display's data frame would carry (``frame_family``)."""
 
     backend = "sim"
 
-    def __init__(self, twin: Twin, sample_period: float = 0.02) -> None:
+    def __init__(self, twin: Twin, sample_period: float = 0.02,
+                 frame_family: str = "mitutoyo") -> None:
         # a free plunger reads 0 +- noise: small negative values are real readings
         super().__init__(range_m=(-1e-4, PLUNGER_RANGE), resolution_m=1e-6,
                          clock=lambda: twin.time, sleep=twin.step)
         self.twin = twin
         self.sample_period = sample_period
+        self.frame_family = frame_family
+        display_value(0.0, frame_family)  # an unknown family fails at construction
         self.last_status = "no contact"
 
     def _open_device(self) -> None:
@@ -54,14 +112,11 @@ class SimIndicator(Indicator):
         pass
 
     def _read_frame(self, deadline: float) -> tuple[float, bytes, float | None]:
-        window = max(1, round(0.01 / self.twin.dt))
-        rest = self.sample_period - window * self.twin.dt
-        if rest > 0:
-            self.twin.step(rest)
-        value, contact = self.twin.indicator_value(window)
-        self.last_status = contact.status
+        value, status, face = twin_reading(self.twin, self.sample_period)
+        value = display_value(value, self.frame_family)
+        self.last_status = status
         # the twin knows which face the ball touches: kept in the raw frame (evaluation)
-        raw = f"{value * 1e3:+.4f} {contact.status} {contact.face or '-'}".encode()
+        raw = f"{value * 1e3:+.4f} {status} {face or '-'}".encode()
         return value, raw, self.twin.time
 
     def _info(self) -> DeviceInfo:
@@ -70,15 +125,24 @@ class SimIndicator(Indicator):
 
 
 class SimRobotLink(RobotLink):
-    """The twin's robot controller: position servos following a trapezoidal move."""
+    """The twin's robot controller: position servos following a trapezoidal move.
+
+    With ``counts_per_rev`` it works in encoder counts like a real controller: targets,
+    profile speeds and the reported angles are whole counts (the CANopen link's
+    arithmetic), so a session in-process and one through the CANopen emulator command
+    the twin identically."""
 
     backend = "sim"
 
     def __init__(self, twin: Twin, limits: Limits, tolerance: float = 1e-6,
-                 poll: float = 0.01) -> None:
+                 poll: float = 0.01, counts_per_rev: list[float] | None = None) -> None:
         super().__init__(limits=limits, tolerance=tolerance, clock=lambda: twin.time,
                          sleep=twin.step, poll=poll)
         self.twin = twin
+        self.cpr = None if counts_per_rev is None else np.asarray(counts_per_rev, dtype=float)
+        if self.cpr is not None and (self.cpr.shape != (6,) or np.any(self.cpr <= 0)):
+            raise ConfigError(f"robot.counts_per_rev: expected 6 positive counts per "
+                              f"revolution, got {counts_per_rev}")
 
     def _connect(self) -> None:
         pass
@@ -92,14 +156,24 @@ class SimRobotLink(RobotLink):
     def _disable(self) -> None:
         self.twin.halt()
 
-    def _read_state(self) -> JointState:
+    def encoder(self) -> tuple[np.ndarray, np.ndarray]:
+        """Angles (rad, whole counts with ``counts_per_rev``) and rates of the motors."""
         q, dq = self.twin.joint_state()
+        if self.cpr is not None:
+            q = to_rad(to_counts(q, self.cpr), self.cpr)
+        return q, dq
+
+    def _read_state(self) -> JointState:
+        q, dq = self.encoder()
         flags = set(self.twin.flags)
-        if flags & {"collision"}:
+        if flags & PROTECTIVE_STOPS:
             flags.add("fault")
         return JointState(q=q, dq=dq, time=self.twin.time, flags=frozenset(flags))
 
     def _send_target(self, q: np.ndarray, speed: np.ndarray) -> None:
+        if self.cpr is not None:
+            q = to_rad(to_counts(q, self.cpr), self.cpr)
+            speed = to_rad(speed_counts(speed, self.cpr), self.cpr)
         self.twin.command(q, speed, self.limits.accel_max)
 
     def _send_stop(self) -> None:

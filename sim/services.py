@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from calib.errors import ConfigError
 from calib.gauge import load_gauge
 from calib.robot import load_robot
 from drivers.base import Limits
@@ -63,11 +64,21 @@ def start_for_rig(*, twin: dict[str, Any] | None, emulate: bool, indicator: dict
         hooks: dict[str, Any] = {}
         source = indicator_source or (lambda: 0.005)
         if cell is not None:
-            from sim.emulators.twin_bridge import TwinBridge
+            from sim.emulators.twin_bridge import LockstepBridge, TwinBridge
 
-            bridge = TwinBridge(cell, list(svc.robot_options["counts_per_rev"]),
-                                limits.accel_max).start()
+            kind = str(twin.get("bridge", "lockstep")) if twin else "lockstep"
+            cpr = list(svc.robot_options["counts_per_rev"])
+            family = str(svc.indicator_options["driver"]).removeprefix("serial-")
+            if kind == "lockstep":
+                bridge: TwinBridge = LockstepBridge(cell, cpr, limits.accel_max,
+                                                    frame_family=family).start()
+            elif kind == "realtime":
+                bridge = TwinBridge(cell, cpr, limits.accel_max).start()
+            else:
+                raise ConfigError(f"twin.bridge: expected 'lockstep' or 'realtime', got "
+                                  f"{kind!r}")
             svc.running.append(bridge)
+            svc.begin_touch = bridge.rest
             source = bridge.indicator_source
             hooks = {"position_source": bridge.positions, "on_move": bridge.on_move,
                      "on_halt": bridge.on_halt, "fault_source": bridge.faulted}

@@ -6,7 +6,9 @@ twin:
   profile: configs/twins/default.yaml
   seed: 1
 indicator: {driver: sim, twin: main}
-robot: {driver: sim, twin: main}
+# encoder resolution as the CANopen rig (twin_emulated.yaml): the in-process controller
+# works in whole counts too, so both paths command the twin identically
+robot: {driver: sim, twin: main, counts_per_rev: [4194304, 4194304, 4194304, 4194304, 4194304, 4194304]}
 limits:
   joint_limits_deg: [[-170, 170], [-120, 90], [-90, 220], [-180, 180], [-125, 125], [-360, 360]]
   speed_deg_s: [30, 30, 30, 60, 60, 90]

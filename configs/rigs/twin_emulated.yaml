@@ -7,6 +7,7 @@ twin:
   gauge: configs/gauges/plate_block_angles.yaml
   profile: configs/twins/default.yaml
   seed: 1
+  bridge: lockstep    # the twin on simulation time: the samples of twin.yaml, bit for bit
 indicator:
   driver: serial-mitutoyo
   port: emulated

@@ -1,10 +1,19 @@
 """The twin as the value source of the wire-level emulators (hardware-in-the-loop
 rehearsal): the REAL serial and CANopen drivers talk to emulators whose indicator value
-and joint positions come from a twin running in wall-clock real time.
+and joint positions come from a twin.
 
-The emulators run on threads and the wall clock, so this path is NOT bit-for-bit
-repeatable (the in-process ``driver: sim`` path is); it exercises the wire protocols,
-latencies and timeouts with physically honest values.
+Two ways to run the twin behind them:
+
+- :class:`LockstepBridge` (default): the twin advances only when the rig asks something
+  of it, exactly as in-process: a move the CANopen emulator receives is simulated to its
+  end on a worker thread with the in-process backend's own loop
+  (:func:`sim.backends.settle_move`), and the encoders the emulator publishes jump from
+  the start to the end of the move once it is done; an indicator request simulates one
+  reading (:func:`sim.backends.twin_reading`). A session through the drivers and one
+  in-process then give the same samples, bit for bit, for one seed (the wall-clock
+  side — latencies, timeouts, heartbeats — is still exercised for real).
+- :class:`TwinBridge` (``bridge: realtime``): the twin steps in wall-clock real time on a
+  thread; physically honest timing, not repeatable.
 """
 
 from __future__ import annotations
@@ -15,6 +24,8 @@ import time
 import numpy as np
 
 from calib.kinematics import FloatArray
+from drivers.base import to_counts, to_rad
+from sim.backends import display_value, settle_move, twin_reading
 from sim.twin import Twin
 
 
@@ -74,8 +85,8 @@ class TwinBridge:
 
     def on_move(self, targets: list[float], velocities: list[float]) -> None:
         with self.lock:
-            q = np.asarray(targets) * 2 * np.pi / self.cpr
-            v = np.maximum(np.asarray(velocities) * 2 * np.pi / self.cpr, 1e-6)
+            q = to_rad(np.asarray(targets), self.cpr)
+            v = to_rad(np.asarray(velocities), self.cpr)
             self.twin.command(q, v, self.accel)
 
     def faulted(self) -> bool:
@@ -86,3 +97,114 @@ class TwinBridge:
     def on_halt(self) -> None:
         with self.lock:
             self.twin.halt()
+
+    def rest(self, key: int) -> None:
+        """:meth:`sim.twin.Twin.rest` under the bridge's lock."""
+        with self.lock:
+            self.twin.rest(key)
+
+
+class LockstepBridge(TwinBridge):
+    """The twin behind the emulators on SIMULATION time (see the module docstring).
+
+    ``tolerance`` and ``poll`` are those of the in-process robot link
+    (:class:`sim.backends.SimRobotLink` defaults), ``sample_period`` that of its
+    indicator, so both paths step the twin the same way."""
+
+    def __init__(self, twin: Twin, counts_per_rev: list[float], accel: FloatArray,
+                 tolerance: float = 1e-6, poll: float = 0.01, sample_period: float = 0.02,
+                 frame_family: str = "mitutoyo") -> None:
+        super().__init__(twin, counts_per_rev, accel)
+        self.tolerance = tolerance
+        self.poll = poll
+        self.sample_period = sample_period
+        self.frame_family = frame_family
+        self._worker: threading.Thread | None = None
+        self._halt = threading.Event()
+        # what the emulator's threads read (under their own lock): never the twin's lock,
+        # which a move being simulated holds for a while
+        self._snap = threading.Lock()
+        self._shown = self._encoder()[0]
+        self._fault = False
+
+    def _publish(self) -> None:
+        q = self._encoder()[0]
+        fault = bool(self.twin.flags & {"collision", "saturated"})
+        with self._snap:
+            self._shown, self._fault = q, fault
+
+    def start(self) -> LockstepBridge:
+        return self
+
+    def stop(self) -> None:
+        self._halt.set()
+        if self._worker is not None:
+            self._worker.join(5.0)
+
+    def _encoder(self) -> tuple[np.ndarray, np.ndarray]:
+        q, dq = self.twin.joint_state()
+        return to_rad(to_counts(q, self.cpr), self.cpr), dq
+
+    def busy(self) -> bool:
+        """A move is being simulated."""
+        return self._worker is not None and self._worker.is_alive()
+
+    def indicator_source(self) -> float:
+        self._wait_idle()
+        with self.lock:
+            value, _, _ = twin_reading(self.twin, self.sample_period)
+        # what the in-process indicator reports; the emulator frames it the same way
+        return display_value(value, self.frame_family)
+
+    def positions(self, _model_positions: list[float]) -> list[float]:
+        """The encoders as the emulator publishes them: the start of a move until it has
+        been simulated to its end, then the end."""
+        with self._snap:
+            q = self._shown.copy()
+        return list(to_counts(q, self.cpr))
+
+    def faulted(self) -> bool:
+        """A protective stop at the end of the last simulated move."""
+        with self._snap:
+            return self._fault
+
+    def on_move(self, targets: list[float], velocities: list[float]) -> None:
+        self._wait_idle()
+        q = to_rad(np.asarray(targets), self.cpr)
+        v = to_rad(np.asarray(velocities), self.cpr)
+        self._halt.clear()
+        with self.lock:
+            self.twin.command(q, v, self.accel)
+        with self._snap:
+            self._fault = False
+        # simulate off the emulator's thread: its SDO answer must not wait for the move
+        self._worker = threading.Thread(target=self._simulate, args=(q,), daemon=True,
+                                        name="twin-lockstep")
+        self._worker.start()
+
+    def _simulate(self, target: np.ndarray) -> None:
+        def read_q() -> tuple[np.ndarray, np.ndarray]:
+            if self._halt.is_set():
+                self.twin.halt()
+            return self._encoder()
+
+        with self.lock:
+            settle_move(self.twin, target, read_q, self.tolerance, self.poll)
+            self._publish()
+
+    def on_halt(self) -> None:
+        self._halt.set()
+        self._wait_idle()
+        with self.lock:
+            self.twin.halt()
+            self._publish()
+
+    def rest(self, key: int) -> None:
+        self._wait_idle()
+        with self.lock:
+            self.twin.rest(key)
+            self._publish()
+
+    def _wait_idle(self) -> None:
+        if self._worker is not None and self._worker is not threading.current_thread():
+            self._worker.join()

@@ -105,3 +105,18 @@ def test_too_small_a_program_is_refused_before_motion(
                    str(_program(tmp_path, lambda t: None)), "--out", str(tmp_path / "o")])
     out = capsys.readouterr().out
     assert rc == 2 and "refused" in out and "--force" in out and not opened
+
+
+def test_the_shipped_program_passes_its_check() -> None:
+    from rich.console import Console
+
+    from rig.runner import plan
+
+    nominal, gauge = load_robot(ROBOT), load_gauge(GAUGES / "plate_block_angles.yaml")
+    console = Console(file=open("/dev/null", "w"))
+    p = plan(nominal, gauge, console=console,
+             program_path=ROOT / "configs" / "programs" / "jr680_plate_block_angles_80.yaml")
+    assert not p.refused and len(p.program) == 80
+    assert {t.face for t in p.program} == set(gauge.ids)
+    predicted = [ln for ln in p.lines if ln.startswith("predicted")]
+    assert predicted and float(predicted[0].split(":")[1].split("mm")[0]) < 0.02
