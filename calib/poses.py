@@ -9,11 +9,12 @@ from calib.robot import Robot
 from calib.synthetic import solve_ik
 
 
-def standoff(nominal: Robot, q: FloatArray, distance: float) -> FloatArray:
-    """Joint angles (N, 6) with the flange moved back ``distance`` m along its axis."""
+def standoff(nominal: Robot, q: FloatArray, distance: float | FloatArray) -> FloatArray:
+    """Joint angles (N, 6) with the flange moved back ``distance`` m (scalar or (N,))
+    along its axis."""
     q = np.atleast_2d(q)
     t = flange(nominal.kin_vector(), q).copy()
-    t[:, :3, 3] -= distance * t[:, :3, 2]
+    t[:, :3, 3] -= np.reshape(np.asarray(distance, dtype=float), (-1, 1)) * t[:, :3, 2]
     out, ok = solve_ik(nominal.kin_vector(), t, q)
     if not np.all(ok):
         raise RuntimeError("stand-off pose not reachable")

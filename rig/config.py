@@ -9,7 +9,8 @@ Schema (``configs/rigs/<name>.yaml``; mm, degrees, unit in the key)::
     indicator: {driver: serial-mitutoyo, port: /dev/ttyUSB0, mode: request}
     robot: {driver: canopen, interface: socketcan, channel: can0, node_id: 1,
             counts_per_rev: [...], heartbeat_ms: 100}
-    limits: {joint_limits_deg: [[-170, 170], ...], speed_deg_s: [...], accel_deg_s2: [...]}
+    limits: {joint_limits_deg: [[-170, 170], ...], speed_deg_s: [...], accel_deg_s2: [...],
+             workspace_mm: {min: [x, y, z], max: [x, y, z]}}   # optional, base frame
 
 The drivers' own options are passed through to the backend chosen by ``driver``
 (see :mod:`drivers.registry`); unknown ones are refused there.
@@ -21,17 +22,26 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from calib.errors import ConfigError
 from calib.io import load_yaml_mapping, validate
 from drivers.base import Limits
 from drivers.canopen_link import limits_from_options
+from rig.safety import Workspace
+
+
+class _Box(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    min: tuple[float, float, float]
+    max: tuple[float, float, float]
 
 
 class _Limits(BaseModel):
     model_config = ConfigDict(extra="forbid")
     joint_limits_deg: list[tuple[float, float]]
+    workspace_mm: _Box | None = None
     speed_deg_s: list[float] = Field(min_length=6, max_length=6)
     accel_deg_s2: list[float] = Field(min_length=6, max_length=6)
 
@@ -72,6 +82,7 @@ class RigConfig:
     path: Path
     text: str
     twin: dict[str, Any] | None = None
+    workspace: Workspace | None = None
 
 
 def load_rig(path: str | Path) -> RigConfig:
@@ -82,7 +93,16 @@ def load_rig(path: str | Path) -> RigConfig:
     for key, opts in (("indicator", r.indicator), ("robot", r.robot)):
         if "driver" not in opts:
             raise ConfigError(f"{path}: {key}: missing key 'driver'")
-    limits = limits_from_options(r.limits.model_dump(), where=f"{path}: limits")
+    lim = r.limits.model_dump()
+    box = lim.pop("workspace_mm", None)
+    limits = limits_from_options(lim, where=f"{path}: limits")
+    workspace = None
+    if box is not None:
+        lo, hi = np.asarray(box["min"]) / 1e3, np.asarray(box["max"]) / 1e3
+        if not np.all(lo < hi):
+            raise ConfigError(f"{path}: limits.workspace_mm: expected min < max on every "
+                              f"axis, got min {box['min']} max {box['max']}")
+        workspace = Workspace(lo, hi)
     if r.twin is not None:
         for key in ("robot", "gauge", "profile"):
             if key not in r.twin:
@@ -90,4 +110,4 @@ def load_rig(path: str | Path) -> RigConfig:
                                   "profile YAML paths)")
     return RigConfig(name=r.name, emulate=r.emulate, indicator=dict(r.indicator),
                      robot=dict(r.robot), limits=limits, path=path, text=path.read_text(),
-                     twin=dict(r.twin) if r.twin else None)
+                     twin=dict(r.twin) if r.twin else None, workspace=workspace)

@@ -39,6 +39,7 @@ from calib.robot import Robot
 from calib.synthetic import solve_ik
 from drivers.base import Indicator, RobotLink
 from rig.program import TouchTarget
+from rig.safety import Workspace
 from rig.session import settle
 from rig.store import SessionStore, TouchRecord
 
@@ -64,6 +65,7 @@ class Jog:
     settle_timeout: float = 3.0
     window: tuple[float, float] = (0.003, 0.008)
     on_capture: Callable[[TouchRecord], None] | None = None
+    workspace: Workspace | None = None
     axis: str = "t"
     step_index: int = 2
     face_index: int = 0
@@ -126,6 +128,8 @@ class Jog:
 
     def _move(self, q: np.ndarray, speed: float | np.ndarray) -> str | None:
         try:
+            if self.workspace is not None:
+                self.workspace.check(self.nominal, self.robot.joint_state().q, q, "jog")
             res = self.robot.move_to(q, speed, timeout=60.0)
         except SafetyError as err:
             return f"refused: {err}"

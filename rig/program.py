@@ -44,6 +44,7 @@ from calib.poses import lift, standoff
 from calib.problem import Problem
 from calib.robot import Robot
 from calib.samples import Samples
+from rig.safety import Workspace
 
 STANDOFF = 0.010
 OVERTRAVEL = 0.012
@@ -55,7 +56,8 @@ DESIGNS = ("aligned", "D", "random")
 
 @dataclass(frozen=True)
 class TouchTarget:
-    """One planned touch (joint angles rad); ``via``: poses passed before ``q_lift``."""
+    """One planned touch (joint angles rad); ``via``: poses passed before ``q_lift``;
+    ``q_measure``: where the nominal robot reads ``preload`` (m), the planned sample."""
 
     index: int
     face: str
@@ -65,6 +67,7 @@ class TouchTarget:
     q_lift: FloatArray
     preload: float
     via: tuple[FloatArray, ...] = ()
+    q_measure: FloatArray | None = None
 
 
 @dataclass
@@ -83,10 +86,12 @@ class Program:
         return iter(self.touches)
 
     def samples(self) -> Samples:
-        """The planned touches as samples (reading = planned preload)."""
+        """The planned touches as samples: the poses that read the planned preload
+        (the plunger's travel varies the stylus length, which the design relies on)."""
         return Samples(np.array([f"t{t.index:04d}" for t in self.touches]),
                        np.array([t.face for t in self.touches]),
-                       np.array([t.q_touch for t in self.touches]).reshape(-1, 6),
+                       np.array([t.q_touch if t.q_measure is None else t.q_measure
+                                 for t in self.touches]).reshape(-1, 6),
                        np.array([t.preload for t in self.touches]))
 
 
@@ -109,10 +114,11 @@ def _poses(nominal: Robot, gauge: Gauge, face: np.ndarray, q: FloatArray) -> _Po
 
 
 def feasible(nominal: Robot, gauge: Gauge, face: np.ndarray, q: FloatArray,
-             boxes: list[Box] | None = None) -> tuple[np.ndarray, _Poses, dict[str, int]]:
-    """Which touches (N,) can be made: every pose within the joint limits, the touch
-    pose, lift -> stand-off and the approach line clear of the fixture. Also the poses
-    and the count of rejections per reason."""
+             boxes: list[Box] | None = None, workspace: Workspace | None = None
+             ) -> tuple[np.ndarray, _Poses, dict[str, int]]:
+    """Which touches (N,) can be made: every pose within the joint limits (and the
+    workspace box, if any), the touch pose, lift -> stand-off and the approach line
+    clear of the fixture. Also the poses and the count of rejections per reason."""
     boxes = boxes if boxes is not None else fixture_boxes(gauge)
     p = _poses(nominal, gauge, face, q)
     lim = (nominal.within_limits(p.so) & nominal.within_limits(p.end)
@@ -126,12 +132,21 @@ def feasible(nominal: Robot, gauge: Gauge, face: np.ndarray, q: FloatArray,
                               tool_min=near) >= TRAVEL_CLEARANCE
     c_approach = path_clearance(nominal, p.so, p.end, boxes, tool_skip=own,
                                 tool_min=near) >= APPROACH_CLEARANCE
+    if workspace is not None:
+        inside = np.array([all(workspace.violation(nominal, a[k], b[k]) is None
+                               for a, b in ((p.li, p.so), (p.so, p.end)))
+                           for k in range(q.shape[0])], dtype=bool)
+        lim_ws = lim & inside
+    else:
+        lim_ws = lim
     reasons = {"joint limits": int(np.sum(~lim)),
-               "touch pose near the fixture": int(np.sum(lim & ~c_touch)),
-               "lift -> stand-off near the fixture": int(np.sum(lim & c_touch & ~c_travel)),
-               "approach line near the fixture": int(np.sum(lim & c_touch & c_travel
+               "outside the workspace": int(np.sum(lim & ~lim_ws)),
+               "touch pose near the fixture": int(np.sum(lim_ws & ~c_touch)),
+               "lift -> stand-off near the fixture": int(np.sum(lim_ws & c_touch
+                                                                & ~c_travel)),
+               "approach line near the fixture": int(np.sum(lim_ws & c_touch & c_travel
                                                             & ~c_approach))}
-    return lim & c_touch & c_travel & c_approach, p, reasons
+    return lim_ws & c_touch & c_travel & c_approach, p, reasons
 
 
 def _order(start: FloatArray, q: FloatArray) -> list[int]:
@@ -156,6 +171,7 @@ def assemble(nominal: Robot, gauge: Gauge, face: np.ndarray, p: _Poses, preload:
     boxes = boxes if boxes is not None else fixture_boxes(gauge)
     home = np.zeros(6) if home is None else np.asarray(home, dtype=float)
     seq = _order(home, p.li) if order else list(range(p.q.shape[0]))
+    measured = standoff(nominal, p.q, -np.asarray(preload, dtype=float))
     out: list[TouchTarget] = []
     prev = home
     dropped = 0
@@ -169,7 +185,7 @@ def assemble(nominal: Robot, gauge: Gauge, face: np.ndarray, p: _Poses, preload:
                 continue
             via = (home.copy(),)
         out.append(TouchTarget(len(out), str(face[k]), p.q[k], p.so[k], p.end[k], p.li[k],
-                               float(preload[k]), via))
+                               float(preload[k]), via, q_measure=measured[k]))
         prev = p.li[k]
     return out, dropped
 
@@ -178,7 +194,8 @@ def generate_program(nominal: Robot, gauge: Gauge, n_touches: int, seed: int = 0
                      design: str = "aligned", faces: list[str] | None = None,
                      tilt_max_deg: float = 40.0, per_face: int = 150, noise: float = 2e-6,
                      window: tuple[float, float] = (0.003, 0.008),
-                     progress: Callable[[str], None] | None = None) -> Program:
+                     progress: Callable[[str], None] | None = None,
+                     workspace: Workspace | None = None) -> Program:
     """A program of up to ``n_touches`` feasible touches (see the module docstring)."""
     if design not in DESIGNS:
         raise ConfigError(f"program design must be one of {', '.join(DESIGNS)}, got "
@@ -191,18 +208,20 @@ def generate_program(nominal: Robot, gauge: Gauge, n_touches: int, seed: int = 0
     cand = candidate_touches(nominal, gauge, per_face, rng, tilt_max=np.radians(tilt_max_deg),
                              faces=faces)
     boxes = fixture_boxes(gauge)
-    ok, poses, reasons = feasible(nominal, gauge, cand.face, cand.q, boxes)
+    ok, poses, reasons = feasible(nominal, gauge, cand.face, cand.q, boxes, workspace)
     idx = np.flatnonzero(ok)
     say(f"{idx.size} of {len(cand)} candidates feasible")
     feas = cand.subset(idx)
     pz = _Poses(poses.q[idx], poses.so[idx], poses.end[idx], poses.li[idx])
+    preload = rng.uniform(window[0] + 0.0005, window[1] - 0.0005, idx.size)
+    # the design sees the touches as they will be measured: at the preload
+    feas = Candidates(feas.face, standoff(nominal, feas.q, -preload), preload)
     if design == "random":
         picks = rng.permutation(idx.size)[:n_touches]
     else:
         say(f"choosing {n_touches} touches ({design}-optimal design)")
         prob = Problem(nominal, gauge, _empty(), noise=noise)
         picks = np.array(greedy_design(prob, feas, n_touches, criterion=design).picks, dtype=int)
-    preload = rng.uniform(window[0] + 0.0005, window[1] - 0.0005, idx.size)
     sub = _Poses(pz.q[picks], pz.so[picks], pz.end[picks], pz.li[picks])
     touches, blocked = assemble(nominal, gauge, feas.face[picks], sub, preload[picks],
                                 boxes=boxes)
@@ -218,8 +237,9 @@ def _empty() -> Samples:
 def reference_candidates(nominal: Robot, gauge: Gauge, seed: int = 0, per_face: int = 60
                          ) -> Candidates:
     """A feasible spread of touches: what the gauge can identify at best."""
-    cand = candidate_touches(nominal, gauge, per_face, np.random.default_rng(seed + 7))
-    ok, _, _ = feasible(nominal, gauge, cand.face, cand.q)
+    cand = candidate_touches(nominal, gauge, per_face, np.random.default_rng(seed + 7),
+                             preload=(0.003, 0.008))
+    ok, _, _ = feasible(nominal, gauge, cand.face, standoff(nominal, cand.q, cand.reading))
     return cand.subset(np.flatnonzero(ok))
 
 
@@ -249,8 +269,8 @@ class _ProgramFile(BaseModel):
 
 
 def load_program(path: str | Path, nominal: Robot, gauge: Gauge,
-                 window: tuple[float, float] = (0.003, 0.008), text: str | None = None
-                 ) -> Program:
+                 window: tuple[float, float] = (0.003, 0.008), text: str | None = None,
+                 workspace: Workspace | None = None) -> Program:
     """A program YAML (``touches: [{face, q_deg: [6], preload_mm}]``; ``q_deg`` is the
     pose where the nominal ball just meets the face) checked like a generated one; the
     first unreachable entry is a one-line ConfigError. With ``text`` the YAML is that
@@ -291,7 +311,7 @@ def load_program(path: str | Path, nominal: Robot, gauge: Gauge,
                               + ("" if inside else " and outside its edges")
                               + " (expected on the face, within 2 mm)")
     try:
-        ok, poses, reasons = feasible(nominal, gauge, face, q)
+        ok, poses, reasons = feasible(nominal, gauge, face, q, workspace=workspace)
     except RuntimeError as err:
         raise ConfigError(f"{path}: a stand-off or lift pose is unreachable: {err}") from None
     if not np.all(ok):

@@ -36,6 +36,7 @@ from rig.program import (
     reference_candidates,
 )
 from rig.rerun_session import SessionLogger, chained
+from rig.safety import Workspace
 from rig.session import Session
 from rig.store import SessionStore, TouchRecord
 
@@ -52,7 +53,8 @@ class Plan:
 
 def plan(nominal: Robot, gauge: Gauge, *, program_path: str | Path | None = None,
          stored: str | None = None, touches: int = 80, design: str = "aligned",
-         seed: int = 1, force: bool = False, console: Console | None = None) -> Plan:
+         seed: int = 1, force: bool = False, console: Console | None = None,
+         workspace: Workspace | None = None) -> Plan:
     """Load, generate or restore a program and check it (see the module docstring)."""
     console = console or Console(highlight=False)
     if stored is not None:
@@ -62,13 +64,14 @@ def plan(nominal: Robot, gauge: Gauge, *, program_path: str | Path | None = None
     else:
         with console.status("planning the program on the nominal model") as status:
             gen = generate_program(nominal, gauge, touches, seed=seed, design=design,
-                                   progress=status.update)
+                                   progress=status.update, workspace=workspace)
         rejected = ", ".join(f"{k} {v}" for k, v in gen.dropped.items() if v) or "none"
         console.print(f"program: {gen.source}: {len(gen)} touches from "
                       f"{gen.n_candidates} candidates (rejected: {rejected})")
         text, source = program_yaml(gen), gen.source
     # run what the file says, so that a resume plans the very same poses
-    program = load_program(program_path or "program", nominal, gauge, text=text)
+    program = load_program(program_path or "program", nominal, gauge, text=text,
+                           workspace=workspace)
     program.source = source
     check = program_check(nominal, gauge, program,
                           reference=reference_candidates(nominal, gauge, seed))
@@ -134,7 +137,8 @@ def run(rig: RigConfig, nominal: Robot, gauge: Gauge, p: Plan, out: Path, *,
 
             session = Session(dev.indicator, dev.robot, p.program, store,
                               speed=rig.limits.speed_max, progress=chained(progress, logger),
-                              begin_touch=dev.begin_touch)
+                              begin_touch=dev.begin_touch, workspace=rig.workspace,
+                              nominal=nominal)
             try:
                 session.run()
             except KeyboardInterrupt:

@@ -24,8 +24,10 @@ import numpy as np
 
 from calib.errors import DeviceError, RangeError, SafetyError
 from calib.kinematics import FloatArray
+from calib.robot import Robot
 from drivers.base import Indicator, LinkState, RobotLink
 from rig.program import Program, TouchTarget, generate_program
+from rig.safety import Workspace
 from rig.store import SessionStore, TouchRecord
 
 
@@ -39,7 +41,8 @@ class Session:
                  stable_k: int = 3, stable_tol: float = 2e-6, settle_timeout: float = 3.0,
                  progress: Callable[[TouchRecord], None] | None = None,
                  begin_touch: Callable[[int], None] | None = None,
-                 home: FloatArray | None = None) -> None:
+                 home: FloatArray | None = None, workspace: Workspace | None = None,
+                 nominal: Robot | None = None, max_faults: int = 3) -> None:
         self.indicator = indicator
         self.robot = robot
         self.program = list(program)
@@ -55,6 +58,12 @@ class Session:
         self.begin_touch = begin_touch
         self.home = np.zeros(6) if home is None else np.asarray(home, dtype=float)
         self.interrupted = False
+        if workspace is not None and nominal is None:
+            raise ValueError("a workspace check needs the nominal robot")
+        self.workspace = workspace
+        self.nominal = nominal
+        self.max_faults = max_faults
+        self._stop_after: SafetyError | None = None
 
     def run(self) -> dict[str, int]:
         """All touches not yet in the store (a resume continues where it stopped).
@@ -68,6 +77,7 @@ class Session:
         self.indicator.open()
         self.robot.activate()
         todo = [t for t in self.program if t.index not in done]
+        faults = 0
         try:
             if todo and done:
                 before = [t for t in self.program if t.index < todo[0].index]
@@ -76,18 +86,49 @@ class Session:
             for t in todo:
                 if self.begin_touch is not None:
                     self.begin_touch(t.index)
-                rec = self._touch(t)
+                try:
+                    rec = self._touch(t)
+                except (DeviceError, SafetyError) as err:
+                    # the link itself is gone (no joint state), or a retract was refused
+                    self._halt()
+                    raise type(err)(f"session stopped at touch {t.index}: {err}; "
+                                    f"{len(self.store.done())} touches saved in "
+                                    f"{self.store.path}") from err
                 self.store.add(rec)  # committed before it is counted or shown
                 if self.progress is not None:
                     self.progress(rec)
+                if self._stop_after is not None:
+                    self._halt()
+                    raise SafetyError(f"session stopped after touch {t.index}: the retract "
+                                      f"was refused ({self._stop_after}); "
+                                      f"{len(self.store.done())} touches saved in "
+                                      f"{self.store.path}")
+                faults = faults + 1 if rec.status == "fault" else 0
+                if faults >= self.max_faults:
+                    self._halt()
+                    raise DeviceError(
+                        f"session stopped: {faults} touches in a row ended in a device fault "
+                        f"(last, touch {t.index}: {', '.join(rec.flags) or 'fault'}); "
+                        f"{len(self.store.done())} touches saved in {self.store.path}; fix "
+                        "the device and resume")
         except KeyboardInterrupt:
             self.interrupted = True
             self.robot.stop()   # motion first: the store has every committed touch already
             raise
         return self.store.counts()
 
+    def _halt(self) -> None:
+        try:
+            self.robot.stop()
+        except DeviceError:
+            pass  # the link is gone; its driver halts on link loss itself
+
     # ------------------------------------------------------------------ one touch
     def _move(self, q: FloatArray, speed: float | FloatArray) -> bool:
+        if self.workspace is not None:
+            assert self.nominal is not None
+            self.workspace.check(self.nominal, self.robot.joint_state().q, q,
+                                 "session move")
         res = self.robot.move_to(q, speed, timeout=60.0)
         return res.reached
 
@@ -114,8 +155,12 @@ class Session:
             rec = self._record(t, "fault", None, flags=(type(err).__name__,))
         self._recover()
         for q in (t.q_standoff, t.q_lift):  # retract, whatever happened
-            if not self._move(q, self.speed):
-                self._recover()
+            try:
+                if not self._move(q, self.speed):
+                    self._recover()
+            except SafetyError as err:   # the robot stays put; the session must stop
+                self._stop_after = err
+                break
         return rec
 
     def _approach(self, t: TouchTarget) -> TouchRecord:

@@ -82,7 +82,7 @@ def main(argv: list[str]) -> int:
             return _manual(args, rig, nominal, gauge, out, stored)
         p = plan(nominal, gauge, program_path=args.program, stored=stored,
                  touches=args.touches, design=args.design, seed=seed, force=args.force,
-                 console=console)
+                 workspace=rig.workspace, console=console)
         if p.refused:
             return 2
         result = run(rig, nominal, gauge, p, out, resume=bool(args.resume), seed=seed,
@@ -118,7 +118,7 @@ def _manual(args: argparse.Namespace, rig, nominal, gauge, out: Path,  # type: i
                              meta={"rig": rig.text, "mode": "manual", "program": text or ""})
         logger = SessionLogger(out / "session.rrd", nominal, gauge, viewer=args.viewer)
         jog = Jog(dev.indicator, dev.robot, nominal, gauge, store, rig.limits.speed_max,
-                  program=program, on_capture=logger)
+                  program=program, on_capture=logger, workspace=rig.workspace)
         try:
             run_terminal(jog)
         finally:

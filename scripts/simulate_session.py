@@ -65,7 +65,7 @@ def main(argv: list[str]) -> int:
         console.print("[bold]dialcal main job[/bold]: a session on the twin, then the "
                       "calibration")
         p = plan(nominal, gauge, stored=stored, touches=args.touches, design=args.design,
-                 seed=seed, force=args.force, console=console)
+                 seed=seed, force=args.force, workspace=rig.workspace, console=console)
         if p.refused:
             return 2
         result = run(rig, nominal, gauge, p, out, resume=args.resume, seed=seed,

@@ -17,3 +17,6 @@ limits:
   joint_limits_deg: [[-170, 170], [-120, 90], [-90, 220], [-180, 180], [-125, 125], [-360, 360]]
   speed_deg_s: [30, 30, 30, 60, 60, 90]
   accel_deg_s2: [100, 100, 100, 200, 200, 300]
+  # the flange and the stylus ball stay in this box (base frame, nominal model):
+  # above the table (plate top at z = 400 mm; the approach line ends 12 mm past it)
+  workspace_mm: {min: [300, -1200, 370], max: [2600, 1200, 2600]}

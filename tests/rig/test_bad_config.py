@@ -118,5 +118,10 @@ def test_the_shipped_program_passes_its_check() -> None:
              program_path=ROOT / "configs" / "programs" / "jr680_plate_block_angles_80.yaml")
     assert not p.refused and len(p.program) == 80
     assert {t.face for t in p.program} == set(gauge.ids)
+    # 32 of 37: only the five symmetries any such set-up has (the plunger's travel
+    # varies the stylus length, so the indicator gain and the wrist lengths separate)
+    assert p.lines[0].startswith("program: 80 touches; 32 of 37"), p.lines
+    unident = next(ln for ln in p.lines if ln.startswith("not identifiable"))
+    assert "indicator_gain" not in unident and unident.count(";") == 4, unident
     predicted = [ln for ln in p.lines if ln.startswith("predicted")]
     assert predicted and float(predicted[0].split(":")[1].split("mm")[0]) < 0.02

@@ -1,0 +1,91 @@
+"""Safety in a session: the workspace box refuses a move before anything is sent, and a
+device that keeps failing stops the session (robot halted, touches kept)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from calib.errors import DeviceError, LinkLost, SafetyError
+from calib.gauge import load_gauge
+from calib.kinematics import chain
+from calib.robot import load_robot
+from rig.config import load_rig
+from rig.devices import rig_devices
+from rig.jog import Jog
+from rig.program import generate_program
+from rig.safety import Workspace
+from rig.session import Session
+from rig.store import SessionStore
+from tests.conftest import GAUGES, ROBOT, ROOT
+
+RIG = ROOT / "configs" / "rigs" / "twin.yaml"
+
+
+@pytest.fixture(scope="module")
+def setup():  # type: ignore[no-untyped-def]
+    nominal, gauge = load_robot(ROBOT), load_gauge(GAUGES / "plate_block_angles.yaml")
+    return nominal, gauge, generate_program(nominal, gauge, 5, seed=8, per_face=25)
+
+
+def test_workspace_refuses_before_any_motion(tmp_path: Path, setup) -> None:  # type: ignore[no-untyped-def]
+    nominal, gauge, program = setup
+    rig = load_rig(RIG)
+    # a box whose floor is above the faces: every approach must be refused
+    box = Workspace(np.array([0.3, -1.2, 0.75]), np.array([2.6, 1.2, 2.6]))
+    with rig_devices(rig) as dev:
+        sent: list[np.ndarray] = []
+        real = dev.robot._send_target
+
+        def record(q, speed):  # type: ignore[no-untyped-def]
+            sent.append(np.array(q))
+            real(q, speed)
+
+        dev.robot._send_target = record  # type: ignore[method-assign]
+        store = SessionStore(tmp_path / "s.sqlite")
+        s = Session(dev.indicator, dev.robot, program.touches[:1], store,
+                    speed=rig.limits.speed_max, workspace=box, nominal=nominal)
+        with pytest.raises(SafetyError, match="retract was refused"):
+            s.run()  # the retract is refused too: the session stops, it does not guess
+        rec = store.records()
+        assert [r.status for r in rec] == ["refused"] and "workspace" in rec[0].flags[0]
+        assert sent == []   # the very first move left the box: no target was sent
+        jog = Jog(dev.indicator, dev.robot, nominal, gauge, store, rig.limits.speed_max,
+                  workspace=Workspace(np.array([0.3, -1.2, 0.37]), np.array([2.6, 1.2, 1.6])))
+        jog.start()
+        q0 = dev.robot.joint_state().q
+        jog.key("z")
+        jog.key("]")       # 10 mm steps: the flange sits at z 1559 mm, the ceiling 1600
+        msgs = [jog.key("+") for _ in range(5)]
+        assert all(m.startswith("jogged z +10 mm") for m in msgs[:4]), msgs
+        assert msgs[4].startswith("refused") and "workspace" in msgs[4], msgs
+        z = chain(nominal.kin_vector(), dev.robot.joint_state().q).frames[0, -1, 2, 3]
+        z0 = chain(nominal.kin_vector(), q0).frames[0, -1, 2, 3]
+        assert abs(z - z0 - 0.040) < 1e-5 and z < 1.6
+
+
+def test_a_dead_indicator_stops_the_session(tmp_path: Path, setup) -> None:  # type: ignore[no-untyped-def]
+    _, _, program = setup
+    rig = load_rig(RIG)
+    with rig_devices(rig) as dev:
+        real = dev.indicator.read
+        calls = {"n": 0}
+
+        def read(*a, **k):  # type: ignore[no-untyped-def]
+            calls["n"] += 1
+            if calls["n"] > 12:
+                raise LinkLost("indicator: port gone")
+            return real(*a, **k)
+
+        dev.indicator.read = read  # type: ignore[method-assign]
+        store = SessionStore(tmp_path / "s.sqlite")
+        s = Session(dev.indicator, dev.robot, program, store, speed=rig.limits.speed_max)
+        with pytest.raises(DeviceError, match="3 touches in a row"):
+            s.run()
+        recs = store.records()
+        assert [r.status for r in recs][-3:] == ["fault"] * 3
+        assert all("LinkLost" in r.flags for r in recs[-3:])
+        assert not dev.robot.twin.moving  # type: ignore[attr-defined]
+        assert len(recs) < len(program)
