@@ -123,7 +123,12 @@ def run(rig: RigConfig, nominal: Robot, gauge: Gauge, p: Plan, out: Path, *,
         with rig_devices(rig) as dev, Progress(
                 TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
                 TimeElapsedColumn(), console=console) as bar:
-            # the devices opened: now the file (a bad rig leaves no empty session behind)
+            # the devices opened: now the file (a bad rig leaves no empty session behind),
+            # with who they say they are
+            dev.indicator.open()
+            dev.robot.configure()
+            meta["backends"] = {"indicator": _identity(dev.indicator.info()),
+                                "robot": _identity(dev.robot.info())}
             store = SessionStore(db, meta=meta)
             bar.console.print(f"[bold]session[/bold] on rig '{rig.name}': {len(p.program)} "
                               f"touches on {', '.join(sorted({t.face for t in p.program}))}; "
@@ -167,6 +172,12 @@ def run(rig: RigConfig, nominal: Robot, gauge: Gauge, p: Plan, out: Path, *,
     clock = f" in {sim_time:.0f} s of simulated cell time" if sim_time is not None else ""
     console.print(f"session: {json.dumps(counts)}{clock} ({wall:.1f} s wall)")
     return Outcome(counts, db, samples, sim_time, wall, truth, interrupted)
+
+
+def _identity(info: Any) -> dict[str, Any]:
+    """A DeviceInfo as JSON-safe data (numbers and text only)."""
+    return json.loads(json.dumps({"backend": info.backend, "model": info.model,
+                                  "port": info.port, "details": info.details}, default=str))
 
 
 def stored_plan_text(db: str | Path) -> tuple[str, int]:

@@ -7,6 +7,7 @@ the last digit. Only the timestamps differ (wall clock against simulation time).
 from __future__ import annotations
 
 import csv
+import json
 from pathlib import Path
 
 from rich.console import Console
@@ -45,6 +46,9 @@ def test_in_process_and_through_the_real_drivers_give_the_same_samples(tmp_path:
     b = _rows(tmp_path / "twin_emulated" / "samples.csv")
     assert a == b
     # the emulated session really went over the wire: Mitutoyo frames in the store
-    raw = [r.raw for r in SessionStore(tmp_path / "twin_emulated" / "session.sqlite").records()
-           if r.status == "ok"]
+    store = SessionStore(tmp_path / "twin_emulated" / "session.sqlite")
+    raw = [r.raw for r in store.records() if r.status == "ok"]
     assert raw and all(x.startswith(b"01A") for x in raw), raw[:3]
+    backends = json.loads(store.meta()["backends"])   # the identities are recorded
+    assert backends["indicator"]["backend"].startswith("serial")
+    assert backends["robot"]["backend"] == "canopen"

@@ -51,9 +51,12 @@ def test_session_commits_every_touch_once_and_resumes(tmp_path: Path) -> None:
     np.testing.assert_allclose(back.q, s.q, atol=1e-9)
     assert set(back.face) <= {"plate", "angle_b"} and back.split is not None
     # the .rrd holds the expected entities: one reading per ok touch, joints per touch
+    from rig.cli import main as dialcal
     from rig.cli import review_rrd
 
     rows, timelines = review_rrd(tmp_path / "session.rrd")
+    assert dialcal(["review", str(tmp_path / "session.rrd")]) == 0
+    assert dialcal(["review", str(tmp_path / "nothing.rrd")]) == 2
     n = len(program)
     assert rows["/session/joints/q1_deg"] == n and rows["/session/robot/stylus"] == n
     assert rows["/session/robot/arm"] == n and "touch" in timelines
