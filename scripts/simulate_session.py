@@ -80,9 +80,38 @@ def main(argv: list[str]) -> int:
         return 1
     console.print(f"exported {len(result.samples)} touches to {out / 'samples.csv'}; "
                   f"truth (evaluation only) in {result.truth}\n")
-    return dialcal(["compare", "--robot", str(robot_path), "--gauge", str(gauge_path),
-                    "--samples", str(out / "samples.csv"), "--truth", str(result.truth),
-                    "--out", str(out)])
+    rc = dialcal(["compare", "--robot", str(robot_path), "--gauge", str(gauge_path),
+                  "--samples", str(out / "samples.csv"), "--truth", str(result.truth),
+                  "--out", str(out)])
+    if rc == 0:
+        summary(out, result.counts, result.sim_time, result.wall)
+    return rc
+
+
+def summary(out: Path, counts: dict[str, int], sim_time: float | None, wall: float) -> None:
+    """The closing lines: what the session gave and what the calibration achieved."""
+    import json
+
+    report = json.loads((out / "report.json").read_text())
+    m = report["methods"]["sckf+lm"]
+    res, true = m["residuals"], m["true_error"]["test_touches"]
+    pred = m["predicted_error"]["test_touches"]
+    scr = report.get("screening", {})
+    n_rej = len(scr.get("rejected_train", [])) + len(scr.get("rejected_test", []))
+    console.rule("[bold]summary[/bold]")
+    console.print(f"session: {counts.get('ok', 0)} good of {sum(counts.values())} touches "
+                  f"({json.dumps(counts)}), {sim_time or 0:.0f} s of cell time, "
+                  f"{wall:.0f} s wall; {n_rej} rejected as gross errors")
+    console.print(f"held-out residual RMSE: {res['before']['test']['rmse_mm']:.4f} mm before"
+                  f" -> {res['after']['test']['rmse_mm']:.4f} mm after (SCKF+LM, "
+                  f"{res['after']['test']['n']} touches)")
+    console.print(f"true 3-D error at the held-out touch poses (aligned): "
+                  f"{true['before']['aligned_rms_mm']:.3f} mm -> "
+                  f"{true['after']['aligned_rms_mm']:.4f} mm RMS (predicted "
+                  f"{pred['aligned_rms_mm']:.4f} mm)")
+    console.print(f"files in {out}: session.sqlite, session.rrd, samples.csv, "
+                  "comparison.md, report.json, robot_calibrated.yaml, calibration.rrd "
+                  f"(see: .venv/bin/dialcal review {out / 'session.rrd'})")
 
 
 if __name__ == "__main__":
