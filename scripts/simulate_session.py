@@ -19,7 +19,6 @@
 from __future__ import annotations
 
 import argparse
-import shutil
 import sys
 from pathlib import Path
 
@@ -60,8 +59,8 @@ def main(argv: list[str]) -> int:
         stored, seed = None, args.seed
         if args.resume:
             stored, seed = stored_plan_text(db)
-        elif out.exists():
-            shutil.rmtree(out)  # the main job starts afresh unless resumed
+        else:
+            _clear(out)  # the main job starts afresh unless resumed
         console.print("[bold]dialcal main job[/bold]: a session on the twin, then the "
                       "calibration")
         p = plan(nominal, gauge, stored=stored, touches=args.touches, design=args.design,
@@ -86,6 +85,18 @@ def main(argv: list[str]) -> int:
     if rc == 0:
         summary(out, result.counts, result.sim_time, result.wall)
     return rc
+
+
+#: what the main job writes into its folder (and removes before a fresh run; nothing else
+#: in the folder is touched)
+OUTPUTS = ("session.sqlite", "session.sqlite-wal", "session.sqlite-shm", "session.rrd",
+           "samples.csv", "true_robot.yaml", "true_faces.yaml", "comparison.md",
+           "comparison.json", "report.json", "robot_calibrated.yaml", "calibration.rrd")
+
+
+def _clear(out: Path) -> None:
+    for name in OUTPUTS:
+        (out / name).unlink(missing_ok=True)
 
 
 def summary(out: Path, counts: dict[str, int], sim_time: float | None, wall: float) -> None:

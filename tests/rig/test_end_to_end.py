@@ -9,18 +9,19 @@ scatter, noise, outliers) and with the joints made rigid (``compliance: false``)
   and joint scatter propagated through the joint Jacobian (2.3 um); h is a held-out
   touch's leverage under the training posterior, the variance the fitted parameters
   add there. A designed program has no redundant touches: its held-out touches are
-  the informative ones the other 45 do not repeat, and h averages about 3 (measured),
-  so even a perfect model shows about 2 sigma there (measured 4.4 um default, 4.8 um
-  rigid; against sigma alone that would be 1.9x and 2.1x, with 100 touches 1.1x and
-  1.6x). The test prints every ratio.
+  the informative ones the other 48 do not repeat, and h averages about 2 (measured),
+  so even a perfect model shows about 1.7 sigma there (measured 4.6 um default, 4.9 um
+  rigid against a 2.4 um sigma: 1.9x and 2.0x sigma, 1.08x and 1.15x the held-out
+  floor). The test prints every ratio.
 
 Gravity sag is not a D-H error; the fit absorbs most of it (the true D-H parameters
-leave about 0.1 mm at the touches), and the rest shows in the true error: 0.029 mm
-default against 0.018 mm rigid.
+leave about 0.1 mm at the touches), and the rest shows in the true error: 0.025 mm
+default against 0.013 mm rigid.
 """
 
 from __future__ import annotations
 
+import importlib.util
 import json
 from pathlib import Path
 
@@ -38,8 +39,16 @@ from calib.samples import Samples, load_samples
 from rig.cli import main as dialcal
 from rig.config import load_rig
 from rig.runner import plan, run
+from rig.store import SessionStore
 from sim.twin import draw_truth, load_profile
 from tests.conftest import ROOT
+
+_spec = importlib.util.spec_from_file_location("simulate_session",
+                                               ROOT / "scripts" / "simulate_session.py")
+assert _spec is not None and _spec.loader is not None
+_mod = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(_mod)
+main_job = _mod.main
 
 
 def _rig(tmp: Path, compliance: bool) -> Path:
@@ -90,16 +99,25 @@ def test_session_then_calibration(tmp_path: Path, compliance: bool) -> None:
     assert rig.twin is not None
     nominal = load_robot(ROOT / rig.twin["robot"])
     gauge = load_gauge(ROOT / rig.twin["gauge"])
-    console = Console(file=open(tmp_path / "log.txt", "w"), width=120)
-    p = plan(nominal, gauge, touches=64, seed=3, console=console)
-    assert not p.refused and len(p.program) >= 60
-    res = run(rig, nominal, gauge, p, tmp_path / "out", seed=3, console=console, n_test=16)
-    assert res.counts.get("ok", 0) >= 60, res.counts
     out = tmp_path / "out"
-    assert dialcal(["calibrate", "--robot", str(ROOT / rig.twin["robot"]), "--gauge",
-                    str(ROOT / rig.twin["gauge"]), "--samples", str(out / "samples.csv"),
-                    "--truth", str(res.truth), "--out", str(out / "cal")]) == 0
-    report = json.loads((out / "cal" / "report.json").read_text())
+    if compliance:
+        # the README's main job itself, shortened: session -> export -> compare (all seven)
+        assert main_job(["--rig", str(rig_path), "--touches", "64", "--seed", "3",
+                         "--out", str(out)]) == 0
+        report = json.loads((out / "report.json").read_text())
+        planned = json.loads(SessionStore(out / "session.sqlite").meta()["touches"])
+        assert planned >= 60
+    else:
+        # the same through the runner and 'dialcal calibrate'
+        console = Console(file=open(tmp_path / "log.txt", "w"), width=120)
+        p = plan(nominal, gauge, touches=64, seed=3, console=console)
+        assert not p.refused and len(p.program) >= 60
+        res = run(rig, nominal, gauge, p, out, seed=3, console=console, n_test=16)
+        assert res.counts.get("ok", 0) >= 60, res.counts
+        assert dialcal(["calibrate", "--robot", str(ROOT / rig.twin["robot"]), "--gauge",
+                        str(ROOT / rig.twin["gauge"]), "--samples", str(out / "samples.csv"),
+                        "--truth", str(res.truth), "--out", str(out / "cal")]) == 0
+        report = json.loads((out / "cal" / "report.json").read_text())
     lm = report["methods"]["lm"]
     rmse = lm["residuals"]["after"]["test"]["rmse_mm"]
     aligned = lm["true_error"]["test_touches"]["after"]["aligned_rms_mm"]
@@ -116,7 +134,7 @@ def test_session_then_calibration(tmp_path: Path, compliance: bool) -> None:
                          int(rig.twin["seed"]), test)
     lev = _leverage(nominal, gauge, train, test, floor / 1e3)
     held_floor = floor * float(np.sqrt(1.0 + np.mean(lev)))
-    print(f"e2e ({'default' if compliance else 'rigid joints'}): {res.counts}; held-out "
+    print(f"e2e ({'default' if compliance else 'rigid joints'}): {len(samples)} good; held-out "
           f"RMSE {rmse * 1e3:.2f} um = {rmse / floor:.2f}x the noise floor "
           f"{floor * 1e3:.2f} um, {rmse / held_floor:.2f}x that at held-out touches "
           f"{held_floor * 1e3:.2f} um (mean leverage {np.mean(lev):.2f}); true aligned "
