@@ -49,6 +49,7 @@ class SessionLogger:
             sinks.append(rr.GrpcSink(viewer))
         self.rec.set_sinks(*sinks)
         self.nominal = nominal
+        self.warning: str | None = None
         self.points: dict[str, list[np.ndarray]] = {}
         for face in gauge.faces:
             size = face.size if face.size is not None else np.array([0.1, 0.1])
@@ -86,9 +87,13 @@ class SessionLogger:
         for k, v in enumerate(np.degrees(rec.q)):
             self.rec.log(f"session/joints/q{k + 1}_deg", rr.Scalars(float(v)))
 
-    def close(self) -> None:
-        """Flush and close the file (disconnect writes the .rrd footer)."""
-        self.rec.flush()
+    def close(self, timeout: float = 5.0) -> None:
+        """Flush and close the file (disconnect writes the .rrd footer). A viewer that
+        does not answer within ``timeout`` s is given up (the file has everything)."""
+        try:
+            self.rec.flush(timeout_sec=timeout)
+        except Exception as err:  # rerun raises its own error type on a flush timeout
+            self.warning = f"Rerun viewer not reached ({err}); the .rrd file is complete"
         self.rec.disconnect()
 
 

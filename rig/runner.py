@@ -155,6 +155,8 @@ def run(rig: RigConfig, nominal: Robot, gauge: Gauge, p: Plan, out: Path, *,
     finally:
         if logger is not None:
             logger.close()
+            if logger.warning:
+                console.print(f"[yellow]warning:[/yellow] {logger.warning}")
     assert store is not None
     counts = store.counts()
     wall = time.perf_counter() - t0

@@ -64,3 +64,25 @@ def test_session_commits_every_touch_once_and_resumes(tmp_path: Path) -> None:
                                               if r.reading is not None)
     assert rows["/session/touches/ok"] == counts["ok"]
     assert {"/session/gauge/plate", "/session/gauge/angle_b", "/session/gauge/solids"} <= set(rows)
+
+
+def test_an_unreachable_viewer_does_not_hold_the_session(tmp_path: Path) -> None:
+    """--viewer streams beside the file sink; a viewer that never answers costs at most
+    the flush timeout plus rerun's 5 s shutdown wait, and the file is complete."""
+    import time
+
+    from rig.cli import review_rrd
+    from rig.store import TouchRecord
+
+    nominal, gauge = load_robot(ROBOT), load_gauge(GAUGES / "plate_block_angles.yaml")
+    logger = SessionLogger(tmp_path / "s.rrd", nominal, gauge,
+                           viewer="rerun+http://127.0.0.1:9/proxy")
+    for k in range(3):
+        logger(TouchRecord(k, f"t{k:04d}", "plate", np.radians([0, 20, 30, 0, -50, 0]),
+                           0.005, "ok", float(k), b"", ()))
+    t0 = time.monotonic()
+    logger.close(timeout=1.0)
+    assert time.monotonic() - t0 < 12.0
+    assert logger.warning and "viewer not reached" in logger.warning
+    rows, _ = review_rrd(tmp_path / "s.rrd")
+    assert rows["/session/robot/stylus"] == 3 and rows["/session/touches/ok"] == 3
