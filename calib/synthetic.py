@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from calib.gauge import Gauge
+from calib.gauge import Face, Gauge
 from calib.kinematics import (
     I_TOOL,
     KIN_IS_ANGLE,
@@ -116,6 +116,46 @@ def _tool_frames(normal: FloatArray, u: FloatArray, v: FloatArray, tilt: FloatAr
     return np.stack([x, y, z], axis=2)
 
 
+def touch_targets(nominal: Robot, face: Face, su: FloatArray, sv: FloatArray,
+                  tilt: FloatArray, azimuth: FloatArray, spin: FloatArray,
+                  reading: FloatArray) -> FloatArray:
+    """Flange poses (M, 4, 4) that put the nominal ball on ``face`` at (su, sv) m from
+    its point along u and v, the tool axis tilted ``tilt`` rad from the inward normal
+    towards ``azimuth`` (rad from u), the wrist spun by ``spin`` rad, with the plunger
+    pushed in by ``reading`` m."""
+    m = np.shape(su)[0]
+    surface = face.point + np.asarray(su)[:, None] * face.u + np.asarray(sv)[:, None] * face.v
+    rot = _tool_frames(face.normal, face.u, face.v, np.asarray(tilt), np.asarray(azimuth),
+                       np.asarray(spin))
+    ball = surface + nominal.tool.ball_radius * face.normal
+    t_tool = np.stack([np.full(m, nominal.tool.offset_x), np.full(m, nominal.tool.offset_y),
+                       nominal.tool.length - np.asarray(reading)], axis=1)
+    target = np.tile(np.eye(4), (m, 1, 1))
+    target[:, :3, :3] = rot
+    target[:, :3, 3] = ball - np.einsum("nij,nj->ni", rot, t_tool)
+    return target
+
+
+def solve_touch_ik(nominal: Robot, target: FloatArray, seeds: FloatArray
+                   ) -> tuple[FloatArray, np.ndarray]:
+    """Joint angles (M, 6) rad for flange poses (M, 4, 4) from K seed sets (K, M, 6),
+    the first solution within the joint limits and off the wrist singularity; and
+    which poses have one (M,)."""
+    n_seeds, m = seeds.shape[0], target.shape[0]
+    seeds = seeds.copy()
+    seeds[..., 0] = np.arctan2(target[:, 1, 3], target[:, 0, 3])
+    q_all, ok = solve_ik(nominal.kin_vector(), np.tile(target, (n_seeds, 1, 1)),
+                         seeds.reshape(-1, 6))
+    q_all = (q_all + np.pi) % (2 * np.pi) - np.pi
+    ok &= nominal.within_limits(q_all)
+    # keep poses away from the wrist singularity (q5 near 0) for well-posed motion
+    ok &= np.abs(np.sin(q_all[:, 4])) > 0.05
+    ok = ok.reshape(n_seeds, m)
+    q_all = q_all.reshape(n_seeds, m, 6)
+    first = np.argmax(ok, axis=0)
+    return q_all[first, np.arange(m)], np.asarray(ok.any(axis=0))
+
+
 def plan_touches(
     nominal: Robot,
     gauge: Gauge,
@@ -149,31 +189,15 @@ def plan_touches(
     m = 3 * n
     su = rng.uniform(-0.5, 0.5, m) * size[0]
     sv = rng.uniform(-0.5, 0.5, m) * size[1]
-    surface = face.point + su[:, None] * face.u + sv[:, None] * face.v
     cos_t = rng.uniform(np.cos(tilt_max), 1.0, m)
-    rot = _tool_frames(face.normal, face.u, face.v, np.arccos(cos_t),
-                       rng.uniform(-np.pi, np.pi, m), rng.uniform(-np.pi, np.pi, m))
-    ball = surface + nominal.tool.ball_radius * face.normal
+    azimuth = rng.uniform(-np.pi, np.pi, m)
+    spin = rng.uniform(-np.pi, np.pi, m)
     reading = rng.uniform(preload[0], preload[1], m)
-    t_tool = np.stack([np.full(m, nominal.tool.offset_x), np.full(m, nominal.tool.offset_y),
-                       nominal.tool.length - reading], axis=1)
-    target = np.tile(np.eye(4), (m, 1, 1))
-    target[:, :3, :3] = rot
-    target[:, :3, 3] = ball - np.einsum("nij,nj->ni", rot, t_tool)
+    target = touch_targets(nominal, face, su, sv, np.arccos(cos_t), azimuth, spin, reading)
     lo, hi = nominal.joint_limits[:, 0], nominal.joint_limits[:, 1]
     seeds = rng.uniform(np.maximum(lo, -np.pi), np.minimum(hi, np.pi), (n_seeds, m, 6))
-    seeds[..., 0] = np.arctan2(target[:, 1, 3], target[:, 0, 3])
-    q_all, ok = solve_ik(nominal.kin_vector(), np.tile(target, (n_seeds, 1, 1)),
-                         seeds.reshape(-1, 6))
-    q_all = (q_all + np.pi) % (2 * np.pi) - np.pi
-    ok &= nominal.within_limits(q_all)
-    # keep poses away from the wrist singularity (q5 near 0) for well-posed motion
-    ok &= np.abs(np.sin(q_all[:, 4])) > 0.05
-    ok = ok.reshape(n_seeds, m)
-    q_all = q_all.reshape(n_seeds, m, 6)
-    first = np.argmax(ok, axis=0)
-    reach = ok.any(axis=0)
-    q = q_all[first, np.arange(m)][reach]
+    q, reach = solve_touch_ik(nominal, target, seeds)
+    q = q[reach]
     if truth is not None and q.shape[0]:
         target, reading = target[reach], reading[reach]
         face_ids = np.full(q.shape[0], face_id)

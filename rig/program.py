@@ -13,8 +13,12 @@ Programs come from:
   by :func:`calib.design.greedy_design` (``design="aligned"``: the predicted aligned
   3-D error; ``"D"``; or ``"random"``: a uniform draw from the same feasible set, the
   baseline);
-- :func:`load_program`: a YAML list of touch joint configurations (``face``,
-  ``q_deg``), written by :func:`save_program` or by hand; every entry is checked the
+- :func:`load_program`: a YAML list of touches, each a joint configuration (``face``,
+  ``q_deg``: the pose where the nominal ball just meets the face) or a touch target
+  (``face``, ``at_mm: [u, v]`` from the face's point along its u and v axes,
+  ``tilt_deg`` of the tool from the inward normal towards ``azimuth_deg`` (from u),
+  ``spin_deg`` of the wrist; solved by IK on the nominal model), with an optional
+  ``preload_mm``. Written by :func:`save_program` or by hand; every entry is checked the
   same way and an unreachable one is a one-line error naming it, before any motion.
 
 Clearance (m) is the surface distance of the arm's capsules (and the indicator body)
@@ -44,6 +48,7 @@ from calib.poses import lift, standoff
 from calib.problem import Problem
 from calib.robot import Robot
 from calib.samples import Samples
+from calib.synthetic import solve_touch_ik, touch_targets
 from rig.safety import Workspace
 
 STANDOFF = 0.010
@@ -258,7 +263,11 @@ def program_check(nominal: Robot, gauge: Gauge, program: Program, *, noise: floa
 class _Touch(BaseModel):
     model_config = ConfigDict(extra="forbid")
     face: str
-    q_deg: list[float] = Field(min_length=6, max_length=6)
+    q_deg: list[float] | None = Field(default=None, min_length=6, max_length=6)
+    at_mm: tuple[float, float] | None = None
+    tilt_deg: float = 0.0
+    azimuth_deg: float = 0.0
+    spin_deg: float = 0.0
     preload_mm: float | None = None
 
 
@@ -292,7 +301,7 @@ def load_program(path: str | Path, nominal: Robot, gauge: Gauge,
         if str(f) not in gauge.ids:
             raise ConfigError(f"{path}: touches[{k}]: unknown face '{f}' (gauge {gauge.name} "
                               f"has: {', '.join(gauge.ids)})")
-    q = np.radians(np.array([t.q_deg for t in data.touches]))
+    q = np.array([_touch_pose(nominal, gauge, t, k, path) for k, t in enumerate(data.touches)])
     lim = nominal.within_limits(q)
     if not np.all(lim):
         k = int(np.argmin(lim))
@@ -331,6 +340,32 @@ def load_program(path: str | Path, nominal: Robot, gauge: Gauge,
         raise ConfigError(f"{path}: {blocked} touches cannot be reached from the previous "
                           "one even via home without passing the fixture")
     return Program(touches, f"file {path}", {}, len(touches))
+
+
+def _touch_pose(nominal: Robot, gauge: Gauge, t: _Touch, k: int, path: Path) -> FloatArray:
+    """Joint angles (6,) rad of one program entry: given, or by IK on the nominal model
+    from a touch target (``at_mm`` on the face, tilt, azimuth, spin)."""
+    if (t.q_deg is None) == (t.at_mm is None):
+        raise ConfigError(f"{path}: touches[{k}]: give either q_deg (a joint configuration)"
+                          " or at_mm (a touch target [u, v] on the face, with tilt_deg, "
+                          "azimuth_deg, spin_deg)")
+    if t.q_deg is not None:
+        return np.radians(np.asarray(t.q_deg, dtype=float))
+    face = gauge.faces[gauge.index(t.face)]
+    u, v = np.asarray(t.at_mm) / 1e3
+    target = touch_targets(nominal, face, np.array([u]), np.array([v]),
+                           np.radians([t.tilt_deg]), np.radians([t.azimuth_deg]),
+                           np.radians([t.spin_deg]), np.zeros(1))
+    lo, hi = nominal.joint_limits[:, 0], nominal.joint_limits[:, 1]
+    seeds = np.random.default_rng(k).uniform(np.maximum(lo, -np.pi), np.minimum(hi, np.pi),
+                                             (12, 1, 6))
+    q, ok = solve_touch_ik(nominal, target, seeds)
+    if not ok[0]:
+        raise ConfigError(f"{path}: touches[{k}]: no joint configuration within the limits "
+                          f"reaches at_mm {list(t.at_mm)} on face {t.face} with tilt "  # type: ignore[arg-type]
+                          f"{t.tilt_deg:g} deg, azimuth {t.azimuth_deg:g} deg, spin "
+                          f"{t.spin_deg:g} deg")
+    return np.asarray(q[0])
 
 
 def program_yaml(program: Program) -> str:

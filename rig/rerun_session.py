@@ -32,7 +32,7 @@ from rig.store import TouchRecord
 
 COLOURS = {"ok": (40, 180, 60), "no contact": (120, 120, 120), "saturated": (220, 40, 40),
            "fault": (230, 140, 20), "refused": (150, 60, 200), "unstable": (230, 200, 30),
-           "out of window": (60, 120, 230)}
+           "out of window": (60, 120, 230), "unexpected contact": (200, 0, 120)}
 
 
 class SessionLogger:

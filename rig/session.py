@@ -10,6 +10,7 @@ The program (:mod:`rig.program`) is planned on the NOMINAL model. A touch is:
    tolerance (else 'unstable');
 4. record: committed to the store before it is counted; then retract (stand-off, lift).
 
+A reading at the stand-off (before the approach) is 'unexpected contact'.
 No contact along the whole line is 'no contact'; an over-range reading is 'saturated';
 a motion the limits refuse is 'refused' (nothing was sent);
 a controller fault (e.g. the twin's protective stop on a collision) is 'fault' and the
@@ -167,6 +168,10 @@ class Session:
         for q in (*t.via, t.q_lift, t.q_standoff):
             if not self._move(q, self.speed):
                 return self._record(t, "fault", None, flags=("travel",))
+        r0 = self.indicator.read()
+        if r0.value > self.contact:   # touching something 10 mm before the face should be
+            return self._record(t, "unexpected contact", r0.value, r0.raw,
+                                flags=("at the stand-off",))
         path = t.q_end - t.q_standoff
         length = 0.022  # stand-off 10 mm + 12 mm past the nominal touch
         steps = round(length / 0.001)

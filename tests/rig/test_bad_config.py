@@ -7,9 +7,11 @@ import importlib.util
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 import yaml
 
+from calib.errors import ConfigError
 from calib.gauge import load_gauge
 from calib.robot import load_robot
 from rig.program import generate_program, save_program
@@ -125,3 +127,28 @@ def test_the_shipped_program_passes_its_check() -> None:
     assert "indicator_gain" not in unident and unident.count(";") == 4, unident
     predicted = [ln for ln in p.lines if ln.startswith("predicted")]
     assert predicted and float(predicted[0].split(":")[1].split("mm")[0]) < 0.02
+
+
+def test_touch_targets_in_a_program_are_solved_on_the_nominal_model(tmp_path: Path) -> None:
+    from calib.kinematics import stylus
+    from rig.program import load_program
+
+    nominal, gauge = load_robot(ROBOT), load_gauge(GAUGES / "plate_block_angles.yaml")
+    doc = {"touches": [{"face": "plate", "at_mm": [-100, 50], "tilt_deg": 20,
+                        "azimuth_deg": 90, "spin_deg": 30, "preload_mm": 5},
+                       {"face": "angle_a", "at_mm": [0, 0]}]}
+    path = tmp_path / "t.yaml"
+    path.write_text(yaml.safe_dump(doc))
+    prog = load_program(path, nominal, gauge)
+    face = gauge.faces[gauge.index("plate")]
+    ball = stylus(nominal.kin_vector(), prog.touches[0].q_touch[None], np.zeros(1))[0]
+    want = face.point - 0.1 * face.u + 0.05 * face.v + nominal.tool.ball_radius * face.normal
+    np.testing.assert_allclose(ball, want, atol=1e-6)
+    assert prog.touches[0].preload == pytest.approx(0.005)
+    for edit, match in (({"at_mm": [0, 0], "q_deg": [0] * 6}, "either q_deg"),
+                        ({"at_mm": [5000, 0]}, "no joint configuration"),
+                        ({"at_mm": [0, 0], "tilt_deg": 89}, "near the fixture")):
+        doc = {"touches": [{"face": "plate", **edit}]}
+        path.write_text(yaml.safe_dump(doc))
+        with pytest.raises(ConfigError, match=match):
+            load_program(path, nominal, gauge)

@@ -89,3 +89,24 @@ def test_a_dead_indicator_stops_the_session(tmp_path: Path, setup) -> None:  # t
         assert all("LinkLost" in r.flags for r in recs[-3:])
         assert not dev.robot.twin.moving  # type: ignore[attr-defined]
         assert len(recs) < len(program)
+
+
+def test_contact_before_the_approach_aborts_the_touch(tmp_path: Path, setup) -> None:  # type: ignore[no-untyped-def]
+    """A reading at the stand-off (10 mm before the face) is an unexpected contact: the
+    touch is aborted and recorded as such, no approach is made, the session goes on."""
+    _, _, program = setup
+    rig = load_rig(RIG)
+    with rig_devices(rig) as dev:
+        real = dev.indicator.read
+
+        def read(*a, **k):  # type: ignore[no-untyped-def]
+            r = real(*a, **k)
+            return type(r)(r.value + 0.002, r.host_time, r.raw, r.device_time)
+
+        dev.indicator.read = read  # type: ignore[method-assign]
+        store = SessionStore(tmp_path / "s.sqlite")
+        Session(dev.indicator, dev.robot, program.touches[:2], store,
+                speed=rig.limits.speed_max).run()
+        recs = store.records()
+        assert [r.status for r in recs] == ["unexpected contact"] * 2
+        assert all(abs(r.reading - 0.002) < 1e-4 for r in recs)  # type: ignore[operator]
