@@ -10,13 +10,13 @@ scatter, noise, outliers) and with the joints made rigid (``compliance: false``)
   touch's leverage under the training posterior, the variance the fitted parameters
   add there. A designed program has no redundant touches: its held-out touches are
   the informative ones the other 48 do not repeat, and h averages about 2 (measured),
-  so even a perfect model shows about 1.7 sigma there (measured 4.6 um default, 4.9 um
-  rigid against a 2.4 um sigma: 1.9x and 2.0x sigma, 1.08x and 1.15x the held-out
+  so even a perfect model shows about 1.8 sigma there (measured 5.1 um default, 4.7 um
+  rigid against a 2.4 um sigma: 2.1x and 2.0x sigma, 1.20x and 1.10x the held-out
   floor). The test prints every ratio.
 
 Gravity sag is not a D-H error; the fit absorbs most of it (the true D-H parameters
-leave about 0.1 mm at the touches), and the rest shows in the true error: 0.025 mm
-default against 0.013 mm rigid.
+leave about 0.1 mm at the touches), and the rest shows in the true error: 0.018 mm
+default against 0.014 mm rigid.
 """
 
 from __future__ import annotations
