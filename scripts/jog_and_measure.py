@@ -55,10 +55,13 @@ def _model_paths(args: argparse.Namespace, rig_twin: dict | None) -> tuple[Path,
 def main(argv: list[str]) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rig", required=True, help="rig YAML (configs/rigs/)")
-    ap.add_argument("--program", help="program YAML (touches: face, q_deg, preload_mm)")
+    ap.add_argument("--program", help="program YAML (touches: face + q_deg or at_mm/tilt_deg/"
+                    "azimuth_deg/spin_deg, preload_mm; see configs/programs/)")
     ap.add_argument("--touches", type=int, default=80, help="touches of a generated program")
-    ap.add_argument("--design", default="aligned", choices=["aligned", "D", "random"])
-    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--design", default="aligned", choices=["aligned", "D", "random"],
+                    help="how a generated program chooses its touches (default aligned: "
+                    "the predicted 3-D error)")
+    ap.add_argument("--seed", type=int, default=1, help="seed of a generated program")
     ap.add_argument("--manual", action="store_true", help="keyboard jog mode")
     ap.add_argument("--resume", help="session file to continue")
     ap.add_argument("--out", help="output folder (default out/sessions/<rig>-<time>)")
