@@ -51,7 +51,7 @@ def main() -> None:
     sc = make_scenario(robot, gauge, n_train=120, n_test=35, seed=1, sigma_length=0.5e-3,
                        sigma_angle=float(np.radians(0.05)), repeatability=1.5e-6)
     s = sc.samples
-    train = Problem(robot, gauge, s.subset(s.split == "train"))
+    train = Problem(robot, gauge, s.subset(np.asarray(s.split == "train", dtype=bool)))
     ident = analyse(train)
     print(f"touches: {len(s)} ({len(train.samples)} train), rank {ident.rank}, "
           f"{args.runs} runs each")

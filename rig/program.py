@@ -28,7 +28,7 @@ to the fixture boxes of :mod:`calib.clearance` on the nominal model; travel asks
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -87,7 +87,7 @@ class Program:
     def __len__(self) -> int:
         return len(self.touches)
 
-    def __iter__(self):  # type: ignore[no-untyped-def]
+    def __iter__(self) -> Iterator[TouchTarget]:
         return iter(self.touches)
 
     def samples(self) -> Samples:
@@ -362,7 +362,7 @@ def _touch_pose(nominal: Robot, gauge: Gauge, t: _Touch, k: int, path: Path) -> 
     q, ok = solve_touch_ik(nominal, target, seeds)
     if not ok[0]:
         raise ConfigError(f"{path}: touches[{k}]: no joint configuration within the limits "
-                          f"reaches at_mm {list(t.at_mm)} on face {t.face} with tilt "  # type: ignore[arg-type]
+                          f"reaches at_mm {[u * 1e3, v * 1e3]} on face {t.face} with tilt "
                           f"{t.tilt_deg:g} deg, azimuth {t.azimuth_deg:g} deg, spin "
                           f"{t.spin_deg:g} deg")
     return np.asarray(q[0])

@@ -25,20 +25,22 @@ import argparse
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 from rich.console import Console
 
 from calib.errors import DialcalError
-from calib.gauge import load_gauge
-from calib.robot import load_robot
-from rig.config import load_rig
+from calib.gauge import Gauge, load_gauge
+from calib.robot import Robot, load_robot
+from rig.config import RigConfig, load_rig
 from rig.runner import plan, run, stored_plan_text
 
 ROOT = Path(__file__).resolve().parents[1]
 console = Console(highlight=False)
 
 
-def _model_paths(args: argparse.Namespace, rig_twin: dict | None) -> tuple[Path, Path]:
+def _model_paths(args: argparse.Namespace, rig_twin: dict[str, Any] | None
+                 ) -> tuple[Path, Path]:
     robot = args.robot or (rig_twin or {}).get("robot")
     gauge = args.gauge or (rig_twin or {}).get("gauge")
     if robot is None or gauge is None:
@@ -103,8 +105,8 @@ def main(argv: list[str]) -> int:
     return 0
 
 
-def _manual(args: argparse.Namespace, rig, nominal, gauge, out: Path,  # type: ignore[no-untyped-def]
-            stored: str | None) -> int:
+def _manual(args: argparse.Namespace, rig: RigConfig, nominal: Robot, gauge: Gauge,
+            out: Path, stored: str | None) -> int:
     from rig.devices import rig_devices
     from rig.jog import Jog, run_terminal
     from rig.program import load_program

@@ -9,6 +9,7 @@ controller's own trajectory generator beyond a synchronised trapezoid.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -69,7 +70,8 @@ def twin_reading(twin: Twin, sample_period: float) -> tuple[float, str, str | No
     return value, contact.status, contact.face
 
 
-def settle_move(twin: Twin, target: np.ndarray, read_q, tolerance: float,  # type: ignore[no-untyped-def]
+def settle_move(twin: Twin, target: np.ndarray,
+                read_q: Callable[[], tuple[np.ndarray, np.ndarray]], tolerance: float,
                 poll: float, timeout: float = 60.0) -> str:
     """Step the twin in ``poll`` s until the encoders (``read_q()``) are within
     ``tolerance`` rad of ``target`` and stationary, or a protective stop, or
