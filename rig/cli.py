@@ -378,31 +378,32 @@ def build_parser() -> argparse.ArgumentParser:
                    help="expected residual noise per touch, mm (default 0.005)")
     c.set_defaults(func=cmd_check)
 
+    def fitting(sp: argparse.ArgumentParser) -> None:
+        """What calibrate and compare share beyond the inputs."""
+        common(sp)
+        sp.add_argument("--out", required=True, help="output folder")
+        sp.add_argument("--truth",
+                        help="TRUE robot YAML (synthetic data / twin) for true 3-D error")
+        sp.add_argument("--reject-sigma", type=float, default=6.0,
+                        help="reject touches whose leave-one-out residual exceeds this many "
+                        "robust sigmas, one at a time, at most 5%% (0 = keep all; "
+                        "default 6)")
+
     k = sub.add_parser("calibrate", help="fit the robot's D-H errors from touches")
-    common(k)
-    k.add_argument("--out", required=True, help="output folder")
+    fitting(k)
     k.add_argument("--method", choices=METHODS, default="lm")
-    k.add_argument("--truth", help="TRUE robot YAML (synthetic data / twin) for true 3-D error")
     k.add_argument("--noise-mm", type=_noise, default="auto",
                    help="residual noise for weighting, mm, or 'auto' (default)")
-    k.add_argument("--reject-sigma", type=float, default=6.0,
-                   help="reject touches whose leave-one-out residual exceeds this many "
-                   "robust sigmas, one at a time, at most 5%% (0 = keep all; default 6)")
     k.add_argument("--seed", type=int, default=0, help="seed of the train/test split")
     k.set_defaults(func=cmd_calibrate)
 
     m = sub.add_parser("compare", help="run the seven estimators of the paper side by side")
-    common(m)
-    m.add_argument("--out", required=True, help="output folder")
-    m.add_argument("--truth", help="TRUE robot YAML (synthetic data / twin) for true 3-D error")
+    fitting(m)
     m.add_argument("--methods", help="comma-separated subset (default: all seven)")
     m.add_argument("--method", default="sckf+lm",
                    help="whose result becomes robot_calibrated.yaml (default sckf+lm)")
     m.add_argument("--noise-mm", type=float, default=0.005,
                    help="residual noise all methods weight with, mm (default 0.005)")
-    m.add_argument("--reject-sigma", type=float, default=6.0,
-                   help="reject touches whose leave-one-out residual exceeds this many "
-                   "robust sigmas, one at a time, at most 5%% (0 = keep all; default 6)")
     m.add_argument("--seed", type=int, default=0, help="seed of the split and the methods")
     m.set_defaults(func=cmd_compare)
 
