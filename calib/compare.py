@@ -43,13 +43,15 @@ def run_comparison(
     observer: Observer | None = None,
     progress: Callable[[str], None] | None = None,
     noise: float | None = None,
+    loss: str = "linear",
 ) -> dict[str, Outcome]:
-    """Run the methods (default all seven, in the paper's order) and evaluate each."""
+    """Run the methods (default all seven, in the paper's order) and evaluate each;
+    ``loss`` is the loss on the touch rows of every method."""
     out: dict[str, Outcome] = {}
     for m in methods or list(METHODS):
         if progress is not None:
             progress(m)
-        f = fit(train, m, seed=seed, ident=ident, observer=observer, noise=noise)
+        f = fit(train, m, seed=seed, ident=ident, observer=observer, noise=noise, loss=loss)
         out[m] = Outcome(f, evaluate(train, test, f, truth=truth, workspace_q=workspace_q))
     return out
 

@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from calib import __version__
-from calib.fit import Fit
+from calib.fit import DOWNWEIGHT_REPORT, ROBUST_TUNING, Fit
 from calib.identifiability import Identifiability, warnings_for
 from calib.io import sha256_file
 from calib.kinematics import FloatArray
@@ -129,8 +129,29 @@ def method_entry(problem: Problem, fit: Fit, ev: Evaluation) -> dict[str, Any]:
     }
     if ev.true_error is not None:
         entry["true_error"] = ev.true_error
+    entry["loss"] = loss_block(problem, fit)
     entry.update({k: v for k, v in fit.extra.items() if k != "x_history"})
     return entry
+
+
+def loss_block(problem: Problem, fit: Fit) -> dict[str, Any]:
+    """The loss a fit used, its scale, and the touches it down-weighted (weight below
+    :data:`calib.fit.DOWNWEIGHT_REPORT`), worst first, with residual and weight."""
+    robust = fit.loss != "linear"
+    block: dict[str, Any] = {
+        "name": fit.loss,
+        "scale_mm": fit.loss_scale_m * 1e3 if robust else None,
+        "scale_sigmas": ROBUST_TUNING[fit.loss] if robust else None,
+        "downweighted": [],
+    }
+    if robust and fit.weights is not None:
+        r = problem.residuals(fit.x)
+        low = np.flatnonzero(fit.weights < DOWNWEIGHT_REPORT)
+        block["downweighted"] = [
+            {"sample_id": str(problem.samples.sample_id[k]), "residual_mm": float(r[k] * 1e3),
+             "weight": float(fit.weights[k])}
+            for k in low[np.argsort(fit.weights[low], kind="stable")]]
+    return block
 
 
 def build_report(problem: Problem, ident: Identifiability, methods: dict[str, dict[str, Any]],
@@ -166,12 +187,24 @@ def inputs_block(robot_path: str | Path, gauge_path: str | Path, samples_path: s
 
 
 def write_results(out: str | Path, problem: Problem, fit: Fit, report: dict[str, Any],
-                  method: str) -> tuple[Path, Path]:
-    """Write ``report.json`` and ``robot_calibrated.yaml`` into ``out``; return both paths."""
+                  method: str, *, rejected: str | None = None) -> tuple[Path, Path | None]:
+    """Write ``report.json`` and ``robot_calibrated.yaml`` into ``out``; return both paths.
+
+    A ``rejected`` fit (the reason: see :func:`calib.fit.rejection`) writes the report
+    only, with ``"result": {"accepted": false, "reason": ...}``: no robot YAML (a fit
+    with a tool length <= 0 could not even be loaded back), and a robot_calibrated.yaml
+    of an earlier run in ``out`` is renamed ``robot_calibrated.yaml.stale`` so that it
+    cannot be mistaken for this run's result. The YAML path is then None."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     rep_path = out / "report.json"
+    report["result"] = {"method": method, "accepted": rejected is None, "reason": rejected}
     rep_path.write_text(json.dumps(report, indent=2, default=_json_default) + "\n")
+    yaml_path = out / "robot_calibrated.yaml"
+    if rejected is not None:
+        if yaml_path.exists():
+            yaml_path.replace(out / "robot_calibrated.yaml.stale")
+        return rep_path, None
     entry = report["methods"][method]
     test = entry["residuals"]["after"]["test"]
     calibration = {
@@ -193,7 +226,6 @@ def write_results(out: str | Path, problem: Problem, fit: Fit, report: dict[str,
         },
     }
     robot = problem.robot_at(fit.x)
-    yaml_path = out / "robot_calibrated.yaml"
     save_robot(robot, yaml_path, calibration=calibration,
                header=f"Calibrated by dialcal ({method}); feed back as a nominal model.\n"
                       "Same schema as the input robot, plus the calibration: block.")

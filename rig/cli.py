@@ -1,7 +1,11 @@
 """The ``dialcal`` command: check a set-up, calibrate, make synthetic data.
 
 User errors (bad files, impossible problems) print one line and exit with status 2;
-no traceback. Set ``DIALCAL_DEBUG=1`` to see the traceback anyway.
+no traceback. Set ``DIALCAL_DEBUG=1`` to see the traceback anyway. ``calibrate`` and
+``compare`` exit with status 3 when the fit (compare: the ``--method`` one) is not a
+usable calibration: it did not converge, or left the physical range
+(:data:`calib.fit.PHYSICAL_RANGE`); then only report.json is written, no
+robot_calibrated.yaml, and one line on stderr says why.
 """
 
 from __future__ import annotations
@@ -20,7 +24,7 @@ from rich.console import Console
 from rich.table import Table
 
 from calib.errors import DataError, DialcalError
-from calib.fit import fit_lm, posterior
+from calib.fit import DEFAULT_LOSS, LOSSES, ROBUST_TUNING, Fit, fit_lm, posterior, rejection
 from calib.gauge import load_gauge
 from calib.identifiability import Identifiability, analyse, warnings_for
 from calib.metrics import kin_covariance, predicted_error
@@ -31,6 +35,8 @@ from calib.samples import Samples, load_samples, save_samples, seeded_split
 from calib.synthetic import make_scenario, workspace_poses
 
 METHODS = ("lm",)
+EXIT_REJECTED = 3
+"""Exit status of a fit that is not a usable calibration (2 is bad input)."""
 console = Console(highlight=False)
 
 
@@ -68,13 +74,13 @@ def _screen(args: argparse.Namespace, problem: Problem, test: Samples
     if not args.reject_sigma or args.reject_sigma <= 0:
         return problem, test, info
     with console.status("screening for gross errors ..."):
-        sc = screen_outliers(problem, threshold=args.reject_sigma)
+        sc = screen_outliers(problem, threshold=args.reject_sigma, loss=args.loss)
     clean = problem.with_samples(sc.kept)
     info["robust_sigma_mm"] = sc.sigma_m * 1e3
     info["rejected_train"] = [{"sample_id": i, "residual_mm": r, "score": z}
                               for i, r, z in sc.rejected]
     if len(test):
-        fit = fit_lm(clean, noise="auto")
+        fit = fit_lm(clean, noise="auto", loss=args.loss)
         r = clean.with_samples(test).residuals(fit.x)
         bad = np.abs(r) > args.reject_sigma * sc.sigma_m
         info["rejected_test"] = [{"sample_id": str(test.sample_id[k]),
@@ -163,19 +169,41 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     print_identifiability(ident, warnings_for(problem, ident))
     t0 = time.perf_counter()
     with console.status(f"fitting ({args.method}) ..."):
-        fit = fit_lm(problem, ident=ident, noise=noise)
+        fit = fit_lm(problem, ident=ident, noise=noise, loss=args.loss)
     ev = evaluate(problem, test_problem, fit, truth=truth,
                   workspace_q=workspace_poses(robot, 500, seed=args.seed))
     methods = {args.method: method_entry(problem, fit, ev)}
     report = build_report(problem, ident, methods, inputs_block(
         args.robot, args.gauge, args.samples, len(train), len(test), split_text))
     report["screening"] = screening
-    rep, yml = write_results(args.out, problem, fit, report, args.method)
     print_summary(args.method, fit.converged, ev, time.perf_counter() - t0, fit.iterations)
+    print_downweighted(methods[args.method]["loss"])
+    return _write(args.out, problem, fit, report, args.method)
+
+
+def print_downweighted(block: dict[str, Any]) -> None:
+    """One line on the robust loss and the touches it down-weighted."""
+    if block["name"] == "linear":
+        return
+    low = block["downweighted"]
+    shown = ", ".join(f"{e['sample_id']} ({e['residual_mm']:+.3f} mm, w {e['weight']:.2g})"
+                      for e in low[:8]) + (f", ... ({len(low) - 8} more)" if len(low) > 8 else "")
+    console.print(f"robust loss {block['name']} (scale {block['scale_mm']:.4f} mm): "
+                  f"{len(low)} touches down-weighted" + (f": {shown}" if low else ""))
+
+
+def _write(out: str | Path, problem: Problem, fit: Fit, report: dict[str, Any],
+           method: str) -> int:
+    """Write the results of an accepted fit; for a rejected one the report only, one line
+    on stderr, status 3."""
+    why = rejection(problem, fit)
+    rep, yml = write_results(out, problem, fit, report, method, rejected=why)
+    if why is not None:
+        console.print(f"wrote {rep} (no robot_calibrated.yaml: the fit is rejected)")
+        print(f"dialcal: rejected: {why}; wrote {rep} only, no robot_calibrated.yaml",
+              file=sys.stderr)
+        return EXIT_REJECTED
     console.print(f"wrote {rep} and {yml}")
-    if not fit.converged:
-        console.print(f"[red]the fit did not converge:[/red] {fit.message}")
-        return 1
     return 0
 
 
@@ -219,7 +247,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
             outcomes.update(run_comparison(
                 problem, test_problem, ident, [m], seed=args.seed, truth=truth,
                 workspace_q=workspace_poses(robot, 500, seed=args.seed),
-                observer=RerunObserver(rec)))
+                observer=RerunObserver(rec), loss=args.loss))
             bar.advance(task)
     log_to_rerun(rec, outcomes, test_problem)
     rec.flush()
@@ -232,15 +260,14 @@ def cmd_compare(args: argparse.Namespace) -> int:
     report = build_report(problem, ident, entries, inputs_block(
         args.robot, args.gauge, args.samples, len(train), len(test), split_text))
     report["screening"] = screening
-    rep, yml = write_results(out, problem, outcomes[args.method].fit, report, args.method)
     console.print(md)
-    console.print(f"wrote {out / 'comparison.md'}, {out / 'comparison.json'}, {rep}, {yml} "
-                  f"(from {args.method}) and {out / 'calibration.rrd'} "
-                  f"(open it with: rerun {out / 'calibration.rrd'})")
+    console.print(f"wrote {out / 'comparison.md'}, {out / 'comparison.json'} and "
+                  f"{out / 'calibration.rrd'} (open it with: rerun {out / 'calibration.rrd'})")
     failed = [m for m, o in outcomes.items() if not o.fit.converged]
     if failed:
         console.print(f"[yellow]not converged:[/yellow] {', '.join(failed)} (see the table)")
-    return 0
+    print_downweighted(entries[args.method]["loss"])
+    return _write(out, problem, outcomes[args.method].fit, report, args.method)
 
 
 def cmd_devices(args: argparse.Namespace) -> int:
@@ -388,6 +415,14 @@ def build_parser() -> argparse.ArgumentParser:
                         help="reject touches whose leave-one-out residual exceeds this many "
                         "robust sigmas, one at a time, at most 5%% (0 = keep all; "
                         "default 6)")
+        sp.add_argument("--loss", choices=LOSSES, default=DEFAULT_LOSS,
+                        help="loss on the touch residuals: linear (least squares) or a "
+                        "robust one that down-weights gross errors (scale: "
+                        f"{ROBUST_TUNING[DEFAULT_LOSS]:g} x the noise for cauchy, "
+                        f"{ROBUST_TUNING['huber']:g} x for huber and soft_l1; the noise "
+                        "from the MAD of the residuals with --noise-mm auto). Default "
+                        f"{DEFAULT_LOSS}; LM, SCKF and SCKF+LM apply it, SA, PSO, EKF and "
+                        "DE stay linear")
 
     k = sub.add_parser("calibrate", help="fit the robot's D-H errors from touches")
     fitting(k)

@@ -23,6 +23,18 @@ noise model, so their costs ``0.5 |F|^2`` are comparable. The population and ann
 methods search the box ``|w_i| <= 4`` (4 prior sigmas along each identifiable
 direction). All are deterministic for a seed. Every method's posterior covariance for
 the predicted accuracy is the Laplace approximation at its own estimate.
+
+Robust loss (``fit(..., loss='cauchy')``, :mod:`calib.fit`): LM runs it by IRLS;
+SCKF+LM weighs the touches by a robust LM first, runs its SCKF pass with those
+weights and a robust final LM; the SCKF alone gates each touch by its innovation
+(:mod:`calib.estimators.filters`). SA, PSO, DE and the EKF keep the quadratic loss
+(their Fit says ``loss='linear'``), measured on the example with 10% gross errors of
+0.2-0.5 mm: the population methods search a +-4 sigma box where, far from the
+optimum, every touch looks like an outlier under a re-descending loss and the prior
+takes over (PSO 1.06 -> 1.55 mm held-out aligned, DE and SA no better); the EKF,
+linearised at a start millimetres off, gated good touches (0.27 -> 0.54 mm). The
+gated SCKF: 0.47 -> 0.28 and 0.40 -> 0.022 mm on two corruptions; robust LM and
+SCKF+LM: 0.005-0.014 mm.
 """
 
 from __future__ import annotations
@@ -36,7 +48,16 @@ from scipy.optimize import differential_evolution, dual_annealing
 
 from calib.errors import FitError
 from calib.estimators.filters import ekf_update, sckf_update
-from calib.fit import Fit, Observer, estimate_noise, fit_lm, posterior
+from calib.fit import (
+    ROBUST_TUNING,
+    Fit,
+    Observer,
+    estimate_noise,
+    fit_lm,
+    loss_rho,
+    posterior,
+    robust_noise,
+)
 from calib.identifiability import Identifiability, analyse
 from calib.kinematics import FloatArray
 from calib.problem import Problem
@@ -51,6 +72,8 @@ METHODS: dict[str, str] = {
     "lm": "M6 LM (MAP Levenberg-Marquardt, analytic Jacobian)",
     "sckf+lm": "M7 SCKF+LM (SCKF start point and prior, then LM)",
 }
+ROBUST_METHODS = frozenset({"lm", "sckf", "sckf+lm"})
+"""The methods that apply a robust loss when asked (see the module docstring)."""
 PAPER_LABEL = {"sa": "M1", "pso": "M2", "ekf": "M3", "de": "M4", "sckf": "M5", "lm": "M6",
                "sckf+lm": "M7"}
 
@@ -62,6 +85,29 @@ class Context:
     problem: Problem
     ident: Identifiability
     noise: float
+    loss: str = "linear"
+
+    @property
+    def tuning(self) -> float:
+        """The loss scale in units of the noise (inf for 'linear')."""
+        return ROBUST_TUNING[self.loss]
+
+    def data_terms(self, f: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """C^2 rho(f^2 / C^2) and rho' of touch rows f (any shape) per noise."""
+        if self.loss == "linear":
+            return f * f, np.ones_like(f)
+        rho, drho = loss_rho(f / self.tuning, self.loss)
+        return self.tuning**2 * rho, drho
+
+    def gate(self) -> Callable[[float], float] | None:
+        """The robust weight of a normalised innovation, for the filters (None: linear)."""
+        if self.loss == "linear":
+            return None
+
+        def weight(e: float) -> float:
+            return float(loss_rho(np.array([e / self.tuning]), self.loss)[1][0])
+
+        return weight
 
     @property
     def basis(self) -> FloatArray:
@@ -87,7 +133,7 @@ class Context:
         """0.5 |F|^2 of K points (K, rank) at once: data, constraints and prior."""
         xs = self.xs(ws)
         r = self.problem.residuals_many(xs) / self.noise
-        cost = np.sum(r * r, axis=1) + np.sum(ws * ws, axis=1)
+        cost = np.sum(self.data_terms(r)[0], axis=1) + np.sum(ws * ws, axis=1)
         if self.problem.gauge.perpendicular:
             cost += np.array([np.sum(self.problem.constraint_residuals(x)[0] ** 2) for x in xs])
         return 0.5 * cost
@@ -102,10 +148,11 @@ class Context:
         c, jc = self.problem.constraint_residuals(x)
         idx = self.problem.space.free_index
         sig = self.problem.space.sigma[idx]
-        f = np.concatenate([r / self.noise, c, w])
+        f = r / self.noise
+        data, drho = self.data_terms(f)
         jw = np.vstack([jac[:, idx] / self.noise, jc[:, idx]]) * sig @ self.basis
-        grad = jw.T @ f[: jw.shape[0]] + w
-        return 0.5 * float(f @ f), grad
+        grad = jw.T @ np.concatenate([drho * f, c]) + w
+        return 0.5 * float(np.sum(data) + c @ c + w @ w), grad
 
     def rms_mm(self, w: FloatArray) -> float:
         r = self.problem.residuals(self.x(w))
@@ -128,15 +175,20 @@ def _finish(ctx: Context, method: str, w: FloatArray, cost: list[float], rms: li
         cost.append(end_cost)
         rms.append(ctx.rms_mm(w))
     a, c = _rows(ctx, x)
+    r = ctx.problem.residuals(x)
+    weights = ctx.data_terms(r / ctx.noise)[1]
+    a = a * np.sqrt(weights)[:, None]   # robust: the touches as weighted at the estimate
     _, dof = posterior(ctx.problem, ctx.ident, x, ctx.noise, rows=(a, c))
-    sigma_hat = estimate_noise(ctx.problem, x, dof)
+    sigma_hat = (estimate_noise(ctx.problem, x, dof, r) if ctx.loss == "linear"
+                 else robust_noise(r, dof))
     cov, _ = posterior(ctx.problem, ctx.ident, x, sigma_hat,
                        rows=(a * (ctx.noise / sigma_hat), c))
     return Fit(method=method, x=x, cov=cov, cost_history=cost, rms_history_mm=rms,
                iterations=iterations, nfev=nfev, wall_time_s=time.perf_counter() - t0,
                converged=converged, message=message, noise_m=ctx.noise,
                noise_estimated_m=sigma_hat, ident=ctx.ident,
-               extra={"variant": METHODS[method], **(extra or {})})
+               extra={"variant": METHODS[method], **(extra or {})}, loss=ctx.loss,
+               loss_scale_m=ctx.tuning * ctx.noise, weights=weights)
 
 
 def _rows(ctx: Context, x: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -294,10 +346,14 @@ def fit_de(ctx: Context, seed: int, observer: Observer | None = None, popsize: i
 
 
 # ----------------------------------------------------------------- M5 SCKF
-def sckf_pass(ctx: Context, observer: Observer | None = None, method: str = "sckf"
+def sckf_pass(ctx: Context, observer: Observer | None = None, method: str = "sckf",
+              weights: FloatArray | None = None,
               ) -> tuple[FloatArray, FloatArray, list[float], list[float]]:
     """One SCKF pass over the touches from the prior (w = 0, S = I).
 
+    With a robust loss each touch is gated by its innovation (see
+    :mod:`calib.estimators.filters`), or, with ``weights`` (N,), weighted by them
+    (noise sigma / sqrt(weight)) instead.
     Returns the estimate w, its square-root covariance S (rank, rank), and the cost and
     residual-RMS histories (every N/10 touches)."""
     pb = ctx.problem
@@ -309,10 +365,12 @@ def sckf_pass(ctx: Context, observer: Observer | None = None, method: str = "sck
         def h_c(pts: FloatArray, row: int = row) -> FloatArray:
             return np.array([pb.constraint_residuals(x)[0][row] for x in ctx.xs(pts)])
         w, s, _ = sckf_update(w, s, h_c, 0.0, 1.0)
+    gate = ctx.gate() if weights is None else None
     for k in range(len(pb.samples)):
         def h(pts: FloatArray, k: int = k) -> FloatArray:
             return pb.residuals_many(ctx.xs(pts), np.array([k]))[:, 0] / ctx.noise
-        w, s, _ = sckf_update(w, s, h, 0.0, 1.0)
+        s_r = 1.0 if weights is None else 1.0 / np.sqrt(max(float(weights[k]), 1e-12))
+        w, s, _ = sckf_update(w, s, h, 0.0, s_r, gate)
         if (k + 1) % every == 0:
             cost.append(ctx.cost(w))
             rms.append(ctx.rms_mm(w))
@@ -334,7 +392,8 @@ def fit_sckf(ctx: Context, seed: int, observer: Observer | None = None) -> Fit:
 # ----------------------------------------------------------------- M6 / M7
 def fit_lm_method(ctx: Context, seed: int, observer: Observer | None = None) -> Fit:
     """M6: :func:`calib.fit.fit_lm` with the same noise as the other methods."""
-    out = fit_lm(ctx.problem, ident=ctx.ident, noise=ctx.noise, observer=observer)
+    out = fit_lm(ctx.problem, ident=ctx.ident, noise=ctx.noise, observer=observer,
+                 loss=ctx.loss)
     out.extra = {"variant": METHODS["lm"]}
     return out
 
@@ -343,11 +402,23 @@ def fit_sckf_lm(ctx: Context, seed: int, observer: Observer | None = None) -> Fi
     """M7: SCKF pass, then LM from the SCKF estimate with the SCKF posterior as its prior
     (the paper's recipe). Note: that prior already holds the data once, so LM counts
     the touches twice; on well-posed set-ups this changes little, and the reported
-    covariance is the Laplace one with the original prior, like every other method."""
+    covariance is the Laplace one with the original prior, like every other method.
+
+    With a robust loss, a gross error would enter twice as well: through the SCKF prior
+    (where LM's weights cannot reach it) and through LM. So a robust LM from the
+    nominal model with the original prior (M6) first weighs the touches, the SCKF pass
+    weights each touch by that weight (noise sigma / sqrt(weight)) and the final,
+    robust, LM starts from those weights: measured on the example with 10% gross
+    errors, the gated SCKF alone passed some (0.28 mm held-out aligned), this 0.005 mm."""
     t0 = time.perf_counter()
-    w_s, s_s, cost, rms = sckf_pass(ctx, observer, method="sckf+lm")
+    weights = None
+    pilot_nfev = 0
+    if ctx.loss != "linear":
+        pilot = fit_lm(ctx.problem, ident=ctx.ident, noise=ctx.noise, loss=ctx.loss)
+        weights, pilot_nfev = pilot.weights, pilot.nfev
+    w_s, s_s, cost, rms = sckf_pass(ctx, observer, method="sckf+lm", weights=weights)
     lm = fit_lm(ctx.problem, ident=ctx.ident, noise=ctx.noise,
-                x0=ctx.x(w_s), prior_w=(w_s, s_s))
+                x0=ctx.x(w_s), prior_w=(w_s, s_s), loss=ctx.loss, weights0=weights)
     w = ctx.basis.T @ ctx.problem.space.z_from_x(lm.x)
     # LM's history in the common cost (original prior), after the SCKF part
     history = lm.extra.get("x_history", [])
@@ -357,8 +428,9 @@ def fit_sckf_lm(ctx: Context, seed: int, observer: Observer | None = None) -> Fi
         rms.append(ctx.rms_mm(wk))
         _notify(observer, "sckf+lm", ctx, len(cost) - 1, cost[-1], wk)
     n = len(ctx.problem.samples)
-    return _finish(ctx, "sckf+lm", w, cost, rms, n + lm.iterations, n * 2 * ctx.rank + lm.nfev,
-                   t0, lm.converged, f"SCKF pass over {n} touches, then LM: {lm.message}",
+    return _finish(ctx, "sckf+lm", w, cost, rms, n + lm.iterations,
+                   n * 2 * ctx.rank + lm.nfev + pilot_nfev, t0, lm.converged,
+                   f"SCKF pass over {n} touches, then LM: {lm.message}",
                    {"lm_iterations": lm.iterations})
 
 
@@ -369,15 +441,20 @@ FITTERS: dict[str, Callable[..., Fit]] = {
 
 
 def fit(problem: Problem, method: str, *, seed: int = 0, ident: Identifiability | None = None,
-        observer: Observer | None = None, noise: float | None = None) -> Fit:
+        observer: Observer | None = None, noise: float | None = None,
+        loss: str = "linear") -> Fit:
     """Run one estimator by name (see :data:`METHODS`) on the problem's touches.
 
-    ``noise`` (m) is the residual sigma all methods weight with (default problem.noise).
+    ``noise`` (m) is the residual sigma all methods weight with (default problem.noise);
+    ``loss`` the loss on the touch rows, for every method (see the module docstring).
     """
     if method not in FITTERS:
         raise FitError(f"unknown method '{method}' (known: {', '.join(FITTERS)})")
     ident = ident or analyse(problem)
-    ctx = Context(problem=problem, ident=ident, noise=problem.noise if noise is None else noise)
+    if loss not in ROBUST_TUNING:
+        raise FitError(f"unknown loss '{loss}' (known: {', '.join(ROBUST_TUNING)})")
+    ctx = Context(problem=problem, ident=ident, noise=problem.noise if noise is None else noise,
+                  loss=loss if method in ROBUST_METHODS else "linear")
     if ident.rank == 0:
         raise FitError("nothing is identifiable from these touches")
     return FITTERS[method](ctx, seed, observer)

@@ -18,6 +18,14 @@ Square-root CKF measurement update (n states, m = 2n cubature points
 
 The EKF uses the linearised ``H_k`` (1 x n) and the Joseph form
 ``P <- (I - K H) P (I - K H)^T + K R K^T``.
+
+Robust SCKF update (``gate``): a gross reading error shows as an innovation far outside
+its predicted spread. ``gate(e)`` maps the normalised innovation ``e = (z - z^) / s_zz``
+to a weight ``w`` in (0, 1] (the robust loss's ``rho'(e^2 / C^2)``) and the update is
+redone with the measurement noise inflated to ``R / w`` (the classic outlier-robust
+Kalman update by noise inflation). A one-pass filter can only judge a touch against
+what it has seen: an error among the first touches, while the prior spread is still
+millimetres, passes ungated.
 """
 
 from __future__ import annotations
@@ -54,6 +62,7 @@ def sckf_update(
     h: Callable[[FloatArray], FloatArray],
     z: float,
     s_r: float,
+    gate: Callable[[float], float] | None = None,
 ) -> tuple[FloatArray, FloatArray, float]:
     """One scalar square-root CKF measurement update.
 
@@ -61,6 +70,7 @@ def sckf_update(
         x: (n,) state mean.  s: (n, n) lower-triangular square root of its covariance.
         h: maps cubature points (2n, n) to predicted measurements (2n,) in ONE call.
         z: the measurement.  s_r: square root of the measurement noise variance.
+        gate: robust weight of the normalised innovation (see the module), or None.
     Returns:
         the updated mean, square-root factor, and the innovation z - z^.
     """
@@ -72,6 +82,11 @@ def sckf_update(
     zc = ((zs - z_hat) / np.sqrt(m))[None, :]        # (1, m)
     # Tria of a single row is its norm: no QR needed for a scalar measurement
     s_zz = float(np.sqrt(zc @ zc.T + s_r * s_r)[0, 0])
+    if gate is not None:
+        weight = gate((z - z_hat) / s_zz)
+        if weight < 1.0:
+            s_r = s_r / np.sqrt(weight)
+            s_zz = float(np.sqrt(zc @ zc.T + s_r * s_r)[0, 0])
     p_xz = xc @ zc.T                                 # (n, 1)
     k = p_xz / (s_zz * s_zz)                         # (n, 1)
     innovation = z - z_hat
