@@ -29,7 +29,7 @@ to the fixture boxes of :mod:`calib.clearance` on the nominal model; travel asks
 from __future__ import annotations
 
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -39,7 +39,8 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from calib.clearance import Box, clearance, fixture_boxes, path_clearance
 from calib.design import Candidates, ProgramCheck, candidate_touches, check_program, greedy_design
-from calib.errors import ConfigError
+from calib.errors import ConfigError, ProblemError
+from calib.fit import require_touches, training_share
 from calib.gauge import Gauge
 from calib.identifiability import analyse
 from calib.io import load_yaml_mapping, validate
@@ -249,14 +250,30 @@ def reference_candidates(nominal: Robot, gauge: Gauge, seed: int = 0, per_face: 
 
 
 def program_check(nominal: Robot, gauge: Gauge, program: Program, *, noise: float = 2e-6,
-                  reference: Candidates | None = None) -> ProgramCheck:
+                  reference: Candidates | None = None, seed: int = 1) -> ProgramCheck:
     """Identifiability and predicted accuracy of a program; with ``reference``, what it
-    cannot identify that the reference set can."""
+    cannot identify that the reference set can.
+
+    Also what the fit will do with it: the session export holds out
+    :func:`calib.fit.held_out_count` touches (split by ``seed``, as the export does),
+    and a training share the fit would refuse (:func:`calib.fit.require_touches`, the
+    fit's own rule) is named in ``missing``, so the program is refused before motion."""
     prob = Problem(nominal, gauge, _empty(), noise=noise)
     ref = None
     if reference is not None and len(reference):
         ref = analyse(prob.with_samples(reference.samples()))
-    return check_program(prob, program.samples(), ref)
+    samples = program.samples()
+    check = check_program(prob, samples, ref)
+    n = len(samples)
+    train = samples.subset(training_share(n, seed))
+    try:
+        require_touches(len(train), len(prob.space.free_names),
+                        analyse(prob.with_samples(train)).rank if len(train) else 0)
+    except ProblemError as err:
+        why = (f"the fit would refuse it: the session export holds out {n - len(train)} of "
+               f"{n} touches, and {err}")
+        check = replace(check, missing=(*check.missing, why))
+    return check
 
 
 # ---------------------------------------------------------------- YAML programs

@@ -22,6 +22,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 
 from calib import __version__
 from calib.errors import ConfigError
+from calib.fit import held_out_count
 from calib.gauge import Gauge
 from calib.robot import Robot
 from calib.samples import Samples
@@ -74,7 +75,7 @@ def plan(nominal: Robot, gauge: Gauge, *, program_path: str | Path | None = None
                            workspace=workspace)
     program.source = source
     check = program_check(nominal, gauge, program,
-                          reference=reference_candidates(nominal, gauge, seed))
+                          reference=reference_candidates(nominal, gauge, seed), seed=seed)
     lines = check.lines()
     for line in lines:
         console.print("  " + line)
@@ -168,7 +169,8 @@ def run(rig: RigConfig, nominal: Robot, gauge: Gauge, p: Plan, out: Path, *,
     elif counts.get("ok", 0):
         n_ok = counts["ok"]
         samples = store.export_samples(out / "samples.csv",
-                                       n_test=max(10, n_ok // 4) if n_test is None else n_test,
+                                       n_test=held_out_count(n_ok) if n_test is None
+                                       else n_test,
                                        seed=seed)
     store.close()
     clock = f" in {sim_time:.0f} s of simulated cell time" if sim_time is not None else ""
