@@ -9,7 +9,16 @@ Report layout (version 1)::
                         "noise_assumed_mm", "noise_estimated_mm", "cost_history",
                         "rms_history_mm", "parameters": {name: {...}},
                         "residuals": {"before": {train, test}, "after": {train, test}},
-                        "predicted_error": {...}, "true_error": {...}}}}
+                        "predicted_error": {...}, "true_error": {...},
+                        "loss": {"name", "scale_mm", "scale_sigmas",
+                                 "downweighted": [{sample_id, residual_mm, weight}]}}},
+     "result": {"method", "accepted", "reason"}}
+
+``loss``: the loss on the touch residuals (``linear``: least squares, scale null), its
+scale (mm and in noise sigmas) and the training touches it down-weighted below
+:data:`calib.fit.DOWNWEIGHT_REPORT`, lowest weight first. ``result``: whether the
+chosen method's fit became ``robot_calibrated.yaml`` (``accepted``) or why not
+(:func:`calib.fit.rejection`).
 
 All lengths in mm, angles in degrees, with the unit in the key.
 """
