@@ -15,10 +15,17 @@ Positions are in metres (Rerun's 3-D view), readings and angles in the units in 
 path. The file sink is always on; ``viewer`` (a Rerun gRPC URL, e.g.
 ``rerun+http://127.0.0.1:9876/proxy`` of a running ``rerun`` viewer) streams the same
 recording live.
+
+A resumed session writes its recording afresh: the touches already in the store
+(``history``) are logged first, in program order, then the new ones as they are made, so
+``session.rrd`` always holds every touch of the session (a Rerun file sink cannot append,
+and the store, not the recording, is the record: each logged entity is a function of the
+touches so far, so the replay equals what the interrupted run had logged).
 """
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
@@ -36,10 +43,12 @@ COLOURS = {"ok": (40, 180, 60), "no contact": (120, 120, 120), "saturated": (220
 
 
 class SessionLogger:
-    """Progress callback for :class:`rig.session.Session` that logs to an .rrd file."""
+    """Progress callback for :class:`rig.session.Session` that logs to an .rrd file.
+
+    ``history``: the touches already stored (a resume), logged before any new one."""
 
     def __init__(self, path: str | Path, nominal: Robot, gauge: Gauge,
-                 viewer: str | None = None) -> None:
+                 viewer: str | None = None, history: Iterable[TouchRecord] = ()) -> None:
         import rerun as rr
 
         self.rr = rr
@@ -62,6 +71,8 @@ class SessionLogger:
             centers=[b.centre for b in boxes], half_sizes=[b.half for b in boxes],
             quaternions=[_quat_xyzw(b.rot) for b in boxes], labels=[b.face for b in boxes],
             colors=[(150, 150, 170)]), static=True)
+        for rec in sorted(history, key=lambda r: r.program_index):
+            self(rec)
 
     def __call__(self, rec: TouchRecord) -> None:
         rr = self.rr

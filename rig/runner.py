@@ -133,7 +133,9 @@ def run(rig: RigConfig, nominal: Robot, gauge: Gauge, p: Plan, out: Path, *,
             bar.console.print(f"[bold]session[/bold] on rig '{rig.name}': {len(p.program)} "
                               f"touches on {', '.join(sorted({t.face for t in p.program}))}; "
                               f"store {db}")
-            logger = SessionLogger(out / "session.rrd", nominal, gauge, viewer=viewer)
+            # a resume rewrites the recording with the stored touches first: every touch
+            logger = SessionLogger(out / "session.rrd", nominal, gauge, viewer=viewer,
+                                   history=store.records())
             task = bar.add_task("touches", total=len(p.program), completed=len(store.done()))
 
             def progress(rec: TouchRecord) -> None:

@@ -121,7 +121,8 @@ def _manual(args: argparse.Namespace, rig: RigConfig, nominal: Robot, gauge: Gau
     with rig_devices(rig) as dev:
         store = SessionStore(out / "session.sqlite",
                              meta={"rig": rig.text, "mode": "manual", "program": text or ""})
-        logger = SessionLogger(out / "session.rrd", nominal, gauge, viewer=args.viewer)
+        logger = SessionLogger(out / "session.rrd", nominal, gauge, viewer=args.viewer,
+                               history=store.records())
         jog = Jog(dev.indicator, dev.robot, nominal, gauge, store, rig.limits.speed_max,
                   program=program, on_capture=logger, workspace=rig.workspace)
         try:
