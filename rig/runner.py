@@ -153,7 +153,7 @@ def run(rig: RigConfig, nominal: Robot, gauge: Gauge, p: Plan, out: Path, *,
             if dev.truth_writer is not None and not interrupted:
                 truth = dev.truth_writer(out)
             if rig.twin is not None:
-                sim_time = dev.robot.clock()
+                sim_time = session.clock()   # over every run of the session
     finally:
         if logger is not None:
             logger.close()

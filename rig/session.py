@@ -65,18 +65,31 @@ class Session:
         self.nominal = nominal
         self.max_faults = max_faults
         self._stop_after: SafetyError | None = None
+        #: session time = robot clock + this, s (set by :meth:`run` on a resume)
+        self.time_offset = 0.0
+
+    def clock(self) -> float:
+        """Session time, s: the robot's clock, shifted on a resume so that it continues
+        from the last stored touch (a new process restarts the twin's clock at 0).
+        Monotonic across resumes; the time between processes is not counted."""
+        return self.robot.clock() + self.time_offset
 
     def run(self) -> dict[str, int]:
         """All touches not yet in the store (a resume continues where it stopped).
 
         On a resume the robot first goes to where the interrupted run was between
         touches (the lift pose of the last touch before the first missing one), so each
-        touch starts from the same pose either way. Ctrl-C (KeyboardInterrupt) stops the
-        robot first; the touch in progress is not recorded, every committed one stays,
-        and the interrupt is re-raised (``interrupted`` is set)."""
+        touch starts from the same pose either way, and the session clock (:meth:`clock`,
+        the stored ``timestamp``) continues from the last stored touch. Ctrl-C
+        (KeyboardInterrupt) stops the robot first; the touch in progress is not
+        recorded, every committed one stays, and the interrupt is re-raised
+        (``interrupted`` is set)."""
         done = self.store.done()
         self.indicator.open()
         self.robot.activate()
+        last = self.store.last_timestamp()
+        if last is not None:
+            self.time_offset = last - self.robot.clock()
         todo = [t for t in self.program if t.index not in done]
         faults = 0
         try:
@@ -142,7 +155,8 @@ class Session:
                 flags: tuple[str, ...] = ()) -> TouchRecord:
         st = self.robot.joint_state()
         return TouchRecord(program_index=t.index, sample_id=f"t{t.index:04d}", face=t.face,
-                           q=st.q, reading=reading, status=status, timestamp=st.time, raw=raw,
+                           q=st.q, reading=reading, status=status,
+                           timestamp=st.time + self.time_offset, raw=raw,
                            flags=tuple(sorted(set(flags) | set(st.flags))))
 
     def _touch(self, t: TouchTarget) -> TouchRecord:

@@ -101,6 +101,12 @@ class SessionStore:
         """Program indices already committed (a resume skips them)."""
         return {int(r[0]) for r in self.db.execute("SELECT program_index FROM touches")}
 
+    def last_timestamp(self) -> float | None:
+        """The latest stored touch time, s (None if no touch is stored): a resumed
+        session's clock continues from here."""
+        row = self.db.execute("SELECT MAX(timestamp_s) FROM touches").fetchone()
+        return None if row[0] is None else float(row[0])
+
     def records(self) -> list[TouchRecord]:
         rows = self.db.execute(
             "SELECT program_index, sample_id, face, q1_deg, q2_deg, q3_deg, q4_deg, q5_deg, "
