@@ -25,7 +25,6 @@ import argparse
 import sys
 import time
 from pathlib import Path
-from typing import Any
 
 from rich.console import Console
 
@@ -34,24 +33,27 @@ from calib.gauge import Gauge, load_gauge
 from calib.robot import Robot, load_robot
 from rig.config import RigConfig, load_rig
 from rig.runner import plan, run, stored_plan_text
+from sim.services import _resolve as rig_file
 
 ROOT = Path(__file__).resolve().parents[1]
 console = Console(highlight=False)
 
 
-def _model_paths(args: argparse.Namespace, rig_twin: dict[str, Any] | None
-                 ) -> tuple[Path, Path]:
-    robot = args.robot or (rig_twin or {}).get("robot")
-    gauge = args.gauge or (rig_twin or {}).get("gauge")
-    if robot is None or gauge is None:
-        raise DialcalError(f"{args.rig}: no twin: key, so --robot and --gauge are needed "
-                           "(the nominal robot and gauge YAML)")
-
-    def find(p: str) -> Path:
-        cand = Path(p)
-        return cand if cand.exists() else ROOT / cand
-
-    return find(robot), find(gauge)
+def _model_paths(args: argparse.Namespace, rig: RigConfig) -> tuple[Path, Path]:
+    """The nominal robot and gauge YAML: ``--robot`` / ``--gauge`` as given (relative to
+    the caller's directory), else the rig's ``twin:`` paths, found as the twin finds
+    them (so the nominal model is the twin's)."""
+    twin = rig.twin or {}
+    paths = []
+    for given, key in ((args.robot, "robot"), (args.gauge, "gauge")):
+        if given is not None:
+            paths.append(Path(given))
+        elif key in twin:
+            paths.append(rig_file(rig.path.parent, str(twin[key])))
+        else:
+            raise DialcalError(f"{args.rig}: no twin: key, so --robot and --gauge are "
+                               "needed (the nominal robot and gauge YAML)")
+    return paths[0], paths[1]
 
 
 def main(argv: list[str]) -> int:
@@ -74,7 +76,7 @@ def main(argv: list[str]) -> int:
     args = ap.parse_args(argv)
     try:
         rig = load_rig(args.rig)
-        robot_path, gauge_path = _model_paths(args, rig.twin)
+        robot_path, gauge_path = _model_paths(args, rig)
         nominal, gauge = load_robot(robot_path), load_gauge(gauge_path)
         stored, seed = None, args.seed
         if args.resume:
