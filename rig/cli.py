@@ -269,21 +269,40 @@ def cmd_devices(args: argparse.Namespace) -> int:
     return 0
 
 
-def review_rrd(path: Path) -> tuple[dict[str, int], set[str]]:
-    """Rows per entity path and the timelines of an .rrd file."""
+def _rrd_chunks(path: Path) -> list[Any]:
+    """Every chunk of an .rrd file (Rerun's reader), or a one-line DataError."""
     from rerun.chunk import RrdReader
 
     if not path.exists():
         raise DataError(f"{path}: no such recording")
-    rows: dict[str, int] = {}
-    timelines: set[str] = set()
     try:
-        for c in RrdReader(str(path)).stream().to_chunks():
-            rows[str(c.entity_path)] = rows.get(str(c.entity_path), 0) + c.num_rows
-            timelines.update(c.timeline_names)
+        return list(RrdReader(str(path)).stream().to_chunks())
     except Exception as err:  # rerun raises its own error types for a damaged file
         raise DataError(f"{path}: not a readable Rerun recording ({err})") from None
+
+
+def review_rrd(path: Path) -> tuple[dict[str, int], set[str]]:
+    """Rows per entity path and the timelines of an .rrd file."""
+    rows: dict[str, int] = {}
+    timelines: set[str] = set()
+    for c in _rrd_chunks(path):
+        rows[str(c.entity_path)] = rows.get(str(c.entity_path), 0) + c.num_rows
+        timelines.update(c.timeline_names)
     return rows, timelines
+
+
+#: the entity a session logs once per touch
+TOUCH_ENTITY = "/session/robot/stylus"
+
+
+def recorded_touches(path: Path) -> list[int]:
+    """The program indices of the touches a session recording holds (timeline
+    ``touch``), in file order; empty for a recording that is not a session's."""
+    out: list[int] = []
+    for c in _rrd_chunks(path):
+        if str(c.entity_path) == TOUCH_ENTITY and "touch" in c.timeline_names:
+            out.extend(int(v) for v in c.to_record_batch().column("touch").to_pylist())
+    return out
 
 
 def cmd_review(args: argparse.Namespace) -> int:
@@ -296,6 +315,13 @@ def cmd_review(args: argparse.Namespace) -> int:
     for k in sorted(rows):
         t.add_row(k, str(rows[k]))
     console.print(t)
+    touches = recorded_touches(path)
+    if touches:
+        missing = sorted(set(range(max(touches) + 1)) - set(touches))
+        order = "in program order" if touches == sorted(touches) else "NOT in program order"
+        console.print(f"touches recorded: {len(touches)} (program index {min(touches)}.."
+                      f"{max(touches)}, {order}; "
+                      + (f"missing {missing}" if missing else "none missing") + ")")
     rerun_bin = Path(sys.executable).with_name("rerun")
     console.print(
         "open it:\n"

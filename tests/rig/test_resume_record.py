@@ -100,17 +100,28 @@ def test_a_resumed_recording_holds_every_touch_in_order(resumed: Resumed) -> Non
     assert len(resumed.killed_ts) < resumed.n   # the kill did interrupt the session
     for entity in PER_TOUCH:
         assert resumed.touch_rows.get(entity) == list(range(resumed.n)), entity
+    # every touch point, whatever its status, is in the last row of its status entity
+    statuses = [e for e in resumed.touch_rows if e.startswith("/session/touches/")]
+    assert sum(len(resumed.touch_rows[e]) for e in statuses) == resumed.n
 
 
-def test_resuming_a_finished_session_keeps_every_touch(resumed: Resumed) -> None:
+def test_resuming_a_finished_session_keeps_every_touch(
+        resumed: Resumed, capsys: pytest.CaptureFixture[str]) -> None:
     for entity in PER_TOUCH:
         assert resumed.again_rows.get(entity) == list(range(resumed.n)), entity
-    # and `dialcal review` reads the same file
-    from rig.cli import review_rrd
+    # and `dialcal review` reads the same file and says so
+    from rig.cli import main as dialcal
+    from rig.cli import recorded_touches, review_rrd
 
     rows, timelines = review_rrd(resumed.rrd)
     assert "touch" in timelines
     assert all(rows[e] == resumed.n for e in PER_TOUCH)
+    assert recorded_touches(resumed.rrd) == list(range(resumed.n))
+    capsys.readouterr()
+    assert dialcal(["review", str(resumed.rrd)]) == 0
+    out = " ".join(capsys.readouterr().out.split())
+    assert (f"touches recorded: {resumed.n} (program index 0..{resumed.n - 1}, "
+            "in program order; none missing)") in out, out
 
 
 def test_session_time_is_monotonic_across_resumes(resumed: Resumed) -> None:
