@@ -72,10 +72,15 @@ class Jog:
     next_target: int = 0
     message: str = "ready"
     done: bool = False
+    #: session time = robot clock + this, s: continues a resumed store's clock
+    time_offset: float = 0.0
 
     def start(self) -> None:
         self.indicator.open()
         self.robot.activate()
+        last = self.store.last_timestamp()
+        if last is not None:
+            self.time_offset = last - self.robot.clock()
 
     @property
     def step(self) -> float:
@@ -178,7 +183,8 @@ class Jog:
         index = MANUAL_INDEX0 + len([i for i in self.store.done() if i >= MANUAL_INDEX0])
         rec = TouchRecord(program_index=index, sample_id=f"m{index - MANUAL_INDEX0:04d}",
                           face=self.face, q=st.q, reading=value, status=status,
-                          timestamp=st.time, raw=raw, flags=("manual",))
+                          timestamp=st.time + self.time_offset, raw=raw,
+                          flags=("manual",))
         self.store.add(rec)
         if self.on_capture is not None:
             self.on_capture(rec)

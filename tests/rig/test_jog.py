@@ -20,7 +20,7 @@ from rig.config import load_rig
 from rig.devices import rig_devices
 from rig.jog import Jog
 from rig.program import generate_program, save_program
-from rig.store import SessionStore
+from rig.store import SessionStore, TouchRecord
 from tests.conftest import GAUGES, ROBOT, ROOT
 
 RIG = ROOT / "configs" / "rigs" / "twin.yaml"
@@ -118,3 +118,21 @@ def test_manual_mode_in_a_real_terminal_captures_a_touch(tmp_path: Path) -> None
     con.close()
     assert len(rows) == 1, (rows, screen)
     assert rows[0][0] in ("ok", "out of window") and rows[0][1] is not None, screen
+
+
+def test_a_manual_capture_after_a_resume_continues_the_session_clock(tmp_path: Path) -> None:
+    """A manual resume on a store whose last touch was at 1000 s: the new capture's time
+    is later (a new process restarts the twin's clock at 0, which ran time backwards)."""
+    nominal, gauge, program = _program(tmp_path)
+    rig = load_rig(RIG)
+    store = SessionStore(tmp_path / "s.sqlite")
+    store.add(TouchRecord(program_index=0, sample_id="t0000", face="plate", q=np.zeros(6),
+                          reading=0.005, status="ok", timestamp=1000.0))
+    with rig_devices(rig) as dev:
+        jog = Jog(dev.indicator, dev.robot, nominal, gauge, store, rig.limits.speed_max,
+                  program=program.touches)
+        jog.start()
+        assert jog.key("n").startswith("at the stand-off")
+        jog.key(" ")
+    stamps = [r.timestamp for r in store.records()]
+    assert len(stamps) == 2 and stamps[1] > 1000.0, stamps
