@@ -8,9 +8,11 @@ from __future__ import annotations
 
 import hashlib
 import math
+import re
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from types import UnionType
+from typing import Annotated, Any, Union, get_args, get_origin
 
 import yaml
 from pydantic import BaseModel, ValidationError
@@ -46,26 +48,158 @@ def sha256_file(path: str | Path) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
-def load_yaml_mapping(path: str | Path, what: str) -> dict[str, Any]:
-    """Read a YAML file that must hold a mapping; errors name the file."""
+def read_text(path: str | Path, what: str) -> str:
+    """The text of a file a person wrote: UTF-8, with or without a BOM (what spreadsheets
+    and some editors write). Every failure is one DataError naming the file: missing, a
+    directory, unreadable, or not UTF-8 (with the byte offset and line of the first bad
+    byte)."""
     path = Path(path)
     try:
-        text = path.read_text()
+        raw = path.read_bytes()
     except FileNotFoundError as err:
         raise DataError(f"{path}: no such {what} file") from err
+    except IsADirectoryError as err:
+        raise DataError(f"{path}: is a directory, expected a {what} file") from err
     except OSError as err:
         raise DataError(f"{path}: cannot read {what} file: {err.strerror}") from err
     try:
-        data = yaml.safe_load(text)
+        return raw.decode("utf-8-sig")
+    except UnicodeDecodeError as err:
+        line = raw.count(b"\n", 0, err.start) + 1
+        raise DataError(
+            f"{path} line {line}: not UTF-8 text (byte {err.start}: 0x{raw[err.start]:02x}); "
+            f"save the {what} file as UTF-8"
+        ) from err
+
+
+class DuplicateKeyError(yaml.constructor.ConstructorError):
+    """A YAML mapping that holds the same key twice."""
+
+
+class StrictLoader(yaml.SafeLoader):
+    """``yaml.SafeLoader`` that refuses a key given twice in one mapping (the plain loader
+    silently keeps the last one; merge keys ``<<`` may still be overridden), and reads
+    ``1e-3`` and ``2.0e7`` as numbers, as YAML 1.2 does (YAML 1.1 wants ``1.0e-3`` and
+    reads the others as text)."""
+
+    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
+        if isinstance(node, yaml.MappingNode):
+            seen: dict[Any, int] = {}
+            for key_node, _ in node.value:
+                if key_node.tag == "tag:yaml.org,2002:merge":
+                    continue
+                key = self.construct_object(key_node, deep=True)
+                line = key_node.start_mark.line + 1
+                try:
+                    first = seen.get(key)
+                except TypeError:  # unhashable key: the base class reports it
+                    continue
+                if first is not None:
+                    raise DuplicateKeyError(
+                        None, None, f"duplicate key '{key}' (first given on line {first})",
+                        key_node.start_mark)
+                seen[key] = line
+        return super().construct_mapping(node, deep=deep)
+
+
+StrictLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"""^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?[eE][-+]?[0-9]+$""", re.X),
+    list("-+0123456789"),
+)
+
+
+#: A location inside a YAML document: mapping keys (str) and list indices (int).
+Loc = tuple[str | int, ...]
+
+
+class YamlMapping(dict[str, Any]):
+    """A YAML mapping as a plain dict, plus where it came from.
+
+    Attributes:
+        source: the file (for messages).
+        lines: 1-based line of every value, by location (``("joints", 0, "d_mm")``).
+    """
+
+    source: Path
+    lines: dict[Loc, int]
+
+    def where(self, loc: Sequence[Any] = ()) -> str:
+        """``<file> line <n>`` of ``loc`` for a message (just the file if unknown)."""
+        line = self.line_of(loc)
+        return f"{self.source}" if line is None else f"{self.source} line {line}"
+
+    def line_of(self, loc: Sequence[Any]) -> int | None:
+        """Line of the deepest known part of ``loc`` (a pydantic error location)."""
+        best: int | None = self.lines.get(())
+        prefix: list[str | int] = []
+        for part in loc:
+            if not isinstance(part, (str, int)):
+                break
+            prefix.append(part)
+            found = self.lines.get(tuple(prefix))
+            if found is None:
+                # pydantic's extra parts (e.g. 'function-after[...]', union tags): skip them
+                prefix.pop()
+                continue
+            best = found
+        return best
+
+
+def _node_lines(node: yaml.Node, loc: Loc, out: dict[Loc, int], depth: int = 0) -> None:
+    out.setdefault(loc, node.start_mark.line + 1)
+    if depth > 100:
+        return
+    if isinstance(node, yaml.MappingNode):
+        for key_node, value_node in node.value:
+            if isinstance(key_node, yaml.ScalarNode):
+                _node_lines(value_node, (*loc, str(key_node.value)), out, depth + 1)
+    elif isinstance(node, yaml.SequenceNode):
+        for i, item in enumerate(node.value):
+            _node_lines(item, (*loc, i), out, depth + 1)
+
+
+def parse_yaml(text: str, name: str | Path) -> tuple[Any, dict[Loc, int]]:
+    """Parse YAML text with :class:`StrictLoader`; return the data and the line of every
+    value. A syntax error or a duplicate key is one DataError naming ``name`` and line."""
+    text = text.removeprefix("\ufeff")
+    loader = StrictLoader(text)
+    try:
+        node = loader.get_single_node()
+        lines: dict[Loc, int] = {}
+        if node is not None:
+            _node_lines(node, (), lines)
+        data = loader.construct_document(node) if node is not None else None
     except yaml.YAMLError as err:
         mark = getattr(err, "problem_mark", None)
         where = f" line {mark.line + 1}" if mark is not None else ""
-        raise DataError(f"{path}{where}: not valid YAML ({getattr(err, 'problem', err)})") from err
+        problem = getattr(err, "problem", None) or err
+        if isinstance(err, DuplicateKeyError):
+            raise DataError(f"{name}{where}: {problem}") from err
+        raise DataError(f"{name}{where}: not valid YAML ({problem})") from err
+    finally:
+        loader.dispose()
+    return data, lines
+
+
+def load_yaml_mapping(path: str | Path, what: str, text: str | None = None) -> YamlMapping:
+    """Read a YAML file that must hold a mapping; errors name the file (and line).
+
+    UTF-8 with or without a BOM; duplicate keys are refused. The result remembers the
+    line of every value, so :func:`validate` can name it. With ``text``, that text is
+    parsed and ``path`` only names it in messages (e.g. a config stored in a session)."""
+    path = Path(path)
+    if text is None:
+        text = read_text(path, what)
+    data, lines = parse_yaml(text, path)
     if not isinstance(data, dict):
         raise ConfigError(
             f"{path}: expected a {what} (a YAML mapping of keys), got {type(data).__name__}"
         )
-    return data
+    out = YamlMapping(data)
+    out.source = path
+    out.lines = lines
+    return out
 
 
 def _unit_of(key: str) -> tuple[str, str] | None:
@@ -96,14 +230,17 @@ def unit_hint(key: str, allowed: Sequence[str]) -> str | None:
     return None
 
 
-def pydantic_message(err: ValidationError, model: type[BaseModel]) -> str:
-    """The first validation error as one line: where (key path) and what."""
+def _reported_error(err: ValidationError) -> Any:
     errors = err.errors()
     # a key in the wrong unit shows up as 'extra' + 'missing': report the unit slip
-    first = next((e for e in errors if e.get("type") == "extra_forbidden"), errors[0])
+    return next((e for e in errors if e.get("type") == "extra_forbidden"), errors[0])
+
+
+def pydantic_message(err: ValidationError, model: type[BaseModel]) -> str:
+    """The first validation error as one line: where (key path) and what."""
+    first = _reported_error(err)
     loc = list(first.get("loc", ()))
-    where = ".".join(str(p) if not isinstance(p, int) else f"[{p}]" for p in loc)
-    where = where.replace(".[", "[")
+    where = _where(loc)
     if first.get("type") == "extra_forbidden" and loc:
         key = str(loc[-1])
         allowed = _allowed_keys(model, loc[:-1])
@@ -143,12 +280,91 @@ def _inner_model(annotation: Any) -> type[BaseModel] | None:
     return None
 
 
+def _where(loc: Sequence[Any]) -> str:
+    return ".".join(str(p) if not isinstance(p, int) else f"[{p}]" for p in loc).replace(".[", "[")
+
+
+def _is_number_type(annotation: Any) -> bool:
+    return annotation in (float, int)
+
+
+def _non_number(annotation: Any, value: Any, loc: Loc) -> tuple[Loc, Any] | None:
+    """The first place where ``value`` holds a YAML boolean, a string or a non-finite
+    number where ``annotation`` wants a number (pydantic's lax mode would take ``yes`` as
+    1, ``"2"`` as 2 and ``.nan`` as NaN)."""
+    origin, args = get_origin(annotation), get_args(annotation)
+    if origin is Annotated:
+        return _non_number(args[0], value, loc)
+    if _is_number_type(annotation):
+        if isinstance(value, bool) or isinstance(value, str):
+            return loc, value
+        if isinstance(value, float) and not math.isfinite(value):
+            return loc, value
+        return None
+    if origin in (Union, UnionType):
+        if value is None:
+            return None
+        # refused only if every option refuses it (bool | float takes a boolean)
+        refusals = [_non_number(a, value, loc) for a in args if a is not type(None)]
+        return None if any(r is None for r in refusals) else refusals[0]
+    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+        if not isinstance(value, Mapping):
+            return None
+        for name, fld in annotation.model_fields.items():
+            key = fld.alias or name
+            if key in value:
+                found = _non_number(fld.annotation, value[key], (*loc, key))
+                if found is not None:
+                    return found
+        return None
+    if origin in (list, tuple, Sequence, set, frozenset) and isinstance(value, list):
+        for i, item in enumerate(value):
+            if origin is tuple and args and args[-1] is not Ellipsis:
+                if i >= len(args):
+                    return None
+                item_type = args[i]
+            else:
+                item_type = args[0] if args else Any
+            found = _non_number(item_type, item, (*loc, i))
+            if found is not None:
+                return found
+        return None
+    if origin in (dict, Mapping) and len(args) == 2 and isinstance(value, Mapping):
+        for k, item in value.items():
+            found = _non_number(args[1], item, (*loc, str(k)))
+            if found is not None:
+                return found
+    return None
+
+
+def _line_text(data: Mapping[str, Any], loc: Sequence[Any]) -> str:
+    line = data.line_of(loc) if isinstance(data, YamlMapping) else None
+    return "" if line is None else f" line {line}"
+
+
 def validate(model: type[BaseModel], data: Mapping[str, Any], path: str | Path) -> Any:
-    """Validate ``data`` against ``model``; a failure is one ConfigError line naming the file."""
+    """Validate ``data`` against ``model``; a failure is one ConfigError line naming the file
+    and, for data from :func:`load_yaml_mapping`, the line.
+
+    Where the model wants a number, a YAML boolean (``yes``, ``true``, ``on``), a string or
+    a non-finite number (``.nan``, ``.inf``) is refused (pydantic alone would take them)."""
+    bad = _non_number(model, data, ())
+    if bad is not None:
+        loc, value = bad
+        if isinstance(value, bool):
+            got = f"{value!r} (YAML reads yes/no/on/off/true/false as booleans)"
+        elif isinstance(value, str):
+            got = f"the text {value!r}"
+        else:
+            got = repr(value)
+        raise ConfigError(f"{path}{_line_text(data, loc)}: {_where(loc)}: expected a finite "
+                          f"number, got {got}")
     try:
         return model.model_validate(data)
     except ValidationError as err:
-        raise ConfigError(f"{path}: {pydantic_message(err, model)}") from err
+        err_loc = list(_reported_error(err).get("loc", ()))
+        raise ConfigError(f"{path}{_line_text(data, err_loc)}: {pydantic_message(err, model)}") \
+            from err
 
 
 def finite(value: float, where: str) -> float:

@@ -286,15 +286,7 @@ def load_program(path: str | Path, nominal: Robot, gauge: Gauge,
     text and ``path`` only names it in messages (e.g. a session file's stored program).
     """
     path = Path(path)
-    if text is None:
-        raw = load_yaml_mapping(path, "program")
-    else:
-        try:
-            raw = yaml.safe_load(text)
-        except yaml.YAMLError as err:
-            raise ConfigError(f"{path}: stored program is not valid YAML ({err})") from None
-        if not isinstance(raw, dict):
-            raise ConfigError(f"{path}: stored program is not a YAML mapping")
+    raw = load_yaml_mapping(path, "program" if text is None else "stored program", text=text)
     data: _ProgramFile = validate(_ProgramFile, raw, path)
     face = np.array([t.face for t in data.touches])
     for k, f in enumerate(face):
