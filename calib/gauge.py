@@ -162,7 +162,7 @@ def load_gauge(path: str | Path) -> Gauge:
     faces = []
     seen: set[str] = set()
     for i, f in enumerate(g.faces):
-        where = f"{path}: faces[{i}] ({f.id})"
+        where = f"{data.where(('faces', i))}: faces[{i}] ({f.id})"
         if f.id in seen:
             raise ConfigError(f"{where}: duplicate face id")
         seen.add(f.id)
@@ -186,7 +186,7 @@ def load_gauge(path: str | Path) -> Gauge:
     parallel, perpendicular = [], []
     tied: set[str] = set()
     for i, c in enumerate(g.constraints):
-        where = f"{path}: constraints[{i}]"
+        where = f"{data.where(('constraints', i))}: constraints[{i}]"
         for fid in c.faces:
             if fid not in by_id:
                 raise ConfigError(

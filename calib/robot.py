@@ -8,9 +8,14 @@ File schema (``configs/robots/<name>.yaml``, mm and degrees)::
       - {alpha_deg: -90, a_mm: 249.85, d_mm: 653.5, theta_deg: 0}
       - {alpha_deg: 0, a_mm: 900.3, d_mm: 0, theta_deg: -90, beta_deg: 0}   # Hayati
       ...
-    tool: {length_mm: 150, offset_x_mm: 0, offset_y_mm: 0, ball_radius_mm: 1.0}
+    tool: {length_mm: 150, offset_x_mm: 0, offset_y_mm: 0, ball_radius_mm: 1.0,
+           range_mm: [-0.1, 12.7]}   # the indicator's measuring range (default shown)
     joint_limits_deg: [[-170, 170], ...]
     calibration: {...}           # written by a fit; ignored on load except for display
+
+Every number must be a finite number (not a YAML boolean such as ``yes``, not ``.nan``).
+A sample whose reading is outside ``tool.range_mm`` or whose joint angle is outside
+``joint_limits_deg`` is refused (:func:`calib.samples.check_against_robot`).
 
 A joint uses Hayati's parameterisation (``beta`` estimated, ``d`` held) when its YAML
 has ``beta_deg`` or, with ``parallel_axes: auto`` (the default), when its twist is
@@ -34,6 +39,11 @@ from calib.kinematics import DH_FIELDS, I_TOOL, N_JOINTS, N_KIN, FloatArray
 
 PARALLEL_TOL_DEG = 1.0
 
+#: Measuring range of the indicator (mm) when the robot file gives none: a 12.7 mm
+#: (0.5 in) dial indicator, and a free plunger zeroed at rest may read a few negative
+#: micrometres (the serial indicators' default range too).
+DEFAULT_RANGE_MM = (-0.1, 12.7)
+
 
 class _Joint(BaseModel):
     model_config = ConfigDict(extra="forbid")
@@ -51,6 +61,14 @@ class _Tool(BaseModel):
     offset_y_mm: float = 0.0
     ball_radius_mm: float = Field(default=1.0, ge=0)
     gain_error_ppm: float = 0.0
+    range_mm: tuple[float, float] = DEFAULT_RANGE_MM
+
+    @field_validator("range_mm")
+    @classmethod
+    def _range(cls, v: tuple[float, float]) -> tuple[float, float]:
+        if not v[0] < v[1]:
+            raise ValueError(f"expected [min, max] with min < max, got [{v[0]}, {v[1]}]")
+        return v
 
 
 class _RobotFile(BaseModel):
@@ -90,6 +108,8 @@ class Tool:
         offset_x, offset_y: plunger axis offset in the flange x-y plane (m).
         ball_radius: stylus ball radius (m); only shifts each face's offset.
         gain_error: indicator span error g (dimensionless); reading scale is (1 + g).
+        range: (min, max) m, the readings the indicator can give; a sample outside is
+            refused.
     """
 
     length: float
@@ -97,6 +117,7 @@ class Tool:
     offset_y: float = 0.0
     ball_radius: float = 0.001
     gain_error: float = 0.0
+    range: tuple[float, float] = (DEFAULT_RANGE_MM[0] / 1000.0, DEFAULT_RANGE_MM[1] / 1000.0)
 
 
 @dataclass(frozen=True)
@@ -181,12 +202,14 @@ def load_robot(path: str | Path) -> Robot:
     if f.parallel_axes == "standard":
         hayati = tuple(False for _ in range(N_JOINTS))
         if any(j.beta_deg for j in f.joints):
-            raise ConfigError(f"{path}: beta_deg given but parallel_axes is 'standard'")
+            raise ConfigError(f"{data.where(('parallel_axes',))}: beta_deg given but "
+                              "parallel_axes is 'standard'")
     else:
         auto = detect_hayati(dh)
         hayati = tuple(auto[i] or f.joints[i].beta_deg is not None for i in range(N_JOINTS))
         if f.joints[-1].beta_deg is not None:
-            raise ConfigError(f"{path}: joints[5]: beta_deg is not allowed on joint 6 "
+            raise ConfigError(f"{data.where(('joints', 5, 'beta_deg'))}: joints[5]: beta_deg "
+                              "is not allowed on joint 6 "
                               "(z6 is the flange axis, not a joint axis)")
     tool = Tool(
         length=f.tool.length_mm / 1000.0,
@@ -194,6 +217,7 @@ def load_robot(path: str | Path) -> Robot:
         offset_y=f.tool.offset_y_mm / 1000.0,
         ball_radius=f.tool.ball_radius_mm / 1000.0,
         gain_error=f.tool.gain_error_ppm * 1e-6,
+        range=(f.tool.range_mm[0] / 1000.0, f.tool.range_mm[1] / 1000.0),
     )
     return Robot(
         name=f.name,
@@ -231,6 +255,7 @@ def robot_to_dict(robot: Robot, calibration: dict[str, Any] | None = None) -> di
             "offset_y_mm": round(t.offset_y * 1000.0, 9),
             "ball_radius_mm": round(t.ball_radius * 1000.0, 9),
             "gain_error_ppm": round(t.gain_error * 1e6, 6),
+            "range_mm": [round(v * 1000.0, 9) for v in t.range],
         },
         "joint_limits_deg": [
             [round(float(v), 9) for v in np.degrees(lim)] for lim in robot.joint_limits

@@ -1,15 +1,19 @@
 """Touch samples: the CSV interchange format of DESIGN.md, loaded to SI arrays.
 
 Header: ``sample_id,face,q1_deg,...,q6_deg,reading_mm`` (+ optional ``timestamp_s``,
-``split`` = ``train`` / ``test``). One row per touch. Errors name the file, the line
-and the column; a column in another unit (``q1_rad``, ``reading_um``) is refused with
-the key that is expected.
+``split`` = ``train`` / ``test``). One row per touch; UTF-8 with or without a BOM.
+Errors name the file, the line and the column; a column in another unit (``q1_rad``,
+``reading_um``) or given twice is refused, and so (when loaded against a robot and a
+gauge) is a reading outside the indicator's range, a joint outside its limits, or an
+unknown face id.
 """
 
 from __future__ import annotations
 
 import csv
+import io
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -17,8 +21,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from calib.errors import DataError
-from calib.io import unit_hint
+from calib.gauge import Gauge
+from calib.io import read_text, unit_hint
 from calib.kinematics import N_JOINTS, FloatArray
+from calib.robot import Robot
 
 Q_COLUMNS = tuple(f"q{i + 1}_deg" for i in range(N_JOINTS))
 REQUIRED = ("sample_id", "face", *Q_COLUMNS, "reading_mm")
@@ -74,76 +80,93 @@ def seeded_split(n: int, n_test: int = 35, seed: int = 0) -> NDArray[np.str_]:
     return split
 
 
-def _number(text: str, path: Path, line: int, column: str) -> float:
+def _number(text: str, where: str) -> float:
     try:
         value = float(text)
     except ValueError:
-        raise DataError(
-            f"{path}:{line}: column '{column}': expected a number, got {text!r}"
-        ) from None
+        raise DataError(f"{where}: expected a number, got {text!r}") from None
     if not math.isfinite(value):
-        raise DataError(f"{path}:{line}: column '{column}': expected a finite number, got {text!r}")
+        raise DataError(f"{where}: expected a finite number, got {text!r}")
     return value
 
 
-def load_samples(path: str | Path) -> Samples:
-    """Read a samples CSV (mm, deg) into :class:`Samples` (SI)."""
+def load_samples(path: str | Path, robot: Robot | None = None,
+                 gauge: Gauge | None = None) -> Samples:
+    """Read a samples CSV (mm, deg; UTF-8 with or without a BOM) into :class:`Samples` (SI).
+
+    With ``robot`` and ``gauge`` every row is also checked against them
+    (:func:`check_samples`), so a refusal names the file, line and column.
+    """
     path = Path(path)
+    text = read_text(path, "samples")
+    reader = csv.reader(io.StringIO(text, newline=""))
     try:
-        handle = path.open(newline="")
-    except FileNotFoundError:
-        raise DataError(f"{path}: no such samples file") from None
-    with handle:
-        reader = csv.reader(handle)
-        try:
-            header = [h.strip() for h in next(reader)]
-        except StopIteration:
-            raise DataError(f"{path}: empty file, expected a header "
-                            f"'{','.join(REQUIRED)}'") from None
-        allowed = (*REQUIRED, *OPTIONAL)
-        for h in header:
-            if h not in allowed:
-                hint = unit_hint(h, allowed)
-                raise DataError(f"{path}:1: column '{h}': "
-                                f"{hint or 'unknown column (expected ' + ','.join(allowed) + ')'}")
-        missing = [c for c in REQUIRED if c not in header]
-        if missing:
-            raise DataError(f"{path}:1: missing column(s) {', '.join(missing)} "
-                            f"(header must hold {','.join(REQUIRED)})")
-        col = {h: i for i, h in enumerate(header)}
-        ids: list[str] = []
-        faces: list[str] = []
-        qs: list[list[float]] = []
-        readings: list[float] = []
-        stamps: list[float] = []
-        splits: list[str] = []
-        for line_no, row in enumerate(reader, start=2):
+        header = [h.strip() for h in next(reader)]
+    except StopIteration:
+        raise DataError(f"{path}: empty file, expected a header "
+                        f"'{','.join(REQUIRED)}'") from None
+    except csv.Error as err:
+        raise DataError(f"{path} line 1: not a CSV header ({err})") from None
+    allowed = (*REQUIRED, *OPTIONAL)
+    for i, h in enumerate(header):
+        if h not in allowed:
+            hint = unit_hint(h, allowed)
+            raise DataError(f"{path} line 1, column {h!r}: "
+                            f"{hint or 'unknown column (expected ' + ','.join(allowed) + ')'}")
+        if h in header[:i]:
+            raise DataError(f"{path} line 1, column {h!r}: given twice (fields "
+                            f"{header.index(h) + 1} and {i + 1}); each column once")
+    missing = [c for c in REQUIRED if c not in header]
+    if missing:
+        raise DataError(f"{path} line 1: missing column(s) {', '.join(missing)} "
+                        f"(header must hold {','.join(REQUIRED)})")
+    col = {h: i for i, h in enumerate(header)}
+    ids: list[str] = []
+    faces: list[str] = []
+    qs: list[list[float]] = []
+    readings: list[float] = []
+    stamps: list[float] = []
+    splits: list[str] = []
+    lines: list[int] = []
+    try:
+        for row in reader:
+            line_no = reader.line_num
             if not row or all(not c.strip() for c in row):
                 continue
             if len(row) != len(header):
-                raise DataError(f"{path}:{line_no}: expected {len(header)} fields, got {len(row)}")
+                raise DataError(f"{path} line {line_no}: expected {len(header)} fields, "
+                                f"got {len(row)}")
+
+            def cell(c: str, line_no: int = line_no, row: list[str] = row) -> float:
+                return _number(row[col[c]], f"{path} line {line_no}, column {c}")
+
+            lines.append(line_no)
             ids.append(row[col["sample_id"]].strip())
             face = row[col["face"]].strip()
             if not face:
-                raise DataError(f"{path}:{line_no}: column 'face' is empty")
+                raise DataError(f"{path} line {line_no}, column face: empty")
             faces.append(face)
-            qs.append([_number(row[col[c]], path, line_no, c) for c in Q_COLUMNS])
-            readings.append(_number(row[col["reading_mm"]], path, line_no, "reading_mm"))
+            qs.append([cell(c) for c in Q_COLUMNS])
+            readings.append(cell("reading_mm"))
             if "timestamp_s" in col:
-                stamps.append(_number(row[col["timestamp_s"]], path, line_no, "timestamp_s"))
+                stamps.append(cell("timestamp_s"))
             if "split" in col:
-                s = row[col["split"]].strip()
-                if s not in SPLITS:
-                    raise DataError(
-                        f"{path}:{line_no}: column 'split': expected train or test, got {s!r}"
-                    )
-                splits.append(s)
+                sp = row[col["split"]].strip()
+                if sp not in SPLITS:
+                    raise DataError(f"{path} line {line_no}, column split: expected train or "
+                                    f"test, got {sp!r}")
+                splits.append(sp)
+    except csv.Error as err:
+        raise DataError(f"{path} line {reader.line_num}: not valid CSV ({err})") from None
     if not ids:
         raise DataError(f"{path}: no sample rows after the header")
-    if len(set(ids)) != len(ids):
-        dup = next(i for i in ids if ids.count(i) > 1)
-        raise DataError(f"{path}: sample_id {dup!r} appears more than once")
-    return Samples(
+    first: dict[str, int] = {}
+    for k, sid in enumerate(ids):
+        if sid in first:
+            raise DataError(f"{path} line {lines[k]}, column sample_id: {sid!r} appears more "
+                            f"than once (first on line {lines[first[sid]]})")
+        first[sid] = k
+    samples = Samples(
         sample_id=np.array(ids, dtype=str),
         face=np.array(faces, dtype=str),
         q=np.radians(np.array(qs, dtype=float)),
@@ -151,6 +174,54 @@ def load_samples(path: str | Path) -> Samples:
         timestamp=np.array(stamps) if stamps else None,
         split=np.array(splits, dtype=str) if splits else None,
     )
+    check_samples(samples, robot, gauge, where=lambda k, c: f"{path} line {lines[k]}, column {c}")
+    return samples
+
+
+def check_samples(samples: Samples, robot: Robot | None = None, gauge: Gauge | None = None,
+                  where: Callable[[int, str], str] | None = None) -> None:
+    """Refuse touches that cannot be: a reading outside the indicator's range
+    (``tool.range_mm``), a joint angle outside ``joint_limits_deg``, a face the gauge does
+    not have. One DataError for the first bad row (in file order); ``where(k, column)``
+    names row k (default: by sample id)."""
+    def at(k: int, c: str) -> str:
+        return where(k, c) if where is not None else \
+            f"sample {samples.sample_id[k]!s}, column {c}"
+
+    n = len(samples)
+    bad: list[tuple[int, int, str]] = []   # (row, column order, message)
+    if robot is not None:
+        lim = np.degrees(robot.joint_limits)
+        q = np.degrees(samples.q)
+        out = (q < lim[:, 0]) | (q > lim[:, 1])
+        for j in range(N_JOINTS):
+            rows = np.flatnonzero(out[:, j])
+            if rows.size:
+                k = int(rows[0])
+                bad.append((k, 2 + j, f"{at(k, Q_COLUMNS[j])}: {q[k, j]:.6g} deg is outside "
+                                      f"the joint limit [{lim[j, 0]:g}, {lim[j, 1]:g}] deg"))
+        lo, hi = robot.tool.range
+        rows = np.flatnonzero((samples.reading < lo) | (samples.reading > hi))
+        if rows.size:
+            k = int(rows[0])
+            bad.append((k, 2 + N_JOINTS, (
+                f"{at(k, 'reading_mm')}: {samples.reading[k] * 1e3:.6g} mm is outside the "
+                f"indicator's range [{lo * 1e3:g}, {hi * 1e3:g}] mm (tool.range_mm of robot "
+                f"{robot.name}; readings are mm, plunger pushed in = positive)")))
+    if gauge is not None:
+        ids = gauge.ids
+        for k in range(n):
+            fid = str(samples.face[k])
+            if fid not in ids:
+                same = [g for g in ids if g.lower() == fid.lower()]
+                hint = (f"did you mean '{same[0]}'? face ids are case-sensitive; "
+                        if same else "")
+                bad.append((k, 1, f"{at(k, 'face')}: sample {samples.sample_id[k]!s}: unknown "
+                                  f"face '{fid}' ({hint}gauge {gauge.name} has: "
+                                  f"{', '.join(ids)})"))
+                break
+    if bad:
+        raise DataError(min(bad)[2])
 
 
 def save_samples(samples: Samples, path: str | Path) -> None:

@@ -9,7 +9,7 @@
 # ASSUMPTIONS (not public for the JR680; plausible for an 80 kg-class arm):
 #   - joint_limits_deg below;
 #   - the indicator: 120 mm from the flange to the stylus-ball centre at reading 0,
-#     on the flange axis, 1 mm ball (2 mm diameter stylus tip).
+#     on the flange axis, 1 mm ball (2 mm diameter stylus tip), 12.7 mm travel.
 # Joint 2 has alpha = 0 (axes 2 and 3 parallel): dialcal detects that and uses
 # Hayati's beta2 instead of d2 (see calib/robot.py).
 name: hsr_jr680
@@ -26,6 +26,7 @@ tool:
   offset_x_mm: 0.0
   offset_y_mm: 0.0
   ball_radius_mm: 1.0
+  range_mm: [-0.1, 12.7]   # the indicator's measuring range (12.7 mm travel); readings outside are refused
 joint_limits_deg:   # ASSUMED
   - [-170, 170]
   - [-120, 90]

@@ -34,6 +34,9 @@ tool:
   offset_y_mm: -1.112020763
   ball_radius_mm: 1.0
   gain_error_ppm: 204.277161
+  range_mm:
+  - -0.1
+  - 12.7
 joint_limits_deg:
 - - -170.0
   - 170.0
