@@ -11,7 +11,9 @@ Report layout (version 1)::
                         "residuals": {"before": {train, test}, "after": {train, test}},
                         "predicted_error": {...}, "true_error": {...}}}}
 
-All lengths in mm, angles in degrees, with the unit in the key.
+All lengths in mm, angles in degrees, with the unit in the key. The JSON is strict
+(RFC 8259): a number that is not finite (NaN padding of a cost history, an infinite
+condition number) is written as ``null``.
 """
 
 from __future__ import annotations
@@ -171,7 +173,7 @@ def write_results(out: str | Path, problem: Problem, fit: Fit, report: dict[str,
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     rep_path = out / "report.json"
-    rep_path.write_text(json.dumps(report, indent=2, default=_json_default) + "\n")
+    rep_path.write_text(to_json(report))
     entry = report["methods"][method]
     test = entry["residuals"]["after"]["test"]
     calibration = {
@@ -200,9 +202,22 @@ def write_results(out: str | Path, problem: Problem, fit: Fit, report: dict[str,
     return rep_path, yaml_path
 
 
-def _json_default(obj: object) -> object:
-    if isinstance(obj, np.generic):
-        return obj.item()
+def _plain(obj: Any) -> Any:
+    """``obj`` with numpy values as Python ones and every non-finite float as None."""
+    if isinstance(obj, dict):
+        return {str(k): _plain(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_plain(v) for v in obj]
     if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
+        return _plain(obj.tolist())
+    if isinstance(obj, np.generic):
+        return _plain(obj.item())
+    if isinstance(obj, float) and not np.isfinite(obj):
+        return None
+    return obj
+
+
+def to_json(obj: Any) -> str:
+    """Strict JSON text of ``obj`` (indented, newline-terminated): numpy values converted,
+    NaN and infinities written as null; anything else not serialisable is a TypeError."""
+    return json.dumps(_plain(obj), indent=2, allow_nan=False) + "\n"
