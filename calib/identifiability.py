@@ -150,9 +150,28 @@ _SYMMETRY_WORDS = {
 }
 
 
+def _canonical_order(vec: FloatArray) -> list[int]:
+    """Component indices by decreasing magnitude; magnitudes equal to 6 digits (relative to
+    the largest) are tied and go in parameter order, so rounding noise between runs cannot
+    reorder (or flip the sign of) ``a6 - tool_x``."""
+    top = float(np.abs(vec).max()) or 1.0
+    rel = np.round(np.abs(vec) / top, 6)
+    return sorted(range(vec.shape[0]), key=lambda i: (-rel[i], i))
+
+
+def canonical_sign(basis: FloatArray) -> FloatArray:
+    """Columns of ``basis`` (n, k), each flipped so that its largest-magnitude component
+    (ties broken by parameter order) is positive."""
+    out = np.array(basis, dtype=float, copy=True)
+    for j in range(out.shape[1]):
+        if out.shape[0] and out[_canonical_order(out[:, j])[0], j] < 0:
+            out[:, j] = -out[:, j]
+    return out
+
+
 def _name_combination(vec: FloatArray, names: tuple[str, ...]) -> str:
     big = np.abs(vec) >= 0.1 * np.abs(vec).max()
-    order = np.argsort(-np.abs(vec))
+    order = _canonical_order(vec)
     lead = vec[order[0]]
     terms = []
     for i in order:
@@ -195,7 +214,7 @@ def analyse(problem: Problem, x: FloatArray | None = None,
     if np.any(zero_cols):
         null_z[zero_cols] = 0.0
         null_z = np.hstack([null_z, np.eye(n)[:, zero_cols]])
-    null_basis = _orthonormal(null_z)
+    null_basis = canonical_sign(_orthonormal(null_z))
     basis = _complement(null_basis, n)
     rank = basis.shape[1]
     if js.shape[0]:
@@ -235,8 +254,10 @@ def analyse(problem: Problem, x: FloatArray | None = None,
         _, _, piv = scipy.linalg.qr(remaining.T, pivoting=True)
         lead = piv[: remaining.shape[1]]
         coeffs = np.linalg.solve(remaining[lead].T, remaining.T).T  # (n, k), identity on lead
-        for j in range(coeffs.shape[1]):
-            combos.append(_name_combination(coeffs[:, j], names))
+        # in parameter order of each combination's leading term, whatever the pivots were
+        vecs = sorted((coeffs[:, j] for j in range(coeffs.shape[1])),
+                      key=lambda v: _canonical_order(v)[0])
+        combos.extend(_name_combination(v, names) for v in vecs)
     kept = s[:rank]
     if rank:
         o1 = float(np.exp(np.mean(np.log(kept))) / np.sqrt(max(cons.samples.q.shape[0], 1)))
