@@ -12,20 +12,28 @@ import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 import numpy as np
 import yaml
 from rich.console import Console
 from rich.table import Table
 
+from calib import __version__
 from calib.errors import DataError, DialcalError
 from calib.fit import fit_lm, posterior
 from calib.gauge import load_gauge
 from calib.identifiability import Identifiability, analyse, warnings_for
 from calib.metrics import kin_covariance, predicted_error
 from calib.problem import Prior, Problem
-from calib.report import build_report, evaluate, inputs_block, method_entry, write_results
+from calib.report import (
+    build_report,
+    evaluate,
+    inputs_block,
+    method_entry,
+    to_json,
+    write_results,
+)
 from calib.robot import Robot, load_robot, save_robot
 from calib.samples import Samples, load_samples, save_samples, seeded_split
 from calib.synthetic import make_scenario, workspace_poses
@@ -34,17 +42,102 @@ METHODS = ("lm",)
 console = Console(highlight=False)
 
 
+def _number(text: str, what: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}") from None
+    if not np.isfinite(value):
+        raise argparse.ArgumentTypeError(f"expected {what}, got {text!r} (not finite)")
+    return value
+
+
+def positive(text: str) -> float:
+    """argparse type: a finite number > 0."""
+    value = _number(text, "a positive number")
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text}")
+    return value
+
+
+def non_negative(text: str) -> float:
+    """argparse type: a finite number >= 0."""
+    value = _number(text, "a number >= 0")
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {text}")
+    return value
+
+
+def _count(text: str, least: int) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= {least}, got {text!r}"
+                                         ) from None
+    if value < least:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= {least}, got {text}")
+    return value
+
+
+def seed(text: str) -> int:
+    """argparse type: a seed, a whole number >= 0 (what numpy's generators take)."""
+    return _count(text, 0)
+
+
+def count(text: str) -> int:
+    """argparse type: a number of touches, a whole number >= 1."""
+    return _count(text, 1)
+
+
+def rtol(text: str) -> float:
+    """argparse type: a relative singular-value tolerance, 0 < rtol < 1."""
+    value = positive(text)
+    if not value < 1:
+        raise argparse.ArgumentTypeError(f"expected a relative tolerance between 0 and 1, "
+                                         f"got {text}")
+    return value
+
+
+def tilt(text: str) -> float:
+    """argparse type: a tilt of the tool from a face's normal, 0 <= tilt < 90 deg."""
+    value = non_negative(text)
+    if not value < 90:
+        raise argparse.ArgumentTypeError(f"expected a tilt in [0, 90) deg, got {text}")
+    return value
+
+
 def _noise(text: str) -> float | str:
     if text == "auto":
         return "auto"
     try:
-        value = float(text)
-    except ValueError:
+        return positive(text)
+    except argparse.ArgumentTypeError:
         raise argparse.ArgumentTypeError(
-            f"expected 'auto' or a number in mm, got {text!r}") from None
-    if not value > 0:
-        raise argparse.ArgumentTypeError(f"noise must be positive (mm), got {text}")
-    return value
+            f"expected 'auto' or a positive number in mm, got {text!r}") from None
+
+
+def out_dir(text: str) -> Path:
+    """argparse type: an output folder that is, or can be made, a writable directory
+    (refused before any work: an existing file, a path under a file, no write access)."""
+    path = Path(text)
+    if path.exists() and not path.is_dir():
+        raise argparse.ArgumentTypeError(f"{path} is an existing file, expected a folder")
+    parent = path
+    while not parent.exists():
+        parent = parent.parent
+    if not parent.is_dir():
+        raise argparse.ArgumentTypeError(f"{path}: {parent} is a file, so no folder can be "
+                                         "made under it")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise argparse.ArgumentTypeError(f"{path}: no write access to {parent}")
+    return path
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with a one-line error (what was wrong and where to look), exit status 2."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
 def _split(samples: Samples, seed: int) -> tuple[Samples, Samples, str]:
@@ -121,7 +214,8 @@ def _prior(args: argparse.Namespace) -> Prior:
 def _load(args: argparse.Namespace) -> tuple[Robot, Any, Samples]:
     robot = load_robot(args.robot)
     gauge = load_gauge(args.gauge)
-    samples = load_samples(args.samples)
+    # checked against both here, where the CSV's line numbers are still known
+    samples = load_samples(args.samples, robot=robot, gauge=gauge)
     return robot, gauge, samples
 
 
@@ -181,8 +275,6 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
 
 def cmd_compare(args: argparse.Namespace) -> int:
     """All seven estimators on one split: tables, report, calibrated robot, .rrd."""
-    import json
-
     from rich.progress import Progress
 
     from calib.compare import log_to_rerun, markdown, run_comparison, table_rows
@@ -227,7 +319,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
     rows = table_rows(outcomes)
     md = markdown(rows)
     (out / "comparison.md").write_text(md)
-    (out / "comparison.json").write_text(json.dumps(rows, indent=2) + "\n")
+    (out / "comparison.json").write_text(to_json(rows))
     entries = {m: method_entry(problem, o.fit, o.evaluation) for m, o in outcomes.items()}
     report = build_report(problem, ident, entries, inputs_block(
         args.robot, args.gauge, args.samples, len(train), len(test), split_text))
@@ -356,35 +448,36 @@ def cmd_synth(args: argparse.Namespace) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the dialcal command."""
-    p = argparse.ArgumentParser(prog="dialcal", description=__doc__.splitlines()[0])
+    p = _Parser(prog="dialcal", description=__doc__.splitlines()[0])
+    p.add_argument("--version", action="version", version=f"dialcal {__version__}")
     sub = p.add_subparsers(dest="command", required=True)
 
     def common(sp: argparse.ArgumentParser) -> None:
         sp.add_argument("--robot", required=True, help="nominal robot YAML")
         sp.add_argument("--gauge", required=True, help="gauge YAML")
         sp.add_argument("--samples", required=True, help="samples CSV")
-        sp.add_argument("--rtol", type=float, default=1e-6,
+        sp.add_argument("--rtol", type=rtol, default=1e-6,
                         help="relative singular-value tolerance for the rank (default 1e-6)")
-        sp.add_argument("--prior-length-mm", type=float, default=1.0,
+        sp.add_argument("--prior-length-mm", type=positive, default=1.0,
                         help="prior sigma of D-H and tool lengths, mm (default 1)")
-        sp.add_argument("--prior-angle-deg", type=float, default=0.1,
+        sp.add_argument("--prior-angle-deg", type=positive, default=0.1,
                         help="prior sigma of D-H angles, deg (default 0.1)")
-        sp.add_argument("--prior-gain-ppm", type=float, default=200.0,
+        sp.add_argument("--prior-gain-ppm", type=positive, default=200.0,
                         help="prior sigma of the indicator span error, ppm (default 200)")
 
     c = sub.add_parser("check", help="identifiability and predicted accuracy, before a fit")
     common(c)
-    c.add_argument("--noise-mm", type=float, default=0.005,
+    c.add_argument("--noise-mm", type=positive, default=0.005,
                    help="expected residual noise per touch, mm (default 0.005)")
     c.set_defaults(func=cmd_check)
 
     def fitting(sp: argparse.ArgumentParser) -> None:
         """What calibrate and compare share beyond the inputs."""
         common(sp)
-        sp.add_argument("--out", required=True, help="output folder")
+        sp.add_argument("--out", required=True, type=out_dir, help="output folder")
         sp.add_argument("--truth",
                         help="TRUE robot YAML (synthetic data / twin) for true 3-D error")
-        sp.add_argument("--reject-sigma", type=float, default=6.0,
+        sp.add_argument("--reject-sigma", type=non_negative, default=6.0,
                         help="reject touches whose leave-one-out residual exceeds this many "
                         "robust sigmas, one at a time, at most 5%% (0 = keep all; "
                         "default 6)")
@@ -394,7 +487,7 @@ def build_parser() -> argparse.ArgumentParser:
     k.add_argument("--method", choices=METHODS, default="lm")
     k.add_argument("--noise-mm", type=_noise, default="auto",
                    help="residual noise for weighting, mm, or 'auto' (default)")
-    k.add_argument("--seed", type=int, default=0, help="seed of the train/test split")
+    k.add_argument("--seed", type=seed, default=0, help="seed of the train/test split")
     k.set_defaults(func=cmd_calibrate)
 
     m = sub.add_parser("compare", help="run the seven estimators of the paper side by side")
@@ -402,14 +495,14 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("--methods", help="comma-separated subset (default: all seven)")
     m.add_argument("--method", default="sckf+lm",
                    help="whose result becomes robot_calibrated.yaml (default sckf+lm)")
-    m.add_argument("--noise-mm", type=float, default=0.005,
+    m.add_argument("--noise-mm", type=positive, default=0.005,
                    help="residual noise all methods weight with, mm (default 0.005)")
-    m.add_argument("--seed", type=int, default=0, help="seed of the split and the methods")
+    m.add_argument("--seed", type=seed, default=0, help="seed of the split and the methods")
     m.set_defaults(func=cmd_compare)
 
     d = sub.add_parser("devices", help="open the rig's devices, show identity and one reading")
     d.add_argument("--rig", required=True, help="rig YAML (configs/rigs/)")
-    d.add_argument("--timeout", type=float, default=2.0, help="reading timeout, s")
+    d.add_argument("--timeout", type=positive, default=2.0, help="reading timeout, s")
     d.set_defaults(func=cmd_devices)
 
     r = sub.add_parser("review", help="list what an .rrd recording holds, and how to open it")
@@ -419,14 +512,15 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("synth", help="make a synthetic data set with a known truth")
     s.add_argument("--robot", required=True)
     s.add_argument("--gauge", required=True)
-    s.add_argument("--out", required=True)
-    s.add_argument("--n-train", type=int, default=160)
-    s.add_argument("--n-test", type=int, default=40)
-    s.add_argument("--seed", type=int, default=1)
-    s.add_argument("--tilt-deg", type=float, default=40.0)
-    s.add_argument("--patch-mm", type=float, nargs=2, metavar=("U", "V"))
-    s.add_argument("--noise-mm", type=float, default=0.001)
-    s.add_argument("--repeatability-deg", type=float, default=float(np.degrees(1.5e-6)))
+    s.add_argument("--out", required=True, type=out_dir)
+    s.add_argument("--n-train", type=count, default=160)
+    s.add_argument("--n-test", type=seed, default=40)
+    s.add_argument("--seed", type=seed, default=1)
+    s.add_argument("--tilt-deg", type=tilt, default=40.0)
+    s.add_argument("--patch-mm", type=positive, nargs=2, metavar=("U", "V"))
+    s.add_argument("--noise-mm", type=non_negative, default=0.001)
+    s.add_argument("--repeatability-deg", type=non_negative,
+                   default=float(np.degrees(1.5e-6)))
     s.set_defaults(func=cmd_synth)
     return p
 
