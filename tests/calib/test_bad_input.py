@@ -44,7 +44,7 @@ def test_nan_in_csv_names_line_and_column(tmp_path: Path,
         return rows
 
     msg = _run(capsys, samples=_edit_csv(tmp_path, edit), out=tmp_path / "o")
-    assert "samples.csv:6" in msg and "q3_deg" in msg and "finite" in msg
+    assert "samples.csv line 6, column q3_deg" in msg and "finite" in msg
 
 
 def test_missing_column(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -1,0 +1,339 @@
+"""Issue 10, items 7, 9, 10, 11 (files), 14, 15 (calib): impossible input is refused in
+one line naming file, line and column (exit 2); BOMs are read; all JSON is strict; the
+names of unidentifiable combinations do not flip between runs."""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from calib.errors import ConfigError, DataError
+from calib.gauge import load_gauge
+from calib.identifiability import analyse, canonical_sign
+from calib.problem import Problem
+from calib.report import to_json
+from calib.robot import DEFAULT_RANGE_MM, load_robot, save_robot
+from calib.samples import load_samples
+from rig.cli import build_parser, main
+from rig.config import load_rig
+from sim.twin import load_profile
+from tests.conftest import GAUGES, ROBOT, ROOT, scenario
+
+EXAMPLE = ROOT / "examples" / "plate_block_angles" / "samples.csv"
+GAUGE = GAUGES / "plate_block_angles.yaml"
+COLUMNS = EXAMPLE.read_text().splitlines()[0].split(",")
+
+
+def _one_line_exit_2(capsys: pytest.CaptureFixture[str], argv: list[str]) -> str:
+    code = main(argv)
+    err = capsys.readouterr().err
+    assert code == 2, err
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert len(lines) == 1 and "Traceback" not in err, err
+    return lines[0]
+
+
+def _calibrate(capsys: pytest.CaptureFixture[str], tmp_path: Path, *, robot: Path = ROBOT,
+               gauge: Path = GAUGE, samples: Path = EXAMPLE) -> str:
+    out = tmp_path / "out"
+    msg = _one_line_exit_2(capsys, ["calibrate", "--robot", str(robot), "--gauge", str(gauge),
+                                    "--samples", str(samples), "--out", str(out)])
+    assert not (out / "report.json").exists() and not (out / "robot_calibrated.yaml").exists()
+    return msg
+
+
+def _csv_with(tmp_path: Path, line: int, column: str, value: str) -> Path:
+    """The example CSV with one cell (1-based file line, column name) replaced."""
+    rows = EXAMPLE.read_text().splitlines()
+    cells = rows[line - 1].split(",")
+    cells[COLUMNS.index(column)] = value
+    rows[line - 1] = ",".join(cells)
+    path = tmp_path / "samples.csv"
+    path.write_text("\n".join(rows) + "\n")
+    return path
+
+
+# ---------------------------------------------------------------- item 7: range, limits
+def test_reading_beyond_the_indicator_range_names_line_and_column(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    msg = _calibrate(capsys, tmp_path, samples=_csv_with(tmp_path, 14, "reading_mm", "500"))
+    assert "samples.csv line 14, column reading_mm: 500 mm is outside the indicator's range " \
+           "[-0.1, 12.7] mm" in msg, msg
+
+
+def test_a_file_in_micrometres_is_refused(tmp_path: Path,
+                                          capsys: pytest.CaptureFixture[str]) -> None:
+    rows = EXAMPLE.read_text().splitlines()
+    k = COLUMNS.index("reading_mm")
+    um = [rows[0]] + [",".join(c if i != k else f"{float(c) * 1000:.3f}"
+                               for i, c in enumerate(r.split(","))) for r in rows[1:]]
+    path = tmp_path / "samples.csv"
+    path.write_text("\n".join(um) + "\n")
+    msg = _calibrate(capsys, tmp_path, samples=path)
+    assert "samples.csv line 2, column reading_mm" in msg and "outside the indicator's range" \
+        in msg, msg
+
+
+@pytest.mark.parametrize(("column", "value", "text"), [
+    ("q2_deg", "131.2", "131.2 deg is outside the joint limit [-120, 90] deg"),
+    ("q3_deg", "1e9", "1e+09 deg is outside the joint limit [-90, 220] deg"),
+])
+def test_joint_beyond_its_limit_names_line_and_column(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], column: str, value: str,
+        text: str) -> None:
+    msg = _calibrate(capsys, tmp_path, samples=_csv_with(tmp_path, 14, column, value))
+    assert f"samples.csv line 14, column {column}: {text}" in msg, msg
+
+
+def test_range_mm_defaults_validates_and_round_trips(tmp_path: Path) -> None:
+    nominal = load_robot(ROBOT)
+    assert nominal.tool.range == pytest.approx((-1e-4, 0.0127))
+    text = ROBOT.read_text()
+    assert "range_mm" in text
+    bare = tmp_path / "bare.yaml"
+    bare.write_text(text.replace("  range_mm: [-0.1, 12.7]", "  # no range"))
+    assert load_robot(bare).tool.range == pytest.approx(tuple(v / 1e3 for v in
+                                                              DEFAULT_RANGE_MM))
+    custom = tmp_path / "custom.yaml"
+    custom.write_text(text.replace("range_mm: [-0.1, 12.7]", "range_mm: [0, 25.4]"))
+    robot = load_robot(custom)
+    assert robot.tool.range == pytest.approx((0.0, 0.0254))
+    save_robot(robot, tmp_path / "back.yaml")          # what a calibration writes
+    assert load_robot(tmp_path / "back.yaml").tool.range == robot.tool.range
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(text.replace("range_mm: [-0.1, 12.7]", "range_mm: [12.7, 0]"))
+    with pytest.raises(ConfigError, match=r"bad\.yaml line \d+: tool\.range_mm: .*min < max"):
+        load_robot(bad)
+
+
+# ------------------------------------------------- item 9: duplicates, booleans as numbers
+def test_duplicated_csv_column_is_refused(tmp_path: Path,
+                                          capsys: pytest.CaptureFixture[str]) -> None:
+    rows = EXAMPLE.read_text().splitlines()
+    rows = [r + "," + r.split(",")[3] for r in rows]  # q2_deg once more, at the end
+    path = tmp_path / "samples.csv"
+    path.write_text("\n".join(rows) + "\n")
+    msg = _calibrate(capsys, tmp_path, samples=path)
+    assert "samples.csv line 1, column 'q2_deg': given twice (fields 4 and 11)" in msg, msg
+
+
+def test_duplicate_yaml_key_names_file_and_line(tmp_path: Path,
+                                                capsys: pytest.CaptureFixture[str]) -> None:
+    text = ROBOT.read_text()
+    robot = tmp_path / "robot.yaml"
+    robot.write_text(text.replace("  length_mm: 120.0\n", "  length_mm: 120.0\n  length_mm: 150\n"))
+    line = robot.read_text().splitlines().index("  length_mm: 150") + 1
+    msg = _calibrate(capsys, tmp_path, robot=robot)
+    assert f"robot.yaml line {line}: duplicate key 'length_mm' (first given on line " \
+           f"{line - 1})" in msg, msg
+
+
+def _dup_first_key(src: Path, dst: Path) -> int:
+    """Copy ``src`` with its first top-level ``key: value`` line repeated; return its line."""
+    lines = src.read_text().splitlines()
+    k = next(i for i, s in enumerate(lines) if s and s[0].isalpha() and ":" in s)
+    dst.write_text("\n".join([*lines[: k + 1], lines[k], *lines[k + 1:]]) + "\n")
+    return k + 2
+
+
+@pytest.mark.parametrize(("src", "loader"), [
+    (ROBOT, load_robot), (GAUGE, load_gauge),
+    (ROOT / "configs" / "rigs" / "twin.yaml", load_rig),
+    (ROOT / "configs" / "twins" / "default.yaml", load_profile),
+])
+def test_every_yaml_loader_refuses_duplicate_keys(tmp_path: Path, src: Path,
+                                                  loader: Callable[[Path], object]) -> None:
+    dst = tmp_path / src.name
+    line = _dup_first_key(src, dst)
+    with pytest.raises(DataError, match=rf"{dst.name} line {line}: duplicate key"):
+        loader(dst)
+
+
+@pytest.mark.parametrize(("value", "got"), [
+    ("yes", "True (YAML reads yes/no/on/off/true/false as booleans)"),
+    ("'5'", "the text '5'"),
+    (".nan", "nan"),
+    (".inf", "inf"),
+])
+def test_non_numbers_where_numbers_belong_name_file_and_line(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], value: str, got: str) -> None:
+    robot = tmp_path / "robot.yaml"
+    robot.write_text(ROBOT.read_text().replace(
+        "{alpha_deg: -90, a_mm: 0, d_mm: 1030.37534", f"{{alpha_deg: -90, a_mm: 0, d_mm: {value}"))
+    line = next(i + 1 for i, s in enumerate(robot.read_text().splitlines())
+                if f"d_mm: {value}" in s)
+    msg = _calibrate(capsys, tmp_path, robot=robot)
+    assert f"robot.yaml line {line}: joints[3].d_mm: expected a finite number, got {got}" \
+        in msg, msg
+
+
+def test_gauge_booleans_are_not_lengths(tmp_path: Path) -> None:
+    gauge = tmp_path / "gauge.yaml"
+    gauge.write_text(GAUGE.read_text().replace("separation_mm: 100", "separation_mm: yes"))
+    with pytest.raises(ConfigError, match=r"gauge\.yaml line \d+: constraints\[0\]"
+                                          r"\.separation_mm: expected a finite number"):
+        load_gauge(gauge)
+
+
+def test_yaml_1_2_exponents_are_numbers(tmp_path: Path) -> None:
+    robot = tmp_path / "robot.yaml"
+    robot.write_text(ROBOT.read_text().replace("length_mm: 120.0", "length_mm: 1.2e2"))
+    assert load_robot(robot).tool.length == pytest.approx(0.12)
+
+
+# ------------------------------------------------------------- item 10: BOM, not UTF-8
+def test_utf8_bom_is_accepted_in_csv_and_yaml(tmp_path: Path) -> None:
+    csv_bom = tmp_path / "samples.csv"
+    csv_bom.write_bytes(b"\xef\xbb\xbf" + EXAMPLE.read_bytes())
+    robot_bom = tmp_path / "robot.yaml"
+    robot_bom.write_bytes(b"\xef\xbb\xbf" + ROBOT.read_bytes())
+    plain, bom = load_samples(EXAMPLE), load_samples(csv_bom, robot=load_robot(robot_bom))
+    np.testing.assert_array_equal(bom.q, plain.q)
+    assert list(bom.sample_id) == list(plain.sample_id)
+    a, b = load_robot(robot_bom), load_robot(ROBOT)
+    np.testing.assert_array_equal(a.dh, b.dh)
+    assert a.name == b.name and a.tool == b.tool
+
+
+def test_non_utf8_samples_is_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    rows = EXAMPLE.read_bytes().split(b"\n")
+    rows[4] = rows[4].replace(b"s0003", b"s\xe90003")  # latin-1 e-acute
+    path = tmp_path / "samples.csv"
+    path.write_bytes(b"\n".join(rows))
+    msg = _calibrate(capsys, tmp_path, samples=path)
+    assert "samples.csv line 5: not UTF-8 text" in msg and "0xe9" in msg, msg
+
+
+# --------------------------------------------------------- item 11: files and options
+def test_samples_path_that_is_a_directory(tmp_path: Path,
+                                          capsys: pytest.CaptureFixture[str]) -> None:
+    msg = _calibrate(capsys, tmp_path, samples=tmp_path)
+    assert "is a directory, expected a samples file" in msg, msg
+
+
+def _out_argv(command: str, out: Path) -> list[str]:
+    io = ["--robot", str(ROBOT), "--gauge", str(GAUGE)]
+    if command == "synth":
+        return [command, *io, "--out", str(out), "--n-train", "40", "--n-test", "0"]
+    extra = ["--methods", "lm", "--method", "lm"] if command == "compare" else []
+    return [command, *io, "--samples", str(EXAMPLE), "--out", str(out), *extra]
+
+
+@pytest.mark.parametrize("command", ["calibrate", "compare", "synth"])
+@pytest.mark.parametrize("where", ["existing file", "under a file"])
+def test_out_that_cannot_be_a_folder(tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                                     command: str, where: str) -> None:
+    blocker = tmp_path / "taken"
+    blocker.write_text("keep me\n")
+    out = blocker if where == "existing file" else blocker / "sub" / "out"
+    with pytest.raises(SystemExit) as exc:
+        main(_out_argv(command, out))
+    err = capsys.readouterr().err
+    assert exc.value.code == 2, err
+    assert len(err.strip().splitlines()) == 1 and "--out" in err and str(blocker) in err, err
+    assert blocker.read_text() == "keep me\n"
+
+
+@pytest.mark.parametrize("argv", [
+    ["check", "--rtol", "nan"], ["check", "--rtol", "0"], ["check", "--rtol", "2"],
+    ["check", "--noise-mm", "inf"], ["check", "--noise-mm", "-1"],
+    ["check", "--prior-length-mm", "nan"],
+    ["calibrate", "--out", "o", "--reject-sigma", "-1"],
+    ["calibrate", "--out", "o", "--reject-sigma", "nan"],
+    ["calibrate", "--out", "o", "--noise-mm", "nan"],
+    ["calibrate", "--out", "o", "--seed", "-3"],
+    ["compare", "--out", "o", "--noise-mm", "0"],
+    ["synth", "--out", "o", "--patch-mm", "0", "50"],
+    ["synth", "--out", "o", "--n-train", "0"],
+    ["synth", "--out", "o", "--n-test", "-1"],
+    ["synth", "--out", "o", "--tilt-deg", "95"],
+    ["synth", "--out", "o", "--noise-mm", "-0.001"],
+    ["synth", "--out", "o", "--repeatability-deg", "inf"],
+])
+def test_option_values_are_validated(tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                                     argv: list[str]) -> None:
+    files = ["--robot", str(ROBOT), "--gauge", str(GAUGE)]
+    if argv[0] != "synth":
+        files += ["--samples", str(EXAMPLE)]
+    argv = [str(tmp_path / a) if a == "o" else a for a in argv]
+    with pytest.raises(SystemExit) as exc:
+        build_parser().parse_args([argv[0], *files, *argv[1:]])
+    err = capsys.readouterr().err
+    assert exc.value.code == 2 and len(err.strip().splitlines()) == 1, err
+    option = next(a for a in reversed(argv) if a.startswith("--") and a != "--out")
+    assert f"argument {option}: expected" in err, err
+
+
+def test_version(capsys: pytest.CaptureFixture[str]) -> None:
+    from calib import __version__
+
+    with pytest.raises(SystemExit) as exc:
+        main(["--version"])
+    assert exc.value.code == 0
+    assert capsys.readouterr().out.strip() == f"dialcal {__version__}"
+
+
+# --------------------------------------------------------------- item 14: strict JSON
+def _strict(text: str) -> object:
+    def refuse(name: str) -> None:
+        raise ValueError(f"not strict JSON: {name}")
+
+    return json.loads(text, parse_constant=refuse)
+
+
+def test_to_json_writes_null_for_non_finite_numbers() -> None:
+    data = {"a": [1.0, float("nan"), np.float64("inf")], "b": np.array([[1, 2], [3, 4]]),
+            "c": -math.inf, "d": np.int64(3), "e": (np.nan,)}
+    assert _strict(to_json(data)) == {"a": [1.0, None, None], "b": [[1, 2], [3, 4]],
+                                      "c": None, "d": 3, "e": [None]}
+
+
+def test_report_and_comparison_json_are_strict(tmp_path: Path,
+                                               capsys: pytest.CaptureFixture[str]) -> None:
+    """PSO pads its residual-RMS history with NaN: report.json used to hold bare NaN."""
+    out = tmp_path / "out"
+    main(["compare", "--robot", str(ROBOT), "--gauge", str(GAUGE), "--samples", str(EXAMPLE),
+          "--out", str(out), "--methods", "pso,lm", "--method", "lm"])
+    capsys.readouterr()
+    report = _strict((out / "report.json").read_text())
+    assert isinstance(report, dict)
+    assert None in report["methods"]["pso"]["rms_history_mm"]
+    _strict((out / "comparison.json").read_text())
+
+
+# ---------------------------------------------- item 15: face id case, canonical names
+def test_wrong_case_face_id_names_file_line_and_the_right_id(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    line = next(i + 1 for i, r in enumerate(EXAMPLE.read_text().splitlines())
+                if ",plate," in r)
+    msg = _calibrate(capsys, tmp_path, samples=_csv_with(tmp_path, line, "face", "Plate"))
+    assert f"samples.csv line {line}, column face" in msg and "unknown face 'Plate'" in msg \
+        and "did you mean 'plate'?" in msg, msg
+
+
+def test_unidentifiable_combinations_are_named_the_same_in_every_run() -> None:
+    """Other seeds and another order of the same touches used to flip 'a6 - tool_x' into
+    'tool_x - a6' (and reorder the list)."""
+    names = set()
+    for seed in (0, 1, 2):
+        sc = scenario("plate_block_angles", seed, n_train=60, n_test=0)
+        for perm in (np.arange(60), np.random.default_rng(seed).permutation(60)):
+            ident = analyse(Problem(sc.nominal, sc.gauge, sc.samples.subset(perm)))
+            names.add(ident.combinations)
+    assert len(names) == 1, names
+    assert "a6 - tool_x" in next(iter(names))
+
+
+def test_canonical_sign_makes_the_largest_component_positive() -> None:
+    basis = np.array([[0.6, -0.1], [-0.8, 0.7], [0.0, -0.7]])
+    out = canonical_sign(basis)
+    np.testing.assert_allclose(out, [[-0.6, -0.1], [0.8, 0.7], [0.0, -0.7]])  # tie: first wins
+    # a tie (to rounding) goes to the first parameter, whichever side the noise is on
+    a = canonical_sign(np.array([[-1.0], [1.0 + 1e-13]]))
+    b = canonical_sign(np.array([[-1.0 - 1e-13], [1.0]]))
+    assert a[0, 0] > 0 and b[0, 0] > 0
