@@ -239,6 +239,20 @@ def test_out_that_cannot_be_a_folder(tmp_path: Path, capsys: pytest.CaptureFixtu
     assert blocker.read_text() == "keep me\n"
 
 
+def test_out_without_write_access(tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                                  monkeypatch: pytest.MonkeyPatch) -> None:
+    """The tests run as root, which may write anywhere: the refusal of the OS is simulated
+    (os.access is what the check asks)."""
+    import rig.cli
+
+    monkeypatch.setattr(rig.cli.os, "access", lambda path, mode: False)
+    with pytest.raises(SystemExit) as exc:
+        main(_out_argv("calibrate", tmp_path / "new"))
+    err = capsys.readouterr().err
+    assert exc.value.code == 2 and f"no write access to {tmp_path}" in err, err
+    assert not (tmp_path / "new").exists()
+
+
 @pytest.mark.parametrize("argv", [
     ["check", "--rtol", "nan"], ["check", "--rtol", "0"], ["check", "--rtol", "2"],
     ["check", "--noise-mm", "inf"], ["check", "--noise-mm", "-1"],
