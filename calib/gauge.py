@@ -143,6 +143,14 @@ class Gauge:
         return tuple(f.id for f in self.faces)
 
 
+def unknown_face(fid: str, gauge: Gauge) -> str:
+    """The message for a face id the gauge does not have (with a hint when only the case
+    differs: face ids are case-sensitive)."""
+    same = [g for g in gauge.ids if g.lower() == fid.lower()]
+    hint = f"did you mean '{same[0]}'? face ids are case-sensitive; " if same else ""
+    return f"unknown face '{fid}' ({hint}gauge {gauge.name} has: {', '.join(gauge.ids)})"
+
+
 def default_u_axis(normal: FloatArray) -> FloatArray:
     """Base x projected onto the plane (or y if x is nearly normal), unit."""
     for axis in (np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])):

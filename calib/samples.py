@@ -21,7 +21,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from calib.errors import DataError
-from calib.gauge import Gauge
+from calib.gauge import Gauge, unknown_face
 from calib.io import read_text, unit_hint
 from calib.kinematics import N_JOINTS, FloatArray
 from calib.robot import Robot
@@ -209,16 +209,11 @@ def check_samples(samples: Samples, robot: Robot | None = None, gauge: Gauge | N
                 f"indicator's range [{lo * 1e3:g}, {hi * 1e3:g}] mm (tool.range_mm of robot "
                 f"{robot.name}; readings are mm, plunger pushed in = positive)")))
     if gauge is not None:
-        ids = gauge.ids
         for k in range(n):
             fid = str(samples.face[k])
-            if fid not in ids:
-                same = [g for g in ids if g.lower() == fid.lower()]
-                hint = (f"did you mean '{same[0]}'? face ids are case-sensitive; "
-                        if same else "")
-                bad.append((k, 1, f"{at(k, 'face')}: sample {samples.sample_id[k]!s}: unknown "
-                                  f"face '{fid}' ({hint}gauge {gauge.name} has: "
-                                  f"{', '.join(ids)})"))
+            if fid not in gauge.ids:
+                bad.append((k, 1, f"{at(k, 'face')}: sample {samples.sample_id[k]!s}: "
+                                  f"{unknown_face(fid, gauge)}"))
                 break
     if bad:
         raise DataError(min(bad)[2])

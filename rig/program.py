@@ -40,7 +40,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from calib.clearance import Box, clearance, fixture_boxes, path_clearance
 from calib.design import Candidates, ProgramCheck, candidate_touches, check_program, greedy_design
 from calib.errors import ConfigError
-from calib.gauge import Gauge
+from calib.gauge import Gauge, unknown_face
 from calib.identifiability import analyse
 from calib.io import load_yaml_mapping, validate
 from calib.kinematics import FloatArray, stylus
@@ -291,8 +291,8 @@ def load_program(path: str | Path, nominal: Robot, gauge: Gauge,
     face = np.array([t.face for t in data.touches])
     for k, f in enumerate(face):
         if str(f) not in gauge.ids:
-            raise ConfigError(f"{path}: touches[{k}]: unknown face '{f}' (gauge {gauge.name} "
-                              f"has: {', '.join(gauge.ids)})")
+            raise ConfigError(f"{raw.where(('touches', k, 'face'))}: touches[{k}]: "
+                              f"{unknown_face(str(f), gauge)}")
     q = np.array([_touch_pose(nominal, gauge, t, k, path) for k, t in enumerate(data.touches)])
     lim = nominal.within_limits(q)
     if not np.all(lim):

@@ -85,6 +85,7 @@ def _program(tmp: Path, edit: Any) -> Path:
     (lambda t: t[2].update(q_deg=[0, 0, 0, 0, 0, 0]), "touches[2]: not a touch of face"),
     (lambda t: t[1]["q_deg"].__setitem__(4, 170.0), "touches[1]: q_deg outside"),
     (lambda t: t[0].update(face="side"), "unknown face 'side'"),
+    (lambda t: t[1].update(face="Plate"), "did you mean 'plate'? face ids are case-sensitive"),
     (lambda t: t[3].update(preload_mm=11.0), "touches[3]: preload_mm 11"),
     (lambda t: t[0].update(q_rad=[0] * 6), "q_rad"),
 ])
@@ -152,3 +153,14 @@ def test_touch_targets_in_a_program_are_solved_on_the_nominal_model(tmp_path: Pa
         path.write_text(yaml.safe_dump(doc))
         with pytest.raises(ConfigError, match=match):
             load_program(path, nominal, gauge)
+
+
+def test_a_wrong_case_face_in_a_program_names_its_line(tmp_path: Path) -> None:
+    from rig.program import load_program
+
+    nominal, gauge = load_robot(ROBOT), load_gauge(GAUGES / "plate_block_angles.yaml")
+    path = _program(tmp_path, lambda t: t[1].update(face="Plate"))
+    line = 1 + next(i for i, text in enumerate(path.read_text().splitlines())
+                    if "face: Plate" in text)
+    with pytest.raises(ConfigError, match=rf"p\.yaml line {line}: touches\[1\]: .*'plate'"):
+        load_program(path, nominal, gauge)
