@@ -41,7 +41,7 @@ from calib.clearance import Box, clearance, fixture_boxes, path_clearance
 from calib.design import Candidates, ProgramCheck, candidate_touches, check_program, greedy_design
 from calib.errors import ConfigError, ProblemError
 from calib.fit import require_touches, training_share
-from calib.gauge import Gauge
+from calib.gauge import Gauge, unknown_face
 from calib.identifiability import analyse
 from calib.io import load_yaml_mapping, validate
 from calib.kinematics import FloatArray, stylus
@@ -303,21 +303,13 @@ def load_program(path: str | Path, nominal: Robot, gauge: Gauge,
     text and ``path`` only names it in messages (e.g. a session file's stored program).
     """
     path = Path(path)
-    if text is None:
-        raw = load_yaml_mapping(path, "program")
-    else:
-        try:
-            raw = yaml.safe_load(text)
-        except yaml.YAMLError as err:
-            raise ConfigError(f"{path}: stored program is not valid YAML ({err})") from None
-        if not isinstance(raw, dict):
-            raise ConfigError(f"{path}: stored program is not a YAML mapping")
+    raw = load_yaml_mapping(path, "program" if text is None else "stored program", text=text)
     data: _ProgramFile = validate(_ProgramFile, raw, path)
     face = np.array([t.face for t in data.touches])
     for k, f in enumerate(face):
         if str(f) not in gauge.ids:
-            raise ConfigError(f"{path}: touches[{k}]: unknown face '{f}' (gauge {gauge.name} "
-                              f"has: {', '.join(gauge.ids)})")
+            raise ConfigError(f"{raw.where(('touches', k, 'face'))}: touches[{k}]: "
+                              f"{unknown_face(str(f), gauge)}")
     q = np.array([_touch_pose(nominal, gauge, t, k, path) for k, t in enumerate(data.touches)])
     lim = nominal.within_limits(q)
     if not np.all(lim):
