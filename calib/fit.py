@@ -23,14 +23,18 @@ prior row at 3 prior sigmas would be down-weighted like an outlier) and refuses 
 loss with MINPACK's ``method='lm'``; so the loss is applied by iteratively reweighted
 least squares on the data rows only: each round is an ordinary weighted MAP fit
 (MINPACK LM, warm-started) with the touch rows scaled by ``sqrt(rho'(z_i))``, the
-weights recomputed from its residuals. For these losses ``rho`` is concave in
-``z = f^2``, so each round lowers the robust objective (a majorise-minimise step) and
-the fixed point is its stationary point. The scale ``sigma`` comes from a robust
-estimate (1.4826 MAD of the residuals, dof-corrected) when ``noise='auto'``: an RMS
-would be inflated by the very outliers the loss is meant to ignore (to 0.1 mm with 10%
-of 0.2-0.5 mm errors, against ~2 um). Cauchy (the default) re-descends: a touch 100
-sigma off (a 0.2 mm slip against ~2 um of noise) gets a weight of 1 / (1 + 20^2),
-where Huber and soft-L1 still pull with a constant force (measured: 2x the error).
+weights recomputed from its residuals, until they change by less than
+``IRLS_WEIGHT_TOL`` (a fit whose weights do not settle in ``IRLS_ROUNDS`` is reported
+as not converged). For these losses ``rho`` is concave in ``z = f^2``, so with the scale
+fixed each round lowers the robust objective (a majorise-minimise step) and the fixed
+point is its stationary point (tested). The first round has all weights 1: the
+re-descending Cauchy loss, which is not convex, starts from the least-squares fit. The
+scale ``sigma`` comes from a robust estimate (1.4826 MAD of the residuals,
+dof-corrected) when ``noise='auto'``: an RMS would be inflated by the very outliers the
+loss is meant to ignore (to 0.1 mm with 10% of 0.2-0.5 mm errors, against ~2 um).
+Cauchy (the default) re-descends: a touch 100 sigma off (a 0.2 mm slip against ~2 um
+of noise) gets a weight of 1 / (1 + 20^2); Huber and soft-L1 keep a constant pull past
+their scale (on the hardest of the measured corruptions 0.015 mm against Cauchy's 0.011).
 """
 
 from __future__ import annotations
