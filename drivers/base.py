@@ -15,6 +15,7 @@ while open warns.
 from __future__ import annotations
 
 import enum
+import math
 import time
 import warnings
 from abc import ABC, abstractmethod
@@ -26,7 +27,15 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from calib.errors import DeviceError, DeviceTimeout, RangeError, SafetyError
+from calib.errors import (
+    DataError,
+    DeviceError,
+    DeviceTimeout,
+    ErrorFrame,
+    ProtocolError,
+    RangeError,
+    SafetyError,
+)
 
 FloatArray = NDArray[np.float64]
 Clock = Callable[[], float]
@@ -48,6 +57,39 @@ class Reading:
     host_time: float
     raw: bytes
     device_time: float | None = None
+
+
+class BadFrame(ProtocolError):
+    """A backend's report to the template: one complete frame that does not decode.
+
+    ``frame`` holds the bytes as received. :meth:`Indicator.read` answers it by reading
+    again (a request-mode device is asked again) within its retry budget."""
+
+    def __init__(self, message: str, frame: bytes) -> None:
+        super().__init__(message)
+        self.frame = frame
+
+
+class RetriesExhausted(ProtocolError):
+    """Every attempt of one :meth:`Indicator.read` gave a bad frame; ``frames`` holds
+    them, in the order they came."""
+
+    def __init__(self, message: str, frames: list[bytes]) -> None:
+        super().__init__(message)
+        self.frames = frames
+
+
+def check_timeout(timeout: float, where: str) -> float:
+    """``timeout`` (s) if finite and positive, else DataError naming ``where`` (a NaN
+    deadline is never reached: a silent device would be waited for forever)."""
+    try:
+        value = float(timeout)
+    except (TypeError, ValueError):
+        raise DataError(f"{where}: expected a timeout in seconds, got {timeout!r}") from None
+    if not (math.isfinite(value) and value > 0):
+        raise DataError(f"{where}: expected a finite, positive timeout in seconds, got "
+                        f"{timeout!r}")
+    return value
 
 
 @dataclass(frozen=True)
@@ -91,16 +133,23 @@ class Indicator(_Lifecycle, ABC):
     Args:
         range_m: (min, max) measuring range in metres; readings outside raise RangeError.
         resolution_m: the display resolution (m).
+        retries: how many times one :meth:`read` reads again after a frame that does
+            not decode (a request-mode device is asked again), within its timeout.
         clock, sleep: time source and wait (default: wall clock).
     """
 
     backend = "abstract"
 
     def __init__(self, *, range_m: tuple[float, float] = (0.0, 0.0127),
-                 resolution_m: float = 1e-6, clock: Clock = time.monotonic,
-                 sleep: Sleep = time.sleep) -> None:
+                 resolution_m: float = 1e-6, retries: int = 2,
+                 clock: Clock = time.monotonic, sleep: Sleep = time.sleep) -> None:
+        if isinstance(retries, bool) or not isinstance(retries, int) or retries < 0:
+            raise DataError(f"indicator retries: expected a whole number >= 0, got {retries!r}")
         self.range_m = (float(range_m[0]), float(range_m[1]))
         self.resolution_m = float(resolution_m)
+        self.retries = retries
+        #: frames that did not decode, over the life of the device (diagnostics)
+        self.garbage = 0
         self.clock = clock
         self.sleep = sleep
         self._open = False
@@ -127,13 +176,41 @@ class Indicator(_Lifecycle, ABC):
     def read(self, timeout: float = 1.0) -> Reading:
         """The next fresh reading (stale frames already buffered are discarded).
 
-        Raises DeviceTimeout past ``timeout`` s, ProtocolError / ErrorFrame on bad or
-        error frames, RangeError outside ``range_m``, LinkLost when the port goes away.
+        A frame that does not decode (the backend raises :class:`BadFrame`) is answered
+        by reading again, at most ``retries`` times and within ``timeout`` s in all
+        (python-can's ``BusABC.recv`` and pyserial's read loops own their timeouts the
+        same way); an error frame of the device (ErrorFrame) is raised at once.
+
+        Raises DeviceTimeout past ``timeout`` s with no frame at all, RetriesExhausted
+        (a ProtocolError, with the frames seen) when no attempt gave a valid frame,
+        ErrorFrame on the device's error frames, RangeError outside ``range_m``,
+        LinkLost when the port goes away, DataError for a timeout that is not a finite,
+        positive number of seconds.
         """
         if not self._open:
             raise DeviceError(f"{self.name}: read() on a closed device: call open() first")
+        timeout = check_timeout(timeout, f"{self.name}: read(timeout)")
         deadline = self.clock() + timeout
-        value, raw, device_time = self._read_frame(deadline)
+        bad: list[bytes] = []
+        while True:
+            try:
+                value, raw, device_time = self._read_frame(deadline)
+                break
+            except ErrorFrame:
+                raise
+            except BadFrame as err:
+                self.garbage += 1
+                bad.append(err.frame)
+                if len(bad) > self.retries:
+                    raise RetriesExhausted(
+                        f"{self.name}: {len(bad)} frames in a row did not decode (1 read + "
+                        f"{self.retries} retries): {bad!r}", bad) from err
+            except DeviceTimeout as err:
+                if not bad:
+                    raise
+                raise RetriesExhausted(
+                    f"{self.name}: no valid frame within {timeout:g} s; the "
+                    f"{len(bad)} frame(s) that came did not decode: {bad!r}", bad) from err
         lo, hi = self.range_m
         if not lo <= value <= hi:
             raise RangeError(f"{self.name}: reading {value * 1e3:.4f} mm outside the range "
@@ -159,7 +236,10 @@ class Indicator(_Lifecycle, ABC):
 
     @abstractmethod
     def _read_frame(self, deadline: float) -> tuple[float, bytes, float | None]:
-        """Return (value m, raw frame, device time or None) before ``deadline``."""
+        """One attempt: (value m, raw frame, device time or None) of the first frame
+        completed before ``deadline``; :class:`BadFrame` if that frame does not decode,
+        ErrorFrame for the device's error frame, DeviceTimeout for none at all. Retries
+        are the template's (:meth:`read`), not the backend's."""
 
     def _zero(self) -> None:
         raise DeviceError(f"{self.name}: this device cannot be zeroed from the host")
@@ -190,7 +270,10 @@ class JointState:
 
 @dataclass(frozen=True)
 class Limits:
-    """Motion limits, checked before anything is sent (rad, rad/s, rad/s^2)."""
+    """Motion limits, checked before anything is sent (rad, rad/s, rad/s^2).
+
+    ``accel_max`` bounds the profile acceleration AND deceleration of every move (the
+    CiA 402 objects 0x6083 / 0x6084 a link writes per axis)."""
 
     q_min: FloatArray
     q_max: FloatArray
@@ -223,6 +306,26 @@ class Limits:
                 f"{where}: joint {j + 1} speed {np.degrees(sp[j]):.3f} deg/s exceeds its limit "
                 f"{np.degrees(self.speed_max[j]):.3f} deg/s; nothing was sent")
 
+    def profile_accel(self, accel: float | FloatArray | None, where: str) -> FloatArray:
+        """The acceleration (6,) rad/s^2 a move commands, checked: ``accel`` (scalar or
+        per joint) where given, else the limit itself (the rig's ``accel_deg_s2``).
+        SafetyError naming the joint if it is not positive and finite or exceeds its
+        limit."""
+        if accel is None:
+            return self.accel_max.astype(float).copy()
+        acc = np.broadcast_to(np.asarray(accel, dtype=float), self.accel_max.shape)
+        if not np.all(np.isfinite(acc)) or np.any(acc <= 0):
+            raise SafetyError(f"{where}: acceleration must be positive and finite, got "
+                              f"{np.degrees(acc).tolist()} deg/s^2; nothing was sent")
+        bad = np.flatnonzero(acc > self.accel_max * (1 + 1e-12))
+        if bad.size:
+            j = int(bad[0])
+            raise SafetyError(
+                f"{where}: joint {j + 1} acceleration {np.degrees(acc[j]):.3f} deg/s^2 "
+                f"exceeds its limit {np.degrees(self.accel_max[j]):.3f} deg/s^2; nothing "
+                "was sent")
+        return acc.astype(float).copy()
+
 
 @dataclass(frozen=True)
 class MoveResult:
@@ -242,7 +345,8 @@ class RobotLink(_Lifecycle, ABC):
     ``_enable``, ``_disable``, ``_read_state``, ``_send_target``, ``_send_stop``.
 
     Args:
-        limits: joint range, speed and acceleration limits (checked here, before sending).
+        limits: joint range, speed and acceleration limits (checked here, before
+            sending; a backend gets only a checked target, speed and acceleration).
         tolerance: joint distance (rad) that counts as the target reached.
         clock, sleep: time source and wait.
     """
@@ -315,22 +419,30 @@ class RobotLink(_Lifecycle, ABC):
 
     # ---- motion (checks first, then the backend)
     def move_to(self, q: FloatArray, speed: float | FloatArray, timeout: float = 60.0,
-                wait: bool = True) -> MoveResult:
-        """Move to joint angles q (6,) rad at ``speed`` rad/s (scalar or per joint).
+                wait: bool = True, accel: float | FloatArray | None = None) -> MoveResult:
+        """Move to joint angles q (6,) rad at ``speed`` rad/s and ``accel`` rad/s^2
+        (each scalar or per joint; ``accel`` None = the limits' ``accel_max``), the
+        acceleration used for both speeding up and braking.
 
         Refused with SafetyError before anything is sent when the link is not active or
-        a target or speed breaks a limit. With ``wait``, returns when the target is
-        reached (within ``tolerance`` and stationary), on a fault, or at ``timeout`` s.
+        a target, speed or acceleration breaks a limit. With ``wait``, returns when the
+        target is reached (within ``tolerance`` and stationary), on a fault, or at
+        ``timeout`` s.
         """
         where = f"{self.name}: move_to"
         if self.state is not LinkState.ACTIVE:
             raise SafetyError(f"{where}: refused, the link is {self.state.value} "
                               "(activate() first); nothing was sent")
+        try:
+            timeout = check_timeout(timeout, f"{where}(timeout)")
+        except DataError as err:
+            raise SafetyError(f"{err}; nothing was sent") from None
         q = np.asarray(q, dtype=float)
         self.limits.check_target(q, where)
         self.limits.check_speed(np.asarray(speed, dtype=float), where)
+        acc = self.limits.profile_accel(accel, where)
         self._send_target(q, np.broadcast_to(np.asarray(speed, dtype=float),
-                                             q.shape).astype(float))
+                                             q.shape).astype(float), acc)
         if not wait:
             return MoveResult("sent", self._read_state())
         deadline = self.clock() + timeout
@@ -346,10 +458,11 @@ class RobotLink(_Lifecycle, ABC):
                 return MoveResult("timeout", st, f"{where}: target not reached in {timeout} s")
             self.sleep(self.poll)
 
-    def jog(self, dq: FloatArray, speed: float | FloatArray, timeout: float = 30.0
-            ) -> MoveResult:
-        """Relative move by dq (6,) rad from the present angles."""
-        return self.move_to(self.joint_state().q + np.asarray(dq, dtype=float), speed, timeout)
+    def jog(self, dq: FloatArray, speed: float | FloatArray, timeout: float = 30.0,
+            accel: float | FloatArray | None = None) -> MoveResult:
+        """Relative move by dq (6,) rad from the present angles (see :meth:`move_to`)."""
+        return self.move_to(self.joint_state().q + np.asarray(dq, dtype=float), speed, timeout,
+                            accel=accel)
 
     def stop(self) -> None:
         """Stop motion now (allowed in any configured state)."""
@@ -376,7 +489,9 @@ class RobotLink(_Lifecycle, ABC):
     def _read_state(self) -> JointState: ...
 
     @abstractmethod
-    def _send_target(self, q: FloatArray, speed: FloatArray) -> None: ...
+    def _send_target(self, q: FloatArray, speed: FloatArray, accel: FloatArray) -> None:
+        """Command the move: targets q (6,) rad, profile speeds (6,) rad/s, profile
+        acceleration = deceleration (6,) rad/s^2, all already checked."""
 
     @abstractmethod
     def _send_stop(self) -> None: ...
@@ -411,3 +526,18 @@ def speed_counts(speed: FloatArray, counts_per_rev: FloatArray) -> FloatArray:
     """Joint speeds rad/s -> whole counts/s, at least 1 (a profile velocity)."""
     return np.maximum(1, np.round(np.asarray(speed, dtype=float) * counts_per_rev
                                   / (2 * np.pi)))
+
+
+def accel_counts(accel: FloatArray, counts_per_rev: FloatArray, where: str = "move"
+                 ) -> FloatArray:
+    """Joint accelerations rad/s^2 -> whole counts/s^2 (a profile acceleration or
+    deceleration), rounded DOWN so that what a link writes never exceeds a checked
+    limit. SafetyError if that leaves less than one count/s^2 (below the controller's
+    resolution)."""
+    counts = np.floor(np.asarray(accel, dtype=float) * counts_per_rev / (2 * np.pi))
+    if np.any(counts < 1):
+        j = int(np.flatnonzero(counts < 1)[0])
+        raise SafetyError(f"{where}: joint {j + 1} acceleration "
+                          f"{np.degrees(np.asarray(accel, dtype=float)[j]):.3g} deg/s^2 is "
+                          "below one encoder count/s^2; nothing was sent")
+    return counts

@@ -2,8 +2,9 @@
 
 - Joint positions arrive by TPDO1-3 (:mod:`drivers.canopen_od`); velocities are the
   difference of successive position PDOs over host time.
-- Targets go by RPDO1-3; profile velocities, modes and controlwords by SDO. A move is
-  the CiA 402 profile-position handshake: targets, then controlword new-set-point
+- Targets go by RPDO1-3; profile velocities, accelerations, decelerations (0x6081,
+  0x6083, 0x6084, all written before every move), modes and controlwords by SDO. A move
+  is the CiA 402 profile-position handshake: targets, then controlword new-set-point
   (bit 4, with bit 5 "change immediately") set and cleared on every axis.
 - The heartbeat is consumed: no heartbeat for 3 periods = link lost: the driver sends
   a halt (best effort), goes to FAULT and raises :class:`calib.errors.LinkLost`.
@@ -12,7 +13,10 @@
   shutdown, switch on, enable operation), checking the statusword at each step.
 
 Units: ``counts_per_rev`` per axis, converted in :meth:`CanopenRobotLink.to_counts` /
-:meth:`CanopenRobotLink.to_rad` only.
+:meth:`CanopenRobotLink.to_rad` only; accelerations in whole counts/s^2, rounded down
+(:func:`drivers.base.accel_counts`), so the written value never exceeds the checked limit.
+
+Options (the rig YAML's ``robot:`` block) are validated by :class:`CanopenOptions`.
 """
 
 from __future__ import annotations
@@ -21,10 +25,11 @@ import struct
 import threading
 import time
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 
 import canopen
 import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, StrictFloat, StrictInt, StrictStr
 
 from calib.errors import ConfigError, DeviceError, DeviceTimeout, LinkLost
 from drivers.base import (
@@ -34,6 +39,7 @@ from drivers.base import (
     Limits,
     RobotLink,
     Sleep,
+    accel_counts,
     speed_counts,
     to_counts,
     to_rad,
@@ -42,11 +48,33 @@ from drivers.canopen_od import (
     CONTROLWORD,
     MODE,
     N_AXES,
+    PROFILE_ACCELERATION,
+    PROFILE_DECELERATION,
     PROFILE_POSITION,
     PROFILE_VELOCITY,
     STATUSWORD,
     index,
 )
+
+PositiveInt = Annotated[StrictInt, Field(gt=0)]
+PositiveSeconds = Annotated[StrictFloat, Field(gt=0, allow_inf_nan=False)]
+
+
+class CanopenOptions(BaseModel):
+    """``robot: {driver: canopen, ...}`` in a rig YAML (strict: a quoted or boolean
+    number is refused, so ``node_id: one`` or ``heartbeat_ms: yes`` name their key)."""
+
+    model_config = ConfigDict(extra="forbid")
+    counts_per_rev: list[PositiveInt] = Field(min_length=N_AXES, max_length=N_AXES)
+    interface: StrictStr = "virtual"
+    channel: StrictStr = "dialcal"
+    node_id: Annotated[StrictInt, Field(ge=1, le=127)] = 1
+    heartbeat_ms: PositiveInt = 100
+    bitrate: PositiveInt | None = None
+    sdo_timeout: PositiveSeconds = 0.5
+    state_timeout: PositiveSeconds = 1.0
+    tolerance: PositiveSeconds = 1e-5  # rad; the same constraints as a duration
+    eds: StrictStr | None = None
 
 EDS = Path(__file__).resolve().parents[1] / "configs" / "canopen" / "robot_controller.eds"
 CW_SHUTDOWN, CW_SWITCH_ON, CW_ENABLE, CW_FAULT_RESET = 0x0006, 0x0007, 0x000F, 0x0080
@@ -256,12 +284,15 @@ class CanopenRobotLink(RobotLink):
         return JointState(q=self.to_rad(counts), dq=dq, time=self.clock(),
                           flags=frozenset(flags))
 
-    def _send_target(self, q: np.ndarray, speed: np.ndarray) -> None:
-        self._check_heartbeat()
+    def _send_target(self, q: np.ndarray, speed: np.ndarray, accel: np.ndarray) -> None:
         counts = self.to_counts(q).astype(np.int64)
         vel = speed_counts(speed, self.counts_per_rev).astype(np.int64)
+        acc = accel_counts(accel, self.counts_per_rev, f"{self.name}: move_to").astype(np.int64)
+        self._check_heartbeat()
         for a in range(N_AXES):
             self._sdo_write(PROFILE_VELOCITY, a, int(vel[a]))
+            self._sdo_write(PROFILE_ACCELERATION, a, int(acc[a]))
+            self._sdo_write(PROFILE_DECELERATION, a, int(acc[a]))
         for k in range(3):
             self.network.send_message(0x200 + 0x100 * k + self.node_id,
                                       struct.pack("<ii", int(counts[2 * k]),
@@ -319,5 +350,6 @@ def limits_from_options(options: dict[str, Any], where: str = "limits") -> Limit
 
 
 def from_options(*, limits: Limits, **options: Any) -> CanopenRobotLink:
-    """``driver: canopen`` (the registry passes the rig's limits)."""
+    """``driver: canopen`` (the registry validates ``options`` with
+    :class:`CanopenOptions` and passes the rig's limits)."""
     return CanopenRobotLink(limits=limits, **options)

@@ -14,11 +14,15 @@ index    type        name                                access
 0x606C   INTEGER32   velocity actual value (counts/s)    ro
 0x607A   INTEGER32   target position (counts)            rw
 0x6081   UNSIGNED32  profile velocity (counts/s)         rw
+0x6083   UNSIGNED32  profile acceleration (counts/s^2)   rw
+0x6084   UNSIGNED32  profile deceleration (counts/s^2)   rw
 =======  ==========  ==================================  ======
 
 PDOs: TPDO1-3 carry the position actual values of axes 1-2, 3-4, 5-6 (COB-IDs
 0x180/0x280/0x380 + node id); RPDO1-3 carry the target positions the same way (COB-IDs
-0x200/0x300/0x400 + node id). Controlwords, modes and profile velocities go by SDO.
+0x200/0x300/0x400 + node id). Controlwords, modes, profile velocities, accelerations
+and decelerations go by SDO (the link writes all three profile objects before every
+move, so the controller never moves with a value left over from another master).
 The heartbeat period is 0x1017. :func:`build_eds` writes the shipped
 ``configs/canopen/robot_controller.eds``.
 """
@@ -30,6 +34,7 @@ AXIS_OFFSET = 0x800
 CONTROLWORD, STATUSWORD, MODE, MODE_DISPLAY = 0x6040, 0x6041, 0x6060, 0x6061
 POSITION_ACTUAL, VELOCITY_ACTUAL, TARGET_POSITION, PROFILE_VELOCITY = (0x6064, 0x606C, 0x607A,
                                                                        0x6081)
+PROFILE_ACCELERATION, PROFILE_DECELERATION = 0x6083, 0x6084
 PROFILE_POSITION = 1
 
 _TYPES = {"UNSIGNED8": 0x0005, "UNSIGNED16": 0x0006, "UNSIGNED32": 0x0007,
@@ -43,6 +48,8 @@ _AXIS_OBJECTS = [
     (VELOCITY_ACTUAL, "Velocity actual value", "INTEGER32", "ro", 0),
     (TARGET_POSITION, "Target position", "INTEGER32", "rw", 0),
     (PROFILE_VELOCITY, "Profile velocity", "UNSIGNED32", "rw", 0),
+    (PROFILE_ACCELERATION, "Profile acceleration", "UNSIGNED32", "rw", 0),
+    (PROFILE_DECELERATION, "Profile deceleration", "UNSIGNED32", "rw", 0),
 ]
 
 

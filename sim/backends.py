@@ -10,9 +10,10 @@ controller's own trajectory generator beyond a synchronised trapezoid.
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any
+from typing import Annotated, Any, Literal
 
 import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, StrictFloat, StrictInt, StrictStr
 
 from calib.errors import ConfigError
 from drivers.base import (
@@ -21,12 +22,36 @@ from drivers.base import (
     JointState,
     Limits,
     RobotLink,
+    accel_counts,
     speed_counts,
     to_counts,
     to_rad,
 )
 from drivers.frames import decode_mitutoyo, decode_sylvac, encode_mitutoyo, encode_sylvac
 from sim.twin import PLUNGER_RANGE, Twin
+
+_Positive = Annotated[StrictFloat, Field(gt=0, allow_inf_nan=False)]
+
+
+class SimIndicatorOptions(BaseModel):
+    """``indicator: {driver: sim, ...}`` in a rig YAML."""
+
+    model_config = ConfigDict(extra="forbid")
+    twin: StrictStr = "main"
+    sample_period: _Positive = 0.02
+    frame_family: Literal["mitutoyo", "sylvac"] = "mitutoyo"
+
+
+class SimRobotOptions(BaseModel):
+    """``robot: {driver: sim, ...}`` in a rig YAML."""
+
+    model_config = ConfigDict(extra="forbid")
+    twin: StrictStr = "main"
+    tolerance: _Positive = 1e-6
+    poll: _Positive = 0.01
+    counts_per_rev: list[Annotated[StrictInt, Field(gt=0)]] | None = Field(
+        default=None, min_length=6, max_length=6)
+
 
 #: the twin's protective stops, a controller fault on either path (in-process, CANopen)
 PROTECTIVE_STOPS = frozenset({"collision", "saturated"})
@@ -123,16 +148,20 @@ class SimIndicator(Indicator):
 
     def _info(self) -> DeviceInfo:
         return DeviceInfo(backend="sim", model="twin dial indicator (12.7 mm, 1.0-1.5 N)",
-                          port="in-process", details=self.twin.describe())
+                          port="in-process",
+                          details={"range_mm": [v * 1e3 for v in self.range_m],
+                                   **self.twin.describe()})
 
 
 class SimRobotLink(RobotLink):
     """The twin's robot controller: position servos following a trapezoidal move.
 
     With ``counts_per_rev`` it works in encoder counts like a real controller: targets,
-    profile speeds and the reported angles are whole counts (the CANopen link's
-    arithmetic), so a session in-process and one through the CANopen emulator command
-    the twin identically."""
+    profile speeds and accelerations and the reported angles are whole counts (the
+    CANopen link's arithmetic), so a session in-process and one through the CANopen
+    emulator command the twin identically. The limits (acceleration included) are
+    checked by :class:`drivers.base.RobotLink` before the twin gets a command, as on the
+    CANopen link."""
 
     backend = "sim"
 
@@ -172,11 +201,12 @@ class SimRobotLink(RobotLink):
             flags.add("fault")
         return JointState(q=q, dq=dq, time=self.twin.time, flags=frozenset(flags))
 
-    def _send_target(self, q: np.ndarray, speed: np.ndarray) -> None:
+    def _send_target(self, q: np.ndarray, speed: np.ndarray, accel: np.ndarray) -> None:
         if self.cpr is not None:
             q = to_rad(to_counts(q, self.cpr), self.cpr)
             speed = to_rad(speed_counts(speed, self.cpr), self.cpr)
-        self.twin.command(q, speed, self.limits.accel_max)
+            accel = to_rad(accel_counts(accel, self.cpr, f"{self.name}: move_to"), self.cpr)
+        self.twin.command(q, speed, accel)
 
     def _send_stop(self) -> None:
         self.twin.halt()

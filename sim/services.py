@@ -70,10 +70,9 @@ def start_for_rig(*, twin: dict[str, Any] | None, emulate: bool, indicator: dict
             cpr = list(svc.robot_options["counts_per_rev"])
             family = str(svc.indicator_options["driver"]).removeprefix("serial-")
             if kind == "lockstep":
-                bridge: TwinBridge = LockstepBridge(cell, cpr, limits.accel_max,
-                                                    frame_family=family).start()
+                bridge: TwinBridge = LockstepBridge(cell, cpr, frame_family=family).start()
             elif kind == "realtime":
-                bridge = TwinBridge(cell, cpr, limits.accel_max).start()
+                bridge = TwinBridge(cell, cpr).start()
             else:
                 raise ConfigError(f"twin.bridge: expected 'lockstep' or 'realtime', got "
                                   f"{kind!r}")

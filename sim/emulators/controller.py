@@ -3,15 +3,19 @@ bus, CiA 402 multi-axis, with a simple joint motion model, heartbeat and EMCY.
 
 Wire behaviour (see :mod:`drivers.canopen_od`): TPDO1-3 send the six position actual
 values every ``period`` s; RPDO1-3 receive the six target positions; controlwords,
-modes and profile velocities arrive by SDO and drive a CiA 402 state machine per axis
+modes, profile velocities, accelerations and decelerations (0x6081 / 0x6083 / 0x6084)
+arrive by SDO and drive a CiA 402 state machine per axis
 (switch on disabled -> ready to switch on -> switched on -> operation enabled, fault and
 fault reset). In profile-position mode a rising new-set-point bit (controlword bit 4)
 starts a move to the target at the profile velocity; bit 8 (halt) stops.
 
-Motion model: each axis moves at its profile velocity with a finite acceleration
-(``accel`` counts/s^2), trapezoidal, no overshoot. The position source is pluggable:
-``position_source(axis_positions_counts) -> counts`` replaces the model's positions,
-``on_move(targets, velocities)`` / ``on_halt()`` hand the commands on, and
+Motion model: each axis moves at its profile velocity, speeding up at its profile
+acceleration and braking at its profile deceleration (counts/s^2, as last written;
+``accel`` until a master writes them), trapezoidal, no overshoot. The position source is
+pluggable: ``position_source(axis_positions_counts) -> counts`` replaces the model's
+positions, ``on_move(targets, velocities, accelerations)`` (counts, counts/s, counts/s^2;
+the acceleration is the smaller of an axis's profile acceleration and deceleration, for a
+symmetric trapezoid) / ``on_halt()`` hand the commands on, and
 ``fault_source()`` true (a protective stop of the twin) faults every axis with an EMCY
 (see :mod:`sim.emulators.twin_bridge`).
 
@@ -39,6 +43,8 @@ from drivers.canopen_od import (
     MODE_DISPLAY,
     N_AXES,
     POSITION_ACTUAL,
+    PROFILE_ACCELERATION,
+    PROFILE_DECELERATION,
     PROFILE_POSITION,
     PROFILE_VELOCITY,
     STATUSWORD,
@@ -67,7 +73,7 @@ class ControllerFaults:
 
 
 class _Axis:
-    def __init__(self) -> None:
+    def __init__(self, accel: float) -> None:
         self.status = SW_SWITCH_ON_DISABLED
         self.control = 0
         self.mode = 0
@@ -75,6 +81,8 @@ class _Axis:
         self.vel = 0.0
         self.target = 0.0
         self.profile_velocity = 0.0
+        self.profile_acceleration = accel
+        self.profile_deceleration = accel
         self.moving = False
 
 
@@ -86,7 +94,7 @@ class ControllerEmulator:
                  accel: float = 2.0e6, initial_counts: list[int] | None = None,
                  faults: ControllerFaults | None = None,
                  position_source: Callable[[list[float]], list[float]] | None = None,
-                 on_move: Callable[[list[float], list[float]], None] | None = None,
+                 on_move: Callable[[list[float], list[float], list[float]], None] | None = None,
                  on_halt: Callable[[], None] | None = None,
                  fault_source: Callable[[], bool] | None = None) -> None:
         self.channel = channel
@@ -100,7 +108,7 @@ class ControllerEmulator:
         self.on_move = on_move
         self.on_halt = on_halt
         self.fault_source = fault_source
-        self.axes = [_Axis() for _ in range(N_AXES)]
+        self.axes = [_Axis(accel) for _ in range(N_AXES)]
         for a, c in zip(self.axes, initial_counts or [0] * N_AXES, strict=True):
             a.pos = a.target = float(c)
         self.moves = 0
@@ -156,7 +164,8 @@ class ControllerEmulator:
         for a in range(N_AXES):
             base = idx - 0x800 * a
             if base in (CONTROLWORD, STATUSWORD, MODE, MODE_DISPLAY, POSITION_ACTUAL,
-                        VELOCITY_ACTUAL, TARGET_POSITION, PROFILE_VELOCITY):
+                        VELOCITY_ACTUAL, TARGET_POSITION, PROFILE_VELOCITY,
+                        PROFILE_ACCELERATION, PROFILE_DECELERATION):
                 return a, base
         return None
 
@@ -179,6 +188,10 @@ class ControllerEmulator:
                 return round(ax.target)
             if base == PROFILE_VELOCITY:
                 return round(ax.profile_velocity)
+            if base == PROFILE_ACCELERATION:
+                return round(ax.profile_acceleration)
+            if base == PROFILE_DECELERATION:
+                return round(ax.profile_deceleration)
             if base == MODE:
                 return ax.mode
             if base == CONTROLWORD:
@@ -201,6 +214,10 @@ class ControllerEmulator:
                 ax.target = float(value)
             elif base == PROFILE_VELOCITY:
                 ax.profile_velocity = float(value)
+            elif base == PROFILE_ACCELERATION:
+                ax.profile_acceleration = float(value)
+            elif base == PROFILE_DECELERATION:
+                ax.profile_deceleration = float(value)
 
     def _on_rpdo(self, k: int) -> Callable[[int, bytearray, float], None]:
         def handler(can_id: int, data: bytearray, timestamp: float) -> None:
@@ -247,7 +264,9 @@ class ControllerEmulator:
                 if a == N_AXES - 1 and self.on_move is not None:
                     # the last axis got its set-point: the whole move is known
                     self.on_move([x.target for x in self.axes],
-                                 [x.profile_velocity for x in self.axes])
+                                 [x.profile_velocity for x in self.axes],
+                                 [min(x.profile_acceleration, x.profile_deceleration)
+                                  for x in self.axes])
             elif not cw & 0x0010:
                 ax.status &= ~SW_SETPOINT_ACK
 
@@ -292,21 +311,30 @@ class ControllerEmulator:
             self._stop.wait(self.period)
 
     def _step(self, ax: _Axis, dt: float) -> None:
+        """Advance one axis by ``dt`` s on its trapezoid (speeds in counts/s toward the
+        target): the fastest speed that is within the profile velocity, reachable from
+        the present speed at the profile acceleration / deceleration, and still stops on
+        the target at the profile deceleration after this step; the position advances at
+        the mean speed of the step (exact for a constant acceleration)."""
         if not ax.moving:
             ax.vel = 0.0
             return
         err = ax.target - ax.pos
+        sign = 1.0 if err > 0 else -1.0
+        dist, u = abs(err), ax.vel * sign
         vmax = max(ax.profile_velocity, 1.0)
-        # trapezoid: the speed that still stops on target, capped by the profile speed
-        v_stop = (2.0 * self.accel * abs(err)) ** 0.5
-        v_want = min(vmax, v_stop) * (1.0 if err > 0 else -1.0)
-        dv = max(-self.accel * dt, min(self.accel * dt, v_want - ax.vel))
-        ax.vel += dv
-        step = ax.vel * dt
-        if abs(step) >= abs(err) or abs(err) < 0.5:
+        acc = max(ax.profile_acceleration, 1.0) * dt
+        dec = max(ax.profile_deceleration, 1.0) * dt
+        # u_new^2 = 2 dec_s2 (dist - (u + u_new) dt / 2): the braking curve after the step
+        disc = dec * dec - 4.0 * (dec * u - 2.0 * dec / dt * dist)
+        u_brake = max(0.0, 0.5 * (-dec + disc ** 0.5)) if disc > 0 else 0.0
+        u_new = max(0.0, u - dec, min(u + acc, vmax, u_brake))
+        step = 0.5 * (u + u_new) * dt
+        if step >= dist or dist < 0.5:
             ax.pos = ax.target
             ax.vel = 0.0
             ax.moving = False
             ax.status |= SW_TARGET_REACHED
         else:
-            ax.pos += step
+            ax.pos += sign * step
+            ax.vel = sign * u_new

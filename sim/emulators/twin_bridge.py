@@ -23,7 +23,6 @@ import time
 
 import numpy as np
 
-from calib.kinematics import FloatArray
 from drivers.base import to_counts, to_rad
 from sim.backends import display_value, settle_move, twin_reading
 from sim.twin import Twin
@@ -32,18 +31,18 @@ from sim.twin import Twin
 class TwinBridge:
     """Steps a twin in real time and serves the emulators' hooks.
 
+    A move takes the target, profile velocity and profile acceleration the controller
+    emulator received (counts, counts/s, counts/s^2: what the CANopen link wrote).
+
     Args:
         twin: the twin.
         counts_per_rev: the encoder resolution the CANopen link is configured with.
-        accel: joint acceleration limits (rad/s^2) for the twin's trajectories.
         period: wall seconds between twin steps.
     """
 
-    def __init__(self, twin: Twin, counts_per_rev: list[float], accel: FloatArray,
-                 period: float = 0.005) -> None:
+    def __init__(self, twin: Twin, counts_per_rev: list[float], period: float = 0.005) -> None:
         self.twin = twin
         self.cpr = np.asarray(counts_per_rev, dtype=float)
-        self.accel = np.asarray(accel, dtype=float)
         self.period = period
         self.lock = threading.Lock()
         self._stop = threading.Event()
@@ -83,11 +82,18 @@ class TwinBridge:
             q, _ = self.twin.joint_state()
         return list(q * self.cpr / (2 * np.pi))
 
-    def on_move(self, targets: list[float], velocities: list[float]) -> None:
+    def _command(self, targets: list[float], velocities: list[float],
+                 accelerations: list[float]) -> np.ndarray:
+        """Start the twin's move (caller holds the lock); the target, rad."""
+        q = to_rad(np.asarray(targets), self.cpr)
+        self.twin.command(q, to_rad(np.asarray(velocities), self.cpr),
+                          to_rad(np.asarray(accelerations), self.cpr))
+        return q
+
+    def on_move(self, targets: list[float], velocities: list[float],
+                accelerations: list[float]) -> None:
         with self.lock:
-            q = to_rad(np.asarray(targets), self.cpr)
-            v = to_rad(np.asarray(velocities), self.cpr)
-            self.twin.command(q, v, self.accel)
+            self._command(targets, velocities, accelerations)
 
     def faulted(self) -> bool:
         """A protective stop (collision, plunger over-travel) since the last command."""
@@ -111,10 +117,10 @@ class LockstepBridge(TwinBridge):
     (:class:`sim.backends.SimRobotLink` defaults), ``sample_period`` that of its
     indicator, so both paths step the twin the same way."""
 
-    def __init__(self, twin: Twin, counts_per_rev: list[float], accel: FloatArray,
-                 tolerance: float = 1e-6, poll: float = 0.01, sample_period: float = 0.02,
+    def __init__(self, twin: Twin, counts_per_rev: list[float], tolerance: float = 1e-6,
+                 poll: float = 0.01, sample_period: float = 0.02,
                  frame_family: str = "mitutoyo") -> None:
-        super().__init__(twin, counts_per_rev, accel)
+        super().__init__(twin, counts_per_rev)
         self.tolerance = tolerance
         self.poll = poll
         self.sample_period = sample_period
@@ -168,13 +174,12 @@ class LockstepBridge(TwinBridge):
         with self._snap:
             return self._fault
 
-    def on_move(self, targets: list[float], velocities: list[float]) -> None:
+    def on_move(self, targets: list[float], velocities: list[float],
+                accelerations: list[float]) -> None:
         self._wait_idle()
-        q = to_rad(np.asarray(targets), self.cpr)
-        v = to_rad(np.asarray(velocities), self.cpr)
         self._halt.clear()
         with self.lock:
-            self.twin.command(q, v, self.accel)
+            q = self._command(targets, velocities, accelerations)
         with self._snap:
             self._fault = False
         # simulate off the emulator's thread: its SDO answer must not wait for the move

@@ -1,6 +1,11 @@
-"""One contract for every RobotLink backend: the CANopen driver against the controller
+"""One contract for every registered RobotLink backend (python-can's back2back tests):
+the twin in-process (``driver: sim``) and the CANopen driver against the controller
 emulator on a python-can virtual bus always; real hardware when DIALCAL_HW=1
-(DIALCAL_HW_CAN=interface:channel). The twin joins this list when it lands."""
+(DIALCAL_HW_CAN=interface:channel). Nothing here is skipped by default.
+
+Every case has a recorder of what reached the controller: every frame on the bus for
+CANopen (the same recorder on a real SocketCAN bus), every command the twin received
+in-process."""
 
 from __future__ import annotations
 
@@ -8,7 +13,9 @@ import itertools
 import os
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from typing import Any, Protocol
 
 import can
 import numpy as np
@@ -17,7 +24,8 @@ import pytest
 from calib.errors import ConfigError, DeviceError, LinkLost, SafetyError
 from drivers.base import Limits, LinkState, RobotLink
 from drivers.canopen_link import CanopenRobotLink, limits_from_options
-from drivers.registry import make_robot_link
+from drivers.canopen_od import PROFILE_ACCELERATION, PROFILE_DECELERATION, index
+from drivers.registry import ROBOT_LINKS, make_robot_link
 from sim.emulators.controller import ControllerEmulator, ControllerFaults
 
 CPR = [2**20] * 6
@@ -25,6 +33,7 @@ LIMITS = limits_from_options({
     "joint_limits_deg": [[-170, 170], [-120, 90], [-90, 220], [-180, 180], [-125, 125],
                          [-360, 360]],
     "speed_deg_s": [90] * 6, "accel_deg_s2": [300] * 6})
+COUNT = 2 * np.pi / CPR[0]  # one encoder count, rad
 _channels = itertools.count()
 
 
@@ -32,11 +41,23 @@ def _channel() -> str:
     return f"dialcal-test-{os.getpid()}-{next(_channels)}"
 
 
-class BusRecorder:
-    """Every frame on a virtual channel, with the host time it was seen."""
+class Recorder(Protocol):
+    """What reached the controller since a mark."""
 
-    def __init__(self, channel: str) -> None:
-        self.bus = can.Bus(interface="virtual", channel=channel)
+    def mark(self) -> float: ...
+
+    def sent(self, since: float) -> list[Any]: ...
+
+    def profile(self, since: float) -> tuple[np.ndarray, np.ndarray]:
+        """The last profile acceleration and deceleration (6,) rad/s^2 commanded."""
+        ...
+
+
+class BusRecorder:
+    """Every frame on a CAN channel, with the host time it was seen."""
+
+    def __init__(self, channel: str, interface: str = "virtual") -> None:
+        self.bus = can.Bus(interface=interface, channel=channel)
         self.frames: list[tuple[float, can.Message]] = []
         self._stop = threading.Event()
         self._t = threading.Thread(target=self._run, daemon=True)
@@ -53,54 +74,144 @@ class BusRecorder:
         ids = {0x000, 0x200 + node_id, 0x300 + node_id, 0x400 + node_id, 0x600 + node_id}
         return [m for t, m in self.frames if t >= since and m.arbitration_id in ids]
 
+    def mark(self) -> float:
+        return time.monotonic()
+
+    def sent(self, since: float) -> list[Any]:
+        time.sleep(0.05)  # let the recorder drain the bus
+        return self.from_host(since)
+
+    def sdo_writes(self, since: float, node_id: int = 1) -> dict[int, int]:
+        """Expedited SDO downloads (index -> last value) the host sent since ``since``."""
+        out: dict[int, int] = {}
+        for m in self.sent(since):
+            if m.arbitration_id == 0x600 + node_id and m.data[0] & 0xE3 == 0x23:
+                size = 4 - ((m.data[0] >> 2) & 0x3)
+                out[m.data[1] | m.data[2] << 8] = int.from_bytes(m.data[4:4 + size], "little")
+        return out
+
+    def profile(self, since: float) -> tuple[np.ndarray, np.ndarray]:
+        w = self.sdo_writes(since)
+        acc = [w[index(PROFILE_ACCELERATION, a)] for a in range(6)]
+        dec = [w[index(PROFILE_DECELERATION, a)] for a in range(6)]
+        return np.array(acc) * COUNT, np.array(dec) * COUNT
+
     def close(self) -> None:
         self._stop.set()
         self._t.join(1.0)
         self.bus.shutdown()
 
 
-@pytest.fixture
-def rig() -> Iterator[tuple[RobotLink, ControllerEmulator | None, BusRecorder | None]]:
-    if os.environ.get("DIALCAL_HW") == "1" and os.environ.get("DIALCAL_HW_CAN"):
-        interface, _, channel = os.environ["DIALCAL_HW_CAN"].partition(":")
-        link = CanopenRobotLink(limits=LIMITS, counts_per_rev=CPR, interface=interface,
-                                channel=channel)
-        yield link, None, None
-        link.close()
-        return
+class TwinRecorder:
+    """Every command the twin received (moves and halts), in-process."""
+
+    def __init__(self, twin: Any) -> None:
+        self.calls: list[tuple[str, tuple[Any, ...]]] = []
+        command, halt = twin.command, twin.halt
+
+        def rec_command(*args: Any) -> None:
+            self.calls.append(("command", args))
+            command(*args)
+
+        def rec_halt() -> None:
+            self.calls.append(("halt", ()))
+            halt()
+
+        twin.command, twin.halt = rec_command, rec_halt
+
+    def mark(self) -> float:
+        return float(len(self.calls))
+
+    def sent(self, since: float) -> list[Any]:
+        return self.calls[int(since):]
+
+    def profile(self, since: float) -> tuple[np.ndarray, np.ndarray]:
+        moves = [args for kind, args in self.sent(since) if kind == "command"]
+        accel = np.asarray(moves[-1][2], dtype=float)
+        return accel, accel  # the twin's trapezoid is symmetric
+
+
+@dataclass
+class Case:
+    link: RobotLink
+    rec: Recorder
+    q0: np.ndarray | None       # the joint angles it starts at, where known
+    emulator: ControllerEmulator | None = None
+
+
+def _canopen() -> Iterator[Case]:
     ch = _channel()
     emu = ControllerEmulator(channel=ch, initial_counts=[0, 0, 0, 0, 2**18, 0]).start()
     rec = BusRecorder(ch)
     link = make_robot_link({"driver": "canopen", "channel": ch, "counts_per_rev": CPR},
                            limits=LIMITS)
-    yield link, emu, rec
+    yield Case(link, rec, np.array([0, 0, 0, 0, np.pi / 2, 0]), emu)
     link.close()
     rec.close()
     emu.stop()
 
 
-def test_lifecycle_configured_reads_but_refuses_motion(rig: tuple) -> None:
-    link, _, rec = rig
+def _twin() -> Iterator[Case]:
+    from sim.backends import register_twin
+    from tests.sim.test_twin import _twin as build
+
+    twin = register_twin("link-contract", build("geometric-only"))
+    rec = TwinRecorder(twin)
+    # whole encoder counts, as on the CANopen link (configs/rigs/twin.yaml does the same),
+    # and the CANopen link's default tolerance (more than half a count of 2**20)
+    link = make_robot_link({"driver": "sim", "twin": "link-contract", "counts_per_rev": CPR,
+                            "tolerance": 1e-5}, limits=LIMITS)
+    yield Case(link, rec, np.zeros(6))
+    link.close()
+
+
+def _hardware() -> Iterator[Case]:
+    interface, _, channel = os.environ["DIALCAL_HW_CAN"].partition(":")
+    rec = BusRecorder(channel, interface)  # SocketCAN loops local frames back to it
+    link = CanopenRobotLink(limits=LIMITS, counts_per_rev=CPR, interface=interface,
+                            channel=channel)
+    yield Case(link, rec, None)
+    link.close()
+    rec.close()
+
+
+#: every registered driver name -> its case
+CASES: dict[str, Callable[[], Iterator[Case]]] = {"sim": _twin, "canopen": _canopen}
+PARAMS = dict(CASES)
+if os.environ.get("DIALCAL_HW") == "1" and os.environ.get("DIALCAL_HW_CAN"):
+    PARAMS["hardware"] = _hardware
+
+
+def test_every_registered_robot_link_backend_is_in_the_contract() -> None:
+    assert set(CASES) == set(ROBOT_LINKS)
+
+
+@pytest.fixture(params=list(PARAMS))
+def rig(request: pytest.FixtureRequest) -> Iterator[Case]:
+    yield from PARAMS[request.param]()
+
+
+def test_lifecycle_configured_reads_but_refuses_motion(rig: Case) -> None:
+    link, rec = rig.link, rig.rec
     with pytest.raises(DeviceError, match="before configure"):
         link.joint_state()
     link.configure()
     assert link.state is LinkState.CONFIGURED
     st = link.joint_state()
     assert st.q.shape == (6,) and np.all(np.isfinite(st.q))
-    assert st.q[4] == pytest.approx(np.pi / 2, abs=1e-6)  # 2**18 of 2**20 counts
-    t0 = time.monotonic()
+    if rig.q0 is not None:
+        np.testing.assert_allclose(st.q, rig.q0, atol=1e-6)  # e.g. 2**18 of 2**20 counts
+    t0 = rec.mark()
     with pytest.raises(SafetyError, match="configured"):
         link.move_to(st.q + 0.01, 0.1)
-    time.sleep(0.05)
-    if rec is not None:
-        assert rec.from_host(t0) == []
+    assert rec.sent(t0) == []
     link.close()
     link.close()
     assert link.state is LinkState.UNCONFIGURED
 
 
-def test_move_reaches_target_and_is_stationary(rig: tuple) -> None:
-    link, _, _ = rig
+def test_move_reaches_target_and_is_stationary(rig: Case) -> None:
+    link = rig.link
     link.activate()
     q0 = link.joint_state().q
     target = q0 + np.radians([5, -3, 4, 10, -8, 15])
@@ -113,25 +224,74 @@ def test_move_reaches_target_and_is_stationary(rig: tuple) -> None:
     np.testing.assert_allclose(link.joint_state().q[5], target[5] - np.radians(2), atol=1e-5)
 
 
-@pytest.mark.parametrize(("q_deg", "speed_deg", "match"), [
-    ([0, 0, 0, 0, 0, 400], 10, "joint 6 target 400.000 deg is outside"),
-    ([0, -130, 0, 0, 0, 0], 10, "joint 2 target -130.000 deg is outside"),
-    ([0, 0, 0, 0, 0, 1], 120, "speed 120.000 deg/s exceeds"),
-    ([0, 0, 0, float("nan"), 0, 0], 10, "finite joint angles"),
+_ACC = np.radians([300, 300, 600, 300, 300, 300])
+
+
+@pytest.mark.parametrize(("q_deg", "speed_deg", "accel", "match"), [
+    ([0, 0, 0, 0, 0, 400], 10, None, "joint 6 target 400.000 deg is outside"),
+    ([0, -130, 0, 0, 0, 0], 10, None, "joint 2 target -130.000 deg is outside"),
+    ([0, 0, 0, 0, 0, 1], 120, None, "speed 120.000 deg/s exceeds"),
+    ([0, 0, 0, float("nan"), 0, 0], 10, None, "finite joint angles"),
+    # issue 10 item 17: the acceleration limit was never checked
+    ([0, 0, 0, 0, 0, 1], 10, _ACC, r"joint 3 acceleration 600.000 deg/s\^2 exceeds its limit "
+                                   r"300.000 deg/s\^2"),
+    ([0, 0, 0, 0, 0, 1], 10, np.radians(301), "joint 1 acceleration 301.000 deg/s"),
+    ([0, 0, 0, 0, 0, 1], 10, float("nan"), "acceleration must be positive and finite"),
+    ([0, 0, 0, 0, 0, 1], 10, 0.0, "acceleration must be positive and finite"),
 ])
-def test_limits_are_refused_before_any_frame(rig: tuple, q_deg: list[float], speed_deg: float,
-                                             match: str) -> None:
-    link, _, rec = rig
+def test_limits_are_refused_before_any_frame(rig: Case, q_deg: list[float], speed_deg: float,
+                                             accel: Any, match: str) -> None:
+    link, rec = rig.link, rig.rec
     link.activate()
     time.sleep(0.05)
-    t0 = time.monotonic()
+    t0 = rec.mark()
     with pytest.raises(SafetyError, match=match) as err:
-        link.move_to(np.radians(q_deg), np.radians(speed_deg))
-    assert "nothing was sent" in str(err.value) or "finite" in match
-    time.sleep(0.05)
-    if rec is not None:
-        assert rec.from_host(t0) == [], "a refused move put frames on the bus"
+        link.move_to(np.radians(q_deg), np.radians(speed_deg), accel=accel)
+    assert "nothing was sent" in str(err.value) or "finite joint" in match
+    assert rec.sent(t0) == [], "a refused move reached the controller"
     assert link.state is LinkState.ACTIVE
+
+
+@pytest.mark.parametrize("accel_deg", [None, 120.0, [50, 60, 70, 80, 90, 299.99]])
+def test_a_move_commands_its_acceleration_and_deceleration(rig: Case, accel_deg: Any) -> None:
+    """issue 10 item 17: the link never wrote 0x6083 / 0x6084. Every move commands its
+    profile acceleration and deceleration: the rig's limit by default, the requested one
+    where given, in whole counts/s^2 rounded down (never above the checked value)."""
+    link, rec = rig.link, rig.rec
+    link.activate()
+    q0 = link.joint_state().q
+    want = LIMITS.accel_max if accel_deg is None else np.broadcast_to(
+        np.radians(accel_deg), (6,))
+    t0 = rec.mark()
+    res = link.move_to(q0 + np.radians([2, -1, 1, 3, -2, 4]), np.radians(40), timeout=5.0,
+                       accel=None if accel_deg is None else np.radians(accel_deg))
+    assert res.reached, res.message
+    acc, dec = rec.profile(t0)
+    assert np.all(acc <= want) and np.all(acc > want - COUNT * 1.000001), (acc, want)
+    np.testing.assert_array_equal(acc, dec)
+    if rig.emulator is not None:  # the controller took them
+        counts = [ax.profile_acceleration for ax in rig.emulator.axes]
+        np.testing.assert_array_equal(np.array(counts) * COUNT, acc)
+        assert [ax.profile_deceleration for ax in rig.emulator.axes] == counts
+
+
+def test_a_move_takes_the_time_of_its_acceleration(rig: Case) -> None:
+    """The controller (twin or emulator) honours the profile acceleration: a 10 deg move
+    at 40 deg/s takes 0.38 s at 300 deg/s^2 (trapezoid) and 1.41 s at 20 deg/s^2
+    (triangle, 2 sqrt(d / a)), on the link's own clock."""
+    link = rig.link
+    link.activate()
+    q0 = link.joint_state().q
+    durations = []
+    # out by 10 deg on joint 1 fast, back slowly
+    for target, accel in ((q0 + np.radians([10, 0, 0, 0, 0, 0]), np.radians(300)),
+                          (q0, np.radians(20))):
+        t0 = link.clock()
+        assert link.move_to(target, np.radians(40), timeout=10.0, accel=accel).reached
+        durations.append(link.clock() - t0)
+    fast, slow = durations
+    assert fast >= 0.38 * 0.97 and slow >= 2 * np.sqrt(10 / 20) * 0.97, durations
+    assert fast < 0.7 * slow, durations
 
 
 def test_silent_heartbeat_is_link_lost_within_three_periods() -> None:

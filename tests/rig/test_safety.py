@@ -39,9 +39,9 @@ def test_workspace_refuses_before_any_motion(tmp_path: Path, setup) -> None:  # 
         sent: list[np.ndarray] = []
         real = dev.robot._send_target
 
-        def record(q, speed):  # type: ignore[no-untyped-def]
+        def record(q, speed, accel):  # type: ignore[no-untyped-def]
             sent.append(np.array(q))
-            real(q, speed)
+            real(q, speed, accel)
 
         dev.robot._send_target = record  # type: ignore[method-assign]
         store = SessionStore(tmp_path / "s.sqlite")

@@ -20,7 +20,7 @@ CPR = [2**22] * 6
 
 def test_real_drivers_drive_the_twin_through_the_emulators() -> None:
     twin = _twin("geometric-only")
-    bridge = TwinBridge(twin, CPR, LIMITS.accel_max).start()
+    bridge = TwinBridge(twin, CPR).start()
     ind_emu = IndicatorEmulator("mitutoyo", bridge.indicator_source).start()
     ctl = ControllerEmulator(channel="dialcal-hil", position_source=bridge.positions,
                              on_move=bridge.on_move, on_halt=bridge.on_halt,
@@ -63,7 +63,7 @@ def test_a_protective_stop_of_the_twin_reaches_the_driver_as_emcy() -> None:
     from sim.twin import PLUNGER_RANGE
 
     twin = _twin("geometric-only")
-    bridge = TwinBridge(twin, CPR, LIMITS.accel_max).start()
+    bridge = TwinBridge(twin, CPR).start()
     ctl = ControllerEmulator(channel="dialcal-hil-fault", position_source=bridge.positions,
                              on_move=bridge.on_move, on_halt=bridge.on_halt,
                              fault_source=bridge.faulted).start()
