@@ -2,6 +2,11 @@
 pyserial's ``serial_for_url``): a missing optional dependency only fails the backend
 that needs it, with a message that says so.
 
+Each backend declares the schema of its options (a pydantic model beside its factory);
+:func:`check_options` validates a rig's ``indicator:`` / ``robot:`` block against it, so a
+bad option (``node_id: one``, ``heartbeat_ms: 0``, ``baudrate: fast``) is one
+:class:`calib.errors.ConfigError` naming the file and the key, before anything opens.
+
 Rig YAML (``configs/rigs/<name>.yaml``)::
 
     indicator: {driver: serial-mitutoyo, port: /dev/ttyUSB0, mode: request}
@@ -16,18 +21,22 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
+from pydantic import BaseModel, ValidationError
+
 from calib.errors import ConfigError
+from calib.io import pydantic_message
 from drivers.base import Indicator, RobotLink
 
-#: name -> (module, factory). The factory takes the YAML options as keyword arguments.
-INDICATORS: dict[str, tuple[str, str]] = {
-    "serial-mitutoyo": ("drivers.serial_indicator", "mitutoyo"),
-    "serial-sylvac": ("drivers.serial_indicator", "sylvac"),
-    "sim": ("sim.backends", "sim_indicator"),
+#: name -> (module, factory, option schema). The factory takes the validated options as
+#: keyword arguments; the schema is a pydantic model in the same module.
+INDICATORS: dict[str, tuple[str, str, str]] = {
+    "serial-mitutoyo": ("drivers.serial_indicator", "mitutoyo", "SerialOptions"),
+    "serial-sylvac": ("drivers.serial_indicator", "sylvac", "SerialOptions"),
+    "sim": ("sim.backends", "sim_indicator", "SimIndicatorOptions"),
 }
-ROBOT_LINKS: dict[str, tuple[str, str]] = {
-    "canopen": ("drivers.canopen_link", "from_options"),
-    "sim": ("sim.backends", "sim_robot_link"),
+ROBOT_LINKS: dict[str, tuple[str, str, str]] = {
+    "canopen": ("drivers.canopen_link", "from_options", "CanopenOptions"),
+    "sim": ("sim.backends", "sim_robot_link", "SimRobotOptions"),
 }
 
 
@@ -35,40 +44,59 @@ ROBOT_LINKS: dict[str, tuple[str, str]] = {
 SERVICES: dict[str, tuple[str, str]] = {"sim": ("sim.services", "start_for_rig")}
 
 
-def _lookup(table: dict[str, tuple[str, str]], name: str, what: str, where: str) -> Any:
-    """The callable registered under ``name``, imported lazily; one-line errors."""
-    if name not in table:
-        raise ConfigError(f"{where}: unknown {what} '{name}' (known: {', '.join(table)})")
-    module, attr = table[name]
+def _import(module: str, name: str, what: str, where: str) -> Any:
     try:
-        mod = importlib.import_module(module)
+        return importlib.import_module(module)
     except ImportError as err:
         raise ConfigError(f"{where}: {what} '{name}' is not available here: "
                           f"{err} (install the package it needs)") from err
-    return getattr(mod, attr)
+
+
+def _lookup(table: dict[str, tuple[str, str, str]], name: str, what: str, where: str
+            ) -> tuple[Any, type[BaseModel]]:
+    """The factory and option schema registered under ``name``, imported lazily."""
+    if not isinstance(name, str) or name not in table:
+        raise ConfigError(f"{where}: unknown {what} '{name}' (known: {', '.join(table)})")
+    module, factory, schema = table[name]
+    mod = _import(module, name, what, where)
+    return getattr(mod, factory), getattr(mod, schema)
 
 
 def start_services(name: str, **options: Any) -> Any:
     """Start the named services of a rig (imported lazily, like the backends)."""
-    return _lookup(SERVICES, name, "rig service", "rig")(**options)
+    if name not in SERVICES:
+        raise ConfigError(f"rig: unknown rig service '{name}' (known: {', '.join(SERVICES)})")
+    module, attr = SERVICES[name]
+    return getattr(_import(module, name, "rig service", "rig"), attr)(**options)
 
 
-def _factory(kind: str, table: dict[str, tuple[str, str]], options: dict[str, Any],
-             where: str) -> Any:
+def _validated(kind: str, table: dict[str, tuple[str, str, str]], options: Any, where: str
+               ) -> tuple[Any, dict[str, Any]]:
     if not isinstance(options, dict) or "driver" not in options:
         raise ConfigError(f"{where}: expected a mapping with a 'driver' key "
                           f"(one of: {', '.join(table)})")
-    return _lookup(table, options["driver"], f"{kind} driver", where)
-
-
-def _make(kind: str, table: dict[str, tuple[str, str]], options: dict[str, Any], where: str,
-          extra: dict[str, Any]) -> Any:
-    factory = _factory(kind, table, options, where)
+    factory, schema = _lookup(table, options["driver"], f"{kind} driver", where)
     opts = {k: v for k, v in options.items() if k != "driver"}
     try:
-        return factory(**opts, **extra)
-    except TypeError as err:
-        raise ConfigError(f"{where}: bad options for '{options['driver']}': {err}") from err
+        model = schema.model_validate(opts)
+    except ValidationError as err:
+        raise ConfigError(f"{where}.{pydantic_message(err, schema)} (driver "
+                          f"'{options['driver']}')") from err
+    # only the keys the file gave: a backend's own defaults stay the backend's
+    return factory, model.model_dump(include=set(opts))
+
+
+def check_options(kind: str, options: Any, where: str) -> dict[str, Any]:
+    """The options of a rig's ``indicator`` or ``robot`` block (``kind``), validated
+    against the schema of their ``driver``; ConfigError naming ``where`` and the key."""
+    table = INDICATORS if kind == "indicator" else ROBOT_LINKS
+    return _validated(kind, table, options, where)[1]
+
+
+def _make(kind: str, table: dict[str, tuple[str, str, str]], options: dict[str, Any],
+          where: str, extra: dict[str, Any]) -> Any:
+    factory, opts = _validated(kind, table, options, where)
+    return factory(**opts, **extra)
 
 
 def make_indicator(options: dict[str, Any], where: str = "indicator", **extra: Any

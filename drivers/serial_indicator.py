@@ -6,20 +6,26 @@ family's request, read the reply) and ``stream`` (the instrument sends continuou
 frames already buffered when ``read()`` is called are stale and discarded).
 
 Robustness: frames are reassembled from any chunking (CR terminators, not readline);
-garbage and undecodable frames are skipped until a valid frame or the timeout (then
-ProtocolError naming the last bad frame); error frames raise ErrorFrame at once; a port
-that goes away raises LinkLost; silence raises DeviceTimeout.
+one attempt returns the first complete frame after the request (or, streaming, after
+the call); a frame that does not decode is reported to the template
+(:class:`drivers.base.BadFrame`), which asks again within its retry budget
+(:meth:`drivers.base.Indicator.read`: ``retries`` re-requests, then RetriesExhausted
+with the frames seen); error frames raise ErrorFrame at once; a port that goes away
+raises LinkLost; silence raises DeviceTimeout.
+
+Options (the rig YAML's ``indicator:`` block) are validated by :class:`SerialOptions`.
 """
 
 from __future__ import annotations
 
 import time
-from typing import Any
+from typing import Annotated, Any, Literal
 
 import serial
+from pydantic import BaseModel, ConfigDict, Field, StrictInt, StrictStr
 
 from calib.errors import ConfigError, DeviceError, DeviceTimeout, LinkLost, ProtocolError
-from drivers.base import Clock, DeviceInfo, Indicator, Sleep
+from drivers.base import BadFrame, Clock, DeviceInfo, Indicator, Sleep
 from drivers.frames import (
     MITUTOYO_REQUEST,
     SYLVAC_REQUEST,
@@ -37,6 +43,18 @@ FAMILIES: dict[str, dict[str, Any]] = {
 }
 
 
+class SerialOptions(BaseModel):
+    """``indicator: {driver: serial-mitutoyo | serial-sylvac, ...}`` in a rig YAML
+    (strict: ``baudrate: fast`` or a quoted number names its key)."""
+
+    model_config = ConfigDict(extra="forbid")
+    port: StrictStr
+    mode: Literal["request", "stream"] = "request"
+    unit: Literal["mm", "inch"] = "mm"
+    baudrate: Annotated[StrictInt, Field(gt=0)] | None = None
+    retries: Annotated[StrictInt, Field(ge=0, le=20)] = 2
+
+
 class SerialIndicator(Indicator):
     """A dial indicator on a serial port (see the module docstring).
 
@@ -46,6 +64,8 @@ class SerialIndicator(Indicator):
         mode: 'request' or 'stream'.
         unit: 'mm' or 'inch' (Sylvac frames without a unit suffix).
         baudrate: override the family's default.
+        retries: re-requests after a frame that does not decode (see
+            :meth:`drivers.base.Indicator.read`).
         range_m: readings outside raise RangeError (default -0.1..12.7 mm: a free
             plunger zeroed at rest may show a few negative micrometres).
     """
@@ -54,7 +74,7 @@ class SerialIndicator(Indicator):
 
     def __init__(self, port: str, family: str, *, mode: str = "request", unit: str = "mm",
                  baudrate: int | None = None, range_m: tuple[float, float] = (-1e-4, 0.0127),
-                 resolution_m: float = 1e-6, clock: Clock = time.monotonic,
+                 resolution_m: float = 1e-6, retries: int = 2, clock: Clock = time.monotonic,
                  sleep: Sleep = time.sleep) -> None:
         if family not in FAMILIES:
             raise ConfigError(f"indicator family '{family}' unknown (known: "
@@ -64,7 +84,8 @@ class SerialIndicator(Indicator):
         if unit not in ("mm", "inch"):
             raise ConfigError(f"indicator unit '{unit}': expected mm or inch")
         self.backend = f"serial-{family}"
-        super().__init__(range_m=range_m, resolution_m=resolution_m, clock=clock, sleep=sleep)
+        super().__init__(range_m=range_m, resolution_m=resolution_m, retries=retries,
+                         clock=clock, sleep=sleep)
         self.port = port
         self.family = family
         self.mode = mode
@@ -74,7 +95,6 @@ class SerialIndicator(Indicator):
             self.settings["baudrate"] = int(baudrate)
         self._ser: Any = None
         self._split = FrameSplitter()
-        self.garbage = 0
 
     def _open_device(self) -> None:
         try:
@@ -114,7 +134,6 @@ class SerialIndicator(Indicator):
         self._split.clear()
         if self.mode == "request":
             self._io("request", ser.write, self.settings["request"])
-        last_bad: bytes | None = None
         while True:
             data = self._io("read", ser.read, max(1, self._io("read", lambda: ser.in_waiting)))
             for frame in self._split.feed(data):
@@ -123,12 +142,9 @@ class SerialIndicator(Indicator):
                 except ProtocolError as err:
                     if type(err) is not ProtocolError:  # an ErrorFrame: the device says so
                         raise
-                    self.garbage += 1
-                    last_bad = frame
+                    # the template asks again (within its budget); the rest is stale
+                    raise BadFrame(f"{self.name} on {self.port}: {err}", frame) from err
             if self.clock() >= deadline:
-                if last_bad is not None:
-                    raise ProtocolError(f"{self.name} on {self.port}: no valid frame before the "
-                                        f"timeout; last frame was {last_bad!r}")
                 why = "no reply to the request" if self.mode == "request" else "stream silent"
                 raise DeviceTimeout(f"{self.name} on {self.port}: no frame within the "
                                     f"timeout ({why})")

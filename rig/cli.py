@@ -245,9 +245,12 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
 def cmd_devices(args: argparse.Namespace) -> int:
     """Open the rig's devices, print identity, one reading and the joint state, close."""
+    from drivers.base import check_timeout
     from rig.config import load_rig
     from rig.devices import rig_devices
 
+    # a NaN deadline is never reached: a silent port would be waited for forever
+    timeout = check_timeout(args.timeout, "--timeout")
     rig = load_rig(args.rig)
     console.print(f"[bold]rig[/bold] {rig.name} ({rig.path})"
                   + (" — emulated devices" if rig.emulate else ""))
@@ -255,7 +258,7 @@ def cmd_devices(args: argparse.Namespace) -> int:
         dev.indicator.open()
         info = dev.indicator.info()
         console.print(f"indicator: {info.backend} {info.model} on {info.port} {info.details}")
-        r = dev.indicator.read(timeout=args.timeout)
+        r = dev.indicator.read(timeout=timeout)
         console.print(f"  reading: {r.value * 1e3:.4f} mm (raw frame {r.raw!r})")
         dev.robot.configure()
         rinfo = dev.robot.info()

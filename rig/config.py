@@ -12,8 +12,12 @@ Schema (``configs/rigs/<name>.yaml``; mm, degrees, unit in the key)::
     limits: {joint_limits_deg: [[-170, 170], ...], speed_deg_s: [...], accel_deg_s2: [...],
              workspace_mm: {min: [x, y, z], max: [x, y, z]}}   # optional, base frame
 
-The drivers' own options are passed through to the backend chosen by ``driver``
-(see :mod:`drivers.registry`); unknown ones are refused there.
+The drivers' own options are validated here, at load, against the schema of the
+backend chosen by ``driver`` (:func:`drivers.registry.check_options`; each backend
+declares its own): a bad one (``node_id: one``, ``baudrate: fast``, ``heartbeat_ms: 0``)
+is one ConfigError naming the file and the key, before any device opens. ``emulate:
+true`` needs a serial indicator and a CANopen link on a python-can ``virtual`` bus (the
+emulators run there, not on a real interface).
 """
 
 from __future__ import annotations
@@ -29,7 +33,12 @@ from calib.errors import ConfigError
 from calib.io import load_yaml_mapping, validate
 from drivers.base import Limits
 from drivers.canopen_link import limits_from_options
+from drivers.registry import check_options
 from rig.safety import Workspace
+
+#: what ``emulate: true`` can stand in for (sim.emulators: pty indicator, CANopen node)
+EMULATED_INDICATORS = ("serial-mitutoyo", "serial-sylvac")
+EMULATED_ROBOTS = ("canopen",)
 
 
 class _Box(BaseModel):
@@ -85,6 +94,22 @@ class RigConfig:
     workspace: Workspace | None = None
 
 
+def _check_emulated(path: Path, indicator: dict[str, Any], robot: dict[str, Any]) -> None:
+    """``emulate: true``: the emulators replace a serial indicator and a CANopen link on
+    a python-can virtual bus; anything else is a ConfigError naming the key."""
+    for key, opts, known in (("indicator", indicator, EMULATED_INDICATORS),
+                             ("robot", robot, EMULATED_ROBOTS)):
+        if opts["driver"] not in known:
+            raise ConfigError(f"{path}: {key}.driver: emulate: true emulates "
+                              f"{' or '.join(known)}, got '{opts['driver']}' (drop emulate "
+                              "for a twin in-process)")
+    interface = robot.get("interface", "virtual")
+    if interface != "virtual":
+        raise ConfigError(f"{path}: robot.interface: emulate: true runs the controller "
+                          f"emulator on a python-can virtual bus; expected 'virtual', got "
+                          f"{interface!r} (drop emulate: true to use real hardware)")
+
+
 def load_rig(path: str | Path) -> RigConfig:
     """Load and validate a rig YAML; errors are one line naming the file and key."""
     path = Path(path)
@@ -93,6 +118,10 @@ def load_rig(path: str | Path) -> RigConfig:
     for key, opts in (("indicator", r.indicator), ("robot", r.robot)):
         if "driver" not in opts:
             raise ConfigError(f"{path}: {key}: missing key 'driver'")
+    if r.emulate:  # first: which backends can be emulated says more than their options
+        _check_emulated(path, r.indicator, r.robot)
+    for key, opts in (("indicator", r.indicator), ("robot", r.robot)):
+        check_options(key, opts, where=f"{path}: {key}")
     lim = r.limits.model_dump()
     box = lim.pop("workspace_mm", None)
     limits = limits_from_options(lim, where=f"{path}: limits")

@@ -39,11 +39,13 @@ FAULT_KINDS = ("drop", "garble", "split", "delay", "stall", "disconnect", "satur
 class Fault:
     """One planned fault, applied to frame number ``at`` (0-based) and ``count`` after it.
 
-    kinds: ``drop`` (frame not sent), ``garble`` (garbage bytes before it and a flipped
-    byte in a copy sent first), ``split`` (sent in two chunks with a pause), ``delay``
-    (sent ``seconds`` late), ``stall`` (nothing at all for ``seconds``), ``disconnect``
-    (the pty closes: the driver sees link lost), ``saturate`` (the value is past the
-    plunger's travel), ``error`` (an error frame instead).
+    kinds: ``drop`` (frame not sent), ``garble`` (only garbage goes out in its place:
+    stray bytes and the frame with a flipped byte, one CR-terminated line that does not
+    decode; its value is lost, as on a noisy line), ``split`` (sent in two chunks with a
+    pause), ``delay`` (sent ``seconds`` late), ``stall`` (nothing at all for
+    ``seconds``), ``disconnect`` (the pty closes: the driver sees link lost),
+    ``saturate`` (the value is past the plunger's travel), ``error`` (an error frame
+    instead).
     """
 
     kind: str
@@ -200,6 +202,7 @@ class IndicatorEmulator:
             bad = bytearray(frame)
             bad[len(bad) // 2] ^= 0x5A
             self._write(b"\x00\xff#~" + bytes(bad[:-1]) + b"\r")
+            return
         if "split" in kinds:
             self._write(frame[:5])
             time.sleep(0.03)

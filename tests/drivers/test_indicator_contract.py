@@ -1,19 +1,29 @@
-"""One contract for every Indicator backend: the pty emulators always, real hardware
-when DIALCAL_HW=1 (DIALCAL_HW_INDICATOR=family:port, e.g. mitutoyo:/dev/ttyUSB0).
-The twin joins this list when it lands."""
+"""One contract for every registered Indicator backend (python-can's back2back tests):
+the twin in-process (``driver: sim``) and the pty emulators behind the real serial
+drivers always; real hardware when DIALCAL_HW=1 (DIALCAL_HW_INDICATOR=family:port, e.g.
+mitutoyo:/dev/ttyUSB0). Nothing here is skipped by default."""
 
 from __future__ import annotations
 
 import os
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
+from functools import partial
 
 import pytest
 
-from calib.errors import DeviceError, DeviceTimeout, ErrorFrame, LinkLost, RangeError
-from drivers.base import Indicator
-from drivers.registry import make_indicator
+from calib.errors import (
+    DataError,
+    DeviceError,
+    DeviceTimeout,
+    ErrorFrame,
+    LinkLost,
+    ProtocolError,
+    RangeError,
+)
+from drivers.base import Indicator, RetriesExhausted
+from drivers.registry import INDICATORS, make_indicator
 from drivers.serial_indicator import SerialIndicator
 from sim.emulators.indicator import Fault, FaultPlan, IndicatorEmulator, scripted
 
@@ -23,32 +33,54 @@ VALUES = [0.001234, 0.0050, 0.006789, 0.0031]
 @dataclass
 class Backend:
     indicator: Indicator
+    driver: str                 # the registered name it was made from
     values: list[float] | None  # what it will read, where known
+    frame_end: bytes = b"\r"    # how its raw frames end (the twin's are a description)
 
 
 def _emulated(family: str, mode: str) -> Iterator[Backend]:
     with IndicatorEmulator(family, scripted(VALUES * 50), mode=mode) as emu:
         ind = make_indicator({"driver": f"serial-{family}", "port": emu.port, "mode": mode})
-        yield Backend(ind, VALUES if mode == "request" else None)
+        yield Backend(ind, f"serial-{family}", VALUES if mode == "request" else None)
         ind.close()
 
 
-PARAMS = [("mitutoyo", "request"), ("mitutoyo", "stream"), ("sylvac", "request"),
-          ("sylvac", "stream")]
+def _twin() -> Iterator[Backend]:
+    from sim.backends import register_twin
+    from tests.sim.test_twin import _twin as build
+
+    register_twin("indicator-contract", build("geometric-only"))
+    ind = make_indicator({"driver": "sim", "twin": "indicator-contract"})
+    # the arm at home is far from the gauge: a free plunger reads 0 (the display's 1 um)
+    yield Backend(ind, "sim", [0.0] * 3, frame_end=b"no contact -")
+    ind.close()
+
+
+def _hardware() -> Iterator[Backend]:
+    fam, _, port = os.environ["DIALCAL_HW_INDICATOR"].partition(":")
+    ind = make_indicator({"driver": f"serial-{fam}", "port": port})
+    yield Backend(ind, f"serial-{fam}", None)
+    ind.close()
+
+
+#: every registered driver name -> its cases (id -> backend factory)
+CASES: dict[str, dict[str, Callable[[], Iterator[Backend]]]] = {
+    "sim": {"sim": _twin},
+    **{f"serial-{f}": {f"{f}-{m}": partial(_emulated, f, m) for m in ("request", "stream")}
+       for f in ("mitutoyo", "sylvac")},
+}
+PARAMS = {k: f for cases in CASES.values() for k, f in cases.items()}
 if os.environ.get("DIALCAL_HW") == "1":
-    PARAMS.append(("hardware", "request"))
+    PARAMS["hardware"] = _hardware
 
 
-@pytest.fixture(params=PARAMS, ids=[f"{f}-{m}" for f, m in PARAMS])
+def test_every_registered_indicator_backend_is_in_the_contract() -> None:
+    assert set(CASES) == set(INDICATORS)
+
+
+@pytest.fixture(params=list(PARAMS))
 def backend(request: pytest.FixtureRequest) -> Iterator[Backend]:
-    family, mode = request.param
-    if family == "hardware":
-        fam, _, port = os.environ["DIALCAL_HW_INDICATOR"].partition(":")
-        ind = make_indicator({"driver": f"serial-{fam}", "port": port})
-        yield Backend(ind, None)
-        ind.close()
-        return
-    yield from _emulated(family, mode)
+    yield from PARAMS[request.param]()
 
 
 def test_read_gives_metres_with_timestamps_and_raw_frame(backend: Backend) -> None:
@@ -58,7 +90,7 @@ def test_read_gives_metres_with_timestamps_and_raw_frame(backend: Backend) -> No
         readings = [ind.read(timeout=1.0) for _ in range(3)]
     for r in readings:
         assert -1e-4 <= r.value <= 0.0127
-        assert r.host_time >= t0 and r.raw.endswith(b"\r")
+        assert r.host_time >= t0 and r.raw.endswith(backend.frame_end)
     assert readings[0].host_time <= readings[1].host_time <= readings[2].host_time
     if backend.values is not None:
         assert [r.value for r in readings] == pytest.approx(backend.values[:3], abs=1e-9)
@@ -81,8 +113,16 @@ def test_lifecycle_is_idempotent_and_reads_need_open(backend: Backend) -> None:
 
 def test_info_names_backend_and_port(backend: Backend) -> None:
     info = backend.indicator.info()
-    assert info.backend.startswith("serial-") and info.port
+    assert info.backend == backend.driver and info.port
     assert info.details["range_mm"] == [-0.1, 12.7]  # a free plunger may read -0.001
+
+
+@pytest.mark.parametrize("timeout", [float("nan"), float("inf"), 0.0, -1.0])
+def test_a_timeout_that_is_not_finite_and_positive_is_refused(backend: Backend,
+                                                               timeout: float) -> None:
+    """issue 10 item 11: a NaN deadline was never reached (a silent port hung)."""
+    with backend.indicator as ind, pytest.raises(DataError, match="finite, positive timeout"):
+        ind.read(timeout=timeout)
 
 
 # ---------------------------------------------------------------- faults (emulator only)
@@ -94,13 +134,45 @@ def _with_faults(family: str, faults: list[Fault], mode: str = "request",
 
 
 @pytest.mark.parametrize("family", ["mitutoyo", "sylvac"])
-def test_garbled_and_split_frames_recover(family: str) -> None:
+def test_a_garbled_frame_is_requested_again(family: str) -> None:
+    """issue 10 item 19: the garbled reply carries no value; the driver asks again."""
     emu, ind = _with_faults(family, [Fault("garble", at=0), Fault("split", at=1)])
     with ind:
-        assert ind.read(1.0).value == pytest.approx(VALUES[0])
+        # frame 0 (VALUES[0]) was lost to the garble; the re-request gets frame 1, split
         assert ind.read(1.0).value == pytest.approx(VALUES[1])
-        assert ind.garbage >= 1
+        assert emu.requests == 2 and ind.garbage == 1
+        assert ind.read(1.0).value == pytest.approx(VALUES[2])
+        assert emu.requests == 3
     emu.stop()
+
+
+@pytest.mark.parametrize(("family", "mode"), [("mitutoyo", "request"), ("sylvac", "request"),
+                                              ("mitutoyo", "stream")])
+def test_a_permanently_garbling_device_exhausts_the_retry_budget(family: str,
+                                                                 mode: str) -> None:
+    emu, ind = _with_faults(family, [Fault("garble", at=0, count=10_000)], mode=mode)
+    with ind:
+        t0 = time.monotonic()
+        with pytest.raises(ProtocolError, match="3 frames in a row did not decode") as err:
+            ind.read(2.0)
+        assert time.monotonic() - t0 < 1.0  # the budget ends it, not the timeout
+    emu.stop()
+    assert isinstance(err.value, RetriesExhausted)
+    frames = err.value.frames
+    assert len(frames) == 1 + ind.retries == 3
+    assert all(f.startswith(b"\x00\xff#~") and f.endswith(b"\r") for f in frames)
+    assert repr(frames[0]) in str(err.value)  # the message shows what came
+    if mode == "request":
+        assert emu.requests == 3  # one request and two re-requests, no more
+
+
+def test_garbage_then_silence_is_a_protocol_error_naming_the_frame() -> None:
+    emu, ind = _with_faults("mitutoyo", [Fault("garble", at=0), Fault("drop", at=1, count=50)])
+    with ind:
+        with pytest.raises(ProtocolError, match="did not decode") as err:
+            ind.read(0.3)
+    emu.stop()
+    assert isinstance(err.value, RetriesExhausted) and len(err.value.frames) == 1
 
 
 @pytest.mark.parametrize("family", ["mitutoyo", "sylvac"])
@@ -197,8 +269,11 @@ def test_unknown_driver_lists_the_known_ones() -> None:
 
     with pytest.raises(ConfigError, match="known: serial-mitutoyo, serial-sylvac"):
         make_indicator({"driver": "serial-keyence", "port": "x"})
-    with pytest.raises(ConfigError, match="bad options for 'serial-mitutoyo'"):
+    with pytest.raises(ConfigError,
+                       match=r"indicator\.baud: unknown key 'baud'.*'serial-mitutoyo'"):
         make_indicator({"driver": "serial-mitutoyo", "port": "/dev/nonexistent", "baud": 1})
+    with pytest.raises(ConfigError, match=r"indicator\.baudrate: .*integer.*'fast'"):
+        make_indicator({"driver": "serial-mitutoyo", "port": "/dev/x", "baudrate": "fast"})
     ind = make_indicator({"driver": "serial-mitutoyo", "port": "/dev/nonexistent"})
     with pytest.raises(DeviceError, match="cannot open port '/dev/nonexistent'"):
         ind.open()

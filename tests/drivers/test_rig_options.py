@@ -1,0 +1,133 @@
+"""Issue 10 item 11 (rig parts): bad driver options and option values are one line on
+stderr naming the rig file and the key, exit status 2, before any device opens (they
+were tracebacks, or a hang: ``--timeout nan`` on a silent port). Each backend declares
+its option schema (drivers.registry); rig.config validates against it at load."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from rig.cli import main
+from tests.conftest import ROOT
+
+RIGS = ROOT / "configs" / "rigs"
+
+
+def _rig(tmp: Path, name: str, edit: Callable[[str], str]) -> Path:
+    text = (RIGS / name).read_text()
+    new = edit(text)
+    assert new != text, "the edit did not apply"
+    if "twin:" in new:  # make the twin's paths absolute: the copy lives elsewhere
+        for key in ("configs/robots/", "configs/gauges/", "configs/twins/"):
+            new = new.replace(f" {key}", f" {ROOT}/{key}")
+    path = tmp / "rig.yaml"
+    path.write_text(new)
+    return path
+
+
+@pytest.fixture
+def no_devices(monkeypatch: pytest.MonkeyPatch) -> list[str]:
+    """Fails the test if any device (or emulator, or twin) would be started."""
+    import rig.devices
+
+    opened: list[str] = []
+
+    def fail(*_a: Any, **_k: Any) -> Any:
+        opened.append("devices")
+        raise AssertionError("devices opened")
+
+    monkeypatch.setattr(rig.devices, "rig_devices", fail)
+    return opened
+
+
+def _one_line(capsys: pytest.CaptureFixture[str], code: int) -> str:
+    err = capsys.readouterr().err.strip()
+    assert code == 2, err
+    assert len(err.splitlines()) == 1 and "Traceback" not in err, err
+    return err
+
+
+def _sub(text: str, old: str, new: str) -> str:
+    return text.replace(old, new)
+
+
+@pytest.mark.parametrize(("rig", "edit", "key", "what"), [
+    ("emulated.yaml", lambda t: _sub(t, "mode: request", "mode: request\n  baudrate: fast"),
+     "indicator.baudrate", "integer"),
+    ("emulated.yaml", lambda t: _sub(t, "node_id: 1", "node_id: one"), "robot.node_id",
+     "integer"),
+    ("emulated.yaml", lambda t: _sub(t, "node_id: 1", "node_id: 200"), "robot.node_id",
+     "less than or equal to 127"),
+    ("emulated.yaml", lambda t: _sub(t, "interface: virtual", "interface: socketcan"),
+     "robot.interface", "emulate: true runs the controller emulator on a python-can "
+                        "virtual bus; expected 'virtual', got 'socketcan'"),
+    ("emulated.yaml", lambda t: _sub(t, "driver: serial-mitutoyo", "driver: sim"),
+     "indicator.driver", "emulate: true emulates serial-mitutoyo or serial-sylvac"),
+    ("emulated.yaml", lambda t: _sub(t, "heartbeat_ms: 100", "heartbeat_ms: 0"),
+     "robot.heartbeat_ms", "greater than 0"),
+    ("emulated.yaml", lambda t: _sub(t, "heartbeat_ms: 100", "heartbeat_ms: -100"),
+     "robot.heartbeat_ms", "greater than 0"),
+    ("emulated.yaml", lambda t: _sub(t, "heartbeat_ms: 100", "heartbeat_ms: 1.5"),
+     "robot.heartbeat_ms", "integer"),
+    ("emulated.yaml", lambda t: _sub(t, "heartbeat_ms: 100", "heartbeat_ms: .nan"),
+     "robot.heartbeat_ms", "integer"),
+    ("emulated.yaml", lambda t: _sub(t, "heartbeat_ms: 100", "heartbeat_ms: yes"),
+     "robot.heartbeat_ms", "integer"),
+    ("emulated.yaml", lambda t: _sub(t, "heartbeat_ms: 100", "heartbeat_ms: '100'"),
+     "robot.heartbeat_ms", "integer"),
+    ("hardware_example.yaml", lambda t: _sub(t, "bitrate: 1000000", "bitrate: fast"),
+     "robot.bitrate", "integer"),
+    ("hardware_example.yaml", lambda t: _sub(t, "counts_per_rev: [1048576, 1048576, ",
+                                             "counts_per_rev: ["),
+     "robot.counts_per_rev", "at least 6"),
+    ("hardware_example.yaml", lambda t: _sub(t, "mode: request", "mode: poll"),
+     "indicator.mode", "'request' or 'stream'"),
+    ("twin.yaml", lambda t: _sub(t, "{driver: sim, twin: main}",
+                                 "{driver: sim, twin: main, sample_period: 0}"),
+     "indicator.sample_period", "greater than 0"),
+    ("twin.yaml", lambda t: _sub(t, "robot: {driver: sim, twin: main,",
+                                 "robot: {driver: sim, twin: main, poll: .nan,"),
+     "robot.poll", "finite"),
+])
+def test_bad_driver_option_is_one_line_naming_file_and_key(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], no_devices: list[str], rig: str,
+        edit: Callable[[str], str], key: str, what: str) -> None:
+    path = _rig(tmp_path, rig, edit)
+    err = _one_line(capsys, main(["devices", "--rig", str(path)]))
+    assert f"{path}: {key}" in err and what in err, err
+    assert not no_devices
+
+
+@pytest.mark.parametrize("timeout", ["nan", "inf", "0", "-1"])
+def test_devices_timeout_must_be_finite_and_positive(
+        capsys: pytest.CaptureFixture[str], no_devices: list[str], timeout: str) -> None:
+    err = _one_line(capsys, main(["devices", "--rig", str(RIGS / "emulated.yaml"),
+                                  "--timeout", timeout]))
+    assert "--timeout: expected a finite, positive timeout in seconds" in err, err
+    assert not no_devices
+
+
+@pytest.mark.parametrize(("args", "edit", "match"), [
+    # a NaN deadline is never reached: on a silent port this waited forever
+    (["--timeout", "nan"], None, "--timeout: expected a finite, positive timeout"),
+    ([], lambda t: _sub(t, "node_id: 1", "node_id: one"), "robot.node_id"),
+])
+def test_dialcal_devices_process_prints_one_line_and_exits_2(
+        tmp_path: Path, args: list[str], edit: Callable[[str], str] | None,
+        match: str) -> None:
+    rig = RIGS / "emulated.yaml" if edit is None else _rig(tmp_path, "emulated.yaml", edit)
+    env = {k: v for k, v in os.environ.items() if k != "DIALCAL_DEBUG"}
+    proc = subprocess.run([sys.executable, "-m", "rig.cli", "devices", "--rig", str(rig),
+                           *args], cwd=ROOT, env=env, capture_output=True, text=True,
+                          timeout=60)
+    err = proc.stderr.strip()
+    assert proc.returncode == 2, (proc.returncode, err)
+    assert len(err.splitlines()) == 1 and match in err, err
+    assert "devices closed" not in proc.stdout
