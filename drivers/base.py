@@ -1,8 +1,9 @@
 """The hardware interfaces: :class:`Indicator` and :class:`RobotLink`.
 
 Template methods (python-can's ``BusABC.recv`` / ``_recv_internal``): the public methods
-here own the lifecycle checks, timeouts, range and limit checks and time-stamping once;
-a backend implements only the small ``_``-methods that move bytes. Time is passed in:
+here own the lifecycle checks, timeouts, retries after a bad frame, range checks, the
+joint / speed / acceleration limits and time-stamping once; a backend implements only
+the small ``_``-methods that move bytes. Time is passed in:
 every device takes a ``clock`` (seconds, monotonic) and a ``sleep``, so the twin can run
 them on simulation time and tests are deterministic.
 

@@ -33,7 +33,7 @@ from calib.errors import ConfigError
 from calib.io import load_yaml_mapping, validate
 from drivers.base import Limits
 from drivers.canopen_link import limits_from_options
-from drivers.registry import check_options
+from drivers.registry import INDICATORS, ROBOT_LINKS, check_options
 from rig.safety import Workspace
 
 #: what ``emulate: true`` can stand in for (sim.emulators: pty indicator, CANopen node)
@@ -97,11 +97,14 @@ class RigConfig:
 def _check_emulated(path: Path, indicator: dict[str, Any], robot: dict[str, Any]) -> None:
     """``emulate: true``: the emulators replace a serial indicator and a CANopen link on
     a python-can virtual bus; anything else is a ConfigError naming the key."""
-    for key, opts, known in (("indicator", indicator, EMULATED_INDICATORS),
-                             ("robot", robot, EMULATED_ROBOTS)):
-        if opts["driver"] not in known:
+    for key, opts, known, registered in (("indicator", indicator, EMULATED_INDICATORS,
+                                          INDICATORS), ("robot", robot, EMULATED_ROBOTS,
+                                                        ROBOT_LINKS)):
+        # an unknown driver is the registry's error (it lists the known ones)
+        driver = opts["driver"]
+        if isinstance(driver, str) and driver in registered and driver not in known:
             raise ConfigError(f"{path}: {key}.driver: emulate: true emulates "
-                              f"{' or '.join(known)}, got '{opts['driver']}' (drop emulate "
+                              f"{' or '.join(known)}, got '{driver}' (drop emulate "
                               "for a twin in-process)")
     interface = robot.get("interface", "virtual")
     if interface != "virtual":

@@ -3,8 +3,10 @@ must stay inside, on the nominal model, along a whole joint move (the rig YAML's
 ``limits.workspace_mm: {min: [x, y, z], max: [x, y, z]}``).
 
 Joint, speed and acceleration limits are the robot link's (:class:`drivers.base.Limits`,
-checked before any frame); this one needs the kinematics, so the rig checks it before
-it asks the link to move.
+checked by :meth:`drivers.base.RobotLink.move_to` before any frame: the target, the
+profile speed and the profile acceleration = deceleration every move commands, which
+the CANopen link writes as 0x6081 / 0x6083 / 0x6084); this one needs the kinematics, so
+the rig checks it before it asks the link to move.
 """
 
 from __future__ import annotations
