@@ -238,6 +238,7 @@ _ACC = np.radians([300, 300, 600, 300, 300, 300])
     ([0, 0, 0, 0, 0, 1], 10, np.radians(301), "joint 1 acceleration 301.000 deg/s"),
     ([0, 0, 0, 0, 0, 1], 10, float("nan"), "acceleration must be positive and finite"),
     ([0, 0, 0, 0, 0, 1], 10, 0.0, "acceleration must be positive and finite"),
+    ([0, 0, 0, 0, 0, 1], 10, 1e-9, "below one encoder count/s"),  # would be written as 0
 ])
 def test_limits_are_refused_before_any_frame(rig: Case, q_deg: list[float], speed_deg: float,
                                              accel: Any, match: str) -> None:
