@@ -524,8 +524,9 @@ def to_rad(counts: FloatArray, counts_per_rev: FloatArray) -> FloatArray:
 
 
 def speed_counts(speed: FloatArray, counts_per_rev: FloatArray) -> FloatArray:
-    """Joint speeds rad/s -> whole counts/s, at least 1 (a profile velocity)."""
-    return np.maximum(1, np.round(np.asarray(speed, dtype=float) * counts_per_rev
+    """Joint speeds rad/s -> whole counts/s, at least 1 (a profile velocity), rounded
+    DOWN so that what a link writes never exceeds a checked speed limit."""
+    return np.maximum(1, np.floor(np.asarray(speed, dtype=float) * counts_per_rev
                                   / (2 * np.pi)))
 
 

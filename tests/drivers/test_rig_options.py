@@ -108,15 +108,18 @@ def test_bad_driver_option_is_one_line_naming_file_and_key(
 @pytest.mark.parametrize("timeout", ["nan", "inf", "0", "-1"])
 def test_devices_timeout_must_be_finite_and_positive(
         capsys: pytest.CaptureFixture[str], no_devices: list[str], timeout: str) -> None:
-    err = _one_line(capsys, main(["devices", "--rig", str(RIGS / "emulated.yaml"),
-                                  "--timeout", timeout]))
-    assert "--timeout: expected a finite, positive timeout in seconds" in err, err
+    try:   # refused by the option parser (SystemExit) or by the command (return code)
+        code = main(["devices", "--rig", str(RIGS / "emulated.yaml"), "--timeout", timeout])
+    except SystemExit as stop:
+        code = int(stop.code or 0)
+    err = _one_line(capsys, code)
+    assert "--timeout: expected a positive number" in err, err
     assert not no_devices
 
 
 @pytest.mark.parametrize(("args", "edit", "match"), [
     # a NaN deadline is never reached: on a silent port this waited forever
-    (["--timeout", "nan"], None, "--timeout: expected a finite, positive timeout"),
+    (["--timeout", "nan"], None, "--timeout: expected a positive number, got 'nan'"),
     ([], lambda t: _sub(t, "node_id: 1", "node_id: one"), "robot.node_id"),
 ])
 def test_dialcal_devices_process_prints_one_line_and_exits_2(
