@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import time
-
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -71,12 +69,28 @@ def test_error_frames_and_units() -> None:
         decode_mitutoyo(b"01A+12x.3\r")
 
 
-class _FakePort:
-    """Hands out given chunks, then silence (what a misbehaving device does)."""
+class _FakeClock:
+    """Simulated time: a wait or a silent port read advances it, nothing really sleeps
+    (so a loaded machine cannot make the timing test flaky)."""
 
-    def __init__(self, chunks: list[bytes]) -> None:
+    def __init__(self) -> None:
+        self.t = 0.0
+
+    def __call__(self) -> float:
+        return self.t
+
+    def sleep(self, dt: float) -> None:
+        self.t += max(dt, 0.0)
+
+
+class _FakePort:
+    """Hands out given chunks, then silence (what a misbehaving device does); each read
+    takes 2 ms of the fake clock."""
+
+    def __init__(self, chunks: list[bytes], clock: _FakeClock) -> None:
         self.chunks = list(chunks)
         self.in_waiting = 0
+        self.clock = clock
 
     def reset_input_buffer(self) -> None:
         pass
@@ -85,9 +99,9 @@ class _FakePort:
         return len(data)
 
     def read(self, n: int) -> bytes:
+        self.clock.sleep(0.002)
         if self.chunks:
             return self.chunks.pop(0)
-        time.sleep(0.002)
         return b""
 
     def close(self) -> None:
@@ -97,13 +111,16 @@ class _FakePort:
 @settings(max_examples=150, deadline=None)
 @given(st.lists(st.binary(max_size=30), max_size=8), st.sampled_from(["mitutoyo", "sylvac"]))
 def test_driver_never_hangs_past_its_timeout(chunks: list[bytes], family: str) -> None:
-    ind = SerialIndicator("fake://", family, range_m=(-1e3, 1e3))
-    ind._ser = _FakePort(chunks)
+    """Whatever bytes come, a read (with its re-requests) ends within its timeout plus
+    one port read, on the injected clock: one deadline for the whole read."""
+    clock = _FakeClock()
+    ind = SerialIndicator("fake://", family, range_m=(-1e3, 1e3), clock=clock,
+                          sleep=clock.sleep)
+    ind._ser = _FakePort(chunks, clock)
     ind._open = True
-    t0 = time.monotonic()
     try:
         ind.read(timeout=0.05)
     except (ProtocolError, DeviceTimeout):
         pass
-    assert time.monotonic() - t0 < 0.05 + 0.05
+    assert clock() <= 0.05 + 0.002 + 1e-9, clock()
     ind._open = False
