@@ -8,20 +8,39 @@ main job share.
 2. :func:`run`: the devices of the rig, the session with a progress bar, the live Rerun
    recording (``session.rrd``), Ctrl-C handling (robot stopped first, then the store
    and the recording closed), and the export of ``samples.csv``.
+
+Around both, what keeps a session file safe (before any device opens):
+
+- :func:`hold_session`: the OS lock on the session file (a second session or resume on
+  it is refused), and a fresh run never deletes or overwrites a session's files: it
+  refuses, or with ``overwrite`` moves them aside (``session.<time>.sqlite`` ...).
+- :func:`resume_plan`: a resumed file's integrity check, and its rig (and program)
+  compared with the current ones; :func:`run` compares the device identities.
+- :func:`stop_signals`: SIGTERM and SIGHUP are handled like Ctrl-C (:class:`Stop`,
+  exit status :func:`exit_status` = 128 + signal).
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
+import os
+import shlex
+import signal
+import sqlite3
+import time
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from types import FrameType
 from typing import Any
 
+import yaml
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
 from calib import __version__
-from calib.errors import ConfigError
+from calib.errors import ConfigError, DataError
 from calib.gauge import Gauge
 from calib.robot import Robot
 from calib.samples import Samples
@@ -38,7 +57,192 @@ from rig.program import (
 from rig.rerun_session import SessionLogger, chained
 from rig.safety import Workspace
 from rig.session import Session
-from rig.store import SessionStore, TouchRecord
+from rig.store import SessionLock, SessionStore, TouchRecord, first_difference
+
+#: a session's own files in its folder: a fresh run refuses to overwrite any of them
+#: (``overwrite`` moves them aside); the lock is ``session.sqlite.lock`` next to them
+SESSION_FILES = ("session.sqlite", "session.sqlite-wal", "session.sqlite-shm",
+                 "session.rrd", "samples.csv", "true_robot.yaml", "true_faces.yaml")
+
+
+class Stop(KeyboardInterrupt):
+    """SIGTERM or SIGHUP, raised where Ctrl-C raises KeyboardInterrupt (handled alike)."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+def exit_status(err: KeyboardInterrupt) -> int:
+    """128 + the signal: 130 for Ctrl-C, 143 for SIGTERM, 129 for SIGHUP."""
+    return 128 + int(getattr(err, "signum", signal.SIGINT))
+
+
+def _signal_name(err: KeyboardInterrupt) -> str:
+    return signal.Signals(getattr(err, "signum", signal.SIGINT)).name
+
+
+@contextlib.contextmanager
+def stop_signals() -> Iterator[None]:
+    """Within the block SIGINT raises KeyboardInterrupt and SIGTERM / SIGHUP raise
+    :class:`Stop`, once: later ones are ignored until the block ends, so the halt, the
+    store and the recording's footer are not cut short. Main thread only."""
+    sigs = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+    previous = {s: signal.getsignal(s) for s in sigs}
+
+    def handler(signum: int, _frame: FrameType | None) -> None:
+        for s in sigs:
+            signal.signal(s, signal.SIG_IGN)
+        if signum == signal.SIGINT:
+            raise KeyboardInterrupt
+        raise Stop(signum)
+
+    for s in sigs:
+        signal.signal(s, handler)
+    try:
+        yield
+    finally:
+        for s, h in previous.items():
+            signal.signal(s, h)
+
+
+def quoted(path: str | Path) -> str:
+    """A path as a shell word (for the commands printed in hints)."""
+    return shlex.quote(str(path))
+
+
+@contextlib.contextmanager
+def hold_session(out: Path, *, resume: bool, resume_cmd: str, overwrite: bool = False,
+                 outputs: Sequence[str] = SESSION_FILES,
+                 console: Console | None = None) -> Iterator[Path]:
+    """Hold ``out/session.sqlite`` for the block (yields its path), before any device
+    opens. Refused in one line (:class:`ConfigError`, :class:`rig.store.SessionInUse`):
+    ``out`` not a folder or not writable; the file held by another process; a resume
+    without the file; a fresh run where any of ``outputs`` exists (naming the
+    choices: ``resume_cmd``, a new ``--out``, or ``--overwrite``). With ``overwrite``
+    the existing ones are renamed ``<name>.<time>.<ext>`` (never deleted). A folder this
+    created is removed again if the block leaves it empty."""
+    console = console or Console(highlight=False)
+    db = out / "session.sqlite"
+    if resume and overwrite:
+        raise ConfigError("--overwrite starts a new session; it cannot go with --resume")
+    if resume and not db.is_file():
+        raise ConfigError(f"{db}: no such session file to resume")
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"{out}: a file, not a folder (--out expects a folder)")
+    created = not out.exists()
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        lock = SessionLock(db).acquire()
+    except OSError as err:
+        raise ConfigError(f"{out}: cannot write the session folder here "
+                          f"({err.strerror or err})") from err
+    try:
+        existing = [] if resume else [n for n in outputs if (out / n).exists()]
+        if existing and not overwrite:
+            raise ConfigError(
+                f"{out / existing[0]}: a session's file exists already (finished or not); "
+                f"continue it with {resume_cmd}, choose a new --out, or add --overwrite "
+                "to move the old files aside")
+        for old, new in _move_aside(out, existing):
+            console.print(f"moved aside: {old} -> {new.name}", soft_wrap=True)
+        yield db
+    finally:
+        lock.release()
+        if created:
+            with contextlib.suppress(OSError):
+                out.rmdir()   # only if empty: nothing was recorded
+
+
+def _move_aside(out: Path, names: Sequence[str]) -> list[tuple[Path, Path]]:
+    """Rename ``names`` in ``out`` to ``<stem>.<time>.<rest>`` (one stamp for all, so
+    ``session.<t>.sqlite`` keeps its ``-wal``); a stamp already used gets a suffix."""
+    if not names:
+        return []
+    base = time.strftime("%Y%m%d-%H%M%S")
+    for k in range(1, 1000):
+        stamp = base if k == 1 else f"{base}-{k}"
+        pairs = []
+        for name in names:
+            stem, _, rest = name.partition(".")
+            pairs.append((out / name, out / f"{stem}.{stamp}.{rest}"))
+        if not any(new.exists() for _, new in pairs):
+            break
+    for old, new in pairs:
+        os.rename(old, new)
+    return pairs
+
+
+def resume_plan(db: Path, rig: RigConfig, program_path: str | Path | None = None
+                ) -> tuple[str, int]:
+    """The program YAML and the seed stored in a session file, for a resume: after
+    SQLite's integrity check, and after comparing the rig recorded in the file (and
+    the program, if ``program_path`` is given) with the current one. A damaged file or
+    a mismatch is one line naming the differing key (``rig: twin.profile differs:
+    stored ..., now ...``), before any device opens."""
+    try:
+        store = SessionStore(db)
+    except sqlite3.DatabaseError as err:
+        raise DataError(f"{db}: the session file is damaged ({err}); copy it aside and "
+                        "start a new session") from err
+    try:
+        store.check_integrity()
+        meta = store.meta()
+    finally:
+        store.close()
+    if "program" not in meta:
+        raise ConfigError(f"{db}: the session file holds no program (written by an older "
+                          "dialcal?); cannot resume it")
+    compare = [("rig", meta.get("rig"), rig.text)]
+    if program_path is not None:
+        compare.append(("program", meta["program"], read_program(program_path)))
+    for what, stored, now in compare:
+        if stored is None:
+            continue
+        try:
+            diff = first_difference(yaml.safe_load(stored), yaml.safe_load(now))
+        except yaml.YAMLError as err:
+            raise ConfigError(f"{db}: resume refused, the {what} to compare is not YAML "
+                              f"({' '.join(str(err).split())})") from err
+        if diff is not None:
+            raise ConfigError(f"{db}: resume refused, {what}: {diff} (resume with the "
+                              f"{what} it was recorded with, or start a new session)")
+    return meta["program"], int(json.loads(meta.get("seed", "1")))
+
+
+def read_program(path: str | Path) -> str:
+    """The text of a program file; unreadable or not UTF-8 is one line."""
+    try:
+        return Path(path).read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as err:
+        reason = err.strerror if isinstance(err, OSError) else "not UTF-8 text"
+        raise ConfigError(f"{path}: cannot read the program ({reason})") from err
+
+
+def interrupted_line(err: KeyboardInterrupt, db: Path | None, resume_cmd: str) -> str:
+    """What a stop outside the touches (planning, opening the devices, the export) says:
+    the robot was not moving there; whether a session file is kept to resume."""
+    kept = db is not None and db.is_file() and bool(resume_cmd)
+    return (f"stopped by {'Ctrl-C' if not isinstance(err, Stop) else _signal_name(err)} "
+            "outside the touches (the robot was not moving); "
+            + (f"the session file is kept (continue with: {resume_cmd})" if kept
+               else "no session was recorded"))
+
+
+def _check_devices(db: Path, stored: str | None, now: dict[str, Any]) -> None:
+    """Refuse a resume on devices other than the recorded ones (the port aside: the
+    rig text pins the configured one, an emulator's pty changes each run)."""
+    if stored is None:
+        return
+
+    def comparable(ident: dict[str, Any]) -> dict[str, Any]:
+        return {role: {k: v for k, v in d.items() if k != "port"}
+                for role, d in ident.items()}
+
+    diff = first_difference(comparable(json.loads(stored)), comparable(now), "backends")
+    if diff is not None:
+        raise ConfigError(f"{db}: resume refused, devices: {diff} (resume on the devices "
+                          "it was recorded with, or start a new session)")
 
 
 @dataclass
@@ -60,7 +264,7 @@ def plan(nominal: Robot, gauge: Gauge, *, program_path: str | Path | None = None
     if stored is not None:
         text, source = stored, "the session file"
     elif program_path is not None:
-        text, source = Path(program_path).read_text(), str(program_path)
+        text, source = read_program(program_path), str(program_path)
     else:
         with console.status("planning the program on the nominal model") as status:
             gen = generate_program(nominal, gauge, touches, seed=seed, design=design,
@@ -94,16 +298,18 @@ class Outcome:
     wall: float
     truth: Path | None = None
     interrupted: bool = False
+    status: int = 0   # the exit status it asks for: 128 + signal when interrupted
 
 
 def run(rig: RigConfig, nominal: Robot, gauge: Gauge, p: Plan, out: Path, *,
         resume: bool = False, seed: int = 1, viewer: str | None = None,
         console: Console | None = None, extra_meta: dict[str, Any] | None = None,
-        n_test: int | None = None) -> Outcome:
+        n_test: int | None = None, resume_cmd: str | None = None) -> Outcome:
     """Run the automatic session of a plan into ``out/session.sqlite`` (see the module
-    docstring). A new session refuses to overwrite an existing session file."""
-    import time
-
+    docstring). A new session refuses to overwrite an existing session file; a resume
+    refuses devices other than the recorded ones. Ctrl-C, SIGTERM or SIGHUP (see
+    :func:`stop_signals`) halt the robot, close the store and the recording, and print
+    ``resume_cmd`` (the command that continues, shell-quoted)."""
     console = console or Console(highlight=False)
     out.mkdir(parents=True, exist_ok=True)
     db = out / "session.sqlite"
@@ -115,6 +321,7 @@ def run(rig: RigConfig, nominal: Robot, gauge: Gauge, p: Plan, out: Path, *,
             "touches": len(p.program), **(extra_meta or {})}
     t0 = time.perf_counter()
     interrupted = False
+    stopped_by: KeyboardInterrupt | None = None
     truth = None
     sim_time = None
     logger: SessionLogger | None = None
@@ -130,6 +337,8 @@ def run(rig: RigConfig, nominal: Robot, gauge: Gauge, p: Plan, out: Path, *,
             meta["backends"] = {"indicator": _identity(dev.indicator.info()),
                                 "robot": _identity(dev.robot.info())}
             store = SessionStore(db, meta=meta)
+            if resume:
+                _check_devices(db, store.meta().get("backends"), meta["backends"])
             bar.console.print(f"[bold]session[/bold] on rig '{rig.name}': {len(p.program)} "
                               f"touches on {', '.join(sorted({t.face for t in p.program}))}; "
                               f"store {db}")
@@ -146,12 +355,16 @@ def run(rig: RigConfig, nominal: Robot, gauge: Gauge, p: Plan, out: Path, *,
                               nominal=nominal)
             try:
                 session.run()
-            except KeyboardInterrupt:
-                interrupted = True
+            except KeyboardInterrupt as err:   # Ctrl-C, or SIGTERM / SIGHUP (Stop)
+                interrupted, stopped_by = True, err
             if dev.truth_writer is not None and not interrupted:
                 truth = dev.truth_writer(out)
             if rig.twin is not None:
                 sim_time = dev.robot.clock()
+    except BaseException:
+        if store is not None:
+            store.close()
+        raise
     finally:
         if logger is not None:
             logger.close()
@@ -161,10 +374,12 @@ def run(rig: RigConfig, nominal: Robot, gauge: Gauge, p: Plan, out: Path, *,
     counts = store.counts()
     wall = time.perf_counter() - t0
     samples = None
-    if interrupted:
-        console.print(f"[yellow]stopped by the operator[/yellow]: robot halted; "
+    if stopped_by is not None:
+        by = _signal_name(stopped_by) if isinstance(stopped_by, Stop) else "the operator"
+        console.print(f"[yellow]stopped by {by}[/yellow]: robot halted; "
                       f"{sum(counts.values())} touches saved in {db} "
-                      f"(continue with --resume {db})")
+                      f"(continue with: {resume_cmd or '--resume ' + quoted(db)})",
+                      soft_wrap=True)
     elif counts.get("ok", 0):
         n_ok = counts["ok"]
         samples = store.export_samples(out / "samples.csv",
@@ -173,26 +388,11 @@ def run(rig: RigConfig, nominal: Robot, gauge: Gauge, p: Plan, out: Path, *,
     store.close()
     clock = f" in {sim_time:.0f} s of simulated cell time" if sim_time is not None else ""
     console.print(f"session: {json.dumps(counts)}{clock} ({wall:.1f} s wall)")
-    return Outcome(counts, db, samples, sim_time, wall, truth, interrupted)
+    return Outcome(counts, db, samples, sim_time, wall, truth, interrupted,
+                   exit_status(stopped_by) if stopped_by is not None else 0)
 
 
 def _identity(info: Any) -> dict[str, Any]:
     """A DeviceInfo as JSON-safe data (numbers and text only)."""
     return json.loads(json.dumps({"backend": info.backend, "model": info.model,
                                   "port": info.port, "details": info.details}, default=str))
-
-
-def stored_plan_text(db: str | Path) -> tuple[str, int]:
-    """The program YAML and the seed stored in a session file (for ``--resume``)."""
-    db = Path(db)
-    if not db.exists():
-        raise ConfigError(f"{db}: no such session file to resume")
-    store = SessionStore(db)
-    try:
-        meta = store.meta()
-    finally:
-        store.close()
-    if "program" not in meta:
-        raise ConfigError(f"{db}: the session file holds no program (written by an older "
-                          "dialcal?); cannot resume it")
-    return meta["program"], int(json.loads(meta.get("seed", "1")))

@@ -19,11 +19,12 @@ link is re-activated. None of these stops the session.
 
 from __future__ import annotations
 
+import sqlite3
 from collections.abc import Callable
 
 import numpy as np
 
-from calib.errors import DeviceError, RangeError, SafetyError
+from calib.errors import DataError, DeviceError, RangeError, SafetyError
 from calib.kinematics import FloatArray
 from calib.robot import Robot
 from drivers.base import Indicator, LinkState, RobotLink
@@ -71,9 +72,11 @@ class Session:
 
         On a resume the robot first goes to where the interrupted run was between
         touches (the lift pose of the last touch before the first missing one), so each
-        touch starts from the same pose either way. Ctrl-C (KeyboardInterrupt) stops the
-        robot first; the touch in progress is not recorded, every committed one stays,
-        and the interrupt is re-raised (``interrupted`` is set)."""
+        touch starts from the same pose either way. Any exception that leaves the
+        session stops the robot first: Ctrl-C (KeyboardInterrupt, also a SIGTERM or
+        SIGHUP turned into one by the runner; ``interrupted`` is set), a device or
+        safety error, a store that cannot take the touch. The touch in progress is not
+        recorded, every committed one stays, and the exception is re-raised."""
         done = self.store.done()
         self.indicator.open()
         self.robot.activate()
@@ -91,30 +94,32 @@ class Session:
                     rec = self._touch(t)
                 except (DeviceError, SafetyError) as err:
                     # the link itself is gone (no joint state), or a retract was refused
-                    self._halt()
                     raise type(err)(f"session stopped at touch {t.index}: {err}; "
                                     f"{len(self.store.done())} touches saved in "
                                     f"{self.store.path}") from err
-                self.store.add(rec)  # committed before it is counted or shown
+                try:
+                    self.store.add(rec)  # committed before it is counted or shown
+                except sqlite3.DatabaseError as err:  # damaged, or the touch stored twice
+                    raise DataError(f"session stopped at touch {t.index}: "
+                                    f"{self.store.path}: the touch was not saved ({err})"
+                                    ) from err
                 if self.progress is not None:
                     self.progress(rec)
                 if self._stop_after is not None:
-                    self._halt()
                     raise SafetyError(f"session stopped after touch {t.index}: the retract "
                                       f"was refused ({self._stop_after}); "
                                       f"{len(self.store.done())} touches saved in "
                                       f"{self.store.path}")
                 faults = faults + 1 if rec.status == "fault" else 0
                 if faults >= self.max_faults:
-                    self._halt()
                     raise DeviceError(
                         f"session stopped: {faults} touches in a row ended in a device fault "
                         f"(last, touch {t.index}: {', '.join(rec.flags) or 'fault'}); "
                         f"{len(self.store.done())} touches saved in {self.store.path}; fix "
                         "the device and resume")
-        except KeyboardInterrupt:
-            self.interrupted = True
-            self.robot.stop()   # motion first: the store has every committed touch already
+        except BaseException as err:
+            self.interrupted = isinstance(err, KeyboardInterrupt)
+            self._halt()   # motion first: the store has every committed touch already
             raise
         return self.store.counts()
 

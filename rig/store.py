@@ -9,11 +9,18 @@ Tables:
 
 Export (:meth:`SessionStore.export_samples`) writes the samples CSV of DESIGN.md with
 the 'ok' touches only.
+
+A session holds its file with :class:`SessionLock` (an OS lock on a sidecar file, which
+the kernel drops with the process, so even a SIGKILL leaves no stale lock); a resume
+first runs :meth:`SessionStore.check_integrity` and compares what the file says it was
+recorded with (:func:`first_difference`).
 """
 
 from __future__ import annotations
 
+import fcntl
 import json
+import os
 import sqlite3
 from dataclasses import dataclass
 from pathlib import Path
@@ -85,6 +92,19 @@ class SessionStore:
     def meta(self) -> dict[str, str]:
         return dict(self.db.execute("SELECT key, value FROM meta").fetchall())
 
+    def check_integrity(self) -> None:
+        """SQLite's ``PRAGMA integrity_check`` over the file and its WAL; a damaged file
+        is a :class:`DataError` naming the first problem (resume calls this before any
+        device opens)."""
+        try:
+            rows = [str(r[0]) for r in self.db.execute("PRAGMA integrity_check")]
+        except sqlite3.DatabaseError as err:
+            rows = [str(err)]
+        if rows != ["ok"]:
+            raise DataError(f"{self.path}: the session file is damaged (SQLite integrity "
+                            f"check: {rows[0]}{f'; {len(rows) - 1} more' if len(rows) > 1 else ''}"
+                            "); copy it aside and start a new session")
+
     def add(self, rec: TouchRecord) -> None:
         """Commit one touch (a single transaction, durable before this returns)."""
         q = np.degrees(np.asarray(rec.q, dtype=float))
@@ -131,3 +151,88 @@ class SessionStore:
 
     def close(self) -> None:
         self.db.close()
+
+
+class SessionInUse(DataError):
+    """Another process holds the session file."""
+
+
+class SessionLock:
+    """An exclusive OS lock (``flock``) on ``<db>.lock`` while a session holds ``db``.
+
+    The kernel releases it when the process ends, however it ends. The lock file holds
+    the holder's process id (for the refusal message) and is removed on release; an
+    acquire checks it still locks the file at that path (a release may have removed the
+    file it opened), so two processes never both hold the session."""
+
+    def __init__(self, db: str | Path) -> None:
+        self.db = Path(db)
+        self.path = self.db.with_name(self.db.name + ".lock")
+        self._fd: int | None = None
+
+    def acquire(self) -> SessionLock:
+        """Take the lock or raise :class:`SessionInUse` (one line, nothing changed)."""
+        while self._fd is None:
+            fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                holder = os.pread(fd, 32, 0).decode(errors="replace").strip()
+                os.close(fd)
+                raise SessionInUse(
+                    f"{self.db}: in use by another session"
+                    f"{f' (process {holder})' if holder else ''}; wait for it to end, "
+                    "or stop it, before resuming or overwriting it") from None
+            try:
+                same = os.stat(self.path).st_ino == os.fstat(fd).st_ino
+            except FileNotFoundError:
+                same = False
+            if not same:   # released and removed meanwhile: lock the file there now
+                os.close(fd)
+                continue
+            os.ftruncate(fd, 0)
+            os.pwrite(fd, str(os.getpid()).encode(), 0)
+            self._fd = fd
+        return self
+
+    def release(self) -> None:
+        """Remove the lock file and drop the lock (idempotent)."""
+        if self._fd is None:
+            return
+        try:
+            self.path.unlink(missing_ok=True)
+        finally:
+            os.close(self._fd)
+            self._fd = None
+
+    def __enter__(self) -> SessionLock:
+        return self.acquire()
+
+    def __exit__(self, *exc: object) -> None:
+        self.release()
+
+
+def first_difference(stored: Any, now: Any, key: str = "") -> str | None:
+    """The first place two parsed configs (mappings, lists, scalars) differ, as
+    ``"<key> differs: stored <a>, now <b>"`` (``key`` dotted, list items ``[i]``);
+    None if they are equal."""
+    if isinstance(stored, dict) and isinstance(now, dict):
+        for k in [*stored, *(k for k in now if k not in stored)]:
+            sub = f"{key}.{k}" if key else str(k)
+            if k not in now:
+                return f"{sub} differs: stored {stored[k]!r}, now missing"
+            if k not in stored:
+                return f"{sub} differs: stored missing, now {now[k]!r}"
+            diff = first_difference(stored[k], now[k], sub)
+            if diff is not None:
+                return diff
+        return None
+    if isinstance(stored, list) and isinstance(now, list) and len(stored) == len(now):
+        for i, (a, b) in enumerate(zip(stored, now, strict=True)):
+            diff = first_difference(a, b, f"{key}[{i}]")
+            if diff is not None:
+                return diff
+        return None
+    if stored != now:
+        return f"{key or 'value'} differs: stored {stored!r}, now {now!r}"
+    return None

@@ -10,7 +10,11 @@ design on the nominal model — is checked (identifiable set, predicted accuracy
 refused if it loses what the gauge can identify (unless ``--force``); then every touch
 is made and committed to ``<out>/session.sqlite``, logged to ``<out>/session.rrd``,
 and the good ones exported to ``<out>/samples.csv``. ``--resume S`` continues the
-session in S with the program stored in it. Ctrl-C stops the robot, then saves.
+session in S with the program stored in it, after checking the file (SQLite integrity)
+and that it was recorded on this rig (and program, and devices). Ctrl-C, SIGTERM and
+SIGHUP stop the robot, then save (exit status 128 + signal; resumable). A session file is
+locked while a session holds it; a fresh run never overwrites one (``--overwrite`` moves
+the old files aside).
 
 Manual (``--manual``): the keyboard jog mode of :mod:`rig.jog`; captures go to the same
 session file (a program, if given, offers its stand-offs with the ``n`` key).
@@ -33,7 +37,17 @@ from calib.errors import DialcalError
 from calib.gauge import Gauge, load_gauge
 from calib.robot import Robot, load_robot
 from rig.config import RigConfig, load_rig
-from rig.runner import plan, run, stored_plan_text
+from rig.runner import (
+    exit_status,
+    hold_session,
+    interrupted_line,
+    plan,
+    quoted,
+    read_program,
+    resume_plan,
+    run,
+    stop_signals,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 console = Console(highlight=False)
@@ -65,44 +79,77 @@ def main(argv: list[str]) -> int:
                     "the predicted 3-D error)")
     ap.add_argument("--seed", type=int, default=1, help="seed of a generated program")
     ap.add_argument("--manual", action="store_true", help="keyboard jog mode")
-    ap.add_argument("--resume", help="session file to continue")
+    ap.add_argument("--resume", help="session file to continue (<folder>/session.sqlite; "
+                    "refused if another process holds it or it was recorded on another "
+                    "rig, program or devices)")
     ap.add_argument("--out", help="output folder (default out/sessions/<rig>-<time>)")
+    ap.add_argument("--overwrite", action="store_true",
+                    help="a session in --out already: move its files aside "
+                    "(session.<time>.sqlite ...) and start afresh")
     ap.add_argument("--robot", help="nominal robot YAML (default: the rig's twin: robot)")
     ap.add_argument("--gauge", help="gauge YAML (default: the rig's twin: gauge)")
     ap.add_argument("--force", action="store_true", help="run a program that is refused")
     ap.add_argument("--viewer", help="also stream to a Rerun viewer at this gRPC URL")
     args = ap.parse_args(argv)
+    db: Path | None = None
+    again = ""
     try:
-        rig = load_rig(args.rig)
-        robot_path, gauge_path = _model_paths(args, rig.twin)
-        nominal, gauge = load_robot(robot_path), load_gauge(gauge_path)
-        stored, seed = None, args.seed
-        if args.resume:
-            stored, seed = stored_plan_text(args.resume)
-            out = Path(args.resume).parent
-        else:
-            out = Path(args.out) if args.out else (
-                ROOT / "out" / "sessions" / f"{rig.name}-{time.strftime('%Y%m%d-%H%M%S')}")
-        if args.manual:
-            return _manual(args, rig, nominal, gauge, out, stored)
-        p = plan(nominal, gauge, program_path=args.program, stored=stored,
-                 touches=args.touches, design=args.design, seed=seed, force=args.force,
-                 workspace=rig.workspace, console=console)
-        if p.refused:
-            return 2
-        result = run(rig, nominal, gauge, p, out, resume=bool(args.resume), seed=seed,
-                     viewer=args.viewer, console=console)
-    except DialcalError as err:  # one line, unwrapped, before any motion
+        with stop_signals():
+            rig = load_rig(args.rig)
+            robot_path, gauge_path = _model_paths(args, rig.twin)
+            nominal, gauge = load_robot(robot_path), load_gauge(gauge_path)
+            if args.resume:
+                if Path(args.resume).name != "session.sqlite":
+                    raise DialcalError(f"{args.resume}: --resume expects a session file "
+                                       "named session.sqlite (its folder holds the session)")
+                out = Path(args.resume).parent
+            else:
+                out = Path(args.out) if args.out else (
+                    ROOT / "out" / "sessions" / f"{rig.name}-{time.strftime('%Y%m%d-%H%M%S')}")
+            again = _resume_cmd(args, out / "session.sqlite")
+            with hold_session(out, resume=bool(args.resume), overwrite=args.overwrite,
+                              resume_cmd=again, console=console) as db:
+                stored, seed = None, args.seed
+                if args.resume:
+                    stored, seed = resume_plan(db, rig, args.program)
+                if args.manual:
+                    return _manual(args, rig, nominal, gauge, out, stored)
+                p = plan(nominal, gauge, program_path=args.program, stored=stored,
+                         touches=args.touches, design=args.design, seed=seed,
+                         force=args.force, workspace=rig.workspace, console=console)
+                if p.refused:
+                    return 2
+                result = run(rig, nominal, gauge, p, out, resume=bool(args.resume),
+                             seed=seed, viewer=args.viewer, console=console,
+                             resume_cmd=again)
+    except DialcalError as err:  # one line, unwrapped (the robot halted if it moved)
         print(f"jog_and_measure: error: {err}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt as err:  # outside the touches: planning, opening, export
+        print(f"jog_and_measure: {interrupted_line(err, db, again)}", file=sys.stderr)
+        return exit_status(err)
     if result.interrupted:
-        return 130
+        return result.status
     if result.samples is not None:
         console.print(f"exported {len(result.samples)} good touches to {out / 'samples.csv'}"
-                      f"\nnext: dialcal calibrate --robot {robot_path} --gauge {gauge_path} "
-                      f"--samples {out / 'samples.csv'} --out {out}\n"
-                      f"review: dialcal review {out / 'session.rrd'}")
+                      f"\nnext: dialcal calibrate --robot {quoted(robot_path)} --gauge "
+                      f"{quoted(gauge_path)} --samples {quoted(out / 'samples.csv')} "
+                      f"--out {quoted(out)}\n"
+                      f"review: dialcal review {quoted(out / 'session.rrd')}")
     return 0
+
+
+def _resume_cmd(args: argparse.Namespace, db: Path) -> str:
+    """The command that continues this session (shell-quoted), as the hints print it."""
+    me = sys.argv[0] if sys.argv[0].endswith("jog_and_measure.py") else \
+        "scripts/jog_and_measure.py"
+    words = [me, "--rig", args.rig]
+    for opt in ("robot", "gauge", "viewer"):
+        if getattr(args, opt):
+            words += [f"--{opt}", getattr(args, opt)]
+    words += ["--resume", str(db)] + (["--force"] if args.force else []) + (
+        ["--manual"] if args.manual else [])
+    return " ".join(quoted(w) for w in words)
 
 
 def _manual(args: argparse.Namespace, rig: RigConfig, nominal: Robot, gauge: Gauge,
@@ -114,10 +161,9 @@ def _manual(args: argparse.Namespace, rig: RigConfig, nominal: Robot, gauge: Gau
     from rig.store import SessionStore
 
     program = []
-    text = stored or (Path(args.program).read_text() if args.program else None)
+    text = stored or (read_program(args.program) if args.program else None)
     if text is not None:
         program = load_program(args.program or "program", nominal, gauge, text=text).touches
-    out.mkdir(parents=True, exist_ok=True)
     with rig_devices(rig) as dev:
         store = SessionStore(out / "session.sqlite",
                              meta={"rig": rig.text, "mode": "manual", "program": text or ""})

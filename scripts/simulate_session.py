@@ -13,7 +13,11 @@
    ``report.json``, ``robot_calibrated.yaml`` and ``calibration.rrd``.
 
     ./run demo [--touches 80] [--design aligned|D|random] [--out out/demo] [--seed 1]
-               [--resume]
+               [--resume | --overwrite]
+
+A session in ``--out`` is never deleted: a second run there is refused (``--resume`` it,
+choose another ``--out``, or ``--overwrite`` to move its files aside); one held by a
+running session is refused even with ``--overwrite``.
 """
 
 from __future__ import annotations
@@ -29,7 +33,17 @@ from calib.gauge import load_gauge
 from calib.robot import load_robot
 from rig.cli import main as dialcal
 from rig.config import load_rig
-from rig.runner import plan, run, stored_plan_text
+from rig.runner import (
+    SESSION_FILES,
+    exit_status,
+    hold_session,
+    interrupted_line,
+    plan,
+    quoted,
+    resume_plan,
+    run,
+    stop_signals,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 console = Console(highlight=False)
@@ -42,38 +56,52 @@ def main(argv: list[str]) -> int:
     ap.add_argument("--design", default="aligned", choices=["aligned", "D", "random"],
                     help="how touches are chosen from the feasible candidates")
     ap.add_argument("--seed", type=int, default=1, help="seed of the program and the split")
-    ap.add_argument("--rig", default=str(ROOT / "configs" / "rigs" / "twin.yaml"))
+    ap.add_argument("--rig", default=DEFAULT_RIG)
     ap.add_argument("--force", action="store_true",
                     help="run a program even if it loses identifiable parameters")
     ap.add_argument("--resume", action="store_true",
-                    help="continue the session in <out>/session.sqlite")
+                    help="continue the session in <out>/session.sqlite (refused if another "
+                    "process holds it or it was recorded on another rig or devices)")
+    ap.add_argument("--overwrite", action="store_true",
+                    help="a session in --out already: move its files aside "
+                    "(session.<time>.sqlite ...) and start afresh")
     args = ap.parse_args(argv)
     out = Path(args.out)
+    again = _resume_cmd(args)
+    db: Path | None = None
     try:
-        rig = load_rig(args.rig)
-        if rig.twin is None:
-            raise DialcalError(f"{args.rig}: the main job needs a rig with a twin: key")
-        robot_path, gauge_path = ROOT / rig.twin["robot"], ROOT / rig.twin["gauge"]
-        nominal, gauge = load_robot(robot_path), load_gauge(gauge_path)
-        db = out / "session.sqlite"
-        stored, seed = None, args.seed
-        if args.resume:
-            stored, seed = stored_plan_text(db)
-        else:
-            _clear(out)  # the main job starts afresh unless resumed
-        console.print("[bold]dialcal main job[/bold]: a session on the twin, then the "
-                      "calibration")
-        p = plan(nominal, gauge, stored=stored, touches=args.touches, design=args.design,
-                 seed=seed, force=args.force, workspace=rig.workspace, console=console)
-        if p.refused:
-            return 2
-        result = run(rig, nominal, gauge, p, out, resume=args.resume, seed=seed,
-                     console=console)
-    except DialcalError as err:  # one line, unwrapped, before any motion
+        with stop_signals(), hold_session(out, resume=args.resume, overwrite=args.overwrite,
+                                          resume_cmd=again, outputs=OUTPUTS,
+                                          console=console) as db:
+            return _job(args, out, db, again)
+    except DialcalError as err:  # one line, unwrapped (the robot halted if it moved)
         print(f"simulate_session: error: {err}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt as err:  # outside the touches: planning, opening, the fit
+        print(f"simulate_session: {interrupted_line(err, db, again)}", file=sys.stderr)
+        return exit_status(err)
+
+
+def _job(args: argparse.Namespace, out: Path, db: Path, again: str) -> int:
+    """The session and the calibration, with ``db`` held (see :func:`main`)."""
+    rig = load_rig(args.rig)
+    if rig.twin is None:
+        raise DialcalError(f"{args.rig}: the main job needs a rig with a twin: key")
+    robot_path, gauge_path = ROOT / rig.twin["robot"], ROOT / rig.twin["gauge"]
+    nominal, gauge = load_robot(robot_path), load_gauge(gauge_path)
+    stored, seed = None, args.seed
+    if args.resume:
+        stored, seed = resume_plan(db, rig)
+    console.print("[bold]dialcal main job[/bold]: a session on the twin, then the "
+                  "calibration")
+    p = plan(nominal, gauge, stored=stored, touches=args.touches, design=args.design,
+             seed=seed, force=args.force, workspace=rig.workspace, console=console)
+    if p.refused:
+        return 2
+    result = run(rig, nominal, gauge, p, out, resume=args.resume, seed=seed,
+                 console=console, resume_cmd=again)
     if result.interrupted:
-        return 130
+        return result.status
     if result.samples is None or result.truth is None:
         console.print("[red]error:[/red] the session produced no successful touches")
         return 1
@@ -87,16 +115,21 @@ def main(argv: list[str]) -> int:
     return rc
 
 
-#: what the main job writes into its folder (and removes before a fresh run; nothing else
-#: in the folder is touched)
-OUTPUTS = ("session.sqlite", "session.sqlite-wal", "session.sqlite-shm", "session.rrd",
-           "samples.csv", "true_robot.yaml", "true_faces.yaml", "comparison.md",
-           "comparison.json", "report.json", "robot_calibrated.yaml", "calibration.rrd")
+DEFAULT_RIG = str(ROOT / "configs" / "rigs" / "twin.yaml")
+
+#: what the main job writes into its folder: a fresh run refuses to overwrite any of
+#: them (``--overwrite`` moves them aside, never deletes); nothing else is touched
+OUTPUTS = (*SESSION_FILES, "comparison.md", "comparison.json", "report.json",
+           "robot_calibrated.yaml", "calibration.rrd")
 
 
-def _clear(out: Path) -> None:
-    for name in OUTPUTS:
-        (out / name).unlink(missing_ok=True)
+def _resume_cmd(args: argparse.Namespace) -> str:
+    """The command that continues this session (shell-quoted), as the hints print it."""
+    words = ["./run", "demo", "--out", args.out]
+    if args.rig != DEFAULT_RIG:
+        words += ["--rig", args.rig]
+    words += ["--resume"] + (["--force"] if args.force else [])
+    return " ".join(quoted(w) for w in words)
 
 
 def summary(out: Path, counts: dict[str, int], sim_time: float | None, wall: float) -> None:
@@ -122,7 +155,7 @@ def summary(out: Path, counts: dict[str, int], sim_time: float | None, wall: flo
                   f"{pred['aligned_rms_mm']:.4f} mm)")
     console.print(f"files in {out}: session.sqlite, session.rrd, samples.csv, "
                   "comparison.md, report.json, robot_calibrated.yaml, calibration.rrd "
-                  f"(see: .venv/bin/dialcal review {out / 'session.rrd'})")
+                  f"(see: .venv/bin/dialcal review {quoted(out / 'session.rrd')})")
 
 
 if __name__ == "__main__":
