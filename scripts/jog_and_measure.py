@@ -135,7 +135,7 @@ def main(argv: list[str]) -> int:
                       f"\nnext: dialcal calibrate --robot {quoted(robot_path)} --gauge "
                       f"{quoted(gauge_path)} --samples {quoted(out / 'samples.csv')} "
                       f"--out {quoted(out)}\n"
-                      f"review: dialcal review {quoted(out / 'session.rrd')}")
+                      f"review: dialcal review {quoted(out / 'session.rrd')}", soft_wrap=True)
     return 0
 
 

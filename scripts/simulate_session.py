@@ -155,7 +155,8 @@ def summary(out: Path, counts: dict[str, int], sim_time: float | None, wall: flo
                   f"{pred['aligned_rms_mm']:.4f} mm)")
     console.print(f"files in {out}: session.sqlite, session.rrd, samples.csv, "
                   "comparison.md, report.json, robot_calibrated.yaml, calibration.rrd "
-                  f"(see: .venv/bin/dialcal review {quoted(out / 'session.rrd')})")
+                  f"(see: .venv/bin/dialcal review {quoted(out / 'session.rrd')})",
+                  soft_wrap=True)
 
 
 if __name__ == "__main__":

@@ -3,7 +3,8 @@ get exactly the samples of an uninterrupted run with the same seed.
 
 The session runs as a real subprocess (``scripts/jog_and_measure.py`` on the twin rig);
 the test watches the session file (SQLite WAL: a reader never blocks the writer) and
-sends SIGKILL once a random number of touches is committed. Timestamps are not
+sends SIGKILL once a random number of touches is committed (the kernel drops the
+session's lock with the process, so the resumes are not refused). Timestamps are not
 compared: they are when a touch was made, which a crash legitimately changes.
 """
 
@@ -88,6 +89,8 @@ def test_kill_9_and_resume_give_the_uninterrupted_samples(tmp_path: Path) -> Non
     k1, k2 = sorted(rng.choice(np.arange(1, n - 1), 2, replace=False))
     p = _start("--program", str(prog), "--force", "--out", str(crash))
     got1 = _kill_at(p, db, int(k1))
+    # the killed session's lock file stays behind, its lock does not (issue 10, item 1)
+    assert (crash / "session.sqlite.lock").read_text() == str(p.pid)
     p = _start("--resume", str(db), "--force")
     got2 = _kill_at(p, db, int(k2))
     assert got1 >= k1 and got2 >= max(k2, got1)
