@@ -142,9 +142,10 @@ def test_a_second_session_on_a_running_folder_is_refused(tmp_path: Path,
         for b in bs:
             b.kill()
     running = a.poll() is None
-    for b, (_, err) in zip(bs, results, strict=True):
+    for b, (log_b, err) in zip(bs, results, strict=True):
         line = _one_line(err.decode())
         assert b.returncode == 2, line
+        assert b"session on rig" not in log_b   # refused before its devices opened
         assert str(db) in line and "in use by another session" in line, line
         assert f"(process {a.pid})" in line, line
     assert running, "the first session ended before the second ones were refused"
@@ -164,10 +165,11 @@ def test_two_resumes_of_one_file(tmp_path: Path, stopped: Path) -> None:
     k = _committed(db)
     r1 = _start("--resume", str(db), "--force")
     _wait_for(db, k + 1, r1)
-    rc, _, err = _run("--resume", str(db), "--force")
+    rc, log, err = _run("--resume", str(db), "--force")
     running = r1.poll() is None
     line = _one_line(err)
     assert rc == 2 and "in use by another session" in line, line
+    assert "session on rig" not in log
     assert running, "the first resume ended before the second was refused"
     log = r1.communicate(timeout=120)[0].decode()
     assert r1.returncode == 0, log[-2000:]
