@@ -9,9 +9,20 @@ Report layout (version 1)::
                         "noise_assumed_mm", "noise_estimated_mm", "cost_history",
                         "rms_history_mm", "parameters": {name: {...}},
                         "residuals": {"before": {train, test}, "after": {train, test}},
-                        "predicted_error": {...}, "true_error": {...}}}}
+                        "predicted_error": {...}, "true_error": {...},
+                        "loss": {"name", "scale_mm", "scale_sigmas",
+                                 "downweighted": [{sample_id, residual_mm, weight}]}}},
+     "result": {"method", "accepted", "reason"}}
 
-All lengths in mm, angles in degrees, with the unit in the key.
+``loss``: the loss on the touch residuals (``linear``: least squares, scale null), its
+scale (mm and in noise sigmas) and the training touches it down-weighted below
+:data:`calib.fit.DOWNWEIGHT_REPORT`, lowest weight first. ``result``: whether the
+chosen method's fit became ``robot_calibrated.yaml`` (``accepted``) or why not
+(:func:`calib.fit.rejection`).
+
+All lengths in mm, angles in degrees, with the unit in the key. The JSON is strict
+(RFC 8259): a number that is not finite (NaN padding of a cost history, an infinite
+condition number) is written as ``null``.
 """
 
 from __future__ import annotations
@@ -25,7 +36,7 @@ from typing import Any
 import numpy as np
 
 from calib import __version__
-from calib.fit import Fit
+from calib.fit import DOWNWEIGHT_REPORT, ROBUST_TUNING, Fit
 from calib.identifiability import Identifiability, warnings_for
 from calib.io import sha256_file
 from calib.kinematics import FloatArray
@@ -129,8 +140,29 @@ def method_entry(problem: Problem, fit: Fit, ev: Evaluation) -> dict[str, Any]:
     }
     if ev.true_error is not None:
         entry["true_error"] = ev.true_error
+    entry["loss"] = loss_block(problem, fit)
     entry.update({k: v for k, v in fit.extra.items() if k != "x_history"})
     return entry
+
+
+def loss_block(problem: Problem, fit: Fit) -> dict[str, Any]:
+    """The loss a fit used, its scale, and the touches it down-weighted (weight below
+    :data:`calib.fit.DOWNWEIGHT_REPORT`), worst first, with residual and weight."""
+    robust = fit.loss != "linear"
+    block: dict[str, Any] = {
+        "name": fit.loss,
+        "scale_mm": fit.loss_scale_m * 1e3 if robust else None,
+        "scale_sigmas": ROBUST_TUNING[fit.loss] if robust else None,
+        "downweighted": [],
+    }
+    if robust and fit.weights is not None:
+        r = problem.residuals(fit.x)
+        low = np.flatnonzero(fit.weights < DOWNWEIGHT_REPORT)
+        block["downweighted"] = [
+            {"sample_id": str(problem.samples.sample_id[k]), "residual_mm": float(r[k] * 1e3),
+             "weight": float(fit.weights[k])}
+            for k in low[np.argsort(fit.weights[low], kind="stable")]]
+    return block
 
 
 def build_report(problem: Problem, ident: Identifiability, methods: dict[str, dict[str, Any]],
@@ -166,12 +198,24 @@ def inputs_block(robot_path: str | Path, gauge_path: str | Path, samples_path: s
 
 
 def write_results(out: str | Path, problem: Problem, fit: Fit, report: dict[str, Any],
-                  method: str) -> tuple[Path, Path]:
-    """Write ``report.json`` and ``robot_calibrated.yaml`` into ``out``; return both paths."""
+                  method: str, *, rejected: str | None = None) -> tuple[Path, Path | None]:
+    """Write ``report.json`` and ``robot_calibrated.yaml`` into ``out``; return both paths.
+
+    A ``rejected`` fit (the reason: see :func:`calib.fit.rejection`) writes the report
+    only, with ``"result": {"accepted": false, "reason": ...}``: no robot YAML (a fit
+    with a tool length <= 0 could not even be loaded back), and a robot_calibrated.yaml
+    of an earlier run in ``out`` is renamed ``robot_calibrated.yaml.stale`` so that it
+    cannot be mistaken for this run's result. The YAML path is then None."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     rep_path = out / "report.json"
-    rep_path.write_text(json.dumps(report, indent=2, default=_json_default) + "\n")
+    report["result"] = {"method": method, "accepted": rejected is None, "reason": rejected}
+    rep_path.write_text(to_json(report))
+    yaml_path = out / "robot_calibrated.yaml"
+    if rejected is not None:
+        if yaml_path.exists():
+            yaml_path.replace(out / "robot_calibrated.yaml.stale")
+        return rep_path, None
     entry = report["methods"][method]
     test = entry["residuals"]["after"]["test"]
     calibration = {
@@ -193,16 +237,28 @@ def write_results(out: str | Path, problem: Problem, fit: Fit, report: dict[str,
         },
     }
     robot = problem.robot_at(fit.x)
-    yaml_path = out / "robot_calibrated.yaml"
     save_robot(robot, yaml_path, calibration=calibration,
                header=f"Calibrated by dialcal ({method}); feed back as a nominal model.\n"
                       "Same schema as the input robot, plus the calibration: block.")
     return rep_path, yaml_path
 
 
-def _json_default(obj: object) -> object:
-    if isinstance(obj, np.generic):
-        return obj.item()
+def _plain(obj: Any) -> Any:
+    """``obj`` with numpy values as Python ones and every non-finite float as None."""
+    if isinstance(obj, dict):
+        return {str(k): _plain(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_plain(v) for v in obj]
     if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
+        return _plain(obj.tolist())
+    if isinstance(obj, np.generic):
+        return _plain(obj.item())
+    if isinstance(obj, float) and not np.isfinite(obj):
+        return None
+    return obj
+
+
+def to_json(obj: Any) -> str:
+    """Strict JSON text of ``obj`` (indented, newline-terminated): numpy values converted,
+    NaN and infinities written as null; anything else not serialisable is a TypeError."""
+    return json.dumps(_plain(obj), indent=2, allow_nan=False) + "\n"

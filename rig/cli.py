@@ -1,7 +1,11 @@
 """The ``dialcal`` command: check a set-up, calibrate, make synthetic data.
 
 User errors (bad files, impossible problems) print one line and exit with status 2;
-no traceback. Set ``DIALCAL_DEBUG=1`` to see the traceback anyway.
+no traceback. Set ``DIALCAL_DEBUG=1`` to see the traceback anyway. ``calibrate`` and
+``compare`` exit with status 3 when the fit (compare: the ``--method`` one) is not a
+usable calibration: it did not converge, or left the physical range
+(:data:`calib.fit.PHYSICAL_RANGE`); then only report.json is written, no
+robot_calibrated.yaml, and one line on stderr says why.
 """
 
 from __future__ import annotations
@@ -12,39 +16,134 @@ import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 import numpy as np
 import yaml
 from rich.console import Console
 from rich.table import Table
 
+from calib import __version__
 from calib.errors import DataError, DialcalError
-from calib.fit import fit_lm, posterior
+from calib.fit import DEFAULT_LOSS, LOSSES, ROBUST_TUNING, Fit, fit_lm, posterior, rejection
 from calib.gauge import load_gauge
 from calib.identifiability import Identifiability, analyse, warnings_for
 from calib.metrics import kin_covariance, predicted_error
 from calib.problem import Prior, Problem
-from calib.report import build_report, evaluate, inputs_block, method_entry, write_results
+from calib.report import (
+    build_report,
+    evaluate,
+    inputs_block,
+    method_entry,
+    to_json,
+    write_results,
+)
 from calib.robot import Robot, load_robot, save_robot
 from calib.samples import Samples, load_samples, save_samples, seeded_split
 from calib.synthetic import make_scenario, workspace_poses
 
 METHODS = ("lm",)
+EXIT_REJECTED = 3
+"""Exit status of a fit that is not a usable calibration (2 is bad input)."""
 console = Console(highlight=False)
+
+
+def _number(text: str, what: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}") from None
+    if not np.isfinite(value):
+        raise argparse.ArgumentTypeError(f"expected {what}, got {text!r} (not finite)")
+    return value
+
+
+def positive(text: str) -> float:
+    """argparse type: a finite number > 0."""
+    value = _number(text, "a positive number")
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text}")
+    return value
+
+
+def non_negative(text: str) -> float:
+    """argparse type: a finite number >= 0."""
+    value = _number(text, "a number >= 0")
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {text}")
+    return value
+
+
+def _count(text: str, least: int) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= {least}, got {text!r}"
+                                         ) from None
+    if value < least:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= {least}, got {text}")
+    return value
+
+
+def seed(text: str) -> int:
+    """argparse type: a seed, a whole number >= 0 (what numpy's generators take)."""
+    return _count(text, 0)
+
+
+def count(text: str) -> int:
+    """argparse type: a number of touches, a whole number >= 1."""
+    return _count(text, 1)
+
+
+def rtol(text: str) -> float:
+    """argparse type: a relative singular-value tolerance, 0 < rtol < 1."""
+    value = positive(text)
+    if not value < 1:
+        raise argparse.ArgumentTypeError(f"expected a relative tolerance between 0 and 1, "
+                                         f"got {text}")
+    return value
+
+
+def tilt(text: str) -> float:
+    """argparse type: a tilt of the tool from a face's normal, 0 <= tilt < 90 deg."""
+    value = non_negative(text)
+    if not value < 90:
+        raise argparse.ArgumentTypeError(f"expected a tilt in [0, 90) deg, got {text}")
+    return value
 
 
 def _noise(text: str) -> float | str:
     if text == "auto":
         return "auto"
     try:
-        value = float(text)
-    except ValueError:
+        return positive(text)
+    except argparse.ArgumentTypeError:
         raise argparse.ArgumentTypeError(
-            f"expected 'auto' or a number in mm, got {text!r}") from None
-    if not value > 0:
-        raise argparse.ArgumentTypeError(f"noise must be positive (mm), got {text}")
-    return value
+            f"expected 'auto' or a positive number in mm, got {text!r}") from None
+
+
+def out_dir(text: str) -> Path:
+    """argparse type: an output folder that is, or can be made, a writable directory
+    (refused before any work: an existing file, a path under a file, no write access)."""
+    path = Path(text)
+    if path.exists() and not path.is_dir():
+        raise argparse.ArgumentTypeError(f"{path} is an existing file, expected a folder")
+    parent = path
+    while not parent.exists():
+        parent = parent.parent
+    if not parent.is_dir():
+        raise argparse.ArgumentTypeError(f"{path}: {parent} is a file, so no folder can be "
+                                         "made under it")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise argparse.ArgumentTypeError(f"{path}: no write access to {parent}")
+    return path
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with a one-line error (what was wrong and where to look), exit status 2."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
 def _split(samples: Samples, seed: int) -> tuple[Samples, Samples, str]:
@@ -68,13 +167,13 @@ def _screen(args: argparse.Namespace, problem: Problem, test: Samples
     if not args.reject_sigma or args.reject_sigma <= 0:
         return problem, test, info
     with console.status("screening for gross errors ..."):
-        sc = screen_outliers(problem, threshold=args.reject_sigma)
+        sc = screen_outliers(problem, threshold=args.reject_sigma, loss=args.loss)
     clean = problem.with_samples(sc.kept)
     info["robust_sigma_mm"] = sc.sigma_m * 1e3
     info["rejected_train"] = [{"sample_id": i, "residual_mm": r, "score": z}
                               for i, r, z in sc.rejected]
     if len(test):
-        fit = fit_lm(clean, noise="auto")
+        fit = fit_lm(clean, noise="auto", loss=args.loss)
         r = clean.with_samples(test).residuals(fit.x)
         bad = np.abs(r) > args.reject_sigma * sc.sigma_m
         info["rejected_test"] = [{"sample_id": str(test.sample_id[k]),
@@ -121,7 +220,8 @@ def _prior(args: argparse.Namespace) -> Prior:
 def _load(args: argparse.Namespace) -> tuple[Robot, Any, Samples]:
     robot = load_robot(args.robot)
     gauge = load_gauge(args.gauge)
-    samples = load_samples(args.samples)
+    # checked against both here, where the CSV's line numbers are still known
+    samples = load_samples(args.samples, robot=robot, gauge=gauge)
     return robot, gauge, samples
 
 
@@ -163,26 +263,46 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     print_identifiability(ident, warnings_for(problem, ident))
     t0 = time.perf_counter()
     with console.status(f"fitting ({args.method}) ..."):
-        fit = fit_lm(problem, ident=ident, noise=noise)
+        fit = fit_lm(problem, ident=ident, noise=noise, loss=args.loss)
     ev = evaluate(problem, test_problem, fit, truth=truth,
                   workspace_q=workspace_poses(robot, 500, seed=args.seed))
     methods = {args.method: method_entry(problem, fit, ev)}
     report = build_report(problem, ident, methods, inputs_block(
         args.robot, args.gauge, args.samples, len(train), len(test), split_text))
     report["screening"] = screening
-    rep, yml = write_results(args.out, problem, fit, report, args.method)
     print_summary(args.method, fit.converged, ev, time.perf_counter() - t0, fit.iterations)
+    print_downweighted(methods[args.method]["loss"])
+    return _write(args.out, problem, fit, report, args.method)
+
+
+def print_downweighted(block: dict[str, Any]) -> None:
+    """One line on the robust loss and the touches it down-weighted."""
+    if block["name"] == "linear":
+        return
+    low = block["downweighted"]
+    shown = ", ".join(f"{e['sample_id']} ({e['residual_mm']:+.3f} mm, w {e['weight']:.2g})"
+                      for e in low[:8]) + (f", ... ({len(low) - 8} more)" if len(low) > 8 else "")
+    console.print(f"robust loss {block['name']} (scale {block['scale_mm']:.4f} mm): "
+                  f"{len(low)} touches down-weighted" + (f": {shown}" if low else ""))
+
+
+def _write(out: str | Path, problem: Problem, fit: Fit, report: dict[str, Any],
+           method: str) -> int:
+    """Write the results of an accepted fit; for a rejected one the report only, one line
+    on stderr, status 3."""
+    why = rejection(problem, fit)
+    rep, yml = write_results(out, problem, fit, report, method, rejected=why)
+    if why is not None:
+        console.print(f"wrote {rep} (no robot_calibrated.yaml: the fit is rejected)")
+        print(f"dialcal: rejected: {why}; wrote {rep} only, no robot_calibrated.yaml",
+              file=sys.stderr)
+        return EXIT_REJECTED
     console.print(f"wrote {rep} and {yml}")
-    if not fit.converged:
-        console.print(f"[red]the fit did not converge:[/red] {fit.message}")
-        return 1
     return 0
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
     """All seven estimators on one split: tables, report, calibrated robot, .rrd."""
-    import json
-
     from rich.progress import Progress
 
     from calib.compare import log_to_rerun, markdown, run_comparison, table_rows
@@ -219,7 +339,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
             outcomes.update(run_comparison(
                 problem, test_problem, ident, [m], seed=args.seed, truth=truth,
                 workspace_q=workspace_poses(robot, 500, seed=args.seed),
-                observer=RerunObserver(rec)))
+                observer=RerunObserver(rec), loss=args.loss))
             bar.advance(task)
     log_to_rerun(rec, outcomes, test_problem)
     rec.flush()
@@ -227,27 +347,29 @@ def cmd_compare(args: argparse.Namespace) -> int:
     rows = table_rows(outcomes)
     md = markdown(rows)
     (out / "comparison.md").write_text(md)
-    (out / "comparison.json").write_text(json.dumps(rows, indent=2) + "\n")
+    (out / "comparison.json").write_text(to_json(rows))
     entries = {m: method_entry(problem, o.fit, o.evaluation) for m, o in outcomes.items()}
     report = build_report(problem, ident, entries, inputs_block(
         args.robot, args.gauge, args.samples, len(train), len(test), split_text))
     report["screening"] = screening
-    rep, yml = write_results(out, problem, outcomes[args.method].fit, report, args.method)
     console.print(md)
-    console.print(f"wrote {out / 'comparison.md'}, {out / 'comparison.json'}, {rep}, {yml} "
-                  f"(from {args.method}) and {out / 'calibration.rrd'} "
-                  f"(open it with: rerun {out / 'calibration.rrd'})")
+    console.print(f"wrote {out / 'comparison.md'}, {out / 'comparison.json'} and "
+                  f"{out / 'calibration.rrd'} (open it with: rerun {out / 'calibration.rrd'})")
     failed = [m for m, o in outcomes.items() if not o.fit.converged]
     if failed:
         console.print(f"[yellow]not converged:[/yellow] {', '.join(failed)} (see the table)")
-    return 0
+    print_downweighted(entries[args.method]["loss"])
+    return _write(out, problem, outcomes[args.method].fit, report, args.method)
 
 
 def cmd_devices(args: argparse.Namespace) -> int:
     """Open the rig's devices, print identity, one reading and the joint state, close."""
+    from drivers.base import check_timeout
     from rig.config import load_rig
     from rig.devices import rig_devices
 
+    # a NaN deadline is never reached: a silent port would be waited for forever
+    timeout = check_timeout(args.timeout, "--timeout")
     rig = load_rig(args.rig)
     console.print(f"[bold]rig[/bold] {rig.name} ({rig.path})"
                   + (" — emulated devices" if rig.emulate else ""))
@@ -255,7 +377,7 @@ def cmd_devices(args: argparse.Namespace) -> int:
         dev.indicator.open()
         info = dev.indicator.info()
         console.print(f"indicator: {info.backend} {info.model} on {info.port} {info.details}")
-        r = dev.indicator.read(timeout=args.timeout)
+        r = dev.indicator.read(timeout=timeout)
         console.print(f"  reading: {r.value * 1e3:.4f} mm (raw frame {r.raw!r})")
         dev.robot.configure()
         rinfo = dev.robot.info()
@@ -269,21 +391,40 @@ def cmd_devices(args: argparse.Namespace) -> int:
     return 0
 
 
-def review_rrd(path: Path) -> tuple[dict[str, int], set[str]]:
-    """Rows per entity path and the timelines of an .rrd file."""
+def _rrd_chunks(path: Path) -> list[Any]:
+    """Every chunk of an .rrd file (Rerun's reader), or a one-line DataError."""
     from rerun.chunk import RrdReader
 
     if not path.exists():
         raise DataError(f"{path}: no such recording")
-    rows: dict[str, int] = {}
-    timelines: set[str] = set()
     try:
-        for c in RrdReader(str(path)).stream().to_chunks():
-            rows[str(c.entity_path)] = rows.get(str(c.entity_path), 0) + c.num_rows
-            timelines.update(c.timeline_names)
+        return list(RrdReader(str(path)).stream().to_chunks())
     except Exception as err:  # rerun raises its own error types for a damaged file
         raise DataError(f"{path}: not a readable Rerun recording ({err})") from None
+
+
+def review_rrd(path: Path) -> tuple[dict[str, int], set[str]]:
+    """Rows per entity path and the timelines of an .rrd file."""
+    rows: dict[str, int] = {}
+    timelines: set[str] = set()
+    for c in _rrd_chunks(path):
+        rows[str(c.entity_path)] = rows.get(str(c.entity_path), 0) + c.num_rows
+        timelines.update(c.timeline_names)
     return rows, timelines
+
+
+#: the entity a session logs once per touch
+TOUCH_ENTITY = "/session/robot/stylus"
+
+
+def recorded_touches(path: Path) -> list[int]:
+    """The program indices of the touches a session recording holds (timeline
+    ``touch``), in file order; empty for a recording that is not a session's."""
+    out: list[int] = []
+    for c in _rrd_chunks(path):
+        if str(c.entity_path) == TOUCH_ENTITY and "touch" in c.timeline_names:
+            out.extend(int(v) for v in c.to_record_batch().column("touch").to_pylist())
+    return out
 
 
 def cmd_review(args: argparse.Namespace) -> int:
@@ -296,6 +437,13 @@ def cmd_review(args: argparse.Namespace) -> int:
     for k in sorted(rows):
         t.add_row(k, str(rows[k]))
     console.print(t)
+    touches = recorded_touches(path)
+    if touches:
+        missing = sorted(set(range(max(touches) + 1)) - set(touches))
+        order = "in program order" if touches == sorted(touches) else "NOT in program order"
+        console.print(f"touches recorded: {len(touches)} (program index {min(touches)}.."
+                      f"{max(touches)}, {order}; "
+                      + (f"missing {missing}" if missing else "none missing") + ")")
     rerun_bin = Path(sys.executable).with_name("rerun")
     console.print(
         "open it:\n"
@@ -356,45 +504,54 @@ def cmd_synth(args: argparse.Namespace) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the dialcal command."""
-    p = argparse.ArgumentParser(prog="dialcal", description=__doc__.splitlines()[0])
+    p = _Parser(prog="dialcal", description=__doc__.splitlines()[0])
+    p.add_argument("--version", action="version", version=f"dialcal {__version__}")
     sub = p.add_subparsers(dest="command", required=True)
 
     def common(sp: argparse.ArgumentParser) -> None:
         sp.add_argument("--robot", required=True, help="nominal robot YAML")
         sp.add_argument("--gauge", required=True, help="gauge YAML")
         sp.add_argument("--samples", required=True, help="samples CSV")
-        sp.add_argument("--rtol", type=float, default=1e-6,
+        sp.add_argument("--rtol", type=rtol, default=1e-6,
                         help="relative singular-value tolerance for the rank (default 1e-6)")
-        sp.add_argument("--prior-length-mm", type=float, default=1.0,
+        sp.add_argument("--prior-length-mm", type=positive, default=1.0,
                         help="prior sigma of D-H and tool lengths, mm (default 1)")
-        sp.add_argument("--prior-angle-deg", type=float, default=0.1,
+        sp.add_argument("--prior-angle-deg", type=positive, default=0.1,
                         help="prior sigma of D-H angles, deg (default 0.1)")
-        sp.add_argument("--prior-gain-ppm", type=float, default=200.0,
+        sp.add_argument("--prior-gain-ppm", type=positive, default=200.0,
                         help="prior sigma of the indicator span error, ppm (default 200)")
 
     c = sub.add_parser("check", help="identifiability and predicted accuracy, before a fit")
     common(c)
-    c.add_argument("--noise-mm", type=float, default=0.005,
+    c.add_argument("--noise-mm", type=positive, default=0.005,
                    help="expected residual noise per touch, mm (default 0.005)")
     c.set_defaults(func=cmd_check)
 
     def fitting(sp: argparse.ArgumentParser) -> None:
         """What calibrate and compare share beyond the inputs."""
         common(sp)
-        sp.add_argument("--out", required=True, help="output folder")
+        sp.add_argument("--out", required=True, type=out_dir, help="output folder")
         sp.add_argument("--truth",
                         help="TRUE robot YAML (synthetic data / twin) for true 3-D error")
-        sp.add_argument("--reject-sigma", type=float, default=6.0,
+        sp.add_argument("--reject-sigma", type=non_negative, default=6.0,
                         help="reject touches whose leave-one-out residual exceeds this many "
                         "robust sigmas, one at a time, at most 5%% (0 = keep all; "
                         "default 6)")
+        sp.add_argument("--loss", choices=LOSSES, default=DEFAULT_LOSS,
+                        help="loss on the touch residuals: linear (least squares) or a "
+                        "robust one that down-weights gross errors (scale: "
+                        f"{ROBUST_TUNING[DEFAULT_LOSS]:g} x the noise for cauchy, "
+                        f"{ROBUST_TUNING['huber']:g} x for huber and soft_l1; the noise "
+                        "from the MAD of the residuals with --noise-mm auto). Default "
+                        f"{DEFAULT_LOSS}; LM, SCKF and SCKF+LM apply it, SA, PSO, EKF and "
+                        "DE stay linear")
 
     k = sub.add_parser("calibrate", help="fit the robot's D-H errors from touches")
     fitting(k)
     k.add_argument("--method", choices=METHODS, default="lm")
     k.add_argument("--noise-mm", type=_noise, default="auto",
                    help="residual noise for weighting, mm, or 'auto' (default)")
-    k.add_argument("--seed", type=int, default=0, help="seed of the train/test split")
+    k.add_argument("--seed", type=seed, default=0, help="seed of the train/test split")
     k.set_defaults(func=cmd_calibrate)
 
     m = sub.add_parser("compare", help="run the seven estimators of the paper side by side")
@@ -402,14 +559,14 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("--methods", help="comma-separated subset (default: all seven)")
     m.add_argument("--method", default="sckf+lm",
                    help="whose result becomes robot_calibrated.yaml (default sckf+lm)")
-    m.add_argument("--noise-mm", type=float, default=0.005,
+    m.add_argument("--noise-mm", type=positive, default=0.005,
                    help="residual noise all methods weight with, mm (default 0.005)")
-    m.add_argument("--seed", type=int, default=0, help="seed of the split and the methods")
+    m.add_argument("--seed", type=seed, default=0, help="seed of the split and the methods")
     m.set_defaults(func=cmd_compare)
 
     d = sub.add_parser("devices", help="open the rig's devices, show identity and one reading")
     d.add_argument("--rig", required=True, help="rig YAML (configs/rigs/)")
-    d.add_argument("--timeout", type=float, default=2.0, help="reading timeout, s")
+    d.add_argument("--timeout", type=positive, default=2.0, help="reading timeout, s")
     d.set_defaults(func=cmd_devices)
 
     r = sub.add_parser("review", help="list what an .rrd recording holds, and how to open it")
@@ -419,14 +576,15 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("synth", help="make a synthetic data set with a known truth")
     s.add_argument("--robot", required=True)
     s.add_argument("--gauge", required=True)
-    s.add_argument("--out", required=True)
-    s.add_argument("--n-train", type=int, default=160)
-    s.add_argument("--n-test", type=int, default=40)
-    s.add_argument("--seed", type=int, default=1)
-    s.add_argument("--tilt-deg", type=float, default=40.0)
-    s.add_argument("--patch-mm", type=float, nargs=2, metavar=("U", "V"))
-    s.add_argument("--noise-mm", type=float, default=0.001)
-    s.add_argument("--repeatability-deg", type=float, default=float(np.degrees(1.5e-6)))
+    s.add_argument("--out", required=True, type=out_dir)
+    s.add_argument("--n-train", type=count, default=160)
+    s.add_argument("--n-test", type=seed, default=40)
+    s.add_argument("--seed", type=seed, default=1)
+    s.add_argument("--tilt-deg", type=tilt, default=40.0)
+    s.add_argument("--patch-mm", type=positive, nargs=2, metavar=("U", "V"))
+    s.add_argument("--noise-mm", type=non_negative, default=0.001)
+    s.add_argument("--repeatability-deg", type=non_negative,
+                   default=float(np.degrees(1.5e-6)))
     s.set_defaults(func=cmd_synth)
     return p
 

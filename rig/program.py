@@ -29,7 +29,7 @@ to the fixture boxes of :mod:`calib.clearance` on the nominal model; travel asks
 from __future__ import annotations
 
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -39,8 +39,9 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from calib.clearance import Box, clearance, fixture_boxes, path_clearance
 from calib.design import Candidates, ProgramCheck, candidate_touches, check_program, greedy_design
-from calib.errors import ConfigError
-from calib.gauge import Gauge
+from calib.errors import ConfigError, ProblemError
+from calib.fit import require_touches, training_share
+from calib.gauge import Gauge, unknown_face
 from calib.identifiability import analyse
 from calib.io import load_yaml_mapping, validate
 from calib.kinematics import FloatArray, stylus
@@ -249,14 +250,30 @@ def reference_candidates(nominal: Robot, gauge: Gauge, seed: int = 0, per_face: 
 
 
 def program_check(nominal: Robot, gauge: Gauge, program: Program, *, noise: float = 2e-6,
-                  reference: Candidates | None = None) -> ProgramCheck:
+                  reference: Candidates | None = None, seed: int = 1) -> ProgramCheck:
     """Identifiability and predicted accuracy of a program; with ``reference``, what it
-    cannot identify that the reference set can."""
+    cannot identify that the reference set can.
+
+    Also what the fit will do with it: the session export holds out
+    :func:`calib.fit.held_out_count` touches (split by ``seed``, as the export does),
+    and a training share the fit would refuse (:func:`calib.fit.require_touches`, the
+    fit's own rule) is named in ``missing``, so the program is refused before motion."""
     prob = Problem(nominal, gauge, _empty(), noise=noise)
     ref = None
     if reference is not None and len(reference):
         ref = analyse(prob.with_samples(reference.samples()))
-    return check_program(prob, program.samples(), ref)
+    samples = program.samples()
+    check = check_program(prob, samples, ref)
+    n = len(samples)
+    train = samples.subset(training_share(n, seed))
+    try:
+        require_touches(len(train), len(prob.space.free_names),
+                        analyse(prob.with_samples(train)).rank if len(train) else 0)
+    except ProblemError as err:
+        why = (f"the fit would refuse it: the session export holds out {n - len(train)} of "
+               f"{n} touches, and {err}")
+        check = replace(check, missing=(*check.missing, why))
+    return check
 
 
 # ---------------------------------------------------------------- YAML programs
@@ -286,21 +303,13 @@ def load_program(path: str | Path, nominal: Robot, gauge: Gauge,
     text and ``path`` only names it in messages (e.g. a session file's stored program).
     """
     path = Path(path)
-    if text is None:
-        raw = load_yaml_mapping(path, "program")
-    else:
-        try:
-            raw = yaml.safe_load(text)
-        except yaml.YAMLError as err:
-            raise ConfigError(f"{path}: stored program is not valid YAML ({err})") from None
-        if not isinstance(raw, dict):
-            raise ConfigError(f"{path}: stored program is not a YAML mapping")
+    raw = load_yaml_mapping(path, "program" if text is None else "stored program", text=text)
     data: _ProgramFile = validate(_ProgramFile, raw, path)
     face = np.array([t.face for t in data.touches])
     for k, f in enumerate(face):
         if str(f) not in gauge.ids:
-            raise ConfigError(f"{path}: touches[{k}]: unknown face '{f}' (gauge {gauge.name} "
-                              f"has: {', '.join(gauge.ids)})")
+            raise ConfigError(f"{raw.where(('touches', k, 'face'))}: touches[{k}]: "
+                              f"{unknown_face(str(f), gauge)}")
     q = np.array([_touch_pose(nominal, gauge, t, k, path) for k, t in enumerate(data.touches)])
     lim = nominal.within_limits(q)
     if not np.all(lim):

@@ -41,6 +41,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 
 from calib import __version__
 from calib.errors import ConfigError, DataError
+from calib.fit import held_out_count
 from calib.gauge import Gauge
 from calib.robot import Robot
 from calib.samples import Samples
@@ -278,7 +279,7 @@ def plan(nominal: Robot, gauge: Gauge, *, program_path: str | Path | None = None
                            workspace=workspace)
     program.source = source
     check = program_check(nominal, gauge, program,
-                          reference=reference_candidates(nominal, gauge, seed))
+                          reference=reference_candidates(nominal, gauge, seed), seed=seed)
     lines = check.lines()
     for line in lines:
         console.print("  " + line)
@@ -342,7 +343,9 @@ def run(rig: RigConfig, nominal: Robot, gauge: Gauge, p: Plan, out: Path, *,
             bar.console.print(f"[bold]session[/bold] on rig '{rig.name}': {len(p.program)} "
                               f"touches on {', '.join(sorted({t.face for t in p.program}))}; "
                               f"store {db}")
-            logger = SessionLogger(out / "session.rrd", nominal, gauge, viewer=viewer)
+            # a resume rewrites the recording with the stored touches first: every touch
+            logger = SessionLogger(out / "session.rrd", nominal, gauge, viewer=viewer,
+                                   history=store.records())
             task = bar.add_task("touches", total=len(p.program), completed=len(store.done()))
 
             def progress(rec: TouchRecord) -> None:
@@ -360,7 +363,7 @@ def run(rig: RigConfig, nominal: Robot, gauge: Gauge, p: Plan, out: Path, *,
             if dev.truth_writer is not None and not interrupted:
                 truth = dev.truth_writer(out)
             if rig.twin is not None:
-                sim_time = dev.robot.clock()
+                sim_time = session.clock()   # over every run of the session
     except BaseException:
         if store is not None:
             store.close()
@@ -383,7 +386,8 @@ def run(rig: RigConfig, nominal: Robot, gauge: Gauge, p: Plan, out: Path, *,
     elif counts.get("ok", 0):
         n_ok = counts["ok"]
         samples = store.export_samples(out / "samples.csv",
-                                       n_test=max(10, n_ok // 4) if n_test is None else n_test,
+                                       n_test=held_out_count(n_ok) if n_test is None
+                                       else n_test,
                                        seed=seed)
     store.close()
     clock = f" in {sim_time:.0f} s of simulated cell time" if sim_time is not None else ""

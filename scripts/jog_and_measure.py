@@ -29,7 +29,6 @@ import argparse
 import sys
 import time
 from pathlib import Path
-from typing import Any
 
 from rich.console import Console
 
@@ -48,24 +47,27 @@ from rig.runner import (
     run,
     stop_signals,
 )
+from sim.services import _resolve as rig_file
 
 ROOT = Path(__file__).resolve().parents[1]
 console = Console(highlight=False)
 
 
-def _model_paths(args: argparse.Namespace, rig_twin: dict[str, Any] | None
-                 ) -> tuple[Path, Path]:
-    robot = args.robot or (rig_twin or {}).get("robot")
-    gauge = args.gauge or (rig_twin or {}).get("gauge")
-    if robot is None or gauge is None:
-        raise DialcalError(f"{args.rig}: no twin: key, so --robot and --gauge are needed "
-                           "(the nominal robot and gauge YAML)")
-
-    def find(p: str) -> Path:
-        cand = Path(p)
-        return cand if cand.exists() else ROOT / cand
-
-    return find(robot), find(gauge)
+def _model_paths(args: argparse.Namespace, rig: RigConfig) -> tuple[Path, Path]:
+    """The nominal robot and gauge YAML: ``--robot`` / ``--gauge`` as given (relative to
+    the caller's directory), else the rig's ``twin:`` paths, found as the twin finds
+    them (so the nominal model is the twin's)."""
+    twin = rig.twin or {}
+    paths = []
+    for given, key in ((args.robot, "robot"), (args.gauge, "gauge")):
+        if given is not None:
+            paths.append(Path(given))
+        elif key in twin:
+            paths.append(rig_file(rig.path.parent, str(twin[key])))
+        else:
+            raise DialcalError(f"{args.rig}: no twin: key, so --robot and --gauge are "
+                               "needed (the nominal robot and gauge YAML)")
+    return paths[0], paths[1]
 
 
 def main(argv: list[str]) -> int:
@@ -96,7 +98,7 @@ def main(argv: list[str]) -> int:
     try:
         with stop_signals():
             rig = load_rig(args.rig)
-            robot_path, gauge_path = _model_paths(args, rig.twin)
+            robot_path, gauge_path = _model_paths(args, rig)
             nominal, gauge = load_robot(robot_path), load_gauge(gauge_path)
             if args.resume:
                 if Path(args.resume).name != "session.sqlite":
@@ -167,7 +169,8 @@ def _manual(args: argparse.Namespace, rig: RigConfig, nominal: Robot, gauge: Gau
     with rig_devices(rig) as dev:
         store = SessionStore(out / "session.sqlite",
                              meta={"rig": rig.text, "mode": "manual", "program": text or ""})
-        logger = SessionLogger(out / "session.rrd", nominal, gauge, viewer=args.viewer)
+        logger = SessionLogger(out / "session.rrd", nominal, gauge, viewer=args.viewer,
+                               history=store.records())
         jog = Jog(dev.indicator, dev.robot, nominal, gauge, store, rig.limits.speed_max,
                   program=program, on_capture=logger, workspace=rig.workspace)
         try:

@@ -125,7 +125,9 @@ OUTPUTS = (*SESSION_FILES, "comparison.md", "comparison.json", "report.json",
 
 def _resume_cmd(args: argparse.Namespace) -> str:
     """The command that continues this session (shell-quoted), as the hints print it."""
-    words = ["./run", "demo", "--out", args.out]
+    # ./run stays in the caller's directory, so --out as given is right from there
+    run = "./run" if Path.cwd().resolve() == ROOT else str(ROOT / "run")
+    words = [run, "demo", "--out", args.out]
     if args.rig != DEFAULT_RIG:
         words += ["--rig", args.rig]
     words += ["--resume"] + (["--force"] if args.force else [])

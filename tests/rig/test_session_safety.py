@@ -452,11 +452,13 @@ def test_main_job_hints_name_its_own_resume_command(tmp_path: Path, stopped: Pat
                                                     capsys: pytest.CaptureFixture[str],
                                                     monkeypatch: pytest.MonkeyPatch) -> None:
     """The main job's refusal and its Ctrl-C line name ``./run demo --out <out>
-    --resume`` (quoted), not jog_and_measure's ``--resume <file>``."""
+    --resume`` (quoted; ``./run`` by its full path from another directory), not
+    jog_and_measure's ``--resume <file>``."""
     out = _copy(stopped, tmp_path / "a demo").parent
     assert demo.main(["--out", str(out), "--force"]) == 2
     line = _one_line(capsys.readouterr().err)
-    again = f"./run demo --out {shlex.quote(str(out))} --resume --force"
+    run = "./run" if Path.cwd().resolve() == ROOT else shlex.quote(str(ROOT / "run"))
+    again = f"{run} demo --out {shlex.quote(str(out))} --resume --force"
     assert f"continue it with {again}, choose a new --out" in line, line
 
     import rig.runner
