@@ -330,6 +330,7 @@ def fit_lm(
     for _round in range(rounds):
         obj = _Objective(problem, ident.basis, sigma, prior_w, np.sqrt(weights), loss)
         if ident.rank == 0:
+            message = "no identifiable parameter (rank 0): nothing to fit"
             break
         res = least_squares(obj.fun, w, jac=obj.jac, method="lm", xtol=1e-10, ftol=1e-10,
                             gtol=1e-10, max_nfev=max_nfev)
@@ -438,7 +439,17 @@ def _robust_sigma(r: FloatArray) -> float:
     return float(1.4826 * np.median(np.abs(r - np.median(r))))
 
 
-def screen_outliers(problem: Problem, *, threshold: float = 6.0, max_fraction: float = 0.05,
+SCREEN_MAX_FRACTION = 0.05
+"""The largest share of the training touches gross-error screening may reject."""
+
+
+def screening_budget(n_train: int, max_fraction: float = SCREEN_MAX_FRACTION) -> int:
+    """How many of ``n_train`` training touches screening may reject at most."""
+    return int(np.floor(max_fraction * n_train))
+
+
+def screen_outliers(problem: Problem, *, threshold: float = 6.0,
+                    max_fraction: float = SCREEN_MAX_FRACTION,
                     noise: float | Literal["auto"] = "auto", loss: str = "linear"
                     ) -> Screening:
     """Reject gross errors one at a time: fit (LM), score every touch by its residual
@@ -451,15 +462,26 @@ def screen_outliers(problem: Problem, *, threshold: float = 6.0, max_fraction: f
     residual of tenths of mm against um for the others: one such touch among 80 can
     pull the fit 0.4 mm away at other poses (measured on the twin). With a robust
     ``loss`` the scoring fits are robust ones, so that more gross errors than the
-    budget do not drag the fit onto the good touches and get them rejected instead."""
+    budget do not drag the fit onto the good touches and get them rejected instead.
+
+    When the touches left after a rejection are too few to fit, the ProblemError says
+    that screening took them (which touches), not only that they are too few."""
     samples = problem.samples
     keep = np.ones(len(samples), dtype=bool)
     rejected: list[tuple[str, float, float]] = []
     sigma = problem.noise
-    limit = int(np.floor(max_fraction * len(samples)))
+    limit = screening_budget(len(samples), max_fraction)
     while True:
         prob = problem.with_samples(samples.subset(keep))
-        fit = fit_lm(prob, noise=noise, loss=loss)
+        try:
+            fit = fit_lm(prob, noise=noise, loss=loss)
+        except ProblemError as err:
+            if not rejected:
+                raise
+            ids = ", ".join(r[0] for r in rejected)
+            raise ProblemError(
+                f"gross-error screening rejected {len(rejected)} of {len(samples)} training "
+                f"touches ({ids}), and the {int(keep.sum())} left are too few: {err}") from err
         r = prob.residuals(fit.x)
         sigma = max(_robust_sigma(r), problem.noise)
         jw = weighted_jacobian(consistent(prob, fit.x), fit.x)
@@ -486,6 +508,8 @@ PHYSICAL_RANGE: dict[str, float] = {
     "face_offset_change_m": 0.050,
     "face_tilt_change_rad": float(np.radians(5.0)),
     "prior_sigmas": 20.0,
+    "residual_sigma_m": 50e-6,
+    "downweighted_share": 0.25,
 }
 """How far a calibrated parameter may move from nominal and still be a calibration.
 
@@ -502,6 +526,17 @@ PHYSICAL_RANGE: dict[str, float] = {
   is not refused by a bound tighter than the prior they gave.
 - the tool length stays positive (the ball sits beyond the flange): a length <= 0 is
   not a tool (and the robot YAML refuses it).
+- ``residual_sigma_m``, 50 um: the robust sigma (1.4826 MAD) of the training
+  residuals after the fit. A dial indicator calibration leaves microns (the example
+  data about 1 um, the twin's default profile about 4 um); tens of um left after the
+  fit mean readings that are not a dial indicator's mm: a file in inches (1.5 mm left
+  on the example), a count-down indicator (12.7 - r: 3 mm), a fixture moved during the
+  session. The MAD, not the RMS: gross errors the robust loss ignores must not
+  condemn the fit.
+- ``downweighted_share``, 25%: a robust fit that down-weighted (weight below
+  :data:`DOWNWEIGHT_REPORT`) more than this share of the training touches fitted
+  a minority of them, not the data (10% of gross errors down-weights 10%, clean data
+  none; a --noise-mm far below the real noise down-weights all).
 """
 
 
@@ -534,14 +569,33 @@ def out_of_range(problem: Problem, x: FloatArray) -> list[str]:
 
 
 def rejection(problem: Problem, fit: Fit) -> str | None:
-    """Why a fit is not a usable calibration (did not converge, or left the physical
-    range), or None when it is one."""
+    """Why a fit is not a usable calibration (did not converge, left the physical range,
+    left residuals no dial indicator leaves, or down-weighted too many touches: see
+    :data:`PHYSICAL_RANGE`), or None when it is one. The reason is never empty."""
     if not fit.converged:
-        return f"the fit ({fit.method}) did not converge: {fit.message}"
+        why = fit.message.strip() or (
+            f"the engine stopped after {fit.iterations} iterations without a reason "
+            f"(rank {fit.ident.rank} of {len(fit.ident.names)} parameters)")
+        return f"the fit ({fit.method}) did not converge: {why}"
     bad = out_of_range(problem, fit.x)
     if bad:
         more = f" (and {len(bad) - 3} more)" if len(bad) > 3 else ""
         return (f"the fit ({fit.method}) left the physical range: {'; '.join(bad[:3])}{more}")
+    lim = PHYSICAL_RANGE
+    r = problem.residuals(fit.x)
+    sigma = _robust_sigma(r) if r.size else 0.0
+    if not sigma <= lim["residual_sigma_m"]:
+        return (f"the fit ({fit.method}) leaves training residuals of {sigma * 1e3:.3g} mm "
+                f"(robust sigma), over the {lim['residual_sigma_m'] * 1e3:g} mm a dial "
+                "indicator calibration leaves (microns): readings in inch? a count-down "
+                "indicator (range - reading)? a fixture moved during the session?")
+    if fit.loss != "linear" and fit.weights is not None and fit.weights.size:
+        share = float(np.mean(fit.weights < DOWNWEIGHT_REPORT))
+        if share > lim["downweighted_share"]:
+            return (f"the robust fit ({fit.method}, {fit.loss}) down-weighted {share:.0%} of "
+                    f"the training touches, over {lim['downweighted_share']:.0%}: it fits a "
+                    "minority of them (is --noise-mm far below the real noise, or are many "
+                    "readings wrong?)")
     return None
 
 

@@ -29,6 +29,9 @@ from __future__ import annotations
 
 import datetime as _dt
 import json
+import os
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -197,6 +200,28 @@ def inputs_block(robot_path: str | Path, gauge_path: str | Path, samples_path: s
     }
 
 
+@contextmanager
+def replacing(path: str | Path) -> Iterator[Path]:
+    """A temporary path beside ``path`` (same folder, so the rename is atomic) to write
+    into; renamed onto ``path`` when the block ends normally, removed when it raises
+    (a KeyboardInterrupt too). An interrupted run so leaves the previous ``path``
+    whole, never a truncated one."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.part")
+    try:
+        yield tmp
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    os.replace(tmp, path)
+
+
+def write_text(path: str | Path, text: str) -> None:
+    """Write ``text`` to ``path`` atomically (see :func:`replacing`)."""
+    with replacing(path) as tmp:
+        tmp.write_text(text)
+
+
 def write_results(out: str | Path, problem: Problem, fit: Fit, report: dict[str, Any],
                   method: str, *, rejected: str | None = None) -> tuple[Path, Path | None]:
     """Write ``report.json`` and ``robot_calibrated.yaml`` into ``out``; return both paths.
@@ -205,14 +230,17 @@ def write_results(out: str | Path, problem: Problem, fit: Fit, report: dict[str,
     only, with ``"result": {"accepted": false, "reason": ...}``: no robot YAML (a fit
     with a tool length <= 0 could not even be loaded back), and a robot_calibrated.yaml
     of an earlier run in ``out`` is renamed ``robot_calibrated.yaml.stale`` so that it
-    cannot be mistaken for this run's result. The YAML path is then None."""
+    cannot be mistaken for this run's result. The YAML path is then None.
+
+    Each file is written to a temporary file beside it and renamed (:func:`replacing`):
+    an interrupted run leaves the previous results whole."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     rep_path = out / "report.json"
     report["result"] = {"method": method, "accepted": rejected is None, "reason": rejected}
-    rep_path.write_text(to_json(report))
     yaml_path = out / "robot_calibrated.yaml"
     if rejected is not None:
+        write_text(rep_path, to_json(report))
         if yaml_path.exists():
             yaml_path.replace(out / "robot_calibrated.yaml.stale")
         return rep_path, None
@@ -237,10 +265,16 @@ def write_results(out: str | Path, problem: Problem, fit: Fit, report: dict[str,
         },
     }
     robot = problem.robot_at(fit.x)
-    save_robot(robot, yaml_path, calibration=calibration,
-               header=f"Calibrated by dialcal ({method}); feed back as a nominal model.\n"
-                      "Same schema as the input robot, plus the calibration: block.")
+    with replacing(rep_path) as rep_tmp, replacing(yaml_path) as yaml_tmp:
+        rep_tmp.write_text(to_json(report))
+        save_robot(robot, yaml_tmp, calibration=calibration,
+                   header=f"Calibrated by dialcal ({method}); feed back as a nominal model.\n"
+                          "Same schema as the input robot, plus the calibration: block.")
     return rep_path, yaml_path
+
+
+RESULT_FILES = ("report.json", "robot_calibrated.yaml", "robot_calibrated.yaml.stale")
+"""The files :func:`write_results` writes (or renames) in its output folder."""
 
 
 def _plain(obj: Any) -> Any:

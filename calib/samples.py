@@ -141,7 +141,11 @@ def load_samples(path: str | Path, robot: Robot | None = None,
                 return _number(row[col[c]], f"{path} line {line_no}, column {c}")
 
             lines.append(line_no)
-            ids.append(row[col["sample_id"]].strip())
+            sid = row[col["sample_id"]].strip()
+            if not sid:
+                raise DataError(f"{path} line {line_no}, column sample_id: empty (every touch "
+                                "needs an identifier)")
+            ids.append(sid)
             face = row[col["face"]].strip()
             if not face:
                 raise DataError(f"{path} line {line_no}, column face: empty")

@@ -31,10 +31,12 @@ from calib.identifiability import Identifiability, analyse, warnings_for
 from calib.metrics import kin_covariance, predicted_error
 from calib.problem import Prior, Problem
 from calib.report import (
+    RESULT_FILES,
     build_report,
     evaluate,
     inputs_block,
     method_entry,
+    replacing,
     to_json,
     write_results,
 )
@@ -43,6 +45,10 @@ from calib.samples import Samples, load_samples, save_samples, seeded_split
 from calib.synthetic import make_scenario, workspace_poses
 
 METHODS = ("lm",)
+COMPARE_FILES = (*RESULT_FILES, "comparison.md", "comparison.json", "calibration.rrd")
+"""What ``compare`` writes into --out."""
+SYNTH_FILES = ("samples.csv", "true_robot.yaml", "true_faces.yaml")
+"""What ``synth`` writes into --out."""
 EXIT_REJECTED = 3
 """Exit status of a fit that is not a usable calibration (2 is bad input)."""
 console = Console(highlight=False)
@@ -95,13 +101,55 @@ def count(text: str) -> int:
     return _count(text, 1)
 
 
-def rtol(text: str) -> float:
-    """argparse type: a relative singular-value tolerance, 0 < rtol < 1."""
-    value = positive(text)
-    if not value < 1:
-        raise argparse.ArgumentTypeError(f"expected a relative tolerance between 0 and 1, "
-                                         f"got {text}")
+def _in_range(text: str, lo: float, hi: float, what: str) -> float:
+    """A finite number in [lo, hi], or an ArgumentTypeError naming the range."""
+    value = _number(text, f"{what} in [{lo:g}, {hi:g}]")
+    if not lo <= value <= hi:
+        raise argparse.ArgumentTypeError(f"expected {what} in [{lo:g}, {hi:g}], got {text}")
     return value
+
+
+RTOL_RANGE = (1e-12, 1e-2)
+"""--rtol: below 1e-12 is float round-off of the scaled Jacobian (~1e-16 x its norm,
+squared conditions), above 1e-2 calls directions that the data constrain to 1% of the
+strongest one unidentifiable (at 0.9 the rank drops to 1)."""
+NOISE_RANGE_MM = (1e-4, 1.0)
+"""--noise-mm: from 0.1 um (below any dial indicator's resolution, 1 um for the finest)
+to 1 mm (a 12.7 mm indicator that scatters by 1 mm measures nothing). 1e-300 overflows
+the weights, 1e6 silences the data."""
+PRIOR_LENGTH_RANGE_MM = (1e-3, 100.0)
+"""--prior-length-mm: 1 um (tighter than any machining tolerance) to 100 mm (five times
+the physical range of a length change, calib.fit.PHYSICAL_RANGE)."""
+PRIOR_ANGLE_RANGE_DEG = (1e-6, 10.0)
+"""--prior-angle-deg: 1e-6 deg to 10 deg (a mastering offset is hundredths of a
+degree; 10 deg at 1 m reach is 170 mm at the tool)."""
+PRIOR_GAIN_RANGE_PPM = (0.1, 20000.0)
+"""--prior-gain-ppm: 0.1 ppm to 20000 ppm (2%, the physical range of the gain)."""
+
+
+def rtol(text: str) -> float:
+    """argparse type: a relative singular-value tolerance in :data:`RTOL_RANGE`."""
+    return _in_range(text, *RTOL_RANGE, "a relative tolerance")
+
+
+def noise_mm(text: str) -> float:
+    """argparse type: a residual noise per touch, mm, in :data:`NOISE_RANGE_MM`."""
+    return _in_range(text, *NOISE_RANGE_MM, "a noise in mm")
+
+
+def prior_length_mm(text: str) -> float:
+    """argparse type: a prior sigma of lengths, mm, in :data:`PRIOR_LENGTH_RANGE_MM`."""
+    return _in_range(text, *PRIOR_LENGTH_RANGE_MM, "a prior sigma in mm")
+
+
+def prior_angle_deg(text: str) -> float:
+    """argparse type: a prior sigma of angles, deg, in :data:`PRIOR_ANGLE_RANGE_DEG`."""
+    return _in_range(text, *PRIOR_ANGLE_RANGE_DEG, "a prior sigma in deg")
+
+
+def prior_gain_ppm(text: str) -> float:
+    """argparse type: a prior sigma of the gain, ppm, in :data:`PRIOR_GAIN_RANGE_PPM`."""
+    return _in_range(text, *PRIOR_GAIN_RANGE_PPM, "a prior sigma in ppm")
 
 
 def tilt(text: str) -> float:
@@ -116,15 +164,19 @@ def _noise(text: str) -> float | str:
     if text == "auto":
         return "auto"
     try:
-        return positive(text)
+        return noise_mm(text)
     except argparse.ArgumentTypeError:
+        lo, hi = NOISE_RANGE_MM
         raise argparse.ArgumentTypeError(
-            f"expected 'auto' or a positive number in mm, got {text!r}") from None
+            f"expected 'auto' or a noise in mm in [{lo:g}, {hi:g}], got {text!r}") from None
 
 
 def out_dir(text: str) -> Path:
     """argparse type: an output folder that is, or can be made, a writable directory
     (refused before any work: an existing file, a path under a file, no write access)."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError("expected a folder, got an empty path (use . for "
+                                         "the current folder)")
     path = Path(text)
     if path.exists() and not path.is_dir():
         raise argparse.ArgumentTypeError(f"{path} is an existing file, expected a folder")
@@ -146,8 +198,13 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
-def _split(samples: Samples, seed: int) -> tuple[Samples, Samples, str]:
+def _split(samples: Samples, seed: int, path: str | Path = "samples"
+           ) -> tuple[Samples, Samples, str]:
     if samples.split is not None:
+        if not np.any(samples.split == "train"):
+            raise DataError(f"{path}: no training touches: column split is 'test' on every "
+                            "row (mark the touches to fit 'train', or drop the split column "
+                            "for a seeded split)")
         return (samples.subset(samples.split == "train"), samples.subset(samples.split == "test"),
                 "split column of the samples file")
     split = seeded_split(len(samples), 35, seed)
@@ -225,16 +282,59 @@ def _load(args: argparse.Namespace) -> tuple[Robot, Any, Samples]:
     return robot, gauge, samples
 
 
+def _refuse_overwriting_inputs(args: argparse.Namespace, outputs: Sequence[str]) -> None:
+    """A DataError when an input file (--robot, --gauge, --samples, --truth) is one of
+    the files the command writes into --out (resolved paths compared): the run would
+    overwrite, or rename aside, its own input."""
+    out = Path(args.out)
+    written = {(out / name).resolve(): name for name in outputs}
+    for option in ("robot", "gauge", "samples", "truth"):
+        given = getattr(args, option, None)
+        if given and Path(given).resolve() in written:
+            raise DataError(f"--{option} {given} is {written[Path(given).resolve()]}, a file "
+                            f"this command writes into --out {out}: it would overwrite its "
+                            "own input; copy the input elsewhere or choose another --out")
+
+
+def calibrate_refusal(problem: Problem, samples: Samples, path: str | Path,
+                      seed: int = 0) -> str | None:
+    """Why ``calibrate`` (default options, split seed ``seed``) would refuse these
+    samples before fitting, or None: no training touches, or too few for the fit
+    (:func:`calib.fit.require_touches` on the training share)."""
+    from calib.fit import require_touches
+
+    try:
+        train, _, _ = _split(samples, seed, path)
+        rank = analyse(problem.with_samples(train)).rank
+        require_touches(len(train), len(problem.space.free_names), rank)
+    except DialcalError as err:
+        return str(err)
+    return None
+
+
 def cmd_check(args: argparse.Namespace) -> int:
-    """Identifiability and predicted accuracy of a set of touches, before any fit."""
+    """Identifiability and predicted accuracy of a set of touches, before any fit; exit 2
+    (after the analysis) when ``calibrate`` would refuse the samples."""
     robot, gauge, samples = _load(args)
     problem = Problem(robot, gauge, samples, prior=_prior(args), noise=args.noise_mm / 1000.0)
     ident = analyse(problem, rtol=args.rtol)
     print_identifiability(ident, warnings_for(problem, ident))
+    refusal = calibrate_refusal(problem, samples, args.samples)
     if len(samples) < ident.rank:
         console.print(f"[red]too few touches:[/red] {len(samples)} < {ident.rank} identifiable "
                       "parameters")
-        return 1
+        if refusal is None:
+            return 1
+    else:
+        _print_prediction(args, problem, ident, robot, samples)
+    if refusal is not None:
+        raise DataError(f"calibrate would refuse these samples: {refusal}")
+    return 0
+
+
+def _print_prediction(args: argparse.Namespace, problem: Problem, ident: Identifiability,
+                      robot: Robot, samples: Samples) -> None:
+    """The predicted 3-D stylus error after calibration, at the touches and the workspace."""
     cov, _ = posterior(problem, ident, problem.space.nominal, problem.noise)
     kin = problem.space.nominal[: len(robot.kin_vector())]
     at_touches = predicted_error(kin, kin_covariance(cov), samples.q, samples.reading)
@@ -246,14 +346,14 @@ def cmd_check(args: argparse.Namespace) -> int:
                   f"({at_touches['raw_rms_mm']:.3f} mm raw)")
     console.print(f"  over the workspace:   {ws['aligned_rms_mm']:.4f} mm RMS aligned "
                   f"({ws['raw_rms_mm']:.3f} mm raw)")
-    return 0
 
 
 def cmd_calibrate(args: argparse.Namespace) -> int:
     """Fit, evaluate, write report.json and robot_calibrated.yaml."""
+    _refuse_overwriting_inputs(args, RESULT_FILES)
     robot, gauge, samples = _load(args)
     truth = load_robot(args.truth) if args.truth else None
-    train, test, split_text = _split(samples, args.seed)
+    train, test, split_text = _split(samples, args.seed, args.samples)
     noise = args.noise_mm if args.noise_mm == "auto" else float(args.noise_mm) / 1000.0
     problem = Problem(robot, gauge, train, prior=_prior(args))
     problem, test, screening = _screen(args, problem, test)
@@ -287,18 +387,26 @@ def print_downweighted(block: dict[str, Any]) -> None:
 
 
 def _write(out: str | Path, problem: Problem, fit: Fit, report: dict[str, Any],
-           method: str) -> int:
+           method: str, quiet: bool = False) -> int:
     """Write the results of an accepted fit; for a rejected one the report only, one line
-    on stderr, status 3."""
+    on stderr, status 3 (``quiet``: the caller tells, with :func:`_tell`)."""
     why = rejection(problem, fit)
-    rep, yml = write_results(out, problem, fit, report, method, rejected=why)
-    if why is not None:
-        console.print(f"wrote {rep} (no robot_calibrated.yaml: the fit is rejected)")
-        print(f"dialcal: rejected: {why}; wrote {rep} only, no robot_calibrated.yaml",
-              file=sys.stderr)
-        return EXIT_REJECTED
-    console.print(f"wrote {rep} and {yml}")
-    return 0
+    write_results(out, problem, fit, report, method, rejected=why)
+    status = 0 if why is None else EXIT_REJECTED
+    if not quiet:
+        _tell(status, out, report)
+    return status
+
+
+def _tell(status: int, out: str | Path, report: dict[str, Any]) -> None:
+    """What :func:`_write` wrote; a rejection's reason as one line on stderr."""
+    rep, yml = Path(out) / "report.json", Path(out) / "robot_calibrated.yaml"
+    if status == 0:
+        console.print(f"wrote {rep} and {yml}")
+        return
+    console.print(f"wrote {rep} (no robot_calibrated.yaml: the fit is rejected)")
+    print(f"dialcal: rejected: {report['result']['reason']}; wrote {rep} only, no "
+          "robot_calibrated.yaml", file=sys.stderr)
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
@@ -309,15 +417,19 @@ def cmd_compare(args: argparse.Namespace) -> int:
     from calib.estimators import METHODS as ALL
     from calib.rerun_log import RerunObserver, open_recording
 
-    robot, gauge, samples = _load(args)
-    truth = load_robot(args.truth) if args.truth else None
-    methods = args.methods.split(",") if args.methods else list(ALL)
+    _refuse_overwriting_inputs(args, COMPARE_FILES)
+    methods = list(ALL) if args.methods is None else [m.strip() for m in
+                                                      args.methods.split(",")]
     for m in methods:
         if m not in ALL:
-            raise DataError(f"--methods: unknown method '{m}' (known: {', '.join(ALL)})")
+            shown = f"unknown method '{m}'" if m else "an empty method name"
+            raise DataError(f"--methods {args.methods!r}: {shown} (known: {', '.join(ALL)}; "
+                            "leave --methods out for all seven)")
     if args.method not in methods:
         raise DataError(f"--method {args.method} must be one of the compared methods")
-    train, test, split_text = _split(samples, args.seed)
+    robot, gauge, samples = _load(args)
+    truth = load_robot(args.truth) if args.truth else None
+    train, test, split_text = _split(samples, args.seed, args.samples)
     problem = Problem(robot, gauge, train, prior=_prior(args), noise=args.noise_mm / 1000.0)
     problem, test, screening = _screen(args, problem, test)
     train = problem.samples
@@ -326,32 +438,41 @@ def cmd_compare(args: argparse.Namespace) -> int:
     print_identifiability(ident, warnings_for(problem, ident))
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    rec = open_recording(out / "calibration.rrd")
-    with Progress(console=console, transient=True) as bar:
-        task = bar.add_task("estimators", total=len(methods))
+    # every output goes to a temporary file renamed at the end: an interrupted run
+    # leaves the previous complete results (recording, tables, report) untouched
+    with replacing(out / "calibration.rrd") as rrd_tmp:
+        rec = open_recording(rrd_tmp)
+        try:
+            with Progress(console=console, transient=True) as bar:
+                task = bar.add_task("estimators", total=len(methods))
 
-        def progress(m: str) -> None:
-            bar.update(task, description=f"{m} ({ALL[m].split(' (')[0]})", advance=0)
+                def progress(m: str) -> None:
+                    bar.update(task, description=f"{m} ({ALL[m].split(' (')[0]})", advance=0)
 
-        outcomes = {}
-        for m in methods:
-            progress(m)
-            outcomes.update(run_comparison(
-                problem, test_problem, ident, [m], seed=args.seed, truth=truth,
-                workspace_q=workspace_poses(robot, 500, seed=args.seed),
-                observer=RerunObserver(rec), loss=args.loss))
-            bar.advance(task)
-    log_to_rerun(rec, outcomes, test_problem)
-    rec.flush()
-    rec.disconnect()  # closes the file sink (writes the .rrd footer)
-    rows = table_rows(outcomes)
-    md = markdown(rows)
-    (out / "comparison.md").write_text(md)
-    (out / "comparison.json").write_text(to_json(rows))
-    entries = {m: method_entry(problem, o.fit, o.evaluation) for m, o in outcomes.items()}
-    report = build_report(problem, ident, entries, inputs_block(
-        args.robot, args.gauge, args.samples, len(train), len(test), split_text))
-    report["screening"] = screening
+                outcomes = {}
+                for m in methods:
+                    progress(m)
+                    outcomes.update(run_comparison(
+                        problem, test_problem, ident, [m], seed=args.seed, truth=truth,
+                        workspace_q=workspace_poses(robot, 500, seed=args.seed),
+                        observer=RerunObserver(rec), loss=args.loss))
+                    bar.advance(task)
+            log_to_rerun(rec, outcomes, test_problem)
+            rec.flush()
+        finally:
+            rec.disconnect()  # closes the file sink (writes the .rrd footer)
+        rows = table_rows(outcomes)
+        md = markdown(rows)
+        entries = {m: method_entry(problem, o.fit, o.evaluation) for m, o in outcomes.items()}
+        report = build_report(problem, ident, entries, inputs_block(
+            args.robot, args.gauge, args.samples, len(train), len(test), split_text))
+        report["screening"] = screening
+        with replacing(out / "comparison.md") as md_tmp, \
+                replacing(out / "comparison.json") as json_tmp:
+            md_tmp.write_text(md)
+            json_tmp.write_text(to_json(rows))
+            status = _write(out, problem, outcomes[args.method].fit, report, args.method,
+                            quiet=True)
     console.print(md)
     console.print(f"wrote {out / 'comparison.md'}, {out / 'comparison.json'} and "
                   f"{out / 'calibration.rrd'} (open it with: rerun {out / 'calibration.rrd'})")
@@ -359,7 +480,8 @@ def cmd_compare(args: argparse.Namespace) -> int:
     if failed:
         console.print(f"[yellow]not converged:[/yellow] {', '.join(failed)} (see the table)")
     print_downweighted(entries[args.method]["loss"])
-    return _write(out, problem, outcomes[args.method].fit, report, args.method)
+    _tell(status, out, report)
+    return status
 
 
 def cmd_devices(args: argparse.Namespace) -> int:
@@ -479,7 +601,13 @@ def print_summary(method: str, converged: bool, ev: Any, seconds: float, iters: 
 
 
 def cmd_synth(args: argparse.Namespace) -> int:
-    """Write a synthetic data set with its truth (samples.csv, true_robot.yaml)."""
+    """Write a synthetic data set with its truth (samples.csv, true_robot.yaml); refuses
+    an --out that already holds any of these files (it may be a session's)."""
+    out = Path(args.out)
+    taken = [name for name in SYNTH_FILES if (out / name).exists()]
+    if taken:
+        raise DataError(f"--out {out} already holds {', '.join(taken)}: synth never "
+                        "overwrites (choose a new --out, or move them aside)")
     robot = load_robot(args.robot)
     gauge = load_gauge(args.gauge)
     sc = make_scenario(robot, gauge, n_train=args.n_train, n_test=args.n_test, seed=args.seed,
@@ -487,7 +615,6 @@ def cmd_synth(args: argparse.Namespace) -> int:
                        patch_mm=tuple(args.patch_mm) if args.patch_mm else None,
                        noise=args.noise_mm / 1000.0,
                        repeatability=np.radians(args.repeatability_deg))
-    out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     save_samples(sc.samples, out / "samples.csv")
     save_robot(sc.truth.robot, out / "true_robot.yaml",
@@ -513,17 +640,23 @@ def build_parser() -> argparse.ArgumentParser:
         sp.add_argument("--gauge", required=True, help="gauge YAML")
         sp.add_argument("--samples", required=True, help="samples CSV")
         sp.add_argument("--rtol", type=rtol, default=1e-6,
-                        help="relative singular-value tolerance for the rank (default 1e-6)")
-        sp.add_argument("--prior-length-mm", type=positive, default=1.0,
-                        help="prior sigma of D-H and tool lengths, mm (default 1)")
-        sp.add_argument("--prior-angle-deg", type=positive, default=0.1,
-                        help="prior sigma of D-H angles, deg (default 0.1)")
-        sp.add_argument("--prior-gain-ppm", type=positive, default=200.0,
-                        help="prior sigma of the indicator span error, ppm (default 200)")
+                        help="relative singular-value tolerance for the rank, "
+                        f"{RTOL_RANGE[0]:g}..{RTOL_RANGE[1]:g} (default 1e-6)")
+        sp.add_argument("--prior-length-mm", type=prior_length_mm, default=1.0,
+                        help="prior sigma of D-H and tool lengths, mm, "
+                        f"{PRIOR_LENGTH_RANGE_MM[0]:g}..{PRIOR_LENGTH_RANGE_MM[1]:g} (default 1)")
+        sp.add_argument("--prior-angle-deg", type=prior_angle_deg, default=0.1,
+                        help="prior sigma of D-H angles, deg, "
+                        f"{PRIOR_ANGLE_RANGE_DEG[0]:g}..{PRIOR_ANGLE_RANGE_DEG[1]:g} "
+                        "(default 0.1)")
+        sp.add_argument("--prior-gain-ppm", type=prior_gain_ppm, default=200.0,
+                        help="prior sigma of the indicator span error, ppm, "
+                        f"{PRIOR_GAIN_RANGE_PPM[0]:g}..{PRIOR_GAIN_RANGE_PPM[1]:g} "
+                        "(default 200)")
 
     c = sub.add_parser("check", help="identifiability and predicted accuracy, before a fit")
     common(c)
-    c.add_argument("--noise-mm", type=positive, default=0.005,
+    c.add_argument("--noise-mm", type=noise_mm, default=0.005,
                    help="expected residual noise per touch, mm (default 0.005)")
     c.set_defaults(func=cmd_check)
 
@@ -559,7 +692,7 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("--methods", help="comma-separated subset (default: all seven)")
     m.add_argument("--method", default="sckf+lm",
                    help="whose result becomes robot_calibrated.yaml (default sckf+lm)")
-    m.add_argument("--noise-mm", type=positive, default=0.005,
+    m.add_argument("--noise-mm", type=noise_mm, default=0.005,
                    help="residual noise all methods weight with, mm (default 0.005)")
     m.add_argument("--seed", type=seed, default=0, help="seed of the split and the methods")
     m.set_defaults(func=cmd_compare)

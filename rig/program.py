@@ -40,7 +40,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from calib.clearance import Box, clearance, fixture_boxes, path_clearance
 from calib.design import Candidates, ProgramCheck, candidate_touches, check_program, greedy_design
 from calib.errors import ConfigError, ProblemError
-from calib.fit import require_touches, training_share
+from calib.fit import require_touches, screening_budget, training_share
 from calib.gauge import Gauge, unknown_face
 from calib.identifiability import analyse
 from calib.io import load_yaml_mapping, validate
@@ -257,7 +257,9 @@ def program_check(nominal: Robot, gauge: Gauge, program: Program, *, noise: floa
     Also what the fit will do with it: the session export holds out
     :func:`calib.fit.held_out_count` touches (split by ``seed``, as the export does),
     and a training share the fit would refuse (:func:`calib.fit.require_touches`, the
-    fit's own rule) is named in ``missing``, so the program is refused before motion."""
+    fit's own rule), counted after gross-error screening rejected its maximum
+    (:func:`calib.fit.screening_budget`), is named in ``missing``, so the program is
+    refused before motion."""
     prob = Problem(nominal, gauge, _empty(), noise=noise)
     ref = None
     if reference is not None and len(reference):
@@ -266,12 +268,17 @@ def program_check(nominal: Robot, gauge: Gauge, program: Program, *, noise: floa
     check = check_program(prob, samples, ref)
     n = len(samples)
     train = samples.subset(training_share(n, seed))
+    # gross-error screening may then reject up to its budget of the training touches:
+    # the fit must still accept what is left (the rank of the full training share
+    # bounds the rank of any part of it)
+    screened = screening_budget(len(train))
     try:
-        require_touches(len(train), len(prob.space.free_names),
+        require_touches(len(train) - screened, len(prob.space.free_names),
                         analyse(prob.with_samples(train)).rank if len(train) else 0)
     except ProblemError as err:
         why = (f"the fit would refuse it: the session export holds out {n - len(train)} of "
-               f"{n} touches, and {err}")
+               f"{n} touches, gross-error screening may reject {screened} of the "
+               f"{len(train)} training touches, and {err}")
         check = replace(check, missing=(*check.missing, why))
     return check
 
