@@ -10,11 +10,12 @@ from functools import cache
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 from rich.console import Console
 
 from calib.errors import ProblemError
-from calib.fit import fit_lm, held_out_count, training_share
+from calib.fit import fit_lm, held_out_count, screening_budget, training_share
 from calib.gauge import load_gauge
 from calib.problem import Problem
 from calib.robot import load_robot
@@ -53,7 +54,8 @@ def test_a_40_touch_program_is_refused_before_any_device_opens(
     out = " ".join(capsys.readouterr().out.split())
     assert rc == 2 and not opened
     assert "refused" in out and "--force" in out
-    assert "holds out 10 of 40 touches, and 30 touches cannot identify" in out, out
+    assert ("holds out 10 of 40 touches, gross-error screening may reject 1 of the 30 "
+            "training touches, and 29 touches cannot identify") in out, out
     # --force runs it anyway (the operator's call)
     p = rig.runner.plan(NOMINAL, GAUGE, program_path=prog, force=True,
                         console=Console(file=open("/dev/null", "w")))
@@ -62,7 +64,8 @@ def test_a_40_touch_program_is_refused_before_any_device_opens(
 
 def test_the_check_refuses_exactly_what_the_fit_refuses() -> None:
     """Programs of 40-52 touches (prefixes of one design): the check passes a program
-    iff the fit accepts the training share its session export makes (every touch ok)."""
+    iff the fit accepts the training share its session export makes (every touch ok)
+    after gross-error screening rejected its budget of them (here the last ones)."""
     full = _program(52)
     verdicts = []
     for n in range(40, 53, 2):
@@ -71,8 +74,9 @@ def test_the_check_refuses_exactly_what_the_fit_refuses() -> None:
         samples = prog.samples()
         train = samples.subset(training_share(n, seed=1))
         assert len(samples) - len(train) == held_out_count(n)
+        kept = np.arange(len(train)) < len(train) - screening_budget(len(train))
         try:
-            fit_lm(Problem(NOMINAL, GAUGE, train))
+            fit_lm(Problem(NOMINAL, GAUGE, train.subset(kept)))
             accepted = True
         except ProblemError:
             accepted = False
