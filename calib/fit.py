@@ -529,8 +529,8 @@ PHYSICAL_RANGE: dict[str, float] = {
 - ``residual_sigma_m``, 50 um: the robust sigma (1.4826 MAD) of the training
   residuals after the fit. A dial indicator calibration leaves microns (the example
   data about 1 um, the twin's default profile about 4 um); tens of um left after the
-  fit mean readings that are not a dial indicator's mm: a file in inches (1.5 mm left
-  on the example), a count-down indicator (12.7 - r: 3 mm), a fixture moved during the
+  fit mean readings that are not a dial indicator's mm: a file in inches (1.43 mm left
+  on the example), a count-down indicator (12.7 - r: 2.86 mm), a fixture moved during the
   session. The MAD, not the RMS: gross errors the robust loss ignores must not
   condemn the fit.
 - ``downweighted_share``, 25%: a robust fit that down-weighted (weight below

@@ -161,8 +161,8 @@ def test_d4_an_interrupted_calibrate_leaves_the_previous_report(
 def test_w1_readings_in_inch_or_counting_down_are_rejected(
         tmp_path: Path, capsys: pytest.CaptureFixture[str], kind: str) -> None:
     """Both stay inside the indicator's range and were accepted (exit 0, held-out RMSE
-    1.43 mm): the robust sigma of the training residuals left is 1.5 mm (inch) and
-    3.0 mm (count-down), against 1 um on the example."""
+    1.43 mm): the robust sigma of the training residuals left is 1.43 mm (inch) and
+    2.86 mm (count-down), against 1 um on the example."""
     rows = _rows()
     for r in rows:
         v = float(r["reading_mm"])
