@@ -1,6 +1,6 @@
 """Forward kinematics and analytic Jacobians, vectorised over samples.
 
-Convention (DESIGN.md): standard (distal) D-H, one transform per joint
+Convention (docs/design.md): standard (distal) D-H, one transform per joint
 
     T_i = Rz(theta_i + q_i) Tz(d_i) Tx(a_i) Rx(alpha_i) Ry(beta_i),   T = T_1 ... T_6.
 

@@ -1,4 +1,4 @@
-"""Touch samples: the CSV interchange format of DESIGN.md, loaded to SI arrays.
+"""Touch samples: the CSV interchange format of docs/design.md, loaded to SI arrays.
 
 Header: ``sample_id,face,q1_deg,...,q6_deg,reading_mm`` (+ optional ``timestamp_s``,
 ``split`` = ``train`` / ``test``). One row per touch; UTF-8 with or without a BOM.

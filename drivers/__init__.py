@@ -1,1 +1,1 @@
-"""dialcal.drivers — see DESIGN.md."""
+"""dialcal.drivers — see docs/design.md."""

@@ -1,1 +1,1 @@
-"""dialcal.rig — see DESIGN.md."""
+"""dialcal.rig — see docs/design.md."""

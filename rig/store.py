@@ -7,8 +7,8 @@ Tables:
   face, joint angles (deg), reading (mm), status ('ok', 'no contact', 'saturated',
   'collision', 'unstable', 'fault'), sim/host time (s), raw device frames, flags.
 
-Export (:meth:`SessionStore.export_samples`) writes the samples CSV of DESIGN.md with
-the 'ok' touches only.
+Export (:meth:`SessionStore.export_samples`) writes the samples CSV of docs/design.md
+with the 'ok' touches only.
 
 A session holds its file with :class:`SessionLock` (an OS lock on a sidecar file, which
 the kernel drops with the process, so even a SIGKILL leaves no stale lock); a resume

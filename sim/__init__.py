@@ -1,1 +1,1 @@
-"""dialcal.sim — see DESIGN.md."""
+"""dialcal.sim — see docs/design.md."""

@@ -1,5 +1,5 @@
-"""DESIGN.md's import rule: calib imports nothing of ours; drivers never import sim or
-mujoco; rig never imports sim (the twin arrives through the registry)."""
+"""The import rule of docs/design.md: calib imports nothing of ours; drivers never import
+sim or mujoco; rig never imports sim (the twin arrives through the registry)."""
 
 from __future__ import annotations
 
