@@ -24,13 +24,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal
+from typing import Annotated, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic import BaseModel, ConfigDict, field_validator
 
 from calib.errors import ConfigError
-from calib.io import load_yaml_mapping, validate
+from calib.io import load_yaml_mapping, validate, within
 from calib.kinematics import FloatArray
 
 #: Nominal positions of a parallel pair may disagree with its separation by this much
@@ -38,12 +38,24 @@ from calib.kinematics import FloatArray
 PAIR_TOLERANCE_M = 0.002
 
 
+CELL_MAX_MM = 100_000.0
+"""Every position and length of a gauge file lies within 100 m of the robot base (no
+cell is larger), so ``point_mm: [1.4e6, ...]`` (metres typed as micrometres) or a
+``1e300`` is refused at load, naming file, line and key, not overflowed in the fit."""
+
+CellMm = Annotated[float, within(-CELL_MAX_MM, CELL_MAX_MM, "mm",
+                                 "a gauge lies within 100 m of the robot base")]
+SizeMm = Annotated[float, within(0.0, CELL_MAX_MM, "mm",
+                                 "a face's usable extent is positive, within 100 m",
+                                 open_lo=True)]
+
+
 class _Face(BaseModel):
     model_config = ConfigDict(extra="forbid")
     id: str
     normal: tuple[float, float, float]
-    point_mm: tuple[float, float, float]
-    size_mm: tuple[float, float] | None = None
+    point_mm: tuple[CellMm, CellMm, CellMm]
+    size_mm: tuple[SizeMm, SizeMm] | None = None
     u_axis: tuple[float, float, float] | None = None
     known: bool = False
 
@@ -52,13 +64,15 @@ class _Constraint(BaseModel):
     model_config = ConfigDict(extra="forbid")
     type: Literal["parallel", "perpendicular"]
     faces: tuple[str, str]
-    separation_mm: float | None = None
+    separation_mm: CellMm | None = None
 
 
 class _Prior(BaseModel):
     model_config = ConfigDict(extra="forbid")
-    offset_mm: float = Field(default=5.0, gt=0)
-    tilt_deg: float = Field(default=0.5, gt=0)
+    offset_mm: Annotated[float, within(0.0, CELL_MAX_MM, "mm", "a placement uncertainty "
+                                       "is positive, within 100 m", open_lo=True)] = 5.0
+    tilt_deg: Annotated[float, within(0.0, 180.0, "deg", "a tilt uncertainty is positive, "
+                                      "within half a turn", open_lo=True)] = 0.5
 
 
 class _GaugeFile(BaseModel):
@@ -144,11 +158,19 @@ class Gauge:
 
 
 def unknown_face(fid: str, gauge: Gauge) -> str:
-    """The message for a face id the gauge does not have (with a hint when only the case
-    differs: face ids are case-sensitive)."""
-    same = [g for g in gauge.ids if g.lower() == fid.lower()]
-    hint = f"did you mean '{same[0]}'? face ids are case-sensitive; " if same else ""
-    return f"unknown face '{fid}' ({hint}gauge {gauge.name} has: {', '.join(gauge.ids)})"
+    """The message for a face id the gauge does not have. The id is shown escaped
+    (``'pl\\x00ate'``, ``'\\ufeffplate'``) so invisible characters are seen, with a hint
+    when only they or the case differ (face ids are case-sensitive)."""
+    visible = "".join(ch for ch in fid if ch.isprintable())
+    hints = []
+    if visible != fid:
+        hints.append("it holds invisible characters")
+    same = [g for g in gauge.ids if g.lower() == visible.lower()]
+    if same:
+        hints.append(f"did you mean '{same[0]}'?"
+                     + (" face ids are case-sensitive" if visible != same[0] else ""))
+    hint = "".join(f"{h}; " for h in hints)
+    return f"unknown face {fid!r} ({hint}gauge {gauge.name} has: {', '.join(gauge.ids)})"
 
 
 def default_u_axis(normal: FloatArray) -> FloatArray:
@@ -180,15 +202,17 @@ def load_gauge(path: str | Path) -> Gauge:
         n = n / np.linalg.norm(n)
         if f.u_axis is not None:
             u = np.array(f.u_axis, dtype=float)
+            if np.linalg.norm(u) < 1e-9:
+                raise ConfigError(f"{where}: u_axis must be a non-zero vector, got "
+                                  f"{list(f.u_axis)}")
             u = u - n * float(n @ u)
-            if np.linalg.norm(u) < 1e-6:
-                raise ConfigError(f"{where}: u_axis is parallel to the normal")
+            if np.linalg.norm(u) < 1e-6 * np.linalg.norm(f.u_axis):
+                raise ConfigError(f"{where}: u_axis {list(f.u_axis)} is parallel to the "
+                                  f"normal {list(f.normal)}: it must lie in the face")
             u = u / np.linalg.norm(u)
         else:
             u = default_u_axis(n)
         size = None if f.size_mm is None else np.array(f.size_mm, dtype=float) / 1000.0
-        if size is not None and np.any(size <= 0):
-            raise ConfigError(f"{where}: size_mm must be positive, got {list(f.size_mm or ())}")
         faces.append(Face(f.id, n, np.array(f.point_mm, dtype=float) / 1000.0, u, size, f.known))
     by_id = {f.id: f for f in faces}
     parallel, perpendicular = [], []

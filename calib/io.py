@@ -15,7 +15,7 @@ from types import UnionType
 from typing import Annotated, Any, Union, get_args, get_origin
 
 import yaml
-from pydantic import BaseModel, ValidationError
+from pydantic import AfterValidator, BaseModel, ValidationError
 
 from calib.errors import ConfigError, DataError
 
@@ -79,8 +79,15 @@ class DuplicateKeyError(yaml.constructor.ConstructorError):
 class StrictLoader(yaml.SafeLoader):
     """``yaml.SafeLoader`` that refuses a key given twice in one mapping (the plain loader
     silently keeps the last one; merge keys ``<<`` may still be overridden), and reads
-    ``1e-3`` and ``2.0e7`` as numbers, as YAML 1.2 does (YAML 1.1 wants ``1.0e-3`` and
-    reads the others as text)."""
+    numbers as YAML 1.2's core schema does, plain decimal only.
+
+    ``1e-3`` and ``2.0e7`` are numbers (YAML 1.1 wants ``1.0e-3`` and reads the others
+    as text). The YAML 1.1 forms that YAML 1.2 readers take differently are NOT numbers
+    here: they stay text, which :func:`validate` refuses where a number belongs, naming
+    the form (:func:`number_form_hint`). A file must not mean one length to this loader
+    and another to the next tool: ``1:30`` is 90 (base 60) in YAML 1.1 and text in 1.2;
+    ``017`` is 15 (octal) in 1.1 and 17 in 1.2; ``0x10``, ``0o17``, ``0b1`` and ``1_000``
+    are a slip more often than an intent in a length or an angle."""
 
     def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
         if isinstance(node, yaml.MappingNode):
@@ -102,11 +109,63 @@ class StrictLoader(yaml.SafeLoader):
         return super().construct_mapping(node, deep=deep)
 
 
+_INT_TAG, _FLOAT_TAG = "tag:yaml.org,2002:int", "tag:yaml.org,2002:float"
+# the base resolvers minus YAML 1.1's ints and floats (base 60, octal, hex, binary, '_')
+StrictLoader.yaml_implicit_resolvers = {
+    first: [(tag, rx) for tag, rx in resolvers if tag not in (_INT_TAG, _FLOAT_TAG)]
+    for first, resolvers in yaml.SafeLoader.yaml_implicit_resolvers.items()
+}
+# YAML 1.2 core floats (a '.' or an exponent; resolvers run in order, so a float must
+# not match a plain int) and decimal ints without a leading zero
 StrictLoader.add_implicit_resolver(
-    "tag:yaml.org,2002:float",
-    re.compile(r"""^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?[eE][-+]?[0-9]+$""", re.X),
-    list("-+0123456789"),
+    _FLOAT_TAG,
+    re.compile(r"""^(?:[-+]?(?:[0-9]+\.[0-9]*|\.[0-9]+)(?:[eE][-+]?[0-9]+)?
+                   |[-+]?[0-9]+[eE][-+]?[0-9]+
+                   |[-+]?\.(?:inf|Inf|INF)
+                   |\.(?:nan|NaN|NAN))$""", re.X),
+    list("-+0123456789."),
 )
+StrictLoader.add_implicit_resolver(
+    _INT_TAG, re.compile(r"^[-+]?(?:0|[1-9][0-9]*)$"), list("-+0123456789"))
+
+#: YAML 1.1 number forms the strict loader leaves as text, and why (for messages)
+_NUMBER_FORMS: tuple[tuple[re.Pattern[str], str], ...] = (
+    (re.compile(r"^[-+]?[0-9][0-9_]*(?::[0-5]?[0-9])+(?:\.[0-9_]*)?$"),
+     "YAML 1.1 reads it in base 60 (1:30 = 90), YAML 1.2 as text"),
+    (re.compile(r"^[-+]?0[xXoObB][0-9a-fA-F_]*$"),
+     "hexadecimal, octal and binary are not read as numbers here"),
+    (re.compile(r"^[-+]?0[0-9_]+$"),
+     "YAML 1.1 reads a leading 0 as octal (017 = 15), YAML 1.2 as decimal"),
+    (re.compile(r"^[-+]?[0-9.]*[0-9]_[0-9_.eE+-]*$"),
+     "digit separators '_' are not read here (write 1000, not 1_000)"),
+)
+
+
+def number_form_hint(text: str) -> str | None:
+    """Why ``text`` (a YAML scalar left as text) is not read as a number, if it is one of
+    YAML 1.1's number forms (base 60, octal, hex, binary, '_' separators); else None."""
+    for pattern, why in _NUMBER_FORMS:
+        if pattern.match(text.strip()):
+            return why
+    return None
+
+
+def within(lo: float, hi: float, unit: str, reason: str, *, open_lo: bool = False
+           ) -> AfterValidator:
+    """A pydantic validator for a number's physical bounds, for ``Annotated[float, ...]``:
+    ``lo <= v <= hi`` (``lo < v`` with ``open_lo``), else the message says the bound,
+    its unit and ``reason`` (why no real value lies beyond)."""
+    if lo == -hi and not open_lo:
+        bound = f"|value| <= {hi:g} {unit}"
+    else:
+        bound = f"a value in {'(' if open_lo else '['}{lo:g}, {hi:g}] {unit}"
+
+    def check(v: float) -> float:
+        if not ((lo < v) if open_lo else (lo <= v)) or not v <= hi:
+            raise ValueError(f"expected {bound} ({reason})")
+        return v
+
+    return AfterValidator(check)
 
 
 #: A location inside a YAML document: mapping keys (str) and list indices (int).
@@ -236,6 +295,11 @@ def _reported_error(err: ValidationError) -> Any:
     return next((e for e in errors if e.get("type") == "extra_forbidden"), errors[0])
 
 
+def error_loc(err: ValidationError) -> tuple[Any, ...]:
+    """The location (keys, indices) of the error :func:`pydantic_message` reports."""
+    return tuple(_reported_error(err).get("loc", ()))
+
+
 def pydantic_message(err: ValidationError, model: type[BaseModel]) -> str:
     """The first validation error as one line: where (key path) and what."""
     first = _reported_error(err)
@@ -252,7 +316,8 @@ def pydantic_message(err: ValidationError, model: type[BaseModel]) -> str:
         return f"{where}: required key is missing"
     got = first.get("input")
     got_s = "" if isinstance(got, Mapping) else f" (got {got!r})"
-    return f"{where}: {first.get('msg')}{got_s}"
+    msg = str(first.get("msg")).removeprefix("Value error, ")
+    return f"{where}: {msg}{got_s}"
 
 
 def _allowed_keys(model: type[BaseModel], loc: list[Any]) -> list[str]:
@@ -354,7 +419,9 @@ def validate(model: type[BaseModel], data: Mapping[str, Any], path: str | Path) 
         if isinstance(value, bool):
             got = f"{value!r} (YAML reads yes/no/on/off/true/false as booleans)"
         elif isinstance(value, str):
-            got = f"the text {value!r}"
+            hint = number_form_hint(value)
+            got = f"the text {value!r}" + (f": {hint}; write a plain decimal number"
+                                           if hint else "")
         else:
             got = repr(value)
         raise ConfigError(f"{path}{_line_text(data, loc)}: {_where(loc)}: expected a finite "

@@ -13,7 +13,9 @@ File schema (``configs/robots/<name>.yaml``, mm and degrees)::
     joint_limits_deg: [[-170, 170], ...]
     calibration: {...}           # written by a fit; ignored on load except for display
 
-Every number must be a finite number (not a YAML boolean such as ``yes``, not ``.nan``).
+Every number must be a plain decimal finite number (not a YAML boolean such as ``yes``,
+not ``.nan``, not YAML 1.1's ``1:30``, ``0x10`` or ``1_000``) within its physical bound
+(:data:`LINK_MAX_MM` and the constants beside it).
 A sample whose reading is outside ``tool.range_mm`` or whose joint angle is outside
 ``joint_limits_deg`` is refused (:func:`calib.samples.check_against_robot`).
 
@@ -25,16 +27,17 @@ joint's axis. Joint 6 is never Hayati: z6 is the flange axis, not a joint axis.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 import numpy as np
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic import BaseModel, ConfigDict, field_validator
 
 from calib.errors import ConfigError
-from calib.io import load_yaml_mapping, validate
+from calib.io import load_yaml_mapping, validate, within
 from calib.kinematics import DH_FIELDS, I_TOOL, N_JOINTS, N_KIN, FloatArray
 
 PARALLEL_TOL_DEG = 1.0
@@ -45,23 +48,68 @@ PARALLEL_TOL_DEG = 1.0
 DEFAULT_RANGE_MM = (-0.1, 12.7)
 
 
+# ---------------------------------------------------------------- physical bounds
+# Every number of a robot file has a physical bound, here and only here, with the
+# reason no real arm or indicator lies beyond it. A value beyond is a unit slip or a
+# typo (``d_mm: 1e300`` overflowed the kinematics and still "passed" the check); the
+# loader refuses it in one line naming file, line and key. The bounds are wide on
+# purpose: they catch gross errors, the fit's own acceptance (calib.fit.PHYSICAL_RANGE)
+# judges how far a calibration may move a parameter.
+LINK_MAX_MM = 10_000.0
+"""|a|, |d| <= 10 m: the largest industrial arms reach about 4 m."""
+ANGLE_MAX_DEG = 360.0
+"""|alpha|, |theta|, |beta| <= 360 deg: D-H angles are periodic; beyond one turn is a
+unit slip (radians written as degrees are small, milliradians as degrees large)."""
+TOOL_LENGTH_MAX_MM = 2_000.0
+"""0 < tool length <= 2 m: the ball sits beyond the flange, on an indicator holder,
+not on a boom."""
+TOOL_OFFSET_MAX_MM = 1_000.0
+"""|offset_x|, |offset_y| <= 1 m off the flange axis."""
+BALL_RADIUS_MAX_MM = 50.0
+"""0 < ball radius <= 50 mm: stylus balls are 0.5 to 10 mm across."""
+GAIN_ERROR_MAX_PPM = 1e5
+"""|gain error| <= 1e5 ppm (10%): a dial indicator's span error is below 0.1%."""
+RANGE_MAX_MM = 1_000.0
+"""|range_mm| <= 1 m: no dial indicator travels a metre (common ones: 12.7 to 100 mm)."""
+JOINT_LIMIT_MAX_DEG = 720.0
+"""joint limits within +-720 deg: two turns either way, more than any arm's joint 6."""
+
+LinkMm = Annotated[float, within(-LINK_MAX_MM, LINK_MAX_MM, "mm",
+                                 "no arm link is longer than 10 m")]
+AngleDeg = Annotated[float, within(-ANGLE_MAX_DEG, ANGLE_MAX_DEG, "deg",
+                                   "D-H angles are periodic: beyond one turn is a unit slip")]
+ToolLengthMm = Annotated[float, within(0.0, TOOL_LENGTH_MAX_MM, "mm",
+                                       "the stylus ball lies beyond the flange, within 2 m",
+                                       open_lo=True)]
+ToolOffsetMm = Annotated[float, within(-TOOL_OFFSET_MAX_MM, TOOL_OFFSET_MAX_MM, "mm",
+                                       "an indicator sits within 1 m of the flange axis")]
+BallRadiusMm = Annotated[float, within(0.0, BALL_RADIUS_MAX_MM, "mm",
+                                       "stylus balls are 0.5 to 10 mm across", open_lo=True)]
+GainPpm = Annotated[float, within(-GAIN_ERROR_MAX_PPM, GAIN_ERROR_MAX_PPM, "ppm",
+                                  "a dial indicator's span error is below 0.1%")]
+RangeMm = Annotated[float, within(-RANGE_MAX_MM, RANGE_MAX_MM, "mm",
+                                  "no dial indicator travels a metre")]
+JointLimitDeg = Annotated[float, within(-JOINT_LIMIT_MAX_DEG, JOINT_LIMIT_MAX_DEG, "deg",
+                                        "two turns either way is more than any joint has")]
+
+
 class _Joint(BaseModel):
     model_config = ConfigDict(extra="forbid")
-    alpha_deg: float
-    a_mm: float
-    d_mm: float
-    theta_deg: float
-    beta_deg: float | None = None
+    alpha_deg: AngleDeg
+    a_mm: LinkMm
+    d_mm: LinkMm
+    theta_deg: AngleDeg
+    beta_deg: AngleDeg | None = None
 
 
 class _Tool(BaseModel):
     model_config = ConfigDict(extra="forbid")
-    length_mm: float = Field(gt=0)
-    offset_x_mm: float = 0.0
-    offset_y_mm: float = 0.0
-    ball_radius_mm: float = Field(default=1.0, ge=0)
-    gain_error_ppm: float = 0.0
-    range_mm: tuple[float, float] = DEFAULT_RANGE_MM
+    length_mm: ToolLengthMm
+    offset_x_mm: ToolOffsetMm = 0.0
+    offset_y_mm: ToolOffsetMm = 0.0
+    ball_radius_mm: BallRadiusMm = 1.0
+    gain_error_ppm: GainPpm = 0.0
+    range_mm: tuple[RangeMm, RangeMm] = DEFAULT_RANGE_MM
 
     @field_validator("range_mm")
     @classmethod
@@ -78,7 +126,7 @@ class _RobotFile(BaseModel):
     parallel_axes: Literal["auto", "standard"] = "auto"
     joints: list[_Joint]
     tool: _Tool
-    joint_limits_deg: list[tuple[float, float]]
+    joint_limits_deg: list[tuple[JointLimitDeg, JointLimitDeg]]
     calibration: dict[str, Any] | None = None
 
     @field_validator("joints")
@@ -229,19 +277,28 @@ def load_robot(path: str | Path) -> Robot:
     )
 
 
+def _angle_deg(rad: float) -> float:
+    """A D-H angle in degrees for a file, wrapped by whole turns if beyond
+    :data:`ANGLE_MAX_DEG` (the same kinematics), so every written file loads back."""
+    deg = float(np.degrees(rad))
+    if abs(deg) > ANGLE_MAX_DEG:
+        deg = math.remainder(deg, 360.0)
+    return round(deg, 9)
+
+
 def robot_to_dict(robot: Robot, calibration: dict[str, Any] | None = None) -> dict[str, Any]:
     """The YAML mapping of a robot (mm, deg), same schema as the input files."""
     joints = []
     for i in range(N_JOINTS):
         theta, d, a, alpha, beta = robot.dh[i]
         j: dict[str, float] = {
-            "alpha_deg": round(float(np.degrees(alpha)), 9),
+            "alpha_deg": _angle_deg(alpha),
             "a_mm": round(float(a * 1000.0), 9),
             "d_mm": round(float(d * 1000.0), 9),
-            "theta_deg": round(float(np.degrees(theta)), 9),
+            "theta_deg": _angle_deg(theta),
         }
         if robot.hayati[i]:
-            j["beta_deg"] = round(float(np.degrees(beta)), 9)
+            j["beta_deg"] = _angle_deg(beta)
         joints.append(j)
     t = robot.tool
     out: dict[str, Any] = {

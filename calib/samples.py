@@ -13,6 +13,7 @@ from __future__ import annotations
 import csv
 import io
 import math
+import re
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -80,11 +81,23 @@ def seeded_split(n: int, n_test: int = 35, seed: int = 0) -> NDArray[np.str_]:
     return split
 
 
+#: A number in a samples cell: plain ASCII decimal, optional sign, point and exponent
+#: (what every spreadsheet and ``save_samples`` write). Python's ``float()`` also takes
+#: ``0_3`` (= 3), ``1_000``, non-ASCII digits, ``infinity`` and ``nan``: none is a
+#: reading or an angle a person meant.
+DECIMAL = re.compile(r"[-+]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][-+]?[0-9]+)?")
+
+
 def _number(text: str, where: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise DataError(f"{where}: expected a number, got {text!r}") from None
+    cell = text.strip(" \t")
+    if not cell:
+        raise DataError(f"{where}: empty, expected a number")
+    if not DECIMAL.fullmatch(cell):
+        if cell.lower().lstrip("+-") in ("nan", "inf", "infinity"):
+            raise DataError(f"{where}: expected a finite number, got {text!r}")
+        raise DataError(f"{where}: expected a plain decimal number (digits, an optional "
+                        f"sign, '.' and exponent, as 0.25 or -1.5e-3), got {text!r}")
+    value = float(cell)
     if not math.isfinite(value):
         raise DataError(f"{where}: expected a finite number, got {text!r}")
     return value

@@ -186,6 +186,194 @@ def test_yaml_1_2_exponents_are_numbers(tmp_path: Path) -> None:
     assert load_robot(robot).tool.length == pytest.approx(0.12)
 
 
+# ---------------------------- W3a/W3b: physical bounds, YAML 1.1 number forms refused
+def _robot_with(tmp_path: Path, old: str, new: str) -> tuple[Path, int]:
+    """The robot YAML with ``old`` replaced by ``new`` (once); the file and its line."""
+    text = ROBOT.read_text()
+    assert text.count(old) == 1, old
+    path = tmp_path / "robot.yaml"
+    path.write_text(text.replace(old, new))
+    last = new.splitlines()[-1]
+    line = next(i + 1 for i, s in enumerate(path.read_text().splitlines()) if last in s)
+    return path, line
+
+
+D4 = "d_mm: 1030.37534"
+
+
+@pytest.mark.parametrize(("old", "new", "key", "text"), [
+    # W3a: 1e300 overflowed the kinematics and `dialcal check` exited 0 ("rank 0")
+    (D4, "d_mm: 1e300", "joints[3].d_mm", "expected |value| <= 10000 mm"),
+    ("a_mm: 900.32123", "a_mm: -20000", "joints[1].a_mm", "expected |value| <= 10000 mm"),
+    ("alpha_deg: 90, a_mm: -206", "alpha_deg: 400, a_mm: -206", "joints[2].alpha_deg",
+     "expected |value| <= 360 deg"),
+    ("theta_deg: 90}", "theta_deg: -1e300}", "joints[4].theta_deg",
+     "expected |value| <= 360 deg"),
+    ("d_mm: 0, theta_deg: -90}", "d_mm: 0, theta_deg: -90, beta_deg: 361}",
+     "joints[1].beta_deg", "expected |value| <= 360 deg"),
+    ("length_mm: 120.0", "length_mm: 2500", "tool.length_mm", "expected a value in (0, 2000] mm"),
+    ("length_mm: 120.0", "length_mm: 0", "tool.length_mm", "expected a value in (0, 2000] mm"),
+    ("offset_x_mm: 0.0", "offset_x_mm: 1500", "tool.offset_x_mm",
+     "expected |value| <= 1000 mm"),
+    ("offset_y_mm: 0.0", "offset_y_mm: -1e300", "tool.offset_y_mm",
+     "expected |value| <= 1000 mm"),
+    ("ball_radius_mm: 1.0", "ball_radius_mm: 0", "tool.ball_radius_mm",
+     "expected a value in (0, 50] mm"),
+    ("ball_radius_mm: 1.0", "ball_radius_mm: 60", "tool.ball_radius_mm",
+     "expected a value in (0, 50] mm"),
+    ("ball_radius_mm: 1.0", "ball_radius_mm: 1.0\n  gain_error_ppm: 2e5",
+     "tool.gain_error_ppm", "expected |value| <= 100000 ppm"),
+    ("range_mm: [-0.1, 12.7]", "range_mm: [-0.1, 12700]", "tool.range_mm[1]",
+     "expected |value| <= 1000 mm"),
+    ("  - [-360, 360]", "  - [-360, 800]", "joint_limits_deg[5][1]",
+     "expected |value| <= 720 deg"),
+])
+def test_robot_numbers_beyond_their_physical_bound_are_refused(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], old: str, new: str, key: str,
+        text: str) -> None:
+    robot, line = _robot_with(tmp_path, old, new)
+    msg = _one_line_exit_2(capsys, ["check", "--robot", str(robot), "--gauge", str(GAUGE),
+                                    "--samples", str(EXAMPLE)])
+    assert f"robot.yaml line {line}: {key}: {text}" in msg, msg
+
+
+@pytest.mark.parametrize(("value", "why"), [
+    ("1:30", "base 60 (1:30 = 90)"),          # W3b: was read as 90 mm
+    ("1:30.5", "base 60"),
+    ("-1:00:00", "base 60"),
+    ("0x10", "hexadecimal, octal and binary"),  # was 16 mm
+    ("0o17", "hexadecimal, octal and binary"),
+    ("0b101", "hexadecimal, octal and binary"),
+    ("017", "leading 0 as octal (017 = 15)"),  # was 15 mm
+    ("1_000", "digit separators '_'"),         # was 1000 mm
+    ("1_000.5", "digit separators '_'"),
+])
+def test_yaml_1_1_number_forms_are_not_numbers(tmp_path: Path, value: str, why: str) -> None:
+    robot, line = _robot_with(tmp_path, D4, f"d_mm: {value}")
+    with pytest.raises(ConfigError) as exc:
+        load_robot(robot)
+    msg = str(exc.value)
+    assert f"robot.yaml line {line}: joints[3].d_mm: expected a finite number, got the " \
+           f"text {value!r}: " in msg and why in msg, msg
+    assert len(msg.splitlines()) == 1
+
+
+@pytest.mark.parametrize(("value", "mm"), [
+    ("1030", 1030.0), ("+1030.5", 1030.5), ("1.0305e3", 1030.5), ("1.0305E+3", 1030.5),
+    ("103050e-2", 1030.5), ("0", 0.0), ("-0.5", -0.5), (".5", 0.5), ("007.5", 7.5),
+])
+def test_plain_decimal_numbers_are_read(tmp_path: Path, value: str, mm: float) -> None:
+    robot, _ = _robot_with(tmp_path, D4, f"d_mm: {value}")
+    assert load_robot(robot).dh[3, 1] == pytest.approx(mm / 1000.0)
+
+
+def test_written_angles_beyond_one_turn_load_back(tmp_path: Path) -> None:
+    """A fit may move a theta of 359.5 deg past 360: the file wraps it by a whole turn
+    (the same kinematics), so it loads back within the +-360 deg bound."""
+    robot = load_robot(ROBOT)
+    kin = robot.kin_vector()
+    kin[4 * 5] = np.radians(361.25)       # joint 5 theta
+    moved = robot.with_kin_vector(kin)
+    save_robot(moved, tmp_path / "back.yaml")
+    back = load_robot(tmp_path / "back.yaml")
+    assert np.degrees(back.dh[4, 0]) == pytest.approx(1.25)
+    np.testing.assert_allclose(np.cos(back.dh[:, 0]), np.cos(moved.dh[:, 0]), atol=1e-12)
+    np.testing.assert_allclose(np.sin(back.dh[:, 0]), np.sin(moved.dh[:, 0]), atol=1e-12)
+
+
+@pytest.mark.parametrize(("old", "new", "key", "text"), [
+    ("point_mm: [1400, 0, 400]", "point_mm: [1400, 0, 1e300]", "faces[0].point_mm[2]",
+     "expected |value| <= 100000 mm"),
+    ("point_mm: [1400, 0, 400]", "point_mm: [1.4e8, 0, 400]", "faces[0].point_mm[0]",
+     "expected |value| <= 100000 mm"),
+    ("size_mm: [600, 400]", "size_mm: [600, 0]", "faces[0].size_mm[1]",
+     "expected a value in (0, 100000] mm"),
+    ("size_mm: [600, 400]", "size_mm: [-600, 400]", "faces[0].size_mm[0]",
+     "expected a value in (0, 100000] mm"),
+    ("size_mm: [600, 400]", "size_mm: [1e300, 400]", "faces[0].size_mm[0]",
+     "expected a value in (0, 100000] mm"),
+    ("size_mm: [600, 400]", "size_mm: [.inf, 400]", "faces[0].size_mm[0]",
+     "expected a finite number"),
+    ("separation_mm: 100", "separation_mm: 1e300", "constraints[0].separation_mm",
+     "expected |value| <= 100000 mm"),
+    ("size_mm: [600, 400]", "size_mm: [6_00, 400]", "faces[0].size_mm[0]",
+     "expected a finite number, got the text '6_00': digit separators"),
+])
+def test_gauge_numbers_beyond_their_physical_bound_are_refused(
+        tmp_path: Path, old: str, new: str, key: str, text: str) -> None:
+    src = GAUGE.read_text()
+    assert src.count(old) == 1, old
+    gauge = tmp_path / "gauge.yaml"
+    gauge.write_text(src.replace(old, new))
+    line = next(i + 1 for i, s in enumerate(gauge.read_text().splitlines()) if new in s)
+    with pytest.raises(ConfigError) as exc:
+        load_gauge(gauge)
+    assert f"gauge.yaml line {line}: {key}: {text}" in str(exc.value), exc.value
+
+
+@pytest.mark.parametrize(("u_axis", "text"), [
+    ("[0, 0, 0]", "u_axis must be a non-zero vector, got [0.0, 0.0, 0.0]"),
+    ("[0, 0, 2]", "u_axis [0.0, 0.0, 2.0] is parallel to the normal"),
+])
+def test_gauge_u_axis_zero_is_called_zero(tmp_path: Path, u_axis: str, text: str) -> None:
+    src = GAUGE.read_text()
+    first = src.index("u_axis: [1, 0, 0]")
+    gauge = tmp_path / "gauge.yaml"
+    gauge.write_text(src[:first] + f"u_axis: {u_axis}" + src[first + len("u_axis: [1, 0, 0]"):])
+    with pytest.raises(ConfigError, match=r"gauge\.yaml line \d+: faces\[0\] \(plate\): ") \
+            as exc:
+        load_gauge(gauge)
+    assert text in str(exc.value), exc.value
+
+
+# ------------------------------------- W3c: CSV numbers are plain decimal, ASCII digits
+@pytest.mark.parametrize(("column", "value"), [
+    ("reading_mm", "0_3"),        # float() read it as 3.0
+    ("q1_deg", "1_000"),
+    ("reading_mm", "0x1"),
+    ("reading_mm", "\u0663"),     # ARABIC-INDIC DIGIT THREE: float() read it as 3.0
+    ("reading_mm", "\uff13.5"),   # FULLWIDTH DIGIT THREE
+    ("reading_mm", "3,5"),        # a decimal comma: one field more, refused by count
+    ("q2_deg", "1.2.3"),
+    ("q2_deg", "1e"),
+    ("q2_deg", ""),
+])
+def test_csv_numbers_must_be_plain_decimal(tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                                           column: str, value: str) -> None:
+    msg = _calibrate(capsys, tmp_path, samples=_csv_with(tmp_path, 14, column, value))
+    if "," in value:
+        assert "samples.csv line 14: expected" in msg, msg
+        return
+    assert f"samples.csv line 14, column {column}: " in msg, msg
+    assert ("expected a plain decimal number" in msg and f"got {value!r}" in msg) or \
+        (value == "" and "empty, expected a number" in msg), msg
+
+
+@pytest.mark.parametrize(("value", "mm"), [
+    ("3.25", 3.25), (" 3.25 ", 3.25), ("+3.25", 3.25), ("3.", 3.0), (".5", 0.5),
+    ("3.25e0", 3.25), ("325E-2", 3.25), ("3", 3.0),
+])
+def test_csv_plain_decimal_forms_are_read(tmp_path: Path, value: str, mm: float) -> None:
+    samples = load_samples(_csv_with(tmp_path, 14, "reading_mm", value))
+    assert samples.reading[12] == pytest.approx(mm / 1000.0)
+
+
+@pytest.mark.parametrize(("cell", "shown"), [
+    ("pl\x00ate", r"'pl\x00ate'"),
+    ("\ufeffplate", r"'\ufeffplate'"),
+    ("plate\u200b", r"'plate\u200b'"),
+])
+def test_invisible_characters_in_a_face_cell_are_shown_escaped(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], cell: str, shown: str) -> None:
+    line = next(i + 1 for i, r in enumerate(EXAMPLE.read_text().splitlines())
+                if ",plate," in r)
+    msg = _calibrate(capsys, tmp_path, samples=_csv_with(tmp_path, line, "face", cell))
+    assert f"samples.csv line {line}, column face" in msg, msg
+    assert f"unknown face {shown} (it holds invisible characters; did you mean 'plate'?" \
+        in msg, msg
+    assert cell not in msg and msg.isprintable(), repr(msg)
+
+
 # ------------------------------------------------------------- item 10: BOM, not UTF-8
 def test_utf8_bom_is_accepted_in_csv_and_yaml(tmp_path: Path) -> None:
     csv_bom = tmp_path / "samples.csv"
