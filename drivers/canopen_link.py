@@ -29,7 +29,15 @@ from typing import Annotated, Any
 
 import canopen
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, StrictFloat, StrictInt, StrictStr
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    ConfigDict,
+    Field,
+    StrictFloat,
+    StrictInt,
+    StrictStr,
+)
 
 from calib.errors import ConfigError, DeviceError, DeviceTimeout, LinkLost
 from drivers.base import (
@@ -56,8 +64,25 @@ from drivers.canopen_od import (
     index,
 )
 
-PositiveInt = Annotated[StrictInt, Field(gt=0)]
 PositiveSeconds = Annotated[StrictFloat, Field(gt=0, allow_inf_nan=False)]
+
+#: CAN bit rates of CiA 301 (and CiA 102's bit timing table), bit/s; a CANopen node
+#: runs at one of these (a typo such as 1_000_000 or 100000 0 is caught at load).
+CAN_BITRATES = (10_000, 20_000, 50_000, 100_000, 125_000, 250_000, 500_000, 800_000,
+                1_000_000)
+#: 0x1017 producer heartbeat time is UNSIGNED16 ms; 0 would switch it off, and the
+#: link needs it (3 missed periods = link lost).
+HEARTBEAT_MS_MAX = 0xFFFF
+#: Target position 0x607A is INTEGER32 counts: a joint two turns either way (the robot
+#: file's joint-limit bound, 720 deg) must fit, so counts_per_rev <= 2**29.
+COUNTS_PER_REV_MAX = 2**29
+
+
+def _can_bitrate(v: int) -> int:
+    if v not in CAN_BITRATES:
+        raise ValueError(f"expected a CAN bit rate of CiA 301 (bit/s): "
+                         f"{', '.join(map(str, CAN_BITRATES))}")
+    return v
 
 
 class CanopenOptions(BaseModel):
@@ -65,12 +90,13 @@ class CanopenOptions(BaseModel):
     number is refused, so ``node_id: one`` or ``heartbeat_ms: yes`` name their key)."""
 
     model_config = ConfigDict(extra="forbid")
-    counts_per_rev: list[PositiveInt] = Field(min_length=N_AXES, max_length=N_AXES)
+    counts_per_rev: list[Annotated[StrictInt, Field(gt=0, le=COUNTS_PER_REV_MAX)]] = Field(
+        min_length=N_AXES, max_length=N_AXES)
     interface: StrictStr = "virtual"
     channel: StrictStr = "dialcal"
     node_id: Annotated[StrictInt, Field(ge=1, le=127)] = 1
-    heartbeat_ms: PositiveInt = 100
-    bitrate: PositiveInt | None = None
+    heartbeat_ms: Annotated[StrictInt, Field(ge=1, le=HEARTBEAT_MS_MAX)] = 100
+    bitrate: Annotated[StrictInt, AfterValidator(_can_bitrate)] | None = None
     sdo_timeout: PositiveSeconds = 0.5
     state_timeout: PositiveSeconds = 1.0
     tolerance: PositiveSeconds = 1e-5  # rad; the same constraints as a duration

@@ -19,12 +19,13 @@ Rig YAML (``configs/rigs/<name>.yaml``)::
 from __future__ import annotations
 
 import importlib
+from collections.abc import Callable
 from typing import Any
 
 from pydantic import BaseModel, ValidationError
 
 from calib.errors import ConfigError
-from calib.io import pydantic_message
+from calib.io import error_loc, pydantic_message
 from drivers.base import Indicator, RobotLink
 
 #: name -> (module, factory, option schema). The factory takes the validated options as
@@ -70,27 +71,37 @@ def start_services(name: str, **options: Any) -> Any:
     return getattr(_import(module, name, "rig service", "rig"), attr)(**options)
 
 
-def _validated(kind: str, table: dict[str, tuple[str, str, str]], options: Any, where: str
-               ) -> tuple[Any, dict[str, Any]]:
+#: ``locate(loc)``: the prefix of a message about the option at ``loc`` (a tuple of keys
+#: inside the block), e.g. ``"rig.yaml line 12: robot"``.
+Locate = Callable[[tuple[Any, ...]], str]
+
+
+def _validated(kind: str, table: dict[str, tuple[str, str, str]], options: Any, where: str,
+               locate: Locate | None = None) -> tuple[Any, dict[str, Any]]:
+    def at(loc: tuple[Any, ...]) -> str:
+        return where if locate is None else locate(loc)
+
     if not isinstance(options, dict) or "driver" not in options:
         raise ConfigError(f"{where}: expected a mapping with a 'driver' key "
                           f"(one of: {', '.join(table)})")
-    factory, schema = _lookup(table, options["driver"], f"{kind} driver", where)
+    factory, schema = _lookup(table, options["driver"], f"{kind} driver", at(("driver",)))
     opts = {k: v for k, v in options.items() if k != "driver"}
     try:
         model = schema.model_validate(opts)
     except ValidationError as err:
-        raise ConfigError(f"{where}.{pydantic_message(err, schema)} (driver "
+        raise ConfigError(f"{at(error_loc(err))}.{pydantic_message(err, schema)} (driver "
                           f"'{options['driver']}')") from err
     # only the keys the file gave: a backend's own defaults stay the backend's
     return factory, model.model_dump(include=set(opts))
 
 
-def check_options(kind: str, options: Any, where: str) -> dict[str, Any]:
+def check_options(kind: str, options: Any, where: str, locate: Locate | None = None
+                  ) -> dict[str, Any]:
     """The options of a rig's ``indicator`` or ``robot`` block (``kind``), validated
-    against the schema of their ``driver``; ConfigError naming ``where`` and the key."""
+    against the schema of their ``driver``; ConfigError naming ``where`` (or, with
+    ``locate``, the file line of the bad option) and the key."""
     table = INDICATORS if kind == "indicator" else ROBOT_LINKS
-    return _validated(kind, table, options, where)[1]
+    return _validated(kind, table, options, where, locate)[1]
 
 
 def _make(kind: str, table: dict[str, tuple[str, str, str]], options: dict[str, Any],

@@ -22,7 +22,7 @@ import time
 from typing import Annotated, Any, Literal
 
 import serial
-from pydantic import BaseModel, ConfigDict, Field, StrictInt, StrictStr
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, StrictInt, StrictStr
 
 from calib.errors import ConfigError, DeviceError, DeviceTimeout, LinkLost, ProtocolError
 from drivers.base import BadFrame, Clock, DeviceInfo, Indicator, Sleep
@@ -43,6 +43,15 @@ FAMILIES: dict[str, dict[str, Any]] = {
 }
 
 
+def _standard_baudrate(v: int) -> int:
+    """A baud rate pyserial knows as standard (``serial.Serial.BAUDRATES``); a dial
+    indicator talks at one of them (Mitutoyo 9600, Sylvac 4800)."""
+    if v not in serial.Serial.BAUDRATES:
+        raise ValueError(f"expected a standard baud rate: "
+                         f"{', '.join(map(str, serial.Serial.BAUDRATES))}")
+    return v
+
+
 class SerialOptions(BaseModel):
     """``indicator: {driver: serial-mitutoyo | serial-sylvac, ...}`` in a rig YAML
     (strict: ``baudrate: fast`` or a quoted number names its key)."""
@@ -51,7 +60,7 @@ class SerialOptions(BaseModel):
     port: StrictStr
     mode: Literal["request", "stream"] = "request"
     unit: Literal["mm", "inch"] = "mm"
-    baudrate: Annotated[StrictInt, Field(gt=0)] | None = None
+    baudrate: Annotated[StrictInt, AfterValidator(_standard_baudrate)] | None = None
     retries: Annotated[StrictInt, Field(ge=0, le=20)] = 2
 
 

@@ -22,15 +22,16 @@ emulators run there, not on a real interface).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic import BaseModel, ConfigDict, Field, StrictBool, field_validator
 
 from calib.errors import ConfigError
-from calib.io import load_yaml_mapping, validate
+from calib.io import YamlMapping, load_yaml_mapping, validate
 from drivers.base import Limits
 from drivers.canopen_link import limits_from_options
 from drivers.registry import INDICATORS, ROBOT_LINKS, check_options
@@ -72,7 +73,7 @@ class _Limits(BaseModel):
 class _Rig(BaseModel):
     model_config = ConfigDict(extra="forbid")
     name: str
-    emulate: bool = False
+    emulate: StrictBool = False   # a YAML boolean: the text 'yes' is not one
     twin: dict[str, Any] | None = None
     indicator: dict[str, Any]
     robot: dict[str, Any]
@@ -94,7 +95,8 @@ class RigConfig:
     workspace: Workspace | None = None
 
 
-def _check_emulated(path: Path, indicator: dict[str, Any], robot: dict[str, Any]) -> None:
+def _check_emulated(data: YamlMapping, indicator: dict[str, Any], robot: dict[str, Any]
+                    ) -> None:
     """``emulate: true``: the emulators replace a serial indicator and a CANopen link on
     a python-can virtual bus; anything else is a ConfigError naming the key."""
     for key, opts, known, registered in (("indicator", indicator, EMULATED_INDICATORS,
@@ -103,14 +105,20 @@ def _check_emulated(path: Path, indicator: dict[str, Any], robot: dict[str, Any]
         # an unknown driver is the registry's error (it lists the known ones)
         driver = opts["driver"]
         if isinstance(driver, str) and driver in registered and driver not in known:
-            raise ConfigError(f"{path}: {key}.driver: emulate: true emulates "
-                              f"{' or '.join(known)}, got '{driver}' (drop emulate "
+            raise ConfigError(f"{data.where((key, 'driver'))}: {key}.driver: emulate: true "
+                              f"emulates {' or '.join(known)}, got '{driver}' (drop emulate "
                               "for a twin in-process)")
     interface = robot.get("interface", "virtual")
     if interface != "virtual":
-        raise ConfigError(f"{path}: robot.interface: emulate: true runs the controller "
-                          f"emulator on a python-can virtual bus; expected 'virtual', got "
+        raise ConfigError(f"{data.where(('robot', 'interface'))}: robot.interface: emulate: "
+                          "true runs the controller emulator on a python-can virtual bus; "
+                          f"expected 'virtual', got "
                           f"{interface!r} (drop emulate: true to use real hardware)")
+
+
+def _locator(data: YamlMapping, key: str) -> Callable[[tuple[Any, ...]], str]:
+    """Messages about option ``loc`` of block ``key`` start ``<file> line <n>: <key>``."""
+    return lambda loc: f"{data.where((key, *loc))}: {key}"
 
 
 def load_rig(path: str | Path) -> RigConfig:
@@ -122,9 +130,9 @@ def load_rig(path: str | Path) -> RigConfig:
         if "driver" not in opts:
             raise ConfigError(f"{path}: {key}: missing key 'driver'")
     if r.emulate:  # first: which backends can be emulated says more than their options
-        _check_emulated(path, r.indicator, r.robot)
+        _check_emulated(data, r.indicator, r.robot)
     for key, opts in (("indicator", r.indicator), ("robot", r.robot)):
-        check_options(key, opts, where=f"{path}: {key}")
+        check_options(key, opts, where=f"{path}: {key}", locate=_locator(data, key))
     lim = r.limits.model_dump()
     box = lim.pop("workspace_mm", None)
     limits = limits_from_options(lim, where=f"{path}: limits")

@@ -6,6 +6,7 @@ its option schema (drivers.registry); rig.config validates against it at load.""
 from __future__ import annotations
 
 import os
+import re
 import subprocess
 import sys
 from collections.abc import Callable
@@ -71,9 +72,49 @@ def _sub(text: str, old: str, new: str) -> str:
     ("emulated.yaml", lambda t: _sub(t, "driver: serial-mitutoyo", "driver: sim"),
      "indicator.driver", "emulate: true emulates serial-mitutoyo or serial-sylvac"),
     ("emulated.yaml", lambda t: _sub(t, "heartbeat_ms: 100", "heartbeat_ms: 0"),
-     "robot.heartbeat_ms", "greater than 0"),
+     "robot.heartbeat_ms", "greater than or equal to 1"),
     ("emulated.yaml", lambda t: _sub(t, "heartbeat_ms: 100", "heartbeat_ms: -100"),
-     "robot.heartbeat_ms", "greater than 0"),
+     "robot.heartbeat_ms", "greater than or equal to 1"),
+    # W3d: -1 said "no heartbeat ... -0.001 s"; 0x1017 is UNSIGNED16 ms
+    ("emulated.yaml", lambda t: _sub(t, "heartbeat_ms: 100", "heartbeat_ms: -1"),
+     "robot.heartbeat_ms", "greater than or equal to 1"),
+    ("emulated.yaml", lambda t: _sub(t, "heartbeat_ms: 100", "heartbeat_ms: 70000"),
+     "robot.heartbeat_ms", "less than or equal to 65535"),
+    # W3d: node ids are 1..127 (0 was a TypeError in the controller emulator)
+    ("emulated.yaml", lambda t: _sub(t, "node_id: 1", "node_id: 0"), "robot.node_id",
+     "greater than or equal to 1"),
+    # W3d: emulate must be a YAML boolean, not the text 'yes'
+    ("emulated.yaml", lambda t: _sub(t, "emulate: true", 'emulate: "yes"'), "emulate",
+     "valid boolean"),
+    ("emulated.yaml", lambda t: _sub(t, "emulate: true", "emulate: 1"), "emulate",
+     "valid boolean"),
+    # W3d: CAN bit rates of CiA 301, standard serial baud rates, counts fit INTEGER32
+    ("hardware_example.yaml", lambda t: _sub(t, "bitrate: 1000000", "bitrate: 1000"),
+     "robot.bitrate", "expected a CAN bit rate of CiA 301"),
+    ("hardware_example.yaml", lambda t: _sub(t, "bitrate: 1000000", "bitrate: -500000"),
+     "robot.bitrate", "expected a CAN bit rate of CiA 301"),
+    ("emulated.yaml", lambda t: _sub(t, "mode: request", "mode: request\n  baudrate: 9601"),
+     "indicator.baudrate", "expected a standard baud rate"),
+    ("emulated.yaml", lambda t: _sub(t, "mode: request", "mode: request\n  baudrate: 0"),
+     "indicator.baudrate", "expected a standard baud rate"),
+    ("emulated.yaml", lambda t: _sub(t, "counts_per_rev: [1048576,", "counts_per_rev: [0,"),
+     "robot.counts_per_rev[0]", "greater than 0"),
+    ("emulated.yaml", lambda t: _sub(t, "counts_per_rev: [1048576,",
+                                     "counts_per_rev: [1048576.5,"),
+     "robot.counts_per_rev[0]", "integer"),
+    ("emulated.yaml", lambda t: _sub(t, "counts_per_rev: [1048576,",
+                                     "counts_per_rev: [10000000000,"),
+     "robot.counts_per_rev[0]", "less than or equal to 536870912"),
+    # T5 (re-checked): these were tracebacks on an older main
+    ("emulated.yaml", lambda t: _sub(t, "driver: serial-mitutoyo", "driver: serial-foo"),
+     "indicator", "unknown indicator driver 'serial-foo'"),
+    # the strict loader leaves YAML 1.1's base-60, hex and '_' forms as text
+    ("hardware_example.yaml", lambda t: _sub(t, "bitrate: 1000000", "bitrate: 1_000_000"),
+     "robot.bitrate", "integer"),
+    ("emulated.yaml", lambda t: _sub(t, "heartbeat_ms: 100", "heartbeat_ms: 1:40"),
+     "robot.heartbeat_ms", "integer"),
+    ("emulated.yaml", lambda t: _sub(t, "node_id: 1", "node_id: 0x10"), "robot.node_id",
+     "integer"),
     ("emulated.yaml", lambda t: _sub(t, "heartbeat_ms: 100", "heartbeat_ms: 1.5"),
      "robot.heartbeat_ms", "integer"),
     ("emulated.yaml", lambda t: _sub(t, "heartbeat_ms: 100", "heartbeat_ms: .nan"),
@@ -101,7 +142,8 @@ def test_bad_driver_option_is_one_line_naming_file_and_key(
         edit: Callable[[str], str], key: str, what: str) -> None:
     path = _rig(tmp_path, rig, edit)
     err = _one_line(capsys, main(["devices", "--rig", str(path)]))
-    assert f"{path}: {key}" in err and what in err, err
+    assert re.search(rf"{re.escape(str(path))} line \d+: {re.escape(key)}(?!\w)", err), err
+    assert what in err, err
     assert not no_devices
 
 
@@ -121,6 +163,15 @@ def test_devices_timeout_must_be_finite_and_positive(
     # a NaN deadline is never reached: on a silent port this waited forever
     (["--timeout", "nan"], None, "--timeout: expected a positive number, got 'nan'"),
     ([], lambda t: _sub(t, "node_id: 1", "node_id: one"), "robot.node_id"),
+    # T5, re-checked in a real process: each was a traceback on an older main
+    ([], lambda t: _sub(t, "mode: request", "mode: request\n  baudrate: fast"),
+     "indicator.baudrate"),
+    ([], lambda t: _sub(t, "heartbeat_ms: 100", "heartbeat_ms: .nan"), "robot.heartbeat_ms"),
+    ([], lambda t: _sub(t, "driver: serial-mitutoyo", "driver: serial-foo"),
+     "unknown indicator driver 'serial-foo'"),
+    ([], lambda t: _sub(t, "interface: virtual", "interface: socketcan"), "robot.interface"),
+    # W3d: node 0 was a TypeError in the controller emulator
+    ([], lambda t: _sub(t, "node_id: 1", "node_id: 0"), "robot.node_id"),
 ])
 def test_dialcal_devices_process_prints_one_line_and_exits_2(
         tmp_path: Path, args: list[str], edit: Callable[[str], str] | None,
@@ -134,3 +185,14 @@ def test_dialcal_devices_process_prints_one_line_and_exits_2(
     assert proc.returncode == 2, (proc.returncode, err)
     assert len(err.splitlines()) == 1 and match in err, err
     assert "devices closed" not in proc.stdout
+
+
+def test_driver_option_message_names_its_line(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], no_devices: list[str]) -> None:
+    path = _rig(tmp_path, "emulated.yaml",
+                lambda t: _sub(t, "heartbeat_ms: 100", "heartbeat_ms: 70000"))
+    line = path.read_text().splitlines().index("  heartbeat_ms: 70000") + 1
+    err = _one_line(capsys, main(["devices", "--rig", str(path)]))
+    assert f"{path} line {line}: robot.heartbeat_ms: Input should be less than or equal to " \
+           "65535 (got 70000)" in err, err
+    assert not no_devices
