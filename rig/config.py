@@ -14,10 +14,11 @@ Schema (``configs/rigs/<name>.yaml``; mm, degrees, unit in the key)::
 
 The drivers' own options are validated here, at load, against the schema of the
 backend chosen by ``driver`` (:func:`drivers.registry.check_options`; each backend
-declares its own): a bad one (``node_id: one``, ``baudrate: fast``, ``heartbeat_ms: 0``)
-is one ConfigError naming the file and the key, before any device opens. ``emulate:
-true`` needs a serial indicator and a CANopen link on a python-can ``virtual`` bus (the
-emulators run there, not on a real interface).
+declares its own): a bad one (``node_id: one`` or ``200``, ``baudrate: fast`` or ``9601``,
+``heartbeat_ms: 0`` or ``70000``, ``bitrate: 1000``) is one ConfigError naming the file,
+line and key, before any device opens. ``emulate`` is a YAML boolean (``true``/``false``;
+the text ``"yes"`` is refused). ``emulate: true`` needs a serial indicator and a CANopen
+link on a python-can ``virtual`` bus (the emulators run there, not on a real interface).
 """
 
 from __future__ import annotations

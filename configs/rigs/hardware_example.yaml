@@ -9,9 +9,9 @@ robot:
   driver: canopen
   interface: socketcan
   channel: can0
-  node_id: 1
-  bitrate: 1000000
-  heartbeat_ms: 100
+  node_id: 1              # 1..127
+  bitrate: 1000000        # bit/s, one of CiA 301's rates (10k to 1M)
+  heartbeat_ms: 100       # the controller's 0x1017 period, 1..65535 ms
   counts_per_rev: [1048576, 1048576, 1048576, 1048576, 1048576, 1048576]
 limits:
   joint_limits_deg: [[-170, 170], [-120, 90], [-90, 220], [-180, 180], [-125, 125], [-360, 360]]
