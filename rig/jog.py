@@ -21,6 +21,8 @@ is reported and nothing moves. Cartesian jogs solve IK on the nominal model.
 
 from __future__ import annotations
 
+import codecs
+import os
 import select
 import sys
 import termios
@@ -195,11 +197,16 @@ class Jog:
 def run_terminal(jog: Jog, stdin: TextIO | None = None, stdout: TextIO | None = None,
                  refresh: float = 0.5) -> None:
     """Drive ``jog`` from a TTY: cbreak mode, one key at a time, a status line redrawn
-    after each key and every ``refresh`` s. Ctrl-C stops the robot and returns."""
+    after each key and every ``refresh`` s. Ctrl-C stops the robot and returns.
+
+    Keys are read from the file descriptor that ``select`` watches, every byte that has
+    arrived at once: a read through ``stdin``'s buffer would hold keys typed together
+    (a fast typist, key repeat) until the next key press, then run them late."""
     stdin = stdin or sys.stdin
     stdout = stdout or sys.stdout
     fd = stdin.fileno()
     old = termios.tcgetattr(fd) if stdin.isatty() else None
+    decoder = codecs.getincrementaldecoder(stdin.encoding or "utf-8")(errors="replace")
     print(__doc__.split("Keys")[1].split("Steps:")[0].strip(": \n"), file=stdout)
     try:
         if old is not None:
@@ -208,13 +215,17 @@ def run_terminal(jog: Jog, stdin: TextIO | None = None, stdout: TextIO | None = 
         while not jog.done:
             stdout.write("\r\x1b[2K" + jog.status())
             stdout.flush()
-            ready, _, _ = select.select([stdin], [], [], refresh)
-            if ready:
-                k = stdin.read(1)
-                if not k:
+            ready, _, _ = select.select([fd], [], [], refresh)
+            if not ready:
+                continue
+            data = os.read(fd, 1024)
+            if not data:
+                break
+            for k in decoder.decode(data):
+                stdout.write("\r\x1b[2K" + jog.key(k) + "\n")
+                stdout.flush()
+                if jog.done:
                     break
-                msg = jog.key(k)
-                stdout.write("\r\x1b[2K" + msg + "\n")
     except KeyboardInterrupt:
         jog.robot.stop()
         stdout.write("\ninterrupted: robot stopped\n")

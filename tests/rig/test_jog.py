@@ -1,18 +1,18 @@
 """Manual (jog) mode: keys in, the robot moves within its limits, a capture commits a
 touch with the same stability check as the automatic session; and the whole program in
-a real terminal (tmux send-keys)."""
+a pseudo-terminal (pexpect)."""
 
 from __future__ import annotations
 
 import os
-import shutil
+import re
 import sqlite3
-import subprocess
 import sys
-import time
+import termios
 from pathlib import Path
 
 import numpy as np
+import pexpect
 
 from calib.gauge import load_gauge
 from calib.robot import load_robot
@@ -68,56 +68,60 @@ def test_jog_keys_move_refuse_and_capture(tmp_path: Path) -> None:
         assert jog.key("q") == "quit" and jog.done
 
 
-def test_manual_mode_in_a_real_terminal_captures_a_touch(tmp_path: Path) -> None:
-    """The script in tmux, keys by send-keys: go to the planned stand-off, 1 mm steps
-    along the tool axis into contact, capture, quit."""
-    assert shutil.which("tmux"), "tmux is needed for this test; ./run test installs it"
+def _expect(child: pexpect.spawn, pattern: str) -> re.Match[str]:
+    """Wait (the child's timeout) for ``pattern`` in the child's output; its match."""
+    child.expect(pattern)
+    assert isinstance(child.match, re.Match), child.match
+    return child.match
+
+
+def test_manual_mode_in_a_pseudo_terminal_captures_a_touch(tmp_path: Path) -> None:
+    """The script on a pseudo-terminal (pexpect; nothing outside the venv): the terminal
+    is in cbreak mode (a key acts without Enter, no echo), keys typed in one burst act at
+    once and in order (none waits for the next key press): go to the planned stand-off,
+    seventeen 1 mm steps along the tool axis into the preload window, capture, quit; the
+    terminal's mode is restored and one good touch is in the store."""
     _, _, program = _program(tmp_path)
     prog = save_program(program, tmp_path / "p.yaml")
     out = tmp_path / "manual"
-    sock = f"dialcal-test-{os.getpid()}"
-    cmd = (f"cd {ROOT} && PYTHONPATH={ROOT} {sys.executable} scripts/jog_and_measure.py "
-           f"--rig {RIG} --manual --program {prog} --out {out}; sleep 30")
-    tmux = ["tmux", "-L", sock]
-    subprocess.run([*tmux, "new-session", "-d", "-x", "200", "-y", "50", cmd], check=True)
-
-    def pane() -> str:
-        return subprocess.run([*tmux, "capture-pane", "-p", "-S", "-200"], check=True,
-                              capture_output=True, text=True).stdout
-
-    def wait_for(text: str, timeout: float = 60.0) -> str:
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            screen = pane()
-            if text in screen:
-                return screen
-            time.sleep(0.2)
-        raise AssertionError(f"'{text}' not shown; screen:\n{pane()}")
-
-    def keys(*k: str) -> None:
-        for key in k:
-            subprocess.run([*tmux, "send-keys", key], check=True)
-            time.sleep(0.15)
-
+    script = [sys.executable, "scripts/jog_and_measure.py", "--rig", str(RIG), "--manual",
+              "--program", str(prog), "--out", str(out)]
+    # then stty -a on the same terminal: the modes the script leaves behind
+    shell = '"$@"; status=$?; stty -a; exit $status'
+    child = pexpect.spawn("/bin/sh", ["-c", shell, "sh", *script], cwd=str(ROOT),
+                          env={**os.environ, "PYTHONPATH": str(ROOT)}, encoding="utf-8",
+                          timeout=30, dimensions=(50, 200))
     try:
-        wait_for("reading")
-        keys("n")
-        wait_for("at the stand-off")
-        keys("[")
-        for _ in range(14):
-            keys("+")
-        wait_for("jogged tool axis")
-        keys("Space")
-        screen = wait_for("captured m0000")
-        keys("q")
-        wait_for("manual session")
+        child.expect_exact("| reading ")          # the status line: jog mode is up
+        # the pty's modes (Linux: the master's termios calls act on the slave)
+        lflag = termios.tcgetattr(child.child_fd)[3]
+        assert not lflag & termios.ICANON and not lflag & termios.ECHO, "not in cbreak mode"
+        child.send("n")
+        child.expect_exact("at the stand-off of planned touch 0 (plate)")
+        # from the 10 mm stand-off, 17 mm in: about 5 mm of preload on this twin (measured
+        # 2.05 mm after 14), inside the 3-8 mm window; in one write, as key repeat sends them
+        child.send("+" * 17)
+        for _ in range(17):                       # each key's own message line, in order
+            child.expect_exact("\x1b[2Kjogged tool axis +1 mm\r")
+        child.send(" ")
+        message = _expect(child, r"captured m0000 on plate: ([^\r]*)\r").group(1)
+        captured = re.fullmatch(r"ok \(([-+0-9.]+) mm\)", message)
+        assert captured is not None, message
+        shown = float(captured.group(1))
+        child.send("q")
+        child.expect_exact("manual session: {'ok': 1}")
+        modes = _expect(child, r"(-?)icanon (?:\S+ )*?(-?)echo ")  # stty -a, after it
+        assert modes.groups() == ("", ""), modes.group(0)
+        child.expect(pexpect.EOF)
     finally:
-        subprocess.run([*tmux, "kill-server"], check=False)
+        child.close(force=True)
+    assert child.exitstatus == 0, child.before
+    assert 3.0 <= shown <= 8.0, shown                        # the preload window, mm
     con = sqlite3.connect(out / "session.sqlite")
-    rows = con.execute("SELECT status, reading_mm FROM touches").fetchall()
+    rows = con.execute("SELECT status, reading_mm, flags FROM touches").fetchall()
     con.close()
-    assert len(rows) == 1, (rows, screen)
-    assert rows[0][0] in ("ok", "out of window") and rows[0][1] is not None, screen
+    assert len(rows) == 1 and rows[0][0] == "ok" and rows[0][2] == '["manual"]', rows
+    assert abs(rows[0][1] - shown) < 5e-5, (rows, shown)   # what the operator was shown
 
 
 def test_a_manual_capture_after_a_resume_continues_the_session_clock(tmp_path: Path) -> None:
