@@ -31,7 +31,7 @@ from __future__ import annotations
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 
 import numpy as np
 import yaml
@@ -43,7 +43,7 @@ from calib.errors import ConfigError, ProblemError
 from calib.fit import require_touches, training_share
 from calib.gauge import Gauge, unknown_face
 from calib.identifiability import analyse
-from calib.io import load_yaml_mapping, validate
+from calib.io import load_yaml_mapping, read_text, validate
 from calib.kinematics import FloatArray, stylus
 from calib.poses import lift, standoff
 from calib.problem import Problem
@@ -277,15 +277,22 @@ def program_check(nominal: Robot, gauge: Gauge, program: Program, *, noise: floa
 
 
 # ---------------------------------------------------------------- YAML programs
+_Finite = Annotated[float, Field(allow_inf_nan=False)]
+
+
 class _Touch(BaseModel):
+    """One program entry (see the module docstring). The tilt of the tool from the
+    face's inward normal is 0 <= tilt_deg < 90 (at 90 the stylus lies in the face's
+    plane; what synth's ``--tilt-deg`` takes); every number is finite."""
+
     model_config = ConfigDict(extra="forbid")
     face: str
-    q_deg: list[float] | None = Field(default=None, min_length=6, max_length=6)
-    at_mm: tuple[float, float] | None = None
-    tilt_deg: float = 0.0
-    azimuth_deg: float = 0.0
-    spin_deg: float = 0.0
-    preload_mm: float | None = None
+    q_deg: list[_Finite] | None = Field(default=None, min_length=6, max_length=6)
+    at_mm: tuple[_Finite, _Finite] | None = None
+    tilt_deg: float = Field(default=0.0, ge=0.0, lt=90.0, allow_inf_nan=False)
+    azimuth_deg: _Finite = 0.0
+    spin_deg: _Finite = 0.0
+    preload_mm: _Finite | None = None
 
 
 class _ProgramFile(BaseModel):
@@ -296,14 +303,20 @@ class _ProgramFile(BaseModel):
 
 def load_program(path: str | Path, nominal: Robot, gauge: Gauge,
                  window: tuple[float, float] = (0.003, 0.008), text: str | None = None,
-                 workspace: Workspace | None = None) -> Program:
+                 workspace: Workspace | None = None, what: str = "program") -> Program:
     """A program YAML (``touches: [{face, q_deg: [6], preload_mm}]``; ``q_deg`` is the
     pose where the nominal ball just meets the face) checked like a generated one; the
     first unreachable entry is a one-line ConfigError. With ``text`` the YAML is that
-    text and ``path`` only names it in messages (e.g. a session file's stored program).
+    text and ``path`` only names it in messages (e.g. a session file's stored program:
+    then ``what`` = "stored program" says so).
     """
     path = Path(path)
-    raw = load_yaml_mapping(path, "program" if text is None else "stored program", text=text)
+    text = read_text(path, what) if text is None else text
+    if all(not ln.strip() or ln.lstrip().startswith(("#", "---", "..."))
+           for ln in text.splitlines()):
+        raise ConfigError(f"{path}: the {what} is empty (expected touches: a list of "
+                          "{face, q_deg} or {face, at_mm, tilt_deg, ...})")
+    raw = load_yaml_mapping(path, what, text=text)
     data: _ProgramFile = validate(_ProgramFile, raw, path)
     face = np.array([t.face for t in data.touches])
     for k, f in enumerate(face):
@@ -371,7 +384,8 @@ def _touch_pose(nominal: Robot, gauge: Gauge, t: _Touch, k: int, path: Path) -> 
     q, ok = solve_touch_ik(nominal, target, seeds)
     if not ok[0]:
         raise ConfigError(f"{path}: touches[{k}]: no joint configuration within the limits "
-                          f"reaches at_mm {[u * 1e3, v * 1e3]} on face {t.face} with tilt "
+                          f"reaches u, v = {u * 1e3:g}, {v * 1e3:g} mm (at_mm) on face {t.face} "
+                          "with tilt "
                           f"{t.tilt_deg:g} deg, azimuth {t.azimuth_deg:g} deg, spin "
                           f"{t.spin_deg:g} deg")
     return np.asarray(q[0])
