@@ -13,7 +13,8 @@ Entity paths (timeline ``touch`` = program index):
 
 Positions are in metres (Rerun's 3-D view), readings and angles in the units in the
 path. The file sink is always on; ``viewer`` (a Rerun gRPC URL, e.g.
-``rerun+http://127.0.0.1:9876/proxy`` of a running ``rerun`` viewer) streams the same
+``rerun+http://127.0.0.1:9876/proxy`` of a running ``rerun`` viewer; :func:`viewer_url`
+checks one, by Rerun's own parser, before anything is created) streams the same
 recording live.
 
 A resumed session writes its recording afresh: the touches already in the store
@@ -32,10 +33,38 @@ from typing import Any
 import numpy as np
 
 from calib.clearance import fixture_boxes, link_segments
+from calib.errors import ConfigError
 from calib.gauge import Gauge
 from calib.kinematics import chain, stylus
 from calib.robot import Robot
 from rig.store import TouchRecord
+
+#: the form of a Rerun viewer's gRPC URL, as the messages name it
+VIEWER_FORM = "rerun+http://host:port/proxy"
+
+
+def grpc_sink(url: str) -> Any:
+    """Rerun's gRPC sink for ``url`` (parsing only: it connects once a recording uses
+    it). A URL Rerun cannot parse is a :class:`ConfigError` naming the expected form."""
+    import rerun as rr
+
+    try:
+        return rr.GrpcSink(url)
+    except RuntimeError as err:   # rerun raises RuntimeError("invalid endpoint ...")
+        raise ConfigError(f"expected a Rerun viewer URL {VIEWER_FORM} (or rerun+https://, "
+                          f"rerun://), got {url!r}: {err}") from err
+
+
+def viewer_url(text: str) -> str:
+    """argparse type of ``--viewer``: a URL :func:`grpc_sink` accepts (checked before any
+    file or device is opened)."""
+    import argparse
+
+    try:
+        grpc_sink(text)
+    except ConfigError as err:
+        raise argparse.ArgumentTypeError(str(err)) from err
+    return text
 
 COLOURS = {"ok": (40, 180, 60), "no contact": (120, 120, 120), "saturated": (220, 40, 40),
            "fault": (230, 140, 20), "refused": (150, 60, 200), "unstable": (230, 200, 30),
@@ -45,18 +74,19 @@ COLOURS = {"ok": (40, 180, 60), "no contact": (120, 120, 120), "saturated": (220
 class SessionLogger:
     """Progress callback for :class:`rig.session.Session` that logs to an .rrd file.
 
-    ``history``: the touches already stored (a resume), logged before any new one."""
+    ``history``: the touches already stored (a resume), logged before any new one.
+    ``viewer``: a Rerun gRPC URL to stream to as well; one Rerun cannot parse is a
+    :class:`ConfigError`, raised before the file is opened."""
 
     def __init__(self, path: str | Path, nominal: Robot, gauge: Gauge,
                  viewer: str | None = None, history: Iterable[TouchRecord] = ()) -> None:
         import rerun as rr
 
         self.rr = rr
+        # the viewer's URL first: a bad one is refused before the file is (re)written
+        grpc = [grpc_sink(viewer)] if viewer else []
         self.rec = rr.RecordingStream("dialcal_session")
-        sinks: list[Any] = [rr.FileSink(str(path))]
-        if viewer:
-            sinks.append(rr.GrpcSink(viewer))
-        self.rec.set_sinks(*sinks)
+        self.rec.set_sinks(rr.FileSink(str(path)), *grpc)
         self.nominal = nominal
         self.warning: str | None = None
         self.points: dict[str, list[np.ndarray]] = {}

@@ -13,7 +13,10 @@ Around both, what keeps a session file safe (before any device opens):
 
 - :func:`hold_session`: the OS lock on the session file (a second session or resume on
   it is refused), and a fresh run never deletes or overwrites a session's files: it
-  refuses, or with ``overwrite`` moves them aside (``session.<time>.sqlite`` ...).
+  refuses, or with ``overwrite`` moves them aside (``session.<time>.sqlite`` ...), only
+  once the program passed its check (:meth:`Held.make_room`).
+- :func:`open_session`: the session file and its recording made as a pair; a fresh
+  session that fails to start (e.g. the recording) leaves no file behind.
 - :func:`resume_plan`: a resumed file's integrity check, and its rig (and program)
   compared with the current ones; :func:`run` compares the device identities.
 - :func:`stop_signals`: SIGTERM and SIGHUP are handled like Ctrl-C (:class:`Stop`,
@@ -29,7 +32,7 @@ import shlex
 import signal
 import sqlite3
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import FrameType
@@ -43,6 +46,7 @@ from calib import __version__
 from calib.errors import ConfigError, DataError
 from calib.fit import held_out_count
 from calib.gauge import Gauge
+from calib.io import read_text
 from calib.robot import Robot
 from calib.samples import Samples
 from rig.config import RigConfig
@@ -112,18 +116,50 @@ def quoted(path: str | Path) -> str:
     return shlex.quote(str(path))
 
 
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def run_script() -> str:
+    """The repository's ``run`` as the printed hints name it (``<it> demo``, ``<it>
+    review <file>``: it runs in the caller's directory, so relative paths stay right):
+    ``./run`` in the repository, else its absolute path, shell-quoted. ``dialcal``
+    itself is on no PATH (it lives in the repository's ``.venv``)."""
+    here = ROOT / "run"
+    return "./run" if Path.cwd().resolve() == ROOT else quoted(here)
+
+
+@dataclass
+class Held:
+    """A session file held by :func:`hold_session`: ``db`` its path; with ``--overwrite``
+    the old files to move aside once the run is known to go ahead (:meth:`make_room`)."""
+
+    db: Path
+    aside: list[str] = field(default_factory=list)
+    console: Console | None = None
+
+    def make_room(self) -> None:
+        """Move the old session's files aside (``<name>.<time>.<ext>``, never deleted),
+        just before the new session is made: a run refused or failing before this
+        point (a bad option, a refused program, a crash while planning) leaves them
+        as they were."""
+        names, self.aside = self.aside, []
+        for old, new in _move_aside(self.db.parent, names):
+            (self.console or Console(highlight=False)).print(
+                f"moved aside: {old} -> {new.name}", soft_wrap=True)
+
+
 @contextlib.contextmanager
 def hold_session(out: Path, *, resume: bool, resume_cmd: str, overwrite: bool = False,
                  outputs: Sequence[str] = SESSION_FILES,
-                 console: Console | None = None) -> Iterator[Path]:
-    """Hold ``out/session.sqlite`` for the block (yields its path), before any device
-    opens. Refused in one line (:class:`ConfigError`, :class:`rig.store.SessionInUse`):
-    ``out`` not a folder or not writable; the file held by another process; a resume
-    without the file; a fresh run where any of ``outputs`` exists (naming the
-    choices: ``resume_cmd``, a new ``--out``, or ``--overwrite``). With ``overwrite``
-    the existing ones are renamed ``<name>.<time>.<ext>`` (never deleted). A folder this
-    created is removed again if the block leaves it empty."""
-    console = console or Console(highlight=False)
+                 console: Console | None = None) -> Iterator[Held]:
+    """Hold ``out/session.sqlite`` for the block, before any device opens. Refused in
+    one line (:class:`ConfigError`, :class:`rig.store.SessionInUse`): ``out`` not a
+    folder or not writable; the file held by another process; a resume without the
+    file; a fresh run where any of ``outputs`` exists (naming the choices:
+    ``resume_cmd``, a new ``--out``, or ``--overwrite``). With ``overwrite`` the
+    existing ones are renamed ``<name>.<time>.<ext>`` (never deleted) when the block
+    calls :meth:`Held.make_room`. A folder this created is removed again if the block
+    leaves it empty."""
     db = out / "session.sqlite"
     if resume and overwrite:
         raise ConfigError("--overwrite starts a new session; it cannot go with --resume")
@@ -145,9 +181,7 @@ def hold_session(out: Path, *, resume: bool, resume_cmd: str, overwrite: bool = 
                 f"{out / existing[0]}: a session's file exists already (finished or not); "
                 f"continue it with {resume_cmd}, choose a new --out, or add --overwrite "
                 "to move the old files aside")
-        for old, new in _move_aside(out, existing):
-            console.print(f"moved aside: {old} -> {new.name}", soft_wrap=True)
-        yield db
+        yield Held(db, existing, console)
     finally:
         lock.release()
         if created:
@@ -212,12 +246,9 @@ def resume_plan(db: Path, rig: RigConfig, program_path: str | Path | None = None
 
 
 def read_program(path: str | Path) -> str:
-    """The text of a program file; unreadable or not UTF-8 is one line."""
-    try:
-        return Path(path).read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as err:
-        reason = err.strerror if isinstance(err, OSError) else "not UTF-8 text"
-        raise ConfigError(f"{path}: cannot read the program ({reason})") from err
+    """The text of a program file (UTF-8, a BOM allowed); missing, a folder, unreadable
+    or not UTF-8 is one line naming the file (:func:`calib.io.read_text`)."""
+    return read_text(path, "program")
 
 
 def interrupted_line(err: KeyboardInterrupt, db: Path | None, resume_cmd: str) -> str:
@@ -263,9 +294,9 @@ def plan(nominal: Robot, gauge: Gauge, *, program_path: str | Path | None = None
     """Load, generate or restore a program and check it (see the module docstring)."""
     console = console or Console(highlight=False)
     if stored is not None:
-        text, source = stored, "the session file"
+        text, source, what = stored, "the session file", "stored program"
     elif program_path is not None:
-        text, source = read_program(program_path), str(program_path)
+        text, source, what = read_program(program_path), str(program_path), "program"
     else:
         with console.status("planning the program on the nominal model") as status:
             gen = generate_program(nominal, gauge, touches, seed=seed, design=design,
@@ -273,10 +304,10 @@ def plan(nominal: Robot, gauge: Gauge, *, program_path: str | Path | None = None
         rejected = ", ".join(f"{k} {v}" for k, v in gen.dropped.items() if v) or "none"
         console.print(f"program: {gen.source}: {len(gen)} touches from "
                       f"{gen.n_candidates} candidates (rejected: {rejected})")
-        text, source = program_yaml(gen), gen.source
+        text, source, what = program_yaml(gen), gen.source, "generated program"
     # run what the file says, so that a resume plans the very same poses
-    program = load_program(program_path or "program", nominal, gauge, text=text,
-                           workspace=workspace)
+    program = load_program(program_path or source, nominal, gauge, text=text,
+                           workspace=workspace, what=what)
     program.source = source
     check = program_check(nominal, gauge, program,
                           reference=reference_candidates(nominal, gauge, seed), seed=seed)
@@ -337,15 +368,13 @@ def run(rig: RigConfig, nominal: Robot, gauge: Gauge, p: Plan, out: Path, *,
             dev.robot.configure()
             meta["backends"] = {"indicator": _identity(dev.indicator.info()),
                                 "robot": _identity(dev.robot.info())}
-            store = SessionStore(db, meta=meta)
-            if resume:
-                _check_devices(db, store.meta().get("backends"), meta["backends"])
+            store, logger = open_session(
+                out, meta, resume=resume, nominal=nominal, gauge=gauge, viewer=viewer,
+                check=(lambda st: _check_devices(db, st.meta().get("backends"),
+                                                 meta["backends"])) if resume else None)
             bar.console.print(f"[bold]session[/bold] on rig '{rig.name}': {len(p.program)} "
                               f"touches on {', '.join(sorted({t.face for t in p.program}))}; "
                               f"store {db}")
-            # a resume rewrites the recording with the stored touches first: every touch
-            logger = SessionLogger(out / "session.rrd", nominal, gauge, viewer=viewer,
-                                   history=store.records())
             task = bar.add_task("touches", total=len(p.program), completed=len(store.done()))
 
             def progress(rec: TouchRecord) -> None:
@@ -394,6 +423,34 @@ def run(rig: RigConfig, nominal: Robot, gauge: Gauge, p: Plan, out: Path, *,
     console.print(f"session: {json.dumps(counts)}{clock} ({wall:.1f} s wall)")
     return Outcome(counts, db, samples, sim_time, wall, truth, interrupted,
                    exit_status(stopped_by) if stopped_by is not None else 0)
+
+
+def open_session(out: Path, meta: dict[str, Any], *, resume: bool, nominal: Robot,
+                 gauge: Gauge, viewer: str | None = None,
+                 check: Callable[[SessionStore], None] | None = None
+                 ) -> tuple[SessionStore, SessionLogger]:
+    """The session file ``out/session.sqlite`` (created with ``meta``, or the resumed
+    one) and its live recording ``out/session.rrd`` (a resume's starts with the stored
+    touches: every touch), made as a pair. If ``check`` refuses the file or the
+    recording cannot be made (e.g. a viewer URL Rerun cannot parse), a fresh session's
+    files are removed again before the error leaves: nothing was recorded in them, and
+    a half-made session must not block the next run. A resumed file is left as it was."""
+    db = out / "session.sqlite"
+    store = SessionStore(db, meta=meta)
+    try:
+        if check is not None:
+            check(store)
+        logger = SessionLogger(out / "session.rrd", nominal, gauge, viewer=viewer,
+                               history=store.records())
+    except BaseException:
+        store.close()
+        if not resume:   # hold_session saw none of these before this run made them
+            for name in ("session.sqlite", "session.sqlite-wal", "session.sqlite-shm",
+                         "session.rrd"):
+                with contextlib.suppress(FileNotFoundError):
+                    (out / name).unlink()
+        raise
+    return store, logger
 
 
 def _identity(info: Any) -> dict[str, Any]:

@@ -35,16 +35,22 @@ from rich.console import Console
 from calib.errors import DialcalError
 from calib.gauge import Gauge, load_gauge
 from calib.robot import Robot, load_robot
+from rig.cli import _Parser, count
+from rig.cli import seed as seed_type
 from rig.config import RigConfig, load_rig
+from rig.rerun_session import VIEWER_FORM, viewer_url
 from rig.runner import (
+    Held,
     exit_status,
     hold_session,
     interrupted_line,
+    open_session,
     plan,
     quoted,
     read_program,
     resume_plan,
     run,
+    run_script,
     stop_signals,
 )
 from sim.services import _resolve as rig_file
@@ -71,15 +77,19 @@ def _model_paths(args: argparse.Namespace, rig: RigConfig) -> tuple[Path, Path]:
 
 
 def main(argv: list[str]) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    # option values are checked here, before any file or device: one line, exit 2
+    ap = _Parser(description=__doc__.splitlines()[0])
     ap.add_argument("--rig", required=True, help="rig YAML (configs/rigs/)")
     ap.add_argument("--program", help="program YAML (touches: face + q_deg or at_mm/tilt_deg/"
                     "azimuth_deg/spin_deg, preload_mm; see configs/programs/)")
-    ap.add_argument("--touches", type=int, default=80, help="touches of a generated program")
+    ap.add_argument("--touches", type=count, default=80,
+                    help="touches of a generated program (>= 1; the program check refuses "
+                    "too few to identify the model)")
     ap.add_argument("--design", default="aligned", choices=["aligned", "D", "random"],
                     help="how a generated program chooses its touches (default aligned: "
                     "the predicted 3-D error)")
-    ap.add_argument("--seed", type=int, default=1, help="seed of a generated program")
+    ap.add_argument("--seed", type=seed_type, default=1,
+                    help="seed of a generated program and the split (a whole number >= 0)")
     ap.add_argument("--manual", action="store_true", help="keyboard jog mode")
     ap.add_argument("--resume", help="session file to continue (<folder>/session.sqlite; "
                     "refused if another process holds it or it was recorded on another "
@@ -91,7 +101,8 @@ def main(argv: list[str]) -> int:
     ap.add_argument("--robot", help="nominal robot YAML (default: the rig's twin: robot)")
     ap.add_argument("--gauge", help="gauge YAML (default: the rig's twin: gauge)")
     ap.add_argument("--force", action="store_true", help="run a program that is refused")
-    ap.add_argument("--viewer", help="also stream to a Rerun viewer at this gRPC URL")
+    ap.add_argument("--viewer", type=viewer_url,
+                    help=f"also stream to a Rerun viewer at this gRPC URL ({VIEWER_FORM})")
     args = ap.parse_args(argv)
     db: Path | None = None
     again = ""
@@ -110,17 +121,19 @@ def main(argv: list[str]) -> int:
                     ROOT / "out" / "sessions" / f"{rig.name}-{time.strftime('%Y%m%d-%H%M%S')}")
             again = _resume_cmd(args, out / "session.sqlite")
             with hold_session(out, resume=bool(args.resume), overwrite=args.overwrite,
-                              resume_cmd=again, console=console) as db:
+                              resume_cmd=again, console=console) as held:
+                db = held.db
                 stored, seed = None, args.seed
                 if args.resume:
                     stored, seed = resume_plan(db, rig, args.program)
                 if args.manual:
-                    return _manual(args, rig, nominal, gauge, out, stored)
+                    return _manual(args, rig, nominal, gauge, held, stored)
                 p = plan(nominal, gauge, program_path=args.program, stored=stored,
                          touches=args.touches, design=args.design, seed=seed,
                          force=args.force, workspace=rig.workspace, console=console)
                 if p.refused:
                     return 2
+                held.make_room()   # --overwrite: the old files go aside only now
                 result = run(rig, nominal, gauge, p, out, resume=bool(args.resume),
                              seed=seed, viewer=args.viewer, console=console,
                              resume_cmd=again)
@@ -133,11 +146,12 @@ def main(argv: list[str]) -> int:
     if result.interrupted:
         return result.status
     if result.samples is not None:
+        dialcal = run_script()   # `dialcal` itself is on no PATH
         console.print(f"exported {len(result.samples)} good touches to {out / 'samples.csv'}"
-                      f"\nnext: dialcal calibrate --robot {quoted(robot_path)} --gauge "
+                      f"\nnext: {dialcal} calibrate --robot {quoted(robot_path)} --gauge "
                       f"{quoted(gauge_path)} --samples {quoted(out / 'samples.csv')} "
                       f"--out {quoted(out)}\n"
-                      f"review: dialcal review {quoted(out / 'session.rrd')}", soft_wrap=True)
+                      f"review: {dialcal} review {quoted(out / 'session.rrd')}", soft_wrap=True)
     return 0
 
 
@@ -155,22 +169,23 @@ def _resume_cmd(args: argparse.Namespace, db: Path) -> str:
 
 
 def _manual(args: argparse.Namespace, rig: RigConfig, nominal: Robot, gauge: Gauge,
-            out: Path, stored: str | None) -> int:
+            held: Held, stored: str | None) -> int:
     from rig.devices import rig_devices
     from rig.jog import Jog, run_terminal
     from rig.program import load_program
-    from rig.rerun_session import SessionLogger
-    from rig.store import SessionStore
 
     program = []
     text = stored or (read_program(args.program) if args.program else None)
     if text is not None:
-        program = load_program(args.program or "program", nominal, gauge, text=text).touches
+        program = load_program(args.program or "the session file", nominal, gauge,
+                               text=text, what="program" if stored is None
+                               else "stored program").touches
+    out = held.db.parent
+    held.make_room()   # --overwrite: the old files go aside only now
     with rig_devices(rig) as dev:
-        store = SessionStore(out / "session.sqlite",
-                             meta={"rig": rig.text, "mode": "manual", "program": text or ""})
-        logger = SessionLogger(out / "session.rrd", nominal, gauge, viewer=args.viewer,
-                               history=store.records())
+        store, logger = open_session(
+            out, {"rig": rig.text, "mode": "manual", "program": text or ""},
+            resume=bool(args.resume), nominal=nominal, gauge=gauge, viewer=args.viewer)
         jog = Jog(dev.indicator, dev.robot, nominal, gauge, store, rig.limits.speed_max,
                   program=program, on_capture=logger, workspace=rig.workspace)
         try:

@@ -31,10 +31,13 @@ from rich.console import Console
 from calib.errors import DialcalError
 from calib.gauge import load_gauge
 from calib.robot import load_robot
+from rig.cli import _Parser, count
 from rig.cli import main as dialcal
+from rig.cli import seed as seed_type
 from rig.config import load_rig
 from rig.runner import (
     SESSION_FILES,
+    Held,
     exit_status,
     hold_session,
     interrupted_line,
@@ -42,6 +45,7 @@ from rig.runner import (
     quoted,
     resume_plan,
     run,
+    run_script,
     stop_signals,
 )
 
@@ -50,12 +54,16 @@ console = Console(highlight=False)
 
 
 def main(argv: list[str]) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    # option values are checked here, before any file: one line, exit 2
+    ap = _Parser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default=str(ROOT / "out" / "demo"), help="output folder")
-    ap.add_argument("--touches", type=int, default=80, help="touches in the program")
+    ap.add_argument("--touches", type=count, default=80,
+                    help="touches in the program (>= 1; the program check refuses too few "
+                    "to identify the model)")
     ap.add_argument("--design", default="aligned", choices=["aligned", "D", "random"],
                     help="how touches are chosen from the feasible candidates")
-    ap.add_argument("--seed", type=int, default=1, help="seed of the program and the split")
+    ap.add_argument("--seed", type=seed_type, default=1,
+                    help="seed of the program and the split (a whole number >= 0)")
     ap.add_argument("--rig", default=DEFAULT_RIG)
     ap.add_argument("--force", action="store_true",
                     help="run a program even if it loses identifiable parameters")
@@ -72,8 +80,9 @@ def main(argv: list[str]) -> int:
     try:
         with stop_signals(), hold_session(out, resume=args.resume, overwrite=args.overwrite,
                                           resume_cmd=again, outputs=OUTPUTS,
-                                          console=console) as db:
-            return _job(args, out, db, again)
+                                          console=console) as held:
+            db = held.db
+            return _job(args, out, held, again)
     except DialcalError as err:  # one line, unwrapped (the robot halted if it moved)
         print(f"simulate_session: error: {err}", file=sys.stderr)
         return 2
@@ -82,8 +91,8 @@ def main(argv: list[str]) -> int:
         return exit_status(err)
 
 
-def _job(args: argparse.Namespace, out: Path, db: Path, again: str) -> int:
-    """The session and the calibration, with ``db`` held (see :func:`main`)."""
+def _job(args: argparse.Namespace, out: Path, held: Held, again: str) -> int:
+    """The session and the calibration, with the session file held (see :func:`main`)."""
     rig = load_rig(args.rig)
     if rig.twin is None:
         raise DialcalError(f"{args.rig}: the main job needs a rig with a twin: key")
@@ -91,13 +100,14 @@ def _job(args: argparse.Namespace, out: Path, db: Path, again: str) -> int:
     nominal, gauge = load_robot(robot_path), load_gauge(gauge_path)
     stored, seed = None, args.seed
     if args.resume:
-        stored, seed = resume_plan(db, rig)
+        stored, seed = resume_plan(held.db, rig)
     console.print("[bold]dialcal main job[/bold]: a session on the twin, then the "
                   "calibration")
     p = plan(nominal, gauge, stored=stored, touches=args.touches, design=args.design,
              seed=seed, force=args.force, workspace=rig.workspace, console=console)
     if p.refused:
         return 2
+    held.make_room()   # --overwrite: the old files go aside only now
     result = run(rig, nominal, gauge, p, out, resume=args.resume, seed=seed,
                  console=console, resume_cmd=again)
     if result.interrupted:
@@ -126,12 +136,11 @@ OUTPUTS = (*SESSION_FILES, "comparison.md", "comparison.json", "report.json",
 def _resume_cmd(args: argparse.Namespace) -> str:
     """The command that continues this session (shell-quoted), as the hints print it."""
     # ./run stays in the caller's directory, so --out as given is right from there
-    run = "./run" if Path.cwd().resolve() == ROOT else str(ROOT / "run")
-    words = [run, "demo", "--out", args.out]
+    words = ["demo", "--out", args.out]
     if args.rig != DEFAULT_RIG:
         words += ["--rig", args.rig]
     words += ["--resume"] + (["--force"] if args.force else [])
-    return " ".join(quoted(w) for w in words)
+    return " ".join([run_script(), *(quoted(w) for w in words)])
 
 
 def summary(out: Path, counts: dict[str, int], sim_time: float | None, wall: float) -> None:
@@ -157,7 +166,7 @@ def summary(out: Path, counts: dict[str, int], sim_time: float | None, wall: flo
                   f"{pred['aligned_rms_mm']:.4f} mm)")
     console.print(f"files in {out}: session.sqlite, session.rrd, samples.csv, "
                   "comparison.md, report.json, robot_calibrated.yaml, calibration.rrd "
-                  f"(see: .venv/bin/dialcal review {quoted(out / 'session.rrd')})",
+                  f"(see: {run_script()} review {quoted(out / 'session.rrd')})",
                   soft_wrap=True)
 
 
