@@ -393,14 +393,15 @@ _OUT_CASES = ["out is a file", "out under a file", "out unwritable"]
 
 
 @pytest.mark.parametrize("script, case", [
-    *(("jog_and_measure", c) for c in [*_OUT_CASES, "program missing", "program not utf-8"]),
+    *(("jog_and_measure", c) for c in [*_OUT_CASES, "program missing", "program a folder",
+                                        "program not utf-8"]),
     *(("simulate_session", c) for c in _OUT_CASES),   # the main job has no --program
 ])
 def test_bad_out_or_program_is_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str],
                                         no_devices: list[str], script: str,
                                         case: str) -> None:
-    """--out an existing file, under a file or unwritable, --program missing or not
-    UTF-8: one line naming the path, exit 2, no device opened, nothing left behind."""
+    """--out an existing file, under a file or unwritable, --program missing, a folder
+    or not UTF-8: one line naming the path, exit 2, no device opened, nothing left behind."""
     afile = tmp_path / "afile"
     afile.write_text("x")
     bad_utf8 = tmp_path / "latin1.yaml"
@@ -410,6 +411,7 @@ def test_bad_out_or_program_is_one_line(tmp_path: Path, capsys: pytest.CaptureFi
         "out under a file": (afile / "out", None),
         "out unwritable": (_unwritable(tmp_path), None),
         "program missing": (tmp_path / "o", tmp_path / "nope.yaml"),
+        "program a folder": (tmp_path / "o", tmp_path),
         "program not utf-8": (tmp_path / "o", bad_utf8),
     }[case]
     argv = ["--out", str(out)] + (["--program", str(program)] if program else [])
