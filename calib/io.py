@@ -439,3 +439,15 @@ def finite(value: float, where: str) -> float:
     if not math.isfinite(value):
         raise DataError(f"{where}: expected a finite number, got {value!r}")
     return value
+
+
+def config_path(base: Path, text: str) -> Path:
+    """A path named in a config file (a rig's ``twin: {robot, gauge, profile}``): as
+    written if it exists (absolute, or relative to the caller's directory), else relative
+    to the config file's folder ``base``, else relative to the repository root (so the
+    shipped rigs find the shipped robots wherever dialcal is run from)."""
+    p = Path(text)
+    for cand in (p, base / p, Path(__file__).resolve().parents[1] / p):
+        if cand.exists():
+            return cand
+    return p

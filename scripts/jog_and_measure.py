@@ -34,6 +34,7 @@ from rich.console import Console
 
 from calib.errors import DialcalError
 from calib.gauge import Gauge, load_gauge
+from calib.io import config_path
 from calib.robot import Robot, load_robot
 from rig.cli import _Parser, count
 from rig.cli import seed as seed_type
@@ -53,7 +54,6 @@ from rig.runner import (
     run_script,
     stop_signals,
 )
-from sim.services import _resolve as rig_file
 
 ROOT = Path(__file__).resolve().parents[1]
 console = Console(highlight=False)
@@ -69,7 +69,7 @@ def _model_paths(args: argparse.Namespace, rig: RigConfig) -> tuple[Path, Path]:
         if given is not None:
             paths.append(Path(given))
         elif key in twin:
-            paths.append(rig_file(rig.path.parent, str(twin[key])))
+            paths.append(config_path(rig.path.parent, str(twin[key])))
         else:
             raise DialcalError(f"{args.rig}: no twin: key, so --robot and --gauge are "
                                "needed (the nominal robot and gauge YAML)")

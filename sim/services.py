@@ -13,6 +13,7 @@ from typing import Any
 
 from calib.errors import ConfigError
 from calib.gauge import load_gauge
+from calib.io import config_path
 from calib.robot import load_robot
 from drivers.base import Limits
 
@@ -30,16 +31,6 @@ class Services:
     describe: dict[str, Any] = field(default_factory=dict)
 
 
-def _resolve(base: Path, text: str) -> Path:
-    """A path from a rig YAML: as written if it exists, else relative to the YAML, else
-    relative to the repository root."""
-    p = Path(text)
-    for cand in (p, base / p, Path(__file__).resolve().parents[1] / p):
-        if cand.exists():
-            return cand
-    return p
-
-
 def start_for_rig(*, twin: dict[str, Any] | None, emulate: bool, indicator: dict[str, Any],
                   robot: dict[str, Any], limits: Limits, base: Path,
                   indicator_source: Callable[[], float] | None = None) -> Services:
@@ -50,7 +41,7 @@ def start_for_rig(*, twin: dict[str, Any] | None, emulate: bool, indicator: dict
     svc = Services(dict(indicator), dict(robot))
     cell = None
     if twin is not None:
-        paths = {k: _resolve(base, twin[k]) for k in ("robot", "gauge", "profile")}
+        paths = {k: config_path(base, twin[k]) for k in ("robot", "gauge", "profile")}
         cell = Twin(load_robot(paths["robot"]), load_gauge(paths["gauge"]),
                     load_profile(paths["profile"]), seed=twin.get("seed"))
         register_twin(str(twin.get("name", "main")), cell)

@@ -1,5 +1,6 @@
 """The import rule of docs/design.md: calib imports nothing of ours; drivers never import
-sim or mujoco; rig never imports sim (the twin arrives through the registry)."""
+sim or mujoco; rig and scripts never import sim (the twin arrives through the registry);
+sim implements drivers and never imports rig."""
 
 from __future__ import annotations
 
@@ -13,6 +14,8 @@ FORBIDDEN = {
     "calib": {"drivers", "sim", "rig", "mujoco", "serial", "can", "canopen"},
     "drivers": {"sim", "rig", "mujoco"},
     "rig": {"sim", "mujoco"},
+    "sim": {"rig"},
+    "scripts": {"sim", "mujoco"},
 }
 
 
