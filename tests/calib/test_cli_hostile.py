@@ -233,15 +233,33 @@ def test_w2_ten_percent_gross_errors_stay_under_the_share(seed: int) -> None:
 
 
 # ------------------------------------------------- W3: never an empty reason
-def test_w3_the_rejection_reason_is_never_empty(
+def test_w3_an_impossible_length_is_refused_at_load(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """d_mm: 1e300 once reached the fit (rank 0, "did not converge: ;"): now the robot
+    file's physical bound refuses it, naming the line, before any fit."""
     robot = tmp_path / "robot.yaml"
     robot.write_text(ROBOT.read_text().replace("d_mm: 653.5,", "d_mm: 1e300,"))
     code = main(["calibrate", "--robot", str(robot), "--gauge", str(GAUGE), "--samples",
                  str(EXAMPLE), "--out", str(tmp_path / "o")])
-    line = _one_line(capsys, code, 3)
-    reason = line.split("did not converge:")[1].split(";")[0]
-    assert reason.strip(), line
+    line = _one_line(capsys, code, 2)
+    assert "robot.yaml line" in line and "d_mm" in line and "10000 mm" in line, line
+
+
+def test_w3_the_rejection_reason_is_never_empty() -> None:
+    """An engine that stops without a message (scipy at iteration 0) still gets a
+    reason: iterations and rank."""
+    import dataclasses
+
+    from calib.fit import fit_lm, rejection
+    from calib.problem import Problem
+
+    s = load_samples(EXAMPLE)
+    prob = Problem(load_robot(ROBOT), load_gauge(GAUGE), s.subset(s.split == "train"))
+    fit = dataclasses.replace(fit_lm(prob, max_nfev=2), converged=False, message="  ")
+    why = rejection(prob, fit)
+    assert why is not None
+    reason = why.split("did not converge:")[1]
+    assert "iterations" in reason and "rank" in reason, why
 
 
 # ------------------------------------------------- W4: screening's share in the budget
