@@ -28,19 +28,22 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from calib.errors import (
-    DataError,
+from calib.errors import ConfigError, DataError
+from drivers.errors import (
+    BadFrame,
     DeviceError,
     DeviceTimeout,
     ErrorFrame,
-    ProtocolError,
     RangeError,
+    RetriesExhausted,
     SafetyError,
 )
 
 FloatArray = NDArray[np.float64]
 Clock = Callable[[], float]
 Sleep = Callable[[float], None]
+#: joints of the robots dialcal drives (limits, joint states)
+N_JOINTS = 6
 
 
 @dataclass(frozen=True)
@@ -58,26 +61,6 @@ class Reading:
     host_time: float
     raw: bytes
     device_time: float | None = None
-
-
-class BadFrame(ProtocolError):
-    """A backend's report to the template: one complete frame that does not decode.
-
-    ``frame`` holds the bytes as received. :meth:`Indicator.read` answers it by reading
-    again (a request-mode device is asked again) within its retry budget."""
-
-    def __init__(self, message: str, frame: bytes) -> None:
-        super().__init__(message)
-        self.frame = frame
-
-
-class RetriesExhausted(ProtocolError):
-    """Every attempt of one :meth:`Indicator.read` gave a bad frame; ``frames`` holds
-    them, in the order they came."""
-
-    def __init__(self, message: str, frames: list[bytes]) -> None:
-        super().__init__(message)
-        self.frames = frames
 
 
 def check_timeout(timeout: float, where: str) -> float:
@@ -326,6 +309,27 @@ class Limits:
                 f"exceeds its limit {np.degrees(self.accel_max[j]):.3f} deg/s^2; nothing "
                 "was sent")
         return acc.astype(float).copy()
+
+
+def limits_from_options(options: dict[str, Any], where: str = "limits") -> Limits:
+    """Limits from rig-YAML degrees: ``joint_limits_deg`` (six [min, max] pairs),
+    ``speed_deg_s`` and ``accel_deg_s2`` (six each); ConfigError naming ``where``.
+
+    Here, not in a backend module: loading a rig must not import any backend's library
+    (python-can, canopen, pyserial) that the rig does not use."""
+    try:
+        lim = np.radians(np.asarray(options["joint_limits_deg"], dtype=float))
+        speed = np.radians(np.asarray(options["speed_deg_s"], dtype=float))
+        accel = np.radians(np.asarray(options["accel_deg_s2"], dtype=float))
+    except KeyError as err:
+        raise ConfigError(f"{where}: missing key {err.args[0]} (needs joint_limits_deg, "
+                          "speed_deg_s, accel_deg_s2)") from None
+    except (TypeError, ValueError) as err:
+        raise ConfigError(f"{where}: {err}") from None
+    if lim.shape != (N_JOINTS, 2) or speed.shape != (N_JOINTS,) or accel.shape != (N_JOINTS,):
+        raise ConfigError(f"{where}: expected six [min, max] pairs and six speeds and "
+                          "accelerations")
+    return Limits(q_min=lim[:, 0], q_max=lim[:, 1], speed_max=speed, accel_max=accel)
 
 
 @dataclass(frozen=True)

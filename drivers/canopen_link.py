@@ -7,7 +7,7 @@
   is the CiA 402 profile-position handshake: targets, then controlword new-set-point
   (bit 4, with bit 5 "change immediately") set and cleared on every axis.
 - The heartbeat is consumed: no heartbeat for 3 periods = link lost: the driver sends
-  a halt (best effort), goes to FAULT and raises :class:`calib.errors.LinkLost`.
+  a halt (best effort), goes to FAULT and raises :class:`drivers.errors.LinkLost`.
 - EMCY messages surface as a 'fault' flag (and their codes) in the joint state.
 - ``activate()`` walks the CiA 402 state machine of every axis (fault reset if needed,
   shutdown, switch on, enable operation), checking the statusword at each step.
@@ -39,7 +39,7 @@ from pydantic import (
     StrictStr,
 )
 
-from calib.errors import ConfigError, DeviceError, DeviceTimeout, LinkLost
+from calib.errors import ConfigError
 from drivers.base import (
     Clock,
     DeviceInfo,
@@ -63,6 +63,7 @@ from drivers.canopen_od import (
     STATUSWORD,
     index,
 )
+from drivers.errors import DeviceError, DeviceTimeout, LinkLost
 
 PositiveSeconds = Annotated[StrictFloat, Field(gt=0, allow_inf_nan=False)]
 
@@ -356,23 +357,6 @@ class CanopenRobotLink(RobotLink):
                 details["identity_error"] = str(err)
         return DeviceInfo(backend="canopen", model="CiA 402 6-axis controller",
                           port=f"{self.interface}:{self.channel}", details=details)
-
-
-def limits_from_options(options: dict[str, Any], where: str = "limits") -> Limits:
-    """Limits from rig-YAML degrees: joint_limits_deg, speed_deg_s, accel_deg_s2."""
-    try:
-        lim = np.radians(np.asarray(options["joint_limits_deg"], dtype=float))
-        speed = np.radians(np.asarray(options["speed_deg_s"], dtype=float))
-        accel = np.radians(np.asarray(options["accel_deg_s2"], dtype=float))
-    except KeyError as err:
-        raise ConfigError(f"{where}: missing key {err.args[0]} (needs joint_limits_deg, "
-                          "speed_deg_s, accel_deg_s2)") from None
-    except (TypeError, ValueError) as err:
-        raise ConfigError(f"{where}: {err}") from None
-    if lim.shape != (N_AXES, 2) or speed.shape != (N_AXES,) or accel.shape != (N_AXES,):
-        raise ConfigError(f"{where}: expected six [min, max] pairs and six speeds and "
-                          "accelerations")
-    return Limits(q_min=lim[:, 0], q_max=lim[:, 1], speed_max=speed, accel_max=accel)
 
 
 def from_options(*, limits: Limits, **options: Any) -> CanopenRobotLink:

@@ -19,15 +19,15 @@ Sylvac-style (4800 7E2)::
     error    b"ERR<n>\\r"
     zero     b"SET\\r" (sets the present position to zero)
 
-Decoders return metres; they raise only :class:`calib.errors.ProtocolError` (and its
-subclass :class:`calib.errors.ErrorFrame` for a well-formed error frame).
+Decoders return metres; they raise only :class:`drivers.errors.ProtocolError` (and its
+subclass :class:`drivers.errors.ErrorFrame` for a well-formed error frame).
 """
 
 from __future__ import annotations
 
 import re
 
-from calib.errors import ErrorFrame, ProtocolError
+from drivers.errors import ErrorFrame, ProtocolError
 
 CR = b"\r"
 INCH = 0.0254

@@ -8,7 +8,7 @@ frames already buffered when ``read()`` is called are stale and discarded).
 Robustness: frames are reassembled from any chunking (CR terminators, not readline);
 one attempt returns the first complete frame after the request (or, streaming, after
 the call); a frame that does not decode is reported to the template
-(:class:`drivers.base.BadFrame`), which asks again within its retry budget
+(:class:`drivers.errors.BadFrame`), which asks again within its retry budget
 (:meth:`drivers.base.Indicator.read`: ``retries`` re-requests, then RetriesExhausted
 with the frames seen); error frames raise ErrorFrame at once; a port that goes away
 raises LinkLost; silence raises DeviceTimeout.
@@ -24,8 +24,9 @@ from typing import Annotated, Any, Literal
 import serial
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, StrictInt, StrictStr
 
-from calib.errors import ConfigError, DeviceError, DeviceTimeout, LinkLost, ProtocolError
-from drivers.base import BadFrame, Clock, DeviceInfo, Indicator, Sleep
+from calib.errors import ConfigError
+from drivers.base import Clock, DeviceInfo, Indicator, Sleep
+from drivers.errors import BadFrame, DeviceError, DeviceTimeout, LinkLost, ProtocolError
 from drivers.frames import (
     MITUTOYO_REQUEST,
     SYLVAC_REQUEST,

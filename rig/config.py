@@ -33,8 +33,7 @@ from pydantic import BaseModel, ConfigDict, Field, StrictBool, field_validator
 
 from calib.errors import ConfigError
 from calib.io import YamlMapping, load_yaml_mapping, validate
-from drivers.base import Limits
-from drivers.canopen_link import limits_from_options
+from drivers.base import Limits, limits_from_options
 from drivers.registry import INDICATORS, ROBOT_LINKS, check_options
 from rig.safety import Workspace
 

@@ -33,13 +33,13 @@ from typing import TextIO
 
 import numpy as np
 
-from calib.errors import DeviceError, SafetyError
 from calib.gauge import Gauge
 from calib.kinematics import flange
 from calib.poses import standoff
 from calib.robot import Robot
 from calib.synthetic import solve_ik
 from drivers.base import Indicator, RobotLink
+from drivers.errors import DeviceError, SafetyError
 from rig.program import TouchTarget
 from rig.safety import Workspace
 from rig.session import settle

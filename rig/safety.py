@@ -15,9 +15,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from calib.errors import SafetyError
 from calib.kinematics import FloatArray, chain, stylus
 from calib.robot import Robot
+from drivers.errors import SafetyError
 
 
 @dataclass(frozen=True)

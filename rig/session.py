@@ -24,10 +24,11 @@ from collections.abc import Callable
 
 import numpy as np
 
-from calib.errors import DataError, DeviceError, RangeError, SafetyError
+from calib.errors import DataError
 from calib.kinematics import FloatArray
 from calib.robot import Robot
 from drivers.base import Indicator, LinkState, RobotLink
+from drivers.errors import DeviceError, RangeError, SafetyError
 from rig.program import Program, TouchTarget, generate_program
 from rig.safety import Workspace
 from rig.store import SessionStore, TouchRecord

@@ -6,7 +6,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from calib.errors import DeviceTimeout, ErrorFrame, ProtocolError
+from drivers.errors import DeviceTimeout, ErrorFrame, ProtocolError
 from drivers.frames import (
     FrameSplitter,
     decode_mitutoyo,

@@ -13,16 +13,17 @@ from functools import partial
 
 import pytest
 
-from calib.errors import (
-    DataError,
+from calib.errors import DataError
+from drivers.base import Indicator
+from drivers.errors import (
     DeviceError,
     DeviceTimeout,
     ErrorFrame,
     LinkLost,
     ProtocolError,
     RangeError,
+    RetriesExhausted,
 )
-from drivers.base import Indicator, RetriesExhausted
 from drivers.registry import INDICATORS, make_indicator
 from drivers.serial_indicator import SerialIndicator
 from sim.emulators.indicator import Fault, FaultPlan, IndicatorEmulator, scripted

@@ -21,10 +21,11 @@ import can
 import numpy as np
 import pytest
 
-from calib.errors import ConfigError, DeviceError, LinkLost, SafetyError
-from drivers.base import Limits, LinkState, RobotLink
-from drivers.canopen_link import CanopenRobotLink, limits_from_options
+from calib.errors import ConfigError
+from drivers.base import Limits, LinkState, RobotLink, limits_from_options
+from drivers.canopen_link import CanopenRobotLink
 from drivers.canopen_od import PROFILE_ACCELERATION, PROFILE_DECELERATION, index
+from drivers.errors import DeviceError, LinkLost, SafetyError
 from drivers.registry import ROBOT_LINKS, make_robot_link
 from sim.emulators.controller import ControllerEmulator, ControllerFaults
 

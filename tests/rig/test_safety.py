@@ -8,10 +8,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from calib.errors import DeviceError, LinkLost, SafetyError
 from calib.gauge import load_gauge
 from calib.kinematics import chain
 from calib.robot import load_robot
+from drivers.errors import DeviceError, LinkLost, SafetyError
 from rig.config import load_rig
 from rig.devices import rig_devices
 from rig.jog import Jog

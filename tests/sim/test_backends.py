@@ -6,10 +6,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from calib.errors import ConfigError, SafetyError
+from calib.errors import ConfigError
 from calib.synthetic import plan_touches
-from drivers.base import LinkState
-from drivers.canopen_link import limits_from_options
+from drivers.base import LinkState, limits_from_options
+from drivers.errors import SafetyError
 from drivers.registry import make_indicator, make_robot_link
 from sim.backends import register_twin
 from sim.touch import standoff
