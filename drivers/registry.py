@@ -107,6 +107,8 @@ def check_options(kind: str, options: Any, where: str, locate: Locate | None = N
 def _make(kind: str, table: dict[str, tuple[str, str, str]], options: dict[str, Any],
           where: str, extra: dict[str, Any]) -> Any:
     factory, opts = _validated(kind, table, options, where)
+    # no except here: the options passed their schema, so whatever the factory raises
+    # (a TypeError included) is the backend's own error or bug, not "bad options"
     return factory(**opts, **extra)
 
 

@@ -196,3 +196,36 @@ def test_driver_option_message_names_its_line(
     assert f"{path} line {line}: robot.heartbeat_ms: Input should be less than or equal to " \
            "65535 (got 70000)" in err, err
     assert not no_devices
+
+
+@pytest.mark.parametrize("kind, driver, options", [
+    ("indicator", "serial-mitutoyo", {"port": "/dev/null"}),
+    ("robot", "canopen", {"counts_per_rev": [4096] * 6}),
+])
+def test_a_type_error_inside_a_backend_is_not_called_bad_options(
+        monkeypatch: pytest.MonkeyPatch, kind: str, driver: str, options: dict[str, Any]
+) -> None:
+    """Issue 11 item 8: the options are validated by the backend's schema before the
+    factory runs, so a TypeError the factory raises is a bug in the backend and must
+    propagate as itself (the registry used to turn it into "bad options", a
+    ConfigError blaming the rig file)."""
+    import importlib
+
+    from calib.errors import ConfigError
+    from drivers import registry
+
+    table = registry.INDICATORS if kind == "indicator" else registry.ROBOT_LINKS
+    module, factory, _schema = table[driver]
+
+    def broken(**kw: Any) -> Any:
+        raise TypeError("a bug inside the backend's constructor")
+
+    monkeypatch.setattr(importlib.import_module(module), factory, broken)
+    make = registry.make_indicator if kind == "indicator" else registry.make_robot_link
+    extra: dict[str, Any] = {} if kind == "indicator" else {"limits": None}
+    with pytest.raises(TypeError, match="a bug inside the backend") as err:
+        make({"driver": driver, **options}, **extra)
+    assert not isinstance(err.value, ConfigError)
+    # the validation path itself still names the option: a bad one is a ConfigError
+    with pytest.raises(ConfigError, match="no_such_option"):
+        make({"driver": driver, **options, "no_such_option": 1}, **extra)
