@@ -30,10 +30,13 @@ millimetres, passes ungated.
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
 
 import numpy as np
 
+from calib.estimators.base import Context, finish, notify, register
+from calib.fit import Fit, Observer
 from calib.kinematics import FloatArray
 
 
@@ -112,3 +115,82 @@ def ekf_update(
     a = np.eye(x.shape[0]) - np.outer(k, h_row)
     p_new = a @ p @ a.T + r * np.outer(k, k)
     return x_new, 0.5 * (p_new + p_new.T), innovation
+
+
+# ----------------------------------------------------------------- M3 EKF
+def _touch_order(ctx: Context) -> range:
+    return range(len(ctx.problem.samples))
+
+
+@register("ekf")
+def fit_ekf(ctx: Context, seed: int, observer: Observer | None = None) -> Fit:
+    """M3: one pass, each touch linearised at the current estimate (Joseph form).
+    Constraint pseudo-measurements are processed first. Iterations = touches."""
+    t0 = time.perf_counter()
+    pb = ctx.problem
+    idx = pb.space.free_index
+    sig = pb.space.sigma[idx]
+    r = ctx.rank
+    w, p = np.zeros(r), np.eye(r)
+    cost, rms = [ctx.cost(w)], [ctx.rms_mm(w)]
+    every = max(1, len(pb.samples) // 10)
+    c, jc = pb.constraint_residuals(ctx.x(w))
+    for row in range(c.shape[0]):
+        w, p, _ = ekf_update(w, p, float(c[row]), (jc[row, idx] * sig) @ ctx.basis, 0.0, 1.0)
+    single = [pb.with_samples(pb.samples.subset(np.arange(len(pb.samples)) == k))
+              for k in _touch_order(ctx)]
+    for k, one in enumerate(single):
+        res, jac = one.jacobian(ctx.x(w))
+        h_row = (jac[0, idx] / ctx.noise * sig) @ ctx.basis
+        w, p, _ = ekf_update(w, p, float(res[0]) / ctx.noise, h_row, 0.0, 1.0)
+        if (k + 1) % every == 0:
+            cost.append(ctx.cost(w))
+            rms.append(ctx.rms_mm(w))
+            notify(observer, "ekf", ctx, k + 1, cost[-1], w)
+    return finish(ctx, "ekf", w, cost, rms, len(single), len(single), t0, True,
+                   f"one pass over {len(single)} touches", {"history_every_touches": every})
+
+
+# ----------------------------------------------------------------- M5 SCKF
+def sckf_pass(ctx: Context, observer: Observer | None = None, method: str = "sckf",
+              weights: FloatArray | None = None,
+              ) -> tuple[FloatArray, FloatArray, list[float], list[float]]:
+    """One SCKF pass over the touches from the prior (w = 0, S = I).
+
+    With a robust loss each touch is gated by its innovation (see
+    :mod:`calib.estimators.filters`), or, with ``weights`` (N,), weighted by them
+    (noise sigma / sqrt(weight)) instead.
+    Returns the estimate w, its square-root covariance S (rank, rank), and the cost and
+    residual-RMS histories (every N/10 touches)."""
+    pb = ctx.problem
+    r = ctx.rank
+    w, s = np.zeros(r), np.eye(r)
+    cost, rms = [ctx.cost(w)], [ctx.rms_mm(w)]
+    every = max(1, len(pb.samples) // 10)
+    for row in range(len(pb.gauge.perpendicular)):
+        def h_c(pts: FloatArray, row: int = row) -> FloatArray:
+            return np.array([pb.constraint_residuals(x)[0][row] for x in ctx.xs(pts)])
+        w, s, _ = sckf_update(w, s, h_c, 0.0, 1.0)
+    gate = ctx.gate() if weights is None else None
+    for k in range(len(pb.samples)):
+        def h(pts: FloatArray, k: int = k) -> FloatArray:
+            return pb.residuals_many(ctx.xs(pts), np.array([k]))[:, 0] / ctx.noise
+        s_r = 1.0 if weights is None else 1.0 / np.sqrt(max(float(weights[k]), 1e-12))
+        w, s, _ = sckf_update(w, s, h, 0.0, s_r, gate)
+        if (k + 1) % every == 0:
+            cost.append(ctx.cost(w))
+            rms.append(ctx.rms_mm(w))
+            notify(observer, method, ctx, k + 1, cost[-1], w)
+    return w, s, cost, rms
+
+
+@register("sckf")
+def fit_sckf(ctx: Context, seed: int, observer: Observer | None = None) -> Fit:
+    """M5: one square-root cubature Kalman filter pass (Q = 0)."""
+    t0 = time.perf_counter()
+    w, s, cost, rms = sckf_pass(ctx, observer)
+    n = len(ctx.problem.samples)
+    return finish(ctx, "sckf", w, cost, rms, n, n * 2 * ctx.rank, t0, True,
+                   f"one pass over {n} touches",
+                   {"history_every_touches": max(1, n // 10),
+                    "filter_sigma_trace": float(np.sum(s * s))})

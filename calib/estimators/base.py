@@ -1,0 +1,216 @@
+"""What the seven estimators share: the typed :class:`Estimator` protocol, the
+:class:`Context` they run in, the common ending that turns an estimate into a
+:class:`calib.fit.Fit` (the shared result type), and the registry :data:`ESTIMATORS`
+that :func:`fit` looks a method up in (filled by the family modules
+:mod:`~calib.estimators.population`, :mod:`~calib.estimators.filters` and
+:mod:`~calib.estimators.lm` when :mod:`calib.estimators` is imported).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from calib.errors import FitError
+from calib.fit import (
+    ROBUST_TUNING,
+    Fit,
+    Observer,
+    estimate_noise,
+    loss_rho,
+    posterior,
+    robust_noise,
+)
+from calib.identifiability import Identifiability, analyse
+from calib.kinematics import FloatArray
+from calib.problem import Problem
+
+BOX = 4.0
+METHODS: dict[str, str] = {
+    "sa": "M1 SA (scipy dual_annealing: generalised SA + L-BFGS-B local search)",
+    "pso": "M2 PSO (vectorised global-best swarm)",
+    "ekf": "M3 EKF (one sequential pass, Joseph form)",
+    "de": "M4 DE (scipy differential_evolution, vectorized, no polish)",
+    "sckf": "M5 SCKF (square-root cubature Kalman filter, one pass)",
+    "lm": "M6 LM (MAP Levenberg-Marquardt, analytic Jacobian)",
+    "sckf+lm": "M7 SCKF+LM (SCKF start point and prior, then LM)",
+}
+ROBUST_METHODS = frozenset({"lm", "sckf", "sckf+lm"})
+"""The methods that apply a robust loss when asked (see the module docstring)."""
+PAPER_LABEL = {"sa": "M1", "pso": "M2", "ekf": "M3", "de": "M4", "sckf": "M5", "lm": "M6",
+               "sckf+lm": "M7"}
+
+
+@dataclass
+class Context:
+    """What every estimator shares: the problem, its identifiable basis, the noise."""
+
+    problem: Problem
+    ident: Identifiability
+    noise: float
+    loss: str = "linear"
+
+    @property
+    def tuning(self) -> float:
+        """The loss scale in units of the noise (inf for 'linear')."""
+        return ROBUST_TUNING[self.loss]
+
+    def data_terms(self, f: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """C^2 rho(f^2 / C^2) and rho' of touch rows f (any shape) per noise."""
+        if self.loss == "linear":
+            return f * f, np.ones_like(f)
+        rho, drho = loss_rho(f / self.tuning, self.loss)
+        return self.tuning**2 * rho, drho
+
+    def gate(self) -> Callable[[float], float] | None:
+        """The robust weight of a normalised innovation, for the filters (None: linear)."""
+        if self.loss == "linear":
+            return None
+
+        def weight(e: float) -> float:
+            return float(loss_rho(np.array([e / self.tuning]), self.loss)[1][0])
+
+        return weight
+
+    @property
+    def basis(self) -> FloatArray:
+        return self.ident.basis
+
+    @property
+    def rank(self) -> int:
+        return self.ident.rank
+
+    def x(self, w: FloatArray) -> FloatArray:
+        """Full SI parameter vector of subspace coordinates w (rank,)."""
+        return self.problem.space.x_from_z(self.basis @ w)
+
+    def xs(self, ws: FloatArray) -> FloatArray:
+        """Full vectors (K, P) of subspace coordinates (K, rank)."""
+        sp = self.problem.space
+        out = np.tile(sp.nominal, (ws.shape[0], 1))
+        idx = sp.free_index
+        out[:, idx] += (ws @ self.basis.T) * sp.sigma[idx]
+        return out
+
+    def cost_many(self, ws: FloatArray) -> FloatArray:
+        """0.5 |F|^2 of K points (K, rank) at once: data, constraints and prior."""
+        xs = self.xs(ws)
+        r = self.problem.residuals_many(xs) / self.noise
+        cost = np.sum(self.data_terms(r)[0], axis=1) + np.sum(ws * ws, axis=1)
+        if self.problem.gauge.perpendicular:
+            cost += np.array([np.sum(self.problem.constraint_residuals(x)[0] ** 2) for x in xs])
+        return 0.5 * cost
+
+    def cost(self, w: FloatArray) -> float:
+        return float(self.cost_many(w[None])[0])
+
+    def cost_and_grad(self, w: FloatArray) -> tuple[float, FloatArray]:
+        """0.5 |F|^2 and its gradient J_F^T F (analytic)."""
+        x = self.x(w)
+        r, jac = self.problem.jacobian(x)
+        c, jc = self.problem.constraint_residuals(x)
+        idx = self.problem.space.free_index
+        sig = self.problem.space.sigma[idx]
+        f = r / self.noise
+        data, drho = self.data_terms(f)
+        jw = np.vstack([jac[:, idx] / self.noise, jc[:, idx]]) * sig @ self.basis
+        grad = jw.T @ np.concatenate([drho * f, c]) + w
+        return 0.5 * float(np.sum(data) + c @ c + w @ w), grad
+
+    def rms_mm(self, w: FloatArray) -> float:
+        r = self.problem.residuals(self.x(w))
+        return float(np.sqrt(np.mean(r**2)) * 1e3)
+
+
+def finish(ctx: Context, method: str, w: FloatArray, cost: list[float], rms: list[float],
+            iterations: int, nfev: int, t0: float, converged: bool, message: str,
+            extra: dict[str, object] | None = None) -> Fit:
+    """Common ending: checks, Laplace covariance, noise estimate, Fit record."""
+    if not np.all(np.isfinite(w)):
+        raise FitError(f"{method}: produced non-finite parameters")
+    x = ctx.x(w)
+    start_cost = cost[0] if cost else ctx.cost(np.zeros(ctx.rank))
+    end_cost = ctx.cost(w)
+    if not end_cost < start_cost:
+        converged = False
+        message = f"no improvement over the start point ({message})"
+    if not cost or cost[-1] != end_cost:
+        cost.append(end_cost)
+        rms.append(ctx.rms_mm(w))
+    a, c = data_rows(ctx, x)
+    r = ctx.problem.residuals(x)
+    weights = ctx.data_terms(r / ctx.noise)[1]
+    a = a * np.sqrt(weights)[:, None]   # robust: the touches as weighted at the estimate
+    _, dof = posterior(ctx.problem, ctx.ident, x, ctx.noise, rows=(a, c))
+    sigma_hat = (estimate_noise(ctx.problem, x, dof, r) if ctx.loss == "linear"
+                 else robust_noise(r, dof))
+    cov, _ = posterior(ctx.problem, ctx.ident, x, sigma_hat,
+                       rows=(a * (ctx.noise / sigma_hat), c))
+    return Fit(method=method, x=x, cov=cov, cost_history=cost, rms_history_mm=rms,
+               iterations=iterations, nfev=nfev, wall_time_s=time.perf_counter() - t0,
+               converged=converged, message=message, noise_m=ctx.noise,
+               noise_estimated_m=sigma_hat, ident=ctx.ident,
+               extra={"variant": METHODS[method], **(extra or {})}, loss=ctx.loss,
+               loss_scale_m=ctx.tuning * ctx.noise, weights=weights)
+
+
+def data_rows(ctx: Context, x: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Data rows (per noise) and constraint rows of dF/dw at x."""
+    _, jac = ctx.problem.jacobian(x)
+    _, jc = ctx.problem.constraint_residuals(x)
+    idx = ctx.problem.space.free_index
+    sig = ctx.problem.space.sigma[idx]
+    return (jac[:, idx] / ctx.noise * sig) @ ctx.basis, (jc[:, idx] * sig) @ ctx.basis
+
+
+def notify(observer: Observer | None, method: str, ctx: Context, k: int, cost: float,
+            w: FloatArray) -> None:
+    if observer is not None:
+        observer(method, k, cost, ctx.x(w))
+
+
+class Estimator(Protocol):
+    """One estimator: the subspace fit of ``ctx`` from the prior mean, deterministic
+    for ``seed``; ``observer(method, k, cost, x)`` is called as the fit proceeds."""
+
+    def __call__(self, ctx: Context, seed: int, observer: Observer | None = None) -> Fit: ...
+
+
+ESTIMATORS: dict[str, Estimator] = {}
+"""Method name (a key of :data:`METHODS`) -> its estimator, in the paper's order."""
+
+
+def register(name: str) -> Callable[[Estimator], Estimator]:
+    """Decorator: enter an estimator in :data:`ESTIMATORS` under ``name``."""
+    if name not in METHODS:
+        raise FitError(f"cannot register '{name}': not one of {', '.join(METHODS)}")
+
+    def enter(estimator: Estimator) -> Estimator:
+        ESTIMATORS[name] = estimator
+        return estimator
+
+    return enter
+
+
+def fit(problem: Problem, method: str, *, seed: int = 0, ident: Identifiability | None = None,
+        observer: Observer | None = None, noise: float | None = None,
+        loss: str = "linear") -> Fit:
+    """Run one estimator by name (see :data:`METHODS`) on the problem's touches.
+
+    ``noise`` (m) is the residual sigma all methods weight with (default problem.noise);
+    ``loss`` the loss on the touch rows, for every method (see the module docstring).
+    """
+    if method not in ESTIMATORS:
+        raise FitError(f"unknown method '{method}' (known: {', '.join(ESTIMATORS)})")
+    ident = analyse(problem) if ident is None else ident
+    if loss not in ROBUST_TUNING:
+        raise FitError(f"unknown loss '{loss}' (known: {', '.join(ROBUST_TUNING)})")
+    ctx = Context(problem=problem, ident=ident, noise=problem.noise if noise is None else noise,
+                  loss=loss if method in ROBUST_METHODS else "linear")
+    if ident.rank == 0:
+        raise FitError("nothing is identifiable from these touches")
+    return ESTIMATORS[method](ctx, seed, observer)

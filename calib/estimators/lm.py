@@ -1,0 +1,57 @@
+"""Least-squares estimators: M6 Levenberg-Marquardt (:func:`calib.fit.fit_lm`) and M7
+SCKF+LM, the paper's method (one SCKF pass gives LM its start point and prior)."""
+
+from __future__ import annotations
+
+import time
+
+from calib.estimators.base import METHODS, Context, finish, notify, register
+from calib.estimators.filters import sckf_pass
+from calib.fit import Fit, Observer, fit_lm
+
+
+# ----------------------------------------------------------------- M6 / M7
+@register("lm")
+def fit_lm_method(ctx: Context, seed: int, observer: Observer | None = None) -> Fit:
+    """M6: :func:`calib.fit.fit_lm` with the same noise as the other methods."""
+    out = fit_lm(ctx.problem, ident=ctx.ident, noise=ctx.noise, observer=observer,
+                 loss=ctx.loss)
+    out.extra = {"variant": METHODS["lm"]}
+    return out
+
+
+@register("sckf+lm")
+def fit_sckf_lm(ctx: Context, seed: int, observer: Observer | None = None) -> Fit:
+    """M7: SCKF pass, then LM from the SCKF estimate with the SCKF posterior as its prior
+    (the paper's recipe). Note: that prior already holds the data once, so LM counts
+    the touches twice; on well-posed set-ups this changes little, and the reported
+    covariance is the Laplace one with the original prior, like every other method.
+
+    With a robust loss, a gross error would enter twice as well: through the SCKF prior
+    (where LM's weights cannot reach it) and through LM. So a robust LM from the
+    nominal model with the original prior (M6) first weighs the touches, the SCKF pass
+    weights each touch by that weight (noise sigma / sqrt(weight)) and the final,
+    robust, LM starts from those weights: measured on the example with 10% gross
+    errors, the gated SCKF alone passed some (0.28 mm held-out aligned), this 0.005 mm."""
+    t0 = time.perf_counter()
+    weights = None
+    pilot_nfev = 0
+    if ctx.loss != "linear":
+        pilot = fit_lm(ctx.problem, ident=ctx.ident, noise=ctx.noise, loss=ctx.loss)
+        weights, pilot_nfev = pilot.weights, pilot.nfev
+    w_s, s_s, cost, rms = sckf_pass(ctx, observer, method="sckf+lm", weights=weights)
+    lm = fit_lm(ctx.problem, ident=ctx.ident, noise=ctx.noise,
+                x0=ctx.x(w_s), prior_w=(w_s, s_s), loss=ctx.loss, weights0=weights)
+    w = ctx.basis.T @ ctx.problem.space.z_from_x(lm.x)
+    # LM's history in the common cost (original prior), after the SCKF part
+    history = lm.extra.get("x_history", [])
+    for x_k in history if isinstance(history, list) else []:
+        wk = ctx.basis.T @ ctx.problem.space.z_from_x(x_k)
+        cost.append(ctx.cost(wk))
+        rms.append(ctx.rms_mm(wk))
+        notify(observer, "sckf+lm", ctx, len(cost) - 1, cost[-1], wk)
+    n = len(ctx.problem.samples)
+    return finish(ctx, "sckf+lm", w, cost, rms, n + lm.iterations,
+                   n * 2 * ctx.rank + lm.nfev + pilot_nfev, t0, lm.converged,
+                   f"SCKF pass over {n} touches, then LM: {lm.message}",
+                   {"lm_iterations": lm.iterations})
