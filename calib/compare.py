@@ -78,7 +78,7 @@ def table_rows(outcomes: dict[str, Outcome]) -> list[dict[str, Any]]:
         row: dict[str, Any] = {"method": m, "label": f"{PAPER_LABEL[m]} {m.upper()}",
                                "converged": o.fit.converged, "message": o.fit.message,
                                "iterations": o.fit.iterations, "nfev": o.fit.nfev,
-                               "time_s": o.fit.wall_time_s}
+                               "time_s": o.fit.wall_time_s, "at_bound": o.fit.at_bound}
         for part in ("train", "test"):
             for k, v in o.evaluation.residuals["after"][part].items():
                 row[f"{part}_{k}"] = v
@@ -104,10 +104,14 @@ def markdown(rows: list[dict[str, Any]]) -> str:
                      f"{_f(r['test_mae_mm'])} | {_f(r['test_std_mm'])} | "
                      f"{_f(r['test_max_mm'])} |")
     lines += ["", "## Time — cf. the paper's Table IV", "",
-              "| Model | time (s) | iterations | evaluations | converged |",
+              "A method 'at the search-box bound' (SA, PSO, DE search |w_i| <= 4 prior "
+             "sigmas) was stopped by the box in those coordinates, not by the data.", "",
+             "| Model | time (s) | iterations | evaluations | converged |",
               "|---|---|---|---|---|"]
     for r in rows[1:]:
         conv = "yes" if r["converged"] else f"NO: {r['message']}"
+        if r["at_bound"]:
+            conv += f"; at the search-box bound: {', '.join(r['at_bound'])}"
         lines.append(f"| {r['label']} | {r['time_s']:.3f} | {r['iterations']} | {r['nfev']} | "
                      f"{conv} |")
     if any("true_test_touches_aligned_rms_mm" in r for r in rows):

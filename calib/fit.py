@@ -99,6 +99,11 @@ class Fit:
         loss: the loss on the touch rows ('linear' or a robust one, see the module).
         loss_scale_m: the loss scale C sigma (m) at the end (inf for 'linear').
         weights: (N,) final IRLS weight rho'(z) per training touch (ones for 'linear').
+        at_bound: the search-box coordinates the estimate sits on (within
+            :data:`calib.estimators.base.AT_BOUND_TOL` of the bound), each named
+            ``w<i>~<parameter>`` after the parameter that dominates that identifiable
+            direction; empty for unbounded methods (LM, the filters). A non-empty list
+            means the box, not the data, decided those coordinates.
     """
 
     method: str
@@ -118,6 +123,7 @@ class Fit:
     loss: str = "linear"
     loss_scale_m: float = float("inf")
     weights: FloatArray | None = None
+    at_bound: list[str] = field(default_factory=list)
 
 
 def loss_rho(u: FloatArray, loss: str) -> tuple[FloatArray, FloatArray]:

@@ -5,7 +5,7 @@ Report layout (version 1)::
     {"format": "dialcal-report", "version": 1, "software": ..., "created": ...,
      "inputs": {robot, gauge, samples: {path, sha256}, n_train, n_test, split},
      "identifiability": {...},  "warnings": [...],  "notes": [...],
-     "methods": {"lm": {"converged", "message", "iterations", "nfev", "wall_time_s",
+     "methods": {"lm": {"converged", "at_bound", "message", "iterations", "nfev", "wall_time_s",
                         "noise_assumed_mm", "noise_estimated_mm", "cost_history",
                         "rms_history_mm", "parameters": {name: {...}},
                         "residuals": {"before": {train, test}, "after": {train, test}},
@@ -129,6 +129,7 @@ def method_entry(problem: Problem, fit: Fit, ev: Evaluation) -> dict[str, Any]:
     """The report block of one method."""
     entry: dict[str, Any] = {
         "converged": fit.converged,
+        "at_bound": fit.at_bound,
         "message": fit.message,
         "iterations": fit.iterations,
         "nfev": fit.nfev,

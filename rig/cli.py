@@ -479,6 +479,10 @@ def cmd_compare(args: argparse.Namespace) -> int:
     failed = [m for m, o in outcomes.items() if not o.fit.converged]
     if failed:
         console.print(f"[yellow]not converged:[/yellow] {', '.join(failed)} (see the table)")
+    bounded = [m for m, o in outcomes.items() if o.fit.at_bound]
+    if bounded:
+        console.print(f"[yellow]at the search-box bound:[/yellow] {', '.join(bounded)} "
+                      "(see the table)")
     print_downweighted(entries[args.method]["loss"])
     _tell(status, out, report)
     return status

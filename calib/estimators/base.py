@@ -30,6 +30,15 @@ from calib.kinematics import FloatArray
 from calib.problem import Problem
 
 BOX = 4.0
+"""Half-width of the search box of SA, PSO and DE in each identifiable coordinate w_i
+(prior sigmas)."""
+AT_BOUND_TOL = 1e-6
+"""A coordinate within this distance (prior sigmas) of the box is reported at the bound."""
+AT_BOUND_NEAR = 0.05
+"""...and so is one within this fraction of the box whose cost still falls outward: DE
+re-draws out-of-box trials inside the box and SA's best may be an annealing point, so
+neither lands exactly on a binding bound (measured: 0.005-0.014 sigma short of a 0.3
+sigma box, where PSO, which clips, sits on it)."""
 METHODS: dict[str, str] = {
     "sa": "M1 SA (scipy dual_annealing: generalised SA + L-BFGS-B local search)",
     "pso": "M2 PSO (vectorised global-best swarm)",
@@ -128,8 +137,11 @@ class Context:
 
 def finish(ctx: Context, method: str, w: FloatArray, cost: list[float], rms: list[float],
             iterations: int, nfev: int, t0: float, converged: bool, message: str,
-            extra: dict[str, object] | None = None) -> Fit:
-    """Common ending: checks, Laplace covariance, noise estimate, Fit record."""
+            extra: dict[str, object] | None = None, box: float | None = None) -> Fit:
+    """Common ending: checks, Laplace covariance, noise estimate, Fit record.
+
+    ``box``: the half-width of the search box the method was confined to (None:
+    unbounded); the coordinates of w on it go to ``Fit.at_bound``."""
     if not np.all(np.isfinite(w)):
         raise FitError(f"{method}: produced non-finite parameters")
     x = ctx.x(w)
@@ -155,7 +167,27 @@ def finish(ctx: Context, method: str, w: FloatArray, cost: list[float], rms: lis
                converged=converged, message=message, noise_m=ctx.noise,
                noise_estimated_m=sigma_hat, ident=ctx.ident,
                extra={"variant": METHODS[method], **(extra or {})}, loss=ctx.loss,
-               loss_scale_m=ctx.tuning * ctx.noise, weights=weights)
+               loss_scale_m=ctx.tuning * ctx.noise, weights=weights,
+               at_bound=[] if box is None else at_bound(ctx, w, box))
+
+
+def at_bound(ctx: Context, w: FloatArray, box: float) -> list[str]:
+    """Names of the coordinates of w (rank,) on the box +-box: within
+    :data:`AT_BOUND_TOL` of it, or within :data:`AT_BOUND_NEAR` x box of it with the
+    cost gradient pointing into the box (the cost still falls outward).
+
+    Coordinate i is the i-th identifiable direction (column i of the basis, prior-scaled
+    parameters); it is named ``w<i>~<name>`` after the free parameter with the largest
+    weight in that direction."""
+    names = ctx.problem.space.free_names
+    gap = box - np.abs(w)
+    on = gap <= AT_BOUND_TOL
+    near = gap <= AT_BOUND_NEAR * box
+    if np.any(near & ~on):
+        outward = np.sign(w) * ctx.cost_and_grad(w)[1] < 0.0
+        on |= near & outward
+    return [f"w{i}~{names[int(np.argmax(np.abs(ctx.basis[:, i])))]}"
+            for i in np.flatnonzero(on)]
 
 
 def data_rows(ctx: Context, x: FloatArray) -> tuple[FloatArray, FloatArray]:

@@ -98,6 +98,38 @@ def sckf_update(
     return x_new, s_new, innovation
 
 
+FILTER_SHARE_TOL = 1.0
+"""A filter pass is converged when the state's share of the last touches' predicted
+innovation variance, H P H^T / R, averaged below this (see :func:`filter_converged`):
+the estimate predicts a touch at least as well as the indicator reads it. Measured
+(mean over the last N/10 touches): 0.24-0.37 on the paper set-up (120 touches) and the
+plate-block-angles example (160); 7.5-50 after 30 of those 160 touches; 4e5 after 5."""
+
+
+def filter_converged(share: list[float], tol: float = FILTER_SHARE_TOL) -> tuple[bool, str]:
+    """Whether a one-pass filter converged, and why, from ``share`` (one per touch):
+    ``H P H^T / R``, the variance of the touch's prediction due to the state's
+    uncertainty before its update, per measurement noise variance.
+
+    Criterion: over the last ``k = max(3, ceil(n / 10))`` touches, the mean share is
+    below ``tol``: the state's uncertainty no longer dominates the prediction of a new
+    touch, which the reading noise now does, so one more touch like them moves the
+    estimate little (a scalar update's expected step, in posterior sigmas, is
+    sqrt(share)). A pass over too few touches for the directions it has to learn does
+    not meet it: each new touch still carries a direction with the prior's spread.
+    Deterministic: it depends on the touch geometry and the covariance, not on the
+    readings."""
+    n = len(share)
+    k = max(3, -(-n // 10))
+    if n < k:
+        return False, f"only {n} touches (needs at least {k} to judge)"
+    mean = float(np.mean(share[-k:]))
+    if mean < tol:
+        return True, f"last {k} touches: mean state share of innovation variance {mean:.3g}"
+    return False, (f"still learning: the last {k} touches had a mean state share "
+                   f"{mean:.3g} of their innovation variance (tol {tol})")
+
+
 def sckf_time_update(s: FloatArray, s_q: FloatArray | None) -> FloatArray:
     """Random-walk time update S <- Tria([S, S_Q]) (identity when S_Q is None)."""
     return s if s_q is None else tria(np.hstack([s, s_q]))
@@ -125,7 +157,8 @@ def _touch_order(ctx: Context) -> range:
 @register("ekf")
 def fit_ekf(ctx: Context, seed: int, observer: Observer | None = None) -> Fit:
     """M3: one pass, each touch linearised at the current estimate (Joseph form).
-    Constraint pseudo-measurements are processed first. Iterations = touches."""
+    Constraint pseudo-measurements are processed first. Iterations = touches.
+    Converged: :func:`filter_converged` on ``H P H^T`` of each touch."""
     t0 = time.perf_counter()
     pb = ctx.problem
     idx = pb.space.free_index
@@ -139,29 +172,35 @@ def fit_ekf(ctx: Context, seed: int, observer: Observer | None = None) -> Fit:
         w, p, _ = ekf_update(w, p, float(c[row]), (jc[row, idx] * sig) @ ctx.basis, 0.0, 1.0)
     single = [pb.with_samples(pb.samples.subset(np.arange(len(pb.samples)) == k))
               for k in _touch_order(ctx)]
+    share: list[float] = []
     for k, one in enumerate(single):
         res, jac = one.jacobian(ctx.x(w))
         h_row = (jac[0, idx] / ctx.noise * sig) @ ctx.basis
+        share.append(float(h_row @ p @ h_row))          # R = 1 in noise units
         w, p, _ = ekf_update(w, p, float(res[0]) / ctx.noise, h_row, 0.0, 1.0)
         if (k + 1) % every == 0:
             cost.append(ctx.cost(w))
             rms.append(ctx.rms_mm(w))
             notify(observer, "ekf", ctx, k + 1, cost[-1], w)
-    return finish(ctx, "ekf", w, cost, rms, len(single), len(single), t0, True,
-                   f"one pass over {len(single)} touches", {"history_every_touches": every})
+    done, why = filter_converged(share)
+    return finish(ctx, "ekf", w, cost, rms, len(single), len(single), t0, done,
+                  f"one pass over {len(single)} touches; {why}",
+                  {"history_every_touches": every})
 
 
 # ----------------------------------------------------------------- M5 SCKF
 def sckf_pass(ctx: Context, observer: Observer | None = None, method: str = "sckf",
               weights: FloatArray | None = None,
-              ) -> tuple[FloatArray, FloatArray, list[float], list[float]]:
+              ) -> tuple[FloatArray, FloatArray, list[float], list[float], list[float]]:
     """One SCKF pass over the touches from the prior (w = 0, S = I).
 
     With a robust loss each touch is gated by its innovation (see
     :mod:`calib.estimators.filters`), or, with ``weights`` (N,), weighted by them
     (noise sigma / sqrt(weight)) instead.
-    Returns the estimate w, its square-root covariance S (rank, rank), and the cost and
-    residual-RMS histories (every N/10 touches)."""
+    Returns the estimate w, its square-root covariance S (rank, rank), the cost and
+    residual-RMS histories (every N/10 touches) and, per touch, the state's share of its
+    innovation variance (``H P H^T / R``, from the update's information gain
+    ``det P_before / det P_after - 1``, exact for a linear measurement)."""
     pb = ctx.problem
     r = ctx.rank
     w, s = np.zeros(r), np.eye(r)
@@ -172,25 +211,31 @@ def sckf_pass(ctx: Context, observer: Observer | None = None, method: str = "sck
             return np.array([pb.constraint_residuals(x)[0][row] for x in ctx.xs(pts)])
         w, s, _ = sckf_update(w, s, h_c, 0.0, 1.0)
     gate = ctx.gate() if weights is None else None
+    share: list[float] = []
     for k in range(len(pb.samples)):
         def h(pts: FloatArray, k: int = k) -> FloatArray:
             return pb.residuals_many(ctx.xs(pts), np.array([k]))[:, 0] / ctx.noise
         s_r = 1.0 if weights is None else 1.0 / np.sqrt(max(float(weights[k]), 1e-12))
+        logdet = float(np.sum(np.log(np.diag(s))))
         w, s, _ = sckf_update(w, s, h, 0.0, s_r, gate)
+        gain = 2.0 * (logdet - float(np.sum(np.log(np.diag(s)))))
+        share.append(float(np.expm1(max(gain, 0.0))))
         if (k + 1) % every == 0:
             cost.append(ctx.cost(w))
             rms.append(ctx.rms_mm(w))
             notify(observer, method, ctx, k + 1, cost[-1], w)
-    return w, s, cost, rms
+    return w, s, cost, rms, share
 
 
 @register("sckf")
 def fit_sckf(ctx: Context, seed: int, observer: Observer | None = None) -> Fit:
-    """M5: one square-root cubature Kalman filter pass (Q = 0)."""
+    """M5: one square-root cubature Kalman filter pass (Q = 0).
+    Converged: :func:`filter_converged` on each touch's information gain."""
     t0 = time.perf_counter()
-    w, s, cost, rms = sckf_pass(ctx, observer)
+    w, s, cost, rms, share = sckf_pass(ctx, observer)
+    done, why = filter_converged(share)
     n = len(ctx.problem.samples)
-    return finish(ctx, "sckf", w, cost, rms, n, n * 2 * ctx.rank, t0, True,
-                   f"one pass over {n} touches",
+    return finish(ctx, "sckf", w, cost, rms, n, n * 2 * ctx.rank, t0, done,
+                  f"one pass over {n} touches; {why}",
                    {"history_every_touches": max(1, n // 10),
                     "filter_sigma_trace": float(np.sum(s * s))})

@@ -39,7 +39,7 @@ def fit_sckf_lm(ctx: Context, seed: int, observer: Observer | None = None) -> Fi
     if ctx.loss != "linear":
         pilot = fit_lm(ctx.problem, ident=ctx.ident, noise=ctx.noise, loss=ctx.loss)
         weights, pilot_nfev = pilot.weights, pilot.nfev
-    w_s, s_s, cost, rms = sckf_pass(ctx, observer, method="sckf+lm", weights=weights)
+    w_s, s_s, cost, rms, _ = sckf_pass(ctx, observer, method="sckf+lm", weights=weights)
     lm = fit_lm(ctx.problem, ident=ctx.ident, noise=ctx.noise,
                 x0=ctx.x(w_s), prior_w=(w_s, s_s), loss=ctx.loss, weights0=weights)
     w = ctx.basis.T @ ctx.problem.space.z_from_x(lm.x)

@@ -18,9 +18,14 @@ from calib.kinematics import FloatArray
 # ----------------------------------------------------------------- M1 SA
 @register("sa")
 def fit_sa(ctx: Context, seed: int, observer: Observer | None = None,
-           maxiter: int = 30, maxfun: int = 1500) -> Fit:
-    """M1: scipy dual_annealing in the +-4 sigma box, local search with the analytic
-    gradient. Iterations = annealing iterations; the history holds each new best."""
+           maxiter: int = 30, maxfun: int = 1500, box: float = BOX) -> Fit:
+    """M1: scipy dual_annealing in the +-box sigma box, local search with the analytic
+    gradient. Iterations = annealing iterations; the history holds each new best.
+
+    Converged = scipy's ``success``: dual_annealing has no convergence test of its own;
+    it reports success when it ran its ``maxiter`` annealing iterations, and failure
+    when the function budget ``maxfun`` (or a callback) stopped it first (``status``
+    is 0 in both cases in scipy 1.17, so it does not tell them apart)."""
     t0 = time.perf_counter()
     cost: list[float] = [ctx.cost(np.zeros(ctx.rank))]
     rms: list[float] = [ctx.rms_mm(np.zeros(ctx.rank))]
@@ -40,21 +45,20 @@ def fit_sa(ctx: Context, seed: int, observer: Observer | None = None,
         notify(observer, "sa", ctx, len(cost) - 1, float(value), w)
         return False
 
-    res = dual_annealing(f, bounds=[(-BOX, BOX)] * ctx.rank, seed=seed, maxiter=maxiter,
+    res = dual_annealing(f, bounds=[(-box, box)] * ctx.rank, seed=seed, maxiter=maxiter,
                          maxfun=maxfun, x0=np.zeros(ctx.rank), callback=callback,
                          minimizer_kwargs={"method": "L-BFGS-B", "jac": jac,
                                            "options": {"maxiter": 200}})
-    done = bool(res.success) and "Maximum" not in str(res.message[0] if isinstance(
-        res.message, list) else res.message)
     msg = "; ".join(res.message) if isinstance(res.message, list) else str(res.message)
-    return finish(ctx, "sa", res.x, cost, rms, int(res.nit), int(res.nfev), t0, done, msg)
+    return finish(ctx, "sa", res.x, cost, rms, int(res.nit), int(res.nfev), t0,
+                  bool(res.success), msg, box=box)
 
 
 # ----------------------------------------------------------------- M2 PSO
 @register("pso")
 def fit_pso(ctx: Context, seed: int, observer: Observer | None = None, particles: int = 40,
             iterations: int = 100, inertia: float = 0.72, c1: float = 1.49,
-            c2: float = 1.49, stall: int = 25, rtol: float = 1e-9) -> Fit:
+            c2: float = 1.49, stall: int = 25, rtol: float = 1e-9, box: float = BOX) -> Fit:
     """M2: global-best PSO (Clerc-Kennedy constants), velocities clamped to the box
     width; converged when the best cost improves less than ``rtol`` (relative) over
     ``stall`` iterations. One particle starts at the prior mean."""
@@ -62,7 +66,7 @@ def fit_pso(ctx: Context, seed: int, observer: Observer | None = None, particles
     rng = np.random.default_rng(seed)
     r = ctx.rank
     # initial swarm drawn from the prior (clipped to the box); one particle at its mean
-    pos = np.clip(rng.normal(0.0, 1.0, (particles, r)), -BOX, BOX)
+    pos = np.clip(rng.normal(0.0, 1.0, (particles, r)), -box, box)
     pos[0] = 0.0
     vel = rng.normal(0.0, 0.1, (particles, r))
     val = ctx.cost_many(pos)
@@ -73,8 +77,8 @@ def fit_pso(ctx: Context, seed: int, observer: Observer | None = None, particles
     for it in range(1, iterations + 1):
         r1, r2 = rng.random((particles, r)), rng.random((particles, r))
         vel = inertia * vel + c1 * r1 * (best_pos - pos) + c2 * r2 * (best_pos[g] - pos)
-        np.clip(vel, -BOX, BOX, out=vel)
-        pos = np.clip(pos + vel, -BOX, BOX)
+        np.clip(vel, -box, box, out=vel)
+        pos = np.clip(pos + vel, -box, box)
         val = ctx.cost_many(pos)
         better = val < best_val
         best_pos[better], best_val[better] = pos[better], val[better]
@@ -89,13 +93,13 @@ def fit_pso(ctx: Context, seed: int, observer: Observer | None = None, particles
     msg = (f"best cost stalled for {stall} iterations" if converged
            else f"iteration budget ({iterations}) reached while still improving")
     return finish(ctx, "pso", best_pos[g], cost, rms, it, particles * (it + 1), t0,
-                   converged, msg)
+                  converged, msg, box=box)
 
 
 # ----------------------------------------------------------------- M4 DE
 @register("de")
 def fit_de(ctx: Context, seed: int, observer: Observer | None = None, popsize: int = 5,
-           maxiter: int = 40) -> Fit:
+           maxiter: int = 40, box: float = BOX) -> Fit:
     """M4: scipy differential_evolution (best1bin), vectorised population evaluation,
     no gradient polish (so the result is DE's own). One member starts at the prior mean."""
     t0 = time.perf_counter()
@@ -114,11 +118,11 @@ def fit_de(ctx: Context, seed: int, observer: Observer | None = None, popsize: i
 
     rng = np.random.default_rng(seed)
     n_pop = popsize * ctx.rank
-    init = np.clip(rng.normal(0.0, 1.0, (n_pop, ctx.rank)), -BOX, BOX)  # from the prior
+    init = np.clip(rng.normal(0.0, 1.0, (n_pop, ctx.rank)), -box, box)  # from the prior
     init[0] = 0.0
-    res = differential_evolution(f, bounds=[(-BOX, BOX)] * ctx.rank, vectorized=True,
+    res = differential_evolution(f, bounds=[(-box, box)] * ctx.rank, vectorized=True,
                                  updating="deferred", maxiter=maxiter, init=init, tol=1e-10,
                                  seed=seed, polish=False, callback=callback)
     rms[-1:] = [ctx.rms_mm(res.x)]
     return finish(ctx, "de", res.x, cost, rms, int(res.nit), int(res.nfev), t0,
-                   bool(res.success), str(res.message))
+                  bool(res.success), str(res.message), box=box)

@@ -11,7 +11,7 @@ import pytest
 
 from calib.compare import Outcome, run_comparison
 from calib.estimators import METHODS, fit
-from calib.identifiability import analyse
+from calib.identifiability import Identifiability, analyse
 from calib.problem import Problem
 from calib.synthetic import workspace_poses
 from rig.cli import main
@@ -163,3 +163,56 @@ def test_unknown_method_is_a_one_line_error(tmp_path: Path,
                  str(example / "samples.csv"), "--out", str(tmp_path), "--methods", "lm,ga"])
     err = capsys.readouterr().err
     assert code == 2 and "unknown method 'ga'" in err and len(err.strip().splitlines()) == 1
+
+
+@cache
+def _small() -> tuple[Problem, Identifiability]:
+    """40 touches on one face: the truth lies well inside +-4 prior sigmas (max |w| 1.7)
+    but outside +-0.3 sigma in most of the 23 identifiable directions."""
+    sc = scenario("single_face", 1, n_train=40, n_test=0, error_scale=0.5)
+    train = Problem(sc.nominal, sc.gauge, sc.samples)
+    return train, analyse(train)
+
+
+@pytest.mark.parametrize("method", ["pso", "de"])
+def test_a_tight_box_is_reported_at_bound(method: str) -> None:
+    """Issue 11 item 10: a box too tight for the truth shows in Fit.at_bound (the old
+    code clipped silently); the default +-4 sigma box holds the optimum inside."""
+    from calib.estimators import Context, fit_de, fit_pso
+
+    train, ident = _small()
+    ctx = Context(train, ident, train.noise)
+    run = {"pso": fit_pso, "de": fit_de}[method]
+    tight = run(ctx, 0, box=0.3)
+    assert tight.at_bound, tight.message
+    assert all(n.startswith("w") and "~" in n for n in tight.at_bound)
+    assert run(ctx, 0).at_bound == []
+
+
+def test_sa_convergence_is_scipys_success_not_its_message() -> None:
+    """dual_annealing reports success when it ran its maxiter iterations (message
+    'Maximum number of iteration reached': the old code's 'Maximum' match called that
+    not converged) and failure when maxfun stopped it."""
+    from calib.estimators import Context, fit_sa
+
+    train, ident = _small()
+    ctx = Context(train, ident, train.noise)
+    done = fit_sa(ctx, 0, maxiter=2, maxfun=10**6)
+    assert done.converged and "Maximum number of iteration" in done.message
+    starved = fit_sa(ctx, 0, maxiter=1000, maxfun=50)
+    assert not starved.converged and "function call" in starved.message
+
+
+@pytest.mark.parametrize("method", ["ekf", "sckf"])
+def test_a_filter_pass_over_too_few_touches_is_not_converged(method: str) -> None:
+    """Issue 11 item 10: converged was True for any EKF/SCKF pass. Now computed
+    (calib.estimators.filters.filter_converged): 5 or 30 of the example's 160 touches
+    leave the state's share of the innovation variance at 4e5 and 7.5-50 (tol 1), the
+    full 160 at 0.29-0.37."""
+    sc = scenario("plate_block_angles", 1)
+    s = sc.samples.subset(sc.samples.split == "train")
+    for n in (5, 30):
+        few = Problem(sc.nominal, sc.gauge, s.subset(np.arange(len(s)) < n))
+        out = fit(few, method)
+        assert not out.converged and "still learning" in out.message, (n, out.message)
+    assert _multi()[method].fit.converged, _multi()[method].fit.message
