@@ -213,7 +213,8 @@ class Estimator(Protocol):
 
 
 ESTIMATORS: dict[str, Estimator] = {}
-"""Method name (a key of :data:`METHODS`) -> its estimator, in the paper's order."""
+"""Method name (a key of :data:`METHODS`) -> its estimator (registration order; the
+paper's order is :data:`METHODS`)."""
 
 
 def register(name: str) -> Callable[[Estimator], Estimator]:
