@@ -216,3 +216,22 @@ def test_a_filter_pass_over_too_few_touches_is_not_converged(method: str) -> Non
         out = fit(few, method)
         assert not out.converged and "still learning" in out.message, (n, out.message)
     assert _multi()[method].fit.converged, _multi()[method].fit.message
+
+
+def test_the_package_init_only_re_exports_and_the_registry_holds_all_seven() -> None:
+    """Issue 11 item 5: no implementation in calib/estimators/__init__.py; every method
+    of METHODS is registered by its family module."""
+    import ast
+
+    from calib.estimators import ESTIMATORS
+
+    tree = ast.parse((ROOT / "calib" / "estimators" / "__init__.py").read_text())
+    defs = [n for n in tree.body if isinstance(n, ast.FunctionDef | ast.ClassDef)]
+    assert not defs, [n.name for n in defs]
+    assert set(ESTIMATORS) == set(METHODS)
+    families = {m: ESTIMATORS[m].__module__ for m in METHODS}
+    assert families == {"sa": "calib.estimators.population",
+                        "pso": "calib.estimators.population",
+                        "de": "calib.estimators.population",
+                        "ekf": "calib.estimators.filters", "sckf": "calib.estimators.filters",
+                        "lm": "calib.estimators.lm", "sckf+lm": "calib.estimators.lm"}
