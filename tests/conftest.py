@@ -1,7 +1,10 @@
-"""Shared fixtures: the shipped robot and gauges, synthetic scenarios (cached per session)."""
+"""Shared fixtures: the shipped robot and gauges, synthetic scenarios (cached per session),
+and the twin registry restored around every test and module."""
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
 from functools import cache
 from pathlib import Path
 
@@ -15,6 +18,34 @@ from calib.synthetic import Scenario, make_scenario
 ROOT = Path(__file__).resolve().parents[1]
 ROBOT = ROOT / "configs" / "robots" / "hsr_jr680.yaml"
 GAUGES = ROOT / "configs" / "gauges"
+
+
+@contextmanager
+def twins_restored() -> Iterator[None]:
+    """The twin registry (:data:`sim.backends.TWINS`) as it was on entry, on exit: twins
+    a test registers (or replaces under a name already used) do not reach the next test."""
+    from sim.backends import TWINS
+
+    saved = dict(TWINS)
+    try:
+        yield
+    finally:
+        TWINS.clear()
+        TWINS.update(saved)
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _module_twins() -> Iterator[None]:
+    """Twins registered by a module's fixtures end with the module."""
+    with twins_restored():
+        yield
+
+
+@pytest.fixture(autouse=True)
+def _test_twins(_module_twins: None) -> Iterator[None]:
+    """Twins registered by a test end with the test."""
+    with twins_restored():
+        yield
 
 
 @pytest.fixture(scope="session")
