@@ -70,20 +70,33 @@ def _session(twin: Twin, faces: list[str], per_face: int, seed: int,
     return out
 
 
+#: the oracle's faces: the plate (tool axis near vertical) and both angle plates (tilted)
+ORACLE_FACES = ("plate", "angle_a", "angle_b")
+
+
 @cache
 def _oracle_run() -> tuple[list[tuple[str, TouchResult]], Twin]:
     twin = _twin(open_fixture=True)
-    return _session(twin, ["plate", "angle_a", "angle_b"], 90, seed=3, clear=True), twin
+    return _session(twin, list(ORACLE_FACES), 30, seed=3, clear=True), twin
 
 
 def test_readings_match_the_analytic_oracle() -> None:
     """Acceptance 1: geometric-only, noise off, touches on three faces: the physics
     reading equals the analytic one (true model, true face) within 1 um RMS, 3 um max,
-    over at least 200 clean readings.
+    over at least 60 clean readings, at least 15 on each face.
 
     The poses come from the synthetic planner, kept 15 mm clear of the fixture on the
     nominal model (:mod:`calib.clearance`); a touch that still ends in a protective
-    stop is not a reading and must carry its flag (nothing silently wrong)."""
+    stop is not a reading and must carry its flag (nothing silently wrong).
+
+    30 poses a face, not 90 (issue 11 item 19): with noise off the difference is the
+    display's 1 um step plus the contact's physics, and it does not depend on the pose
+    (measured over 216 clean readings of 90 a face: 0.47 um RMS, 1.23 um max, correlation
+    with the preload depth 0.04-0.11; the first 30 a face: the same 1.23 um max). The
+    planner spreads the poses over the face and the whole 3-8 mm preload window, so 30 a
+    face meet every depth and tilt the 90 did; a broken contact or readout is off by far
+    more than 3 um on every reading, and the RMS of 60 readings is known to about
+    0.05 um, well inside the 0.5 um to the bound."""
     results, twin = _oracle_run()
     print(f"oracle: {len(results)} attempted")
     ok = [r.status == "contact" and not r.flags for _, r in results]
@@ -91,11 +104,15 @@ def test_readings_match_the_analytic_oracle() -> None:
     for (_f, r), good in zip(results, ok, strict=True):
         if not good:
             assert r.flags or r.status != "contact", r
-    assert len(clean) >= 200, len(clean)
+    assert len(clean) >= 60, len(clean)
+    per_face = {f: sum(cf == f for cf, _ in clean) for f in ORACLE_FACES}
+    assert min(per_face.values()) >= 15, per_face
     for f, r in clean:
         assert r.face == f
     ana = np.array([true_readings(twin.truth, np.array([f]), r.q[None])[0] for f, r in clean])
     got = np.array([r.reading for _, r in clean])
+    depth = got * 1e3
+    assert depth.min() <= 3.5 and depth.max() >= 7.5, (depth.min(), depth.max())
     err = (got - ana) * 1e6
     assert np.sqrt(np.mean(err**2)) <= 1.0, err
     assert np.max(np.abs(err)) <= 3.0, err
