@@ -91,11 +91,12 @@ def link_segments(robot: Robot, q: FloatArray) -> tuple[FloatArray, FloatArray, 
     return starts, ends, np.append(radii, TOOL_RADIUS_M)
 
 
-def _box_distance(p: FloatArray, box: Box) -> FloatArray:
-    """Distance (...,) from points (..., 3) to a box (0 inside)."""
-    local = (p - box.centre) @ box.rot
-    outside = np.maximum(np.abs(local) - box.half, 0.0)
-    return np.asarray(np.linalg.norm(outside, axis=-1))
+def _box_distance2(p: FloatArray, box: Box) -> FloatArray:
+    """Squared distance (...,) m^2 from points (..., 3) to a box (0 inside)."""
+    outside = np.abs((p - box.centre) @ box.rot)
+    outside -= box.half
+    np.maximum(outside, 0.0, out=outside)
+    return np.asarray(np.einsum("...i,...i->...", outside, outside))
 
 
 def clearance_matrix(robot: Robot, q: FloatArray, boxes: list[Box],
@@ -109,7 +110,7 @@ def clearance_matrix(robot: Robot, q: FloatArray, boxes: list[Box],
     pts = starts[:, :, None] + s[None, None, :, None] * (ends - starts)[:, :, None]
     out = np.empty((pts.shape[0], pts.shape[1], len(boxes)))
     for b, box in enumerate(boxes):
-        out[:, :, b] = _box_distance(pts, box).min(axis=2) - radii[None, :]
+        out[:, :, b] = np.sqrt(_box_distance2(pts, box).min(axis=2)) - radii[None, :]
     return out
 
 

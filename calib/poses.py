@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from calib.ik import IKError, solve_ik
 from calib.kinematics import FloatArray, flange
 from calib.robot import Robot
-from calib.synthetic import solve_ik
 
 
 def standoff(nominal: Robot, q: FloatArray, distance: float | FloatArray) -> FloatArray:
@@ -17,7 +17,7 @@ def standoff(nominal: Robot, q: FloatArray, distance: float | FloatArray) -> Flo
     t[:, :3, 3] -= np.reshape(np.asarray(distance, dtype=float), (-1, 1)) * t[:, :3, 2]
     out, ok = solve_ik(nominal.kin_vector(), t, q)
     if not np.all(ok):
-        raise RuntimeError("stand-off pose not reachable")
+        raise IKError("stand-off pose not reachable")
     return out
 
 
@@ -29,5 +29,5 @@ def lift(nominal: Robot, q: FloatArray, normal: FloatArray, distance: float) -> 
     t[:, :3, 3] += distance * np.asarray(normal)
     out, ok = solve_ik(nominal.kin_vector(), t, q)
     if not np.all(ok):
-        raise RuntimeError("lift pose not reachable")
+        raise IKError("lift pose not reachable")
     return out

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from calib.gauge import Face, Gauge
+from calib.ik import solve_ik, solve_touch_ik
 from calib.kinematics import (
     I_TOOL,
     KIN_IS_ANGLE,
@@ -20,7 +21,6 @@ from calib.kinematics import (
     N_KIN,
     FloatArray,
     flange,
-    geometric_jacobian,
     kin_index,
 )
 from calib.problem import Problem, kinematic_mask
@@ -47,36 +47,6 @@ class Scenario:
     gauge: Gauge
     truth: Truth
     samples: Samples
-
-
-def solve_ik(
-    kin: FloatArray, target: FloatArray, seeds: FloatArray, iters: int = 80, tol: float = 1e-9
-) -> tuple[FloatArray, np.ndarray]:
-    """Batched damped-least-squares IK of the flange pose.
-
-    Args:
-        kin: (N_KIN,) kinematic parameters.
-        target: (N, 4, 4) desired flange frames.
-        seeds: (N, 6) initial joint angles, rad.
-    Returns:
-        q (N, 6) rad and a bool mask (N,) of converged rows (pose error < tol, m / rad).
-    """
-    q = seeds.copy()
-    lam2 = 1e-4
-    err = np.full(q.shape[0], np.inf)
-    for _ in range(iters):
-        t, jac = geometric_jacobian(kin, q)
-        e_p = target[:, :3, 3] - t[:, :3, 3]
-        e_o = 0.5 * np.sum(np.cross(t[:, :3, :3], target[:, :3, :3], axis=1), axis=2)
-        e = np.concatenate([e_p, e_o], axis=1)
-        err = np.linalg.norm(e, axis=1)
-        if np.all(err < tol):
-            break
-        jjt = jac @ np.swapaxes(jac, 1, 2) + lam2 * np.eye(6)
-        dq = np.einsum("nji,nj->ni", jac, np.linalg.solve(jjt, e[..., None])[..., 0])
-        step = np.linalg.norm(dq, axis=1, keepdims=True)
-        q = q + dq * np.minimum(1.0, 0.5 / np.maximum(step, 1e-12))
-    return q, err < tol
 
 
 def perturb_robot(
@@ -134,26 +104,6 @@ def touch_targets(nominal: Robot, face: Face, su: FloatArray, sv: FloatArray,
     target[:, :3, :3] = rot
     target[:, :3, 3] = ball - np.einsum("nij,nj->ni", rot, t_tool)
     return target
-
-
-def solve_touch_ik(nominal: Robot, target: FloatArray, seeds: FloatArray
-                   ) -> tuple[FloatArray, np.ndarray]:
-    """Joint angles (M, 6) rad for flange poses (M, 4, 4) from K seed sets (K, M, 6),
-    the first solution within the joint limits and off the wrist singularity; and
-    which poses have one (M,)."""
-    n_seeds, m = seeds.shape[0], target.shape[0]
-    seeds = seeds.copy()
-    seeds[..., 0] = np.arctan2(target[:, 1, 3], target[:, 0, 3])
-    q_all, ok = solve_ik(nominal.kin_vector(), np.tile(target, (n_seeds, 1, 1)),
-                         seeds.reshape(-1, 6))
-    q_all = (q_all + np.pi) % (2 * np.pi) - np.pi
-    ok &= nominal.within_limits(q_all)
-    # keep poses away from the wrist singularity (q5 near 0) for well-posed motion
-    ok &= np.abs(np.sin(q_all[:, 4])) > 0.05
-    ok = ok.reshape(n_seeds, m)
-    q_all = q_all.reshape(n_seeds, m, 6)
-    first = np.argmax(ok, axis=0)
-    return q_all[first, np.arange(m)], np.asarray(ok.any(axis=0))
 
 
 def plan_touches(

@@ -35,10 +35,10 @@ import numpy as np
 
 from calib.errors import DeviceError, SafetyError
 from calib.gauge import Gauge
+from calib.ik import solve_ik
 from calib.kinematics import flange
 from calib.poses import standoff
 from calib.robot import Robot
-from calib.synthetic import solve_ik
 from drivers.base import Indicator, RobotLink
 from rig.program import TouchTarget
 from rig.safety import Workspace

@@ -43,13 +43,14 @@ from calib.errors import ConfigError, ProblemError
 from calib.fit import require_touches, screening_budget, training_share
 from calib.gauge import Gauge, unknown_face
 from calib.identifiability import analyse
+from calib.ik import solve_touch_ik
 from calib.io import load_yaml_mapping, read_text, validate
-from calib.kinematics import FloatArray, stylus
+from calib.kinematics import FloatArray, flange, stylus
 from calib.poses import lift, standoff
 from calib.problem import Problem
 from calib.robot import Robot
 from calib.samples import Samples
-from calib.synthetic import solve_touch_ik, touch_targets
+from calib.synthetic import touch_targets
 from rig.safety import Workspace
 
 STANDOFF = 0.010
@@ -133,18 +134,20 @@ def feasible(nominal: Robot, gauge: Gauge, face: np.ndarray, q: FloatArray,
     # stay APPROACH_CLEARANCE off; everything else keeps TRAVEL_CLEARANCE
     own = np.array([[b.face == f for b in boxes] for f in face]).reshape(len(face), len(boxes))
     near = APPROACH_CLEARANCE
-    c_touch = clearance(nominal, q, boxes, tool_skip=own, tool_min=near) >= TRAVEL_CLEARANCE
-    c_travel = path_clearance(nominal, p.li, p.so, boxes, tool_skip=own,
-                              tool_min=near) >= TRAVEL_CLEARANCE
-    c_approach = path_clearance(nominal, p.so, p.end, boxes, tool_skip=own,
-                                tool_min=near) >= APPROACH_CLEARANCE
+    lim_ws = lim
     if workspace is not None:
-        inside = np.array([all(workspace.violation(nominal, a[k], b[k]) is None
-                               for a, b in ((p.li, p.so), (p.so, p.end)))
-                           for k in range(q.shape[0])], dtype=bool)
-        lim_ws = lim & inside
-    else:
-        lim_ws = lim
+        lim_ws = lim & _inside(workspace, nominal, p.li, p.so) & _inside(workspace, nominal,
+                                                                         p.so, p.end)
+    c_touch = clearance(nominal, q, boxes, tool_skip=own, tool_min=near) >= TRAVEL_CLEARANCE
+    # each later check only on the touches still in (the counts below need no more)
+    c_travel = np.zeros_like(c_touch)
+    k = np.flatnonzero(lim_ws & c_touch)
+    c_travel[k] = path_clearance(nominal, p.li[k], p.so[k], boxes, tool_skip=own[k],
+                                 tool_min=near) >= TRAVEL_CLEARANCE
+    c_approach = np.zeros_like(c_touch)
+    k = np.flatnonzero(lim_ws & c_touch & c_travel)
+    c_approach[k] = path_clearance(nominal, p.so[k], p.end[k], boxes, tool_skip=own[k],
+                                   tool_min=near) >= APPROACH_CLEARANCE
     reasons = {"joint limits": int(np.sum(~lim)),
                "outside the workspace": int(np.sum(lim & ~lim_ws)),
                "touch pose near the fixture": int(np.sum(lim_ws & ~c_touch)),
@@ -153,6 +156,20 @@ def feasible(nominal: Robot, gauge: Gauge, face: np.ndarray, q: FloatArray,
                "approach line near the fixture": int(np.sum(lim_ws & c_touch & c_travel
                                                             & ~c_approach))}
     return lim_ws & c_touch & c_travel & c_approach, p, reasons
+
+
+def _inside(workspace: Workspace, nominal: Robot, q0: FloatArray, q1: FloatArray,
+            samples: int = 11) -> np.ndarray:
+    """Which joint-linear moves q0 -> q1 (both (N, 6)) keep the flange and the stylus
+    ball in the workspace box, sampled as :meth:`rig.safety.Workspace.violation` does:
+    (N,) bool, all moves in one batch."""
+    s = np.linspace(0.0, 1.0, samples)[:, None, None]
+    path = (q0[None] + s * (q1 - q0)[None]).reshape(-1, 6)       # (samples * N, 6)
+    kin = nominal.kin_vector()
+    ok = np.ones(path.shape[0], dtype=bool)
+    for pts in (flange(kin, path)[:, :3, 3], stylus(kin, path, np.zeros(path.shape[0]))):
+        ok &= np.all((pts >= workspace.lo) & (pts <= workspace.hi), axis=1)
+    return np.asarray(ok.reshape(samples, -1).all(axis=0))
 
 
 def _order(start: FloatArray, q: FloatArray) -> list[int]:

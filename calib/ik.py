@@ -1,0 +1,102 @@
+"""Inverse kinematics of the flange on a model: batched damped least squares.
+
+All poses of a batch are solved at once with the analytic geometric Jacobian of
+:func:`calib.kinematics.geometric_jacobian` (one vectorised Levenberg-Marquardt step
+per iteration for every row that has not yet converged; a converged row is frozen, so
+the cost follows the slow rows, not the batch size). :func:`solve_touch_ik` tries its
+seed sets in turn, each only on the poses no earlier seed set solved acceptably, so the
+answer is the first acceptable seed's, as if all had been tried.
+
+Units: m and rad; frames (N, 4, 4) in the base frame.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from calib.errors import DialcalError
+from calib.kinematics import FloatArray, geometric_jacobian
+from calib.robot import Robot
+
+#: damping (lambda^2, m^2 ~ rad^2) of the normal equations J J^T + lambda^2 I
+DAMPING = 1e-4
+#: largest joint step per iteration (rad, Euclidean over the six joints)
+MAX_STEP = 0.5
+#: |sin q5| below this is the wrist singularity a touch pose must keep off
+WRIST_SINGULAR = 0.05
+
+
+class IKError(DialcalError, RuntimeError):
+    """A pose the model cannot reach (within the joint limits, to tolerance)."""
+
+
+def pose_error(target: FloatArray, t: FloatArray) -> FloatArray:
+    """Pose error (N, 6) of frames t from target (both (N, 4, 4)): position m, then the
+    small rotation (rad) that turns t towards target."""
+    e_p = target[:, :3, 3] - t[:, :3, 3]
+    e_o = 0.5 * np.sum(np.cross(t[:, :3, :3], target[:, :3, :3], axis=1), axis=2)
+    return np.concatenate([e_p, e_o], axis=1)
+
+
+def solve_ik(
+    kin: FloatArray, target: FloatArray, seeds: FloatArray, iters: int = 80, tol: float = 1e-9
+) -> tuple[FloatArray, np.ndarray]:
+    """Batched damped-least-squares IK of the flange pose.
+
+    Args:
+        kin: (N_KIN,) kinematic parameters.
+        target: (N, 4, 4) desired flange frames.
+        seeds: (N, 6) initial joint angles, rad.
+        iters: the most iterations any row gets.
+        tol: norm of the pose error (m and rad together) that counts as converged.
+    Returns:
+        q (N, 6) rad and a bool mask (N,) of converged rows (pose error < tol).
+    """
+    q = np.array(seeds, dtype=float, copy=True)
+    err = np.full(q.shape[0], np.inf)
+    live = np.arange(q.shape[0])
+    eye = DAMPING * np.eye(6)
+    for _ in range(iters):
+        t, jac = geometric_jacobian(kin, q[live])
+        e = pose_error(target[live], t)
+        err[live] = np.linalg.norm(e, axis=1)
+        more = err[live] >= tol
+        if not np.any(more):
+            break
+        live, jac, e = live[more], jac[more], e[more]
+        jjt = jac @ np.swapaxes(jac, 1, 2) + eye
+        dq = np.einsum("nji,nj->ni", jac, np.linalg.solve(jjt, e[..., None])[..., 0])
+        step = np.linalg.norm(dq, axis=1, keepdims=True)
+        q[live] += dq * np.minimum(1.0, MAX_STEP / np.maximum(step, 1e-12))
+    return q, err < tol
+
+
+def solve_touch_ik(nominal: Robot, target: FloatArray, seeds: FloatArray
+                   ) -> tuple[FloatArray, np.ndarray]:
+    """Joint angles (M, 6) rad for flange poses (M, 4, 4) from K seed sets (K, M, 6):
+    per pose the solution of the first seed set that converges within the joint
+    limits and off the wrist singularity (the first set's where none does); and which
+    poses have one (M,). q1 of every seed is replaced by the azimuth of the target."""
+    m = target.shape[0]
+    seeds = np.array(seeds, dtype=float, copy=True)
+    seeds[..., 0] = np.arctan2(target[:, 1, 3], target[:, 0, 3])
+    kin = nominal.kin_vector()
+    q = np.empty((m, 6))
+    found = np.zeros(m, dtype=bool)
+    todo = np.arange(m)
+    for k in range(seeds.shape[0]):
+        if todo.size == 0:
+            break
+        qk, ok = solve_ik(kin, target[todo], seeds[k, todo])
+        qk = (qk + np.pi) % (2 * np.pi) - np.pi
+        ok &= nominal.within_limits(qk)
+        ok &= np.abs(np.sin(qk[:, 4])) > WRIST_SINGULAR
+        if k == 0:
+            q[todo] = qk
+        q[todo[ok]] = qk[ok]
+        found[todo[ok]] = True
+        todo = todo[~ok]
+    return q, found
+
+
+__all__ = ["IKError", "pose_error", "solve_ik", "solve_touch_ik"]
