@@ -133,14 +133,17 @@ def path_clearance(robot: Robot, q0: FloatArray, q1: FloatArray, boxes: list[Box
                    tool_skip: np.ndarray | None = None, tool_min: float = 0.0) -> FloatArray:
     """Smallest clearance (N,) m along joint-linear moves q0 -> q1 (both (N, 6)), sampled
     at most ``step`` rad apart on the joint that moves furthest (a synchronised move is
-    linear in joint space)."""
+    linear in joint space): each move at its own number of samples (both ends and at
+    least one between), all moves in one :func:`clearance` call."""
     q0, q1 = np.atleast_2d(q0), np.atleast_2d(q1)
+    if q0.shape[0] == 0:
+        return np.zeros(0)
     span = np.abs(q1 - q0).max(axis=1)
-    k = int(max(2, np.ceil(span.max() / step) + 1)) if span.size else 2
-    s = np.linspace(0.0, 1.0, k)
-    path = q0[None] + s[:, None, None] * (q1 - q0)[None]       # (k, N, 6)
-    skip = None if tool_skip is None else np.broadcast_to(
-        tool_skip[None], (k, *tool_skip.shape)).reshape(-1, tool_skip.shape[-1])
-    c = clearance(robot, path.reshape(-1, 6), boxes, tool_skip=skip,
-                  tool_min=tool_min).reshape(k, -1)
-    return np.asarray(c.min(axis=0))
+    k = np.maximum(3, np.ceil(span / step).astype(int) + 1)     # samples per move
+    row = np.repeat(np.arange(k.size), k)
+    first = np.cumsum(k) - k
+    s = (np.arange(row.size) - first[row]) / (k[row] - 1)
+    path = q0[row] + s[:, None] * (q1 - q0)[row]
+    c = clearance(robot, path, boxes, tool_skip=None if tool_skip is None else tool_skip[row],
+                  tool_min=tool_min)
+    return np.asarray(np.minimum.reduceat(c, first))

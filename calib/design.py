@@ -27,12 +27,13 @@ import numpy as np
 
 from calib.gauge import Gauge
 from calib.identifiability import Identifiability, analyse, consistent, weighted_jacobian
+from calib.ik import solve_touch_ik
 from calib.kinematics import N_KIN, FloatArray, stylus_jacobian
 from calib.metrics import rigid_basis
 from calib.problem import Problem
 from calib.robot import Robot
 from calib.samples import Samples
-from calib.synthetic import plan_touches
+from calib.synthetic import draw_touch_targets
 
 CRITERIA = ("aligned", "D")
 
@@ -67,17 +68,25 @@ def candidate_touches(nominal: Robot, gauge: Gauge, per_face: int, rng: np.rando
     """Up to ``per_face`` reachable touches per face (fewer where IK fails); a face
     smaller than 4 margins uses ``small_face_margin`` (a gauge block's top)."""
     faces = faces or list(gauge.ids)
-    fs, qs, rs = [], [], []
+    drawn = []
     for fid in faces:
         face = gauge.faces[gauge.index(fid)]
         small = face.size is not None and float(np.min(face.size)) < 4 * margin
-        q = plan_touches(nominal, gauge, fid, per_face, rng, tilt_max, preload=preload,
-                         margin=small_face_margin if small else margin)
+        drawn.append(draw_touch_targets(nominal, gauge, fid, 3 * per_face, rng, tilt_max,
+                                        preload=preload,
+                                        margin=small_face_margin if small else margin))
+    # one IK batch over every face; then per face the first ``per_face`` reached
+    q_all, reach = solve_touch_ik(nominal, np.concatenate([d[0] for d in drawn]),
+                                  np.concatenate([d[2] for d in drawn], axis=1))
+    fs, qs = [], []
+    for k, fid in enumerate(faces):
+        rows = slice(3 * per_face * k, 3 * per_face * (k + 1))
+        q = q_all[rows][reach[rows]][:per_face]
         fs.append(np.full(q.shape[0], fid))
         qs.append(q)
-        rs.append(np.full(q.shape[0], 0.5 * (preload[0] + preload[1])))
-    return Candidates(np.concatenate(fs), np.concatenate(qs).reshape(-1, 6),
-                      np.concatenate(rs))
+    face_ids = np.concatenate(fs)
+    return Candidates(face_ids, np.concatenate(qs).reshape(-1, 6),
+                      np.full(face_ids.shape[0], 0.5 * (preload[0] + preload[1])))
 
 
 def _aligned_stylus_jacobian(problem: Problem, q: FloatArray, reading: FloatArray

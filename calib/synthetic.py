@@ -106,6 +106,32 @@ def touch_targets(nominal: Robot, face: Face, su: FloatArray, sv: FloatArray,
     return target
 
 
+def draw_touch_targets(nominal: Robot, gauge: Gauge, face_id: str, m: int,
+                       rng: np.random.Generator, tilt_max: float = float(np.radians(40)),
+                       preload: tuple[float, float] = (0.003, 0.008),
+                       patch: tuple[float, float] | None = None, n_seeds: int = 6,
+                       margin: float = 0.0) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """The ``m`` random touch targets of :func:`plan_touches` on one face, before IK:
+    flange frames (m, 4, 4), planned readings (m,) m and IK seed sets (n_seeds, m, 6)
+    rad, drawn from ``rng`` in a fixed order (so a batch over faces draws the same)."""
+    face = gauge.faces[gauge.index(face_id)]
+    size = face.size if face.size is not None else np.array([0.1, 0.1])
+    if patch is not None:
+        size = np.minimum(size, np.asarray(patch))
+    # keep the touch points ``margin`` m inside the edges (robot errors move them)
+    size = np.maximum(size - 2 * margin, 0.0)
+    su = rng.uniform(-0.5, 0.5, m) * size[0]
+    sv = rng.uniform(-0.5, 0.5, m) * size[1]
+    cos_t = rng.uniform(np.cos(tilt_max), 1.0, m)
+    azimuth = rng.uniform(-np.pi, np.pi, m)
+    spin = rng.uniform(-np.pi, np.pi, m)
+    reading = rng.uniform(preload[0], preload[1], m)
+    target = touch_targets(nominal, face, su, sv, np.arccos(cos_t), azimuth, spin, reading)
+    lo, hi = nominal.joint_limits[:, 0], nominal.joint_limits[:, 1]
+    seeds = rng.uniform(np.maximum(lo, -np.pi), np.minimum(hi, np.pi), (n_seeds, m, 6))
+    return target, reading, seeds
+
+
 def plan_touches(
     nominal: Robot,
     gauge: Gauge,
@@ -130,22 +156,8 @@ def plan_touches(
     one (what a session's approach-to-contact does), so the touches stay inside the
     indicator's range whatever the errors.
     """
-    face = gauge.faces[gauge.index(face_id)]
-    size = face.size if face.size is not None else np.array([0.1, 0.1])
-    if patch is not None:
-        size = np.minimum(size, np.asarray(patch))
-    # keep the touch points ``margin`` m inside the edges (robot errors move them)
-    size = np.maximum(size - 2 * margin, 0.0)
-    m = 3 * n
-    su = rng.uniform(-0.5, 0.5, m) * size[0]
-    sv = rng.uniform(-0.5, 0.5, m) * size[1]
-    cos_t = rng.uniform(np.cos(tilt_max), 1.0, m)
-    azimuth = rng.uniform(-np.pi, np.pi, m)
-    spin = rng.uniform(-np.pi, np.pi, m)
-    reading = rng.uniform(preload[0], preload[1], m)
-    target = touch_targets(nominal, face, su, sv, np.arccos(cos_t), azimuth, spin, reading)
-    lo, hi = nominal.joint_limits[:, 0], nominal.joint_limits[:, 1]
-    seeds = rng.uniform(np.maximum(lo, -np.pi), np.minimum(hi, np.pi), (n_seeds, m, 6))
+    target, reading, seeds = draw_touch_targets(nominal, gauge, face_id, 3 * n, rng,
+                                                tilt_max, preload, patch, n_seeds, margin)
     q, reach = solve_touch_ik(nominal, target, seeds)
     q = q[reach]
     if truth is not None and q.shape[0]:
