@@ -15,14 +15,17 @@ planning of issue 11 before item 18 patched back in (kept below, verbatim in eff
   needed (``_old_path_clearance``).
 
 Prints the median wall and CPU time of each and the ratio, and whether both chose the
-same number of touches. The clearance of a single pose is today's in both (the old
-distance kernel differed only in taking a square root before the minimum), so the
-ratio understates the change a little.
+same number of touches; then the same for the whole planning stage of the main job
+(:func:`rig.runner.plan`: generate, reload and check, with the reference candidates).
+The clearance of a single pose is today's in both (the old distance kernel differed
+only in taking a square root before the minimum), so the ratio understates the change
+a little.
 """
 
 from __future__ import annotations
 
 import argparse
+import io
 import statistics
 import sys
 import time
@@ -31,6 +34,7 @@ from pathlib import Path
 from unittest import mock
 
 import numpy as np
+from rich.console import Console
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
@@ -42,7 +46,7 @@ from calib.ik import pose_error  # noqa: E402
 from calib.kinematics import FloatArray, geometric_jacobian  # noqa: E402
 from calib.robot import Robot, load_robot  # noqa: E402
 from calib.synthetic import draw_touch_targets  # noqa: E402
-from rig import program  # noqa: E402
+from rig import program, runner  # noqa: E402
 from rig.config import load_rig  # noqa: E402
 from rig.safety import Workspace  # noqa: E402
 
@@ -181,16 +185,26 @@ def main(argv: list[str] | None = None) -> int:
         return program.generate_program(nominal, gauge, args.touches, seed=args.seed,
                                         workspace=rig.workspace)
 
-    def run_old() -> program.Program:
-        with mock.patch.object(program, "candidate_touches", _old_candidates), \
-                mock.patch.object(program, "feasible", _old_feasible), \
-                mock.patch.object(program, "path_clearance", _old_path_clearance), \
-                mock.patch("calib.poses.solve_ik", _old_solve_ik):
-            return run()
+    def whole() -> program.Program:
+        """What the main job does before the session: generate, reload, check."""
+        runner.plan(nominal, gauge, touches=args.touches, seed=args.seed,
+                    workspace=rig.workspace, console=Console(file=io.StringIO()))
+        return program.Program([], "")
+
+    def old(fn: Callable[[], program.Program]) -> Callable[[], program.Program]:
+        def patched() -> program.Program:
+            with mock.patch.object(program, "candidate_touches", _old_candidates), \
+                    mock.patch.object(program, "feasible", _old_feasible), \
+                    mock.patch.object(program, "path_clearance", _old_path_clearance), \
+                    mock.patch("calib.poses.solve_ik", _old_solve_ik):
+                return fn()
+        return patched
 
     run()  # warm up imports and caches
-    old_w, old_c, old_p = _timed(run_old, args.runs)
+    old_w, old_c, old_p = _timed(old(run), args.runs)
     new_w, new_c, new_p = _timed(run, args.runs)
+    all_old_w, all_old_c, _ = _timed(old(whole), args.runs)
+    all_new_w, all_new_c, _ = _timed(whole, args.runs)
     print(f"generate_program, {args.touches} touches from {new_p.n_candidates} candidates, "
           f"seed {args.seed}, median of {args.runs} runs:")
     print(f"  per-face loop (before): {old_w:6.2f} s wall {old_c:6.2f} s CPU "
@@ -198,6 +212,11 @@ def main(argv: list[str] | None = None) -> int:
     print(f"  batched (now):          {new_w:6.2f} s wall {new_c:6.2f} s CPU "
           f"({len(new_p)} touches, rejected {new_p.dropped})")
     print(f"  ratio: {old_w / new_w:.1f}x wall, {old_c / new_c:.1f}x CPU")
+    print("the main job's planning (rig.runner.plan: generate, reload, check against the "
+          "reference candidates):")
+    print(f"  before: {all_old_w:6.2f} s wall {all_old_c:6.2f} s CPU")
+    print(f"  now:    {all_new_w:6.2f} s wall {all_new_c:6.2f} s CPU")
+    print(f"  ratio: {all_old_w / all_new_w:.1f}x wall, {all_old_c / all_new_c:.1f}x CPU")
     return 0
 
 
