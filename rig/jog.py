@@ -34,10 +34,10 @@ from typing import TextIO
 import numpy as np
 
 from calib.gauge import Gauge
+from calib.ik import solve_ik
 from calib.kinematics import flange
 from calib.poses import standoff
 from calib.robot import Robot
-from calib.synthetic import solve_ik
 from drivers.base import Indicator, RobotLink
 from drivers.errors import DeviceError, SafetyError
 from rig.program import TouchTarget
