@@ -183,7 +183,10 @@ def test_a_tight_box_is_reported_at_bound(method: str) -> None:
     train, ident = _small()
     ctx = Context(train, ident, train.noise)
     run = {"pso": fit_pso, "de": fit_de}[method]
-    tight = run(ctx, 0, box=0.3)
+    # 0.1 prior sigma: the truth is drawn about 1 sigma from nominal, so several
+    # directions' optimum lies well outside such a box for any data draw (at 0.3 sigma,
+    # DE's end point sat just inside the 5 % band on some draws: not a robust test)
+    tight = run(ctx, 0, box=0.1)
     assert tight.at_bound, tight.message
     assert all(n.startswith("w") and "~" in n for n in tight.at_bound)
     assert run(ctx, 0).at_bound == []
