@@ -41,7 +41,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
@@ -424,11 +424,6 @@ def require_touches(n_touch: int, n_free: int, rank: int) -> None:
             f"the touches limit the rank to {rank}; record at least {n_free} "
             "(several times that for a useful fit)"
         )
-
-
-def with_noise(problem: Problem, noise: float) -> Problem:
-    """A copy of the problem with another assumed residual sigma (m)."""
-    return replace(problem, noise=noise)
 
 
 @dataclass(frozen=True)

@@ -69,18 +69,6 @@ def cross(a: FloatArray, b: FloatArray) -> FloatArray:
     return out
 
 
-def _dh_constant(d: float, a: float, alpha: float, beta: float) -> FloatArray:
-    """Tz(d) Tx(a) Rx(alpha) Ry(beta) as a 4x4 matrix."""
-    ca, sa = np.cos(alpha), np.sin(alpha)
-    cb, sb = np.cos(beta), np.sin(beta)
-    rx = np.array([[1.0, 0.0, 0.0], [0.0, ca, -sa], [0.0, sa, ca]])
-    ry = np.array([[cb, 0.0, sb], [0.0, 1.0, 0.0], [-sb, 0.0, cb]])
-    out = np.eye(4)
-    out[:3, :3] = rx @ ry
-    out[:3, 3] = (a, 0.0, d)
-    return out
-
-
 @dataclass(frozen=True)
 class Chain:
     """Everything the Jacobians need from one forward pass.

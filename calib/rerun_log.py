@@ -55,13 +55,6 @@ class RerunObserver:
                      rr.Scalars(float(np.log10(max(cost, 1e-300)))))
 
 
-def log_cost_history(rec: Any, method: str, history: list[float]) -> None:
-    """Log a whole cost history (for fits run without the observer)."""
-    obs = RerunObserver(rec)
-    for k, c in enumerate(history):
-        obs(method, k, c, np.zeros(0))
-
-
 def log_metric_bars(rec: Any, methods: list[str], table: dict[str, dict[str, float]]) -> None:
     """Bar charts (static), one per metric: ``table[metric][method]`` values."""
     import rerun as rr

@@ -42,10 +42,20 @@ from calib.kinematics import DH_FIELDS, I_TOOL, N_JOINTS, N_KIN, FloatArray
 
 PARALLEL_TOL_DEG = 1.0
 
-#: Measuring range of the indicator (mm) when the robot file gives none: a 12.7 mm
-#: (0.5 in) dial indicator, and a free plunger zeroed at rest may read a few negative
+#: Travel of the dial indicator's plunger (m): a 12.7 mm (0.5 in) indicator. The one
+#: definition of it: the default range below, the indicator drivers' default range, the
+#: twin's plunger (``sim.twin.PLUNGER_RANGE``) and the synthetic readings use it.
+INDICATOR_TRAVEL = 0.0127
+
+#: The window (m) a touch's settled reading must lie in: 3-8 mm into the travel, clear of
+#: the spring's free end and of saturation. The one definition of it: the session, the
+#: jog mode, the program planner and the synthetic data default to it.
+PRELOAD_WINDOW: tuple[float, float] = (0.003, 0.008)
+
+#: Measuring range of the indicator (mm) when the robot file gives none: the
+#: :data:`INDICATOR_TRAVEL`, and a free plunger zeroed at rest may read a few negative
 #: micrometres (the serial indicators' default range too).
-DEFAULT_RANGE_MM = (-0.1, 12.7)
+DEFAULT_RANGE_MM = (-0.1, INDICATOR_TRAVEL * 1e3)
 
 
 # ---------------------------------------------------------------- physical bounds

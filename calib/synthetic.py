@@ -24,10 +24,8 @@ from calib.kinematics import (
     kin_index,
 )
 from calib.problem import Problem, kinematic_mask
-from calib.robot import Robot
+from calib.robot import INDICATOR_TRAVEL, PRELOAD_WINDOW, Robot
 from calib.samples import Samples
-
-INDICATOR_RANGE = 0.0127
 
 
 @dataclass(frozen=True)
@@ -108,7 +106,7 @@ def touch_targets(nominal: Robot, face: Face, su: FloatArray, sv: FloatArray,
 
 def draw_touch_targets(nominal: Robot, gauge: Gauge, face_id: str, m: int,
                        rng: np.random.Generator, tilt_max: float = float(np.radians(40)),
-                       preload: tuple[float, float] = (0.003, 0.008),
+                       preload: tuple[float, float] = PRELOAD_WINDOW,
                        patch: tuple[float, float] | None = None, n_seeds: int = 6,
                        margin: float = 0.0) -> tuple[FloatArray, FloatArray, FloatArray]:
     """The ``m`` random touch targets of :func:`plan_touches` on one face, before IK:
@@ -139,7 +137,7 @@ def plan_touches(
     n: int,
     rng: np.random.Generator,
     tilt_max: float = float(np.radians(40)),
-    preload: tuple[float, float] = (0.003, 0.008),
+    preload: tuple[float, float] = PRELOAD_WINDOW,
     patch: tuple[float, float] | None = None,
     n_seeds: int = 6,
     truth: Truth | None = None,
@@ -254,7 +252,7 @@ def make_scenario(
                                 patch=patch, truth=truth)
             r = true_readings(truth, np.full(more.shape[0], fid), more, rng, noise=noise,
                               repeatability=repeatability)
-            keep = np.isfinite(r) & (r > 0) & (r < INDICATOR_RANGE)
+            keep = np.isfinite(r) & (r > 0) & (r < INDICATOR_TRAVEL)
             got = np.concatenate([got, more[keep]])
             got_r = np.concatenate([got_r, r[keep]])
             if got.shape[0] >= k:

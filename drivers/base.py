@@ -29,6 +29,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from calib.errors import ConfigError, DataError
+from calib.robot import INDICATOR_TRAVEL
 from drivers.errors import (
     BadFrame,
     DeviceError,
@@ -124,7 +125,7 @@ class Indicator(_Lifecycle, ABC):
 
     backend = "abstract"
 
-    def __init__(self, *, range_m: tuple[float, float] = (0.0, 0.0127),
+    def __init__(self, *, range_m: tuple[float, float] = (0.0, INDICATOR_TRAVEL),
                  resolution_m: float = 1e-6, retries: int = 2,
                  clock: Clock = time.monotonic, sleep: Sleep = time.sleep) -> None:
         if isinstance(retries, bool) or not isinstance(retries, int) or retries < 0:
@@ -503,16 +504,6 @@ class RobotLink(_Lifecycle, ABC):
 
     @abstractmethod
     def _info(self) -> DeviceInfo: ...
-
-
-def wait_until(cond: Callable[[], bool], timeout: float, clock: Clock, sleep: Sleep,
-               poll: float, what: str) -> None:
-    """Poll ``cond`` until true, else DeviceTimeout naming ``what``."""
-    deadline = clock() + timeout
-    while not cond():
-        if clock() >= deadline:
-            raise DeviceTimeout(f"{what}: no answer within {timeout} s")
-        sleep(poll)
 
 
 def to_counts(q: FloatArray, counts_per_rev: FloatArray) -> FloatArray:

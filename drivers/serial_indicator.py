@@ -25,6 +25,7 @@ import serial
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, StrictInt, StrictStr
 
 from calib.errors import ConfigError
+from calib.robot import INDICATOR_TRAVEL
 from drivers.base import Clock, DeviceInfo, Indicator, Sleep
 from drivers.errors import BadFrame, DeviceError, DeviceTimeout, LinkLost, ProtocolError
 from drivers.frames import (
@@ -83,7 +84,8 @@ class SerialIndicator(Indicator):
     backend = "serial"
 
     def __init__(self, port: str, family: str, *, mode: str = "request", unit: str = "mm",
-                 baudrate: int | None = None, range_m: tuple[float, float] = (-1e-4, 0.0127),
+                 baudrate: int | None = None,
+                 range_m: tuple[float, float] = (-1e-4, INDICATOR_TRAVEL),
                  resolution_m: float = 1e-6, retries: int = 2, clock: Clock = time.monotonic,
                  sleep: Sleep = time.sleep) -> None:
         if family not in FAMILIES:

@@ -37,7 +37,7 @@ from calib.gauge import Gauge
 from calib.ik import solve_ik
 from calib.kinematics import flange
 from calib.poses import standoff
-from calib.robot import Robot
+from calib.robot import PRELOAD_WINDOW, Robot
 from drivers.base import Indicator, RobotLink
 from drivers.errors import DeviceError, SafetyError
 from rig.program import TouchTarget
@@ -65,7 +65,7 @@ class Jog:
     stable_k: int = 3
     stable_tol: float = 2e-6
     settle_timeout: float = 3.0
-    window: tuple[float, float] = (0.003, 0.008)
+    window: tuple[float, float] = PRELOAD_WINDOW
     on_capture: Callable[[TouchRecord], None] | None = None
     workspace: Workspace | None = None
     axis: str = "t"

@@ -48,7 +48,7 @@ from calib.io import load_yaml_mapping, read_text, validate
 from calib.kinematics import FloatArray, flange, stylus
 from calib.poses import lift, standoff
 from calib.problem import Problem
-from calib.robot import Robot
+from calib.robot import PRELOAD_WINDOW, Robot
 from calib.samples import Samples
 from calib.synthetic import touch_targets
 from rig.safety import Workspace
@@ -216,7 +216,7 @@ def assemble(nominal: Robot, gauge: Gauge, face: np.ndarray, p: _Poses, preload:
 def generate_program(nominal: Robot, gauge: Gauge, n_touches: int, seed: int = 0, *,
                      design: str = "aligned", faces: list[str] | None = None,
                      tilt_max_deg: float = 40.0, per_face: int = 150, noise: float = 2e-6,
-                     window: tuple[float, float] = (0.003, 0.008),
+                     window: tuple[float, float] = PRELOAD_WINDOW,
                      progress: Callable[[str], None] | None = None,
                      workspace: Workspace | None = None) -> Program:
     """A program of up to ``n_touches`` feasible touches (see the module docstring)."""
@@ -261,7 +261,7 @@ def reference_candidates(nominal: Robot, gauge: Gauge, seed: int = 0, per_face: 
                          ) -> Candidates:
     """A feasible spread of touches: what the gauge can identify at best."""
     cand = candidate_touches(nominal, gauge, per_face, np.random.default_rng(seed + 7),
-                             preload=(0.003, 0.008))
+                             preload=PRELOAD_WINDOW)
     ok, _, _ = feasible(nominal, gauge, cand.face, standoff(nominal, cand.q, cand.reading))
     return cand.subset(np.flatnonzero(ok))
 
@@ -326,7 +326,7 @@ class _ProgramFile(BaseModel):
 
 
 def load_program(path: str | Path, nominal: Robot, gauge: Gauge,
-                 window: tuple[float, float] = (0.003, 0.008), text: str | None = None,
+                 window: tuple[float, float] = PRELOAD_WINDOW, text: str | None = None,
                  workspace: Workspace | None = None, what: str = "program") -> Program:
     """A program YAML (``touches: [{face, q_deg: [6], preload_mm}]``; ``q_deg`` is the
     pose where the nominal ball just meets the face) checked like a generated one; the

@@ -26,10 +26,10 @@ import numpy as np
 
 from calib.errors import DataError
 from calib.kinematics import FloatArray
-from calib.robot import Robot
+from calib.robot import PRELOAD_WINDOW, Robot
 from drivers.base import Indicator, LinkState, RobotLink
 from drivers.errors import DeviceError, RangeError, SafetyError
-from rig.program import Program, TouchTarget, generate_program
+from rig.program import OVERTRAVEL, STANDOFF, Program, TouchTarget, generate_program
 from rig.safety import Workspace
 from rig.store import SessionStore, TouchRecord
 
@@ -40,7 +40,7 @@ class Session:
     def __init__(self, indicator: Indicator, robot: RobotLink,
                  program: Program | list[TouchTarget],
                  store: SessionStore, *, speed: FloatArray, approach_speed: float = 0.05,
-                 window: tuple[float, float] = (0.003, 0.008), contact_mm: float = 0.2,
+                 window: tuple[float, float] = PRELOAD_WINDOW, contact_mm: float = 0.2,
                  stable_k: int = 3, stable_tol: float = 2e-6, settle_timeout: float = 3.0,
                  progress: Callable[[TouchRecord], None] | None = None,
                  begin_touch: Callable[[int], None] | None = None,
@@ -193,7 +193,7 @@ class Session:
             return self._record(t, "unexpected contact", r0.value, r0.raw,
                                 flags=("at the stand-off",))
         path = t.q_end - t.q_standoff
-        length = 0.022  # stand-off 10 mm + 12 mm past the nominal touch
+        length = STANDOFF + OVERTRAVEL  # q_standoff to q_end along the tool axis
         steps = round(length / 0.001)
         for k in range(1, steps + 1):
             s = k / steps

@@ -47,11 +47,11 @@ from calib.clearance import (
 )
 from calib.gauge import Gauge
 from calib.io import load_yaml_mapping, validate
-from calib.kinematics import I_TOOL, N_JOINTS, FloatArray, kin_index
-from calib.robot import Robot, save_robot
+from calib.kinematics import I_TOOL, N_JOINTS, FloatArray
+from calib.robot import INDICATOR_TRAVEL, Robot, save_robot
 from calib.synthetic import Truth, make_truth
 
-PLUNGER_RANGE = 0.0127
+PLUNGER_RANGE = INDICATOR_TRAVEL
 SPRING_FORCE_REST = 1.0
 SPRING_FORCE_FULL = 1.5
 #: Defaults of the profile's physics: ASSUMED link masses (kg) of an 80 kg-payload arm,
@@ -543,7 +543,3 @@ class Twin:
         return {"profile": self.profile.name, "seed": self.seed, "dt_s": self.dt,
                 "mujoco": mujoco.__version__}
 
-
-def hayati_beta_index(robot: Robot) -> list[int]:
-    """kin indices of the betas of Hayati joints (for reports)."""
-    return [kin_index("beta", j + 1) for j, h in enumerate(robot.hayati) if h]

@@ -130,11 +130,6 @@ def filter_converged(share: list[float], tol: float = FILTER_SHARE_TOL) -> tuple
                    f"{mean:.3g} of their innovation variance (tol {tol})")
 
 
-def sckf_time_update(s: FloatArray, s_q: FloatArray | None) -> FloatArray:
-    """Random-walk time update S <- Tria([S, S_Q]) (identity when S_Q is None)."""
-    return s if s_q is None else tria(np.hstack([s, s_q]))
-
-
 def ekf_update(
     x: FloatArray, p: FloatArray, h_val: float, h_row: FloatArray, z: float, r: float
 ) -> tuple[FloatArray, FloatArray, float]:

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from calib.estimators import Context, fit
-from calib.fit import DEFAULT_LOSS, Fit, fit_lm, loss_rho, with_noise
+from calib.fit import DEFAULT_LOSS, Fit, fit_lm, loss_rho
 from calib.gauge import load_gauge
 from calib.identifiability import analyse
 from calib.problem import Problem
@@ -127,7 +127,7 @@ def test_loss_weight_is_the_derivative_of_rho(loss: str) -> None:
 def test_sckf_lm_and_lm_use_the_loss_the_others_say_they_do_not() -> None:
     train, test, truth = _example()
     bad, _ = corrupt(train.samples, 1)
-    prob = with_noise(train.with_samples(bad), 5e-6)  # as compare weighs (5 um)
+    prob = replace(train.with_samples(bad), noise=5e-6)  # as compare weighs (5 um)
     ident = analyse(prob)
     for m in ("lm", "sckf+lm"):
         f = fit(prob, m, ident=ident, loss="cauchy")
