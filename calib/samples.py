@@ -56,8 +56,8 @@ class Samples:
     def __len__(self) -> int:
         return int(self.q.shape[0])
 
-    def subset(self, mask: NDArray[np.bool_]) -> Samples:
-        """The rows where ``mask`` is True."""
+    def subset(self, mask: NDArray[np.bool_] | NDArray[np.integer]) -> Samples:
+        """The rows where ``mask`` is True, or (an index array) those rows in that order."""
         return Samples(
             sample_id=self.sample_id[mask],
             face=self.face[mask],

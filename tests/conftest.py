@@ -7,13 +7,19 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from functools import cache
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pytest
 
 from calib.gauge import Gauge, load_gauge
 from calib.robot import Robot, load_robot
+from calib.samples import Samples
 from calib.synthetic import Scenario, make_scenario
+
+if TYPE_CHECKING:
+    from drivers.base import RobotLink
+    from sim.twin import Twin
 
 ROOT = Path(__file__).resolve().parents[1]
 ROBOT = ROOT / "configs" / "robots" / "hsr_jr680.yaml"
@@ -51,6 +57,20 @@ def _test_twins(_module_twins: None) -> Iterator[None]:
 @pytest.fixture(scope="session")
 def jr680() -> Robot:
     return load_robot(ROBOT)
+
+
+def part(samples: Samples, which: str) -> Samples:
+    """The rows of ``samples`` whose split column is ``which`` ('train' or 'test')."""
+    assert samples.split is not None, "these samples carry no split column"
+    return samples.subset(np.asarray(samples.split == which, dtype=bool))
+
+
+def twin_of(robot: RobotLink) -> Twin:
+    """The twin behind a robot link of the sim backend (the test fails on any other)."""
+    from sim.backends import SimRobotLink
+
+    assert isinstance(robot, SimRobotLink), f"not a twin robot: {type(robot).__name__}"
+    return robot.twin
 
 
 def gauge(name: str) -> Gauge:

@@ -11,7 +11,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Protocol, TypeVar
 
 import numpy as np
 
@@ -217,12 +217,16 @@ ESTIMATORS: dict[str, Estimator] = {}
 paper's order is :data:`METHODS`)."""
 
 
-def register(name: str) -> Callable[[Estimator], Estimator]:
-    """Decorator: enter an estimator in :data:`ESTIMATORS` under ``name``."""
+E = TypeVar("E", bound=Estimator)
+
+
+def register(name: str) -> Callable[[E], E]:
+    """Decorator: enter an estimator in :data:`ESTIMATORS` under ``name`` (the function
+    keeps its own signature, extra keyword options included)."""
     if name not in METHODS:
         raise FitError(f"cannot register '{name}': not one of {', '.join(METHODS)}")
 
-    def enter(estimator: Estimator) -> Estimator:
+    def enter(estimator: E) -> E:
         ESTIMATORS[name] = estimator
         return estimator
 

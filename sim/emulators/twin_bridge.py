@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import threading
 import time
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -40,7 +41,7 @@ class TwinBridge:
         period: wall seconds between twin steps.
     """
 
-    def __init__(self, twin: Twin, counts_per_rev: list[float], period: float = 0.005) -> None:
+    def __init__(self, twin: Twin, counts_per_rev: Sequence[float], period: float = 0.005) -> None:
         self.twin = twin
         self.cpr = np.asarray(counts_per_rev, dtype=float)
         self.period = period

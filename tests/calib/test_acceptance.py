@@ -20,7 +20,7 @@ from calib.report import build_report, evaluate, inputs_block, method_entry, wri
 from calib.robot import load_robot
 from calib.samples import load_samples
 from rig.cli import EXIT_REJECTED, main
-from tests.conftest import GAUGES, ROBOT, ROOT
+from tests.conftest import GAUGES, ROBOT, ROOT, part
 
 EXAMPLE = ROOT / "examples" / "plate_block_angles"
 GAUGE = GAUGES / "plate_block_angles.yaml"
@@ -29,7 +29,7 @@ SAMPLES = EXAMPLE / "samples.csv"
 
 def _problem(prior: Prior | None = None) -> Problem:
     s = load_samples(SAMPLES)
-    return Problem(load_robot(ROBOT), load_gauge(GAUGE), s.subset(s.split == "train"),
+    return Problem(load_robot(ROBOT), load_gauge(GAUGE), part(s, "train"),
                    prior=prior or Prior())
 
 
@@ -126,7 +126,7 @@ def test_compare_exits_3_when_the_chosen_method_did_not_converge(
 def test_written_robot_yaml_loads_back(tmp_path: Path, loss: str) -> None:
     prob = _problem()
     s = load_samples(SAMPLES)
-    test = prob.with_samples(s.subset(s.split == "test"))
+    test = prob.with_samples(part(s, "test"))
     f = fit_lm(prob, loss=loss)
     assert rejection(prob, f) is None
     ev = evaluate(prob, test, f)

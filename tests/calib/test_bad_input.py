@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import shutil
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -27,9 +28,9 @@ def _run(capsys: pytest.CaptureFixture[str], *, robot: Path = ROBOT, gauge: Path
     return lines[0]
 
 
-def _edit_csv(tmp_path: Path, edit: object) -> Path:
+def _edit_csv(tmp_path: Path, edit: Callable[[list[str]], list[str]]) -> Path:
     rows = EXAMPLE.read_text().splitlines()
-    rows = edit(rows)  # type: ignore[operator]
+    rows = edit(rows)
     path = tmp_path / "samples.csv"
     path.write_text("\n".join(rows) + "\n")
     return path

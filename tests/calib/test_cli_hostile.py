@@ -29,7 +29,7 @@ from calib.samples import load_samples
 from rig.cli import build_parser, main
 from rig.program import Program, generate_program, program_check
 from tests.calib.test_robust import corrupt
-from tests.conftest import GAUGES, ROBOT, ROOT
+from tests.conftest import GAUGES, ROBOT, ROOT, part
 
 EXAMPLE = ROOT / "examples" / "plate_block_angles" / "samples.csv"
 GAUGE = GAUGES / "plate_block_angles.yaml"
@@ -177,7 +177,7 @@ def test_w1_readings_in_inch_or_counting_down_are_rejected(
 
 def test_w1_the_bound_passes_the_example_by_a_wide_margin() -> None:
     s = load_samples(EXAMPLE)
-    prob = Problem(load_robot(ROBOT), load_gauge(GAUGE), s.subset(s.split == "train"))
+    prob = Problem(load_robot(ROBOT), load_gauge(GAUGE), part(s, "train"))
     f = fit_lm(prob, loss="cauchy")
     assert rejection(prob, f) is None
     r = prob.residuals(f.x)
@@ -221,7 +221,7 @@ def test_w2_a_fit_that_down_weights_most_touches_is_rejected(
 def test_w2_ten_percent_gross_errors_stay_under_the_share(seed: int) -> None:
     """The bound leaves room: 10% gross errors down-weight about 10%, accepted."""
     s = load_samples(EXAMPLE)
-    train, bad = corrupt(s.subset(s.split == "train"), seed)
+    train, bad = corrupt(part(s, "train"), seed)
     prob = Problem(load_robot(ROBOT), load_gauge(GAUGE), train)
     f = fit_lm(prob, loss="cauchy")
     assert f.weights is not None
@@ -254,7 +254,7 @@ def test_w3_the_rejection_reason_is_never_empty() -> None:
     from calib.problem import Problem
 
     s = load_samples(EXAMPLE)
-    prob = Problem(load_robot(ROBOT), load_gauge(GAUGE), s.subset(s.split == "train"))
+    prob = Problem(load_robot(ROBOT), load_gauge(GAUGE), part(s, "train"))
     fit = dataclasses.replace(fit_lm(prob, max_nfev=2), converged=False, message="  ")
     why = rejection(prob, fit)
     assert why is not None

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -13,12 +15,12 @@ from calib.gauge import load_gauge
 from calib.kinematics import N_KIN
 from calib.problem import SIGMA_PERPENDICULAR, Problem
 from calib.samples import Samples
-from tests.conftest import GAUGES, scenario
+from tests.conftest import GAUGES, part, scenario
 
 
-def _gauge_with(tmp_path: Path, edit: object) -> Path:
+def _gauge_with(tmp_path: Path, edit: Callable[[dict[str, Any]], None]) -> Path:
     data = yaml.safe_load((GAUGES / "plate_block_angles.yaml").read_text())
-    edit(data)  # type: ignore[operator]
+    edit(data)
     path = tmp_path / "g.yaml"
     path.write_text(yaml.safe_dump(data))
     return path
@@ -55,7 +57,7 @@ def test_perpendicularity_holds_after_a_fit(tmp_path: Path) -> None:
     """The stiff row keeps the two estimated normals at 90 deg to ~1 urad."""
     g = load_gauge(_gauge_with(tmp_path, _vertical_pair))
     sc = scenario("plate_block_angles", 1)
-    pb = Problem(sc.nominal, g, sc.samples.subset(sc.samples.split == "train"))
+    pb = Problem(sc.nominal, g, part(sc.samples, "train"))
     fit = fit_lm(pb)
     n = {fid: nc[0] for fid, nc in pb.face_planes(fit.x).items()}
     assert abs(float(n["plate"] @ n["angle_a"])) < 1e-5
@@ -67,7 +69,7 @@ def test_known_face_is_held_at_nominal(tmp_path: Path) -> None:
 
     g = load_gauge(_gauge_with(tmp_path, known))
     sc = scenario("plate_block_angles", 1)
-    pb = Problem(sc.nominal, g, sc.samples.subset(sc.samples.split == "train"))
+    pb = Problem(sc.nominal, g, part(sc.samples, "train"))
     assert not any(name.startswith("plate.") for name in pb.space.free_names)
     fit = fit_lm(pb)
     i = pb.space.names.index("plate.offset")

@@ -6,23 +6,24 @@ from __future__ import annotations
 import numpy as np
 
 from calib.clearance import clearance, clearance_matrix, fixture_boxes, link_segments
-from calib.design import candidate_touches, check_program, greedy_design
+from calib.design import Candidates, candidate_touches, check_program, greedy_design
 from calib.fit import fit_lm, screen_outliers
 from calib.metrics import position_error
 from calib.problem import Problem
+from calib.robot import Robot
 from calib.samples import Samples
-from calib.synthetic import make_truth, true_readings
-from tests.conftest import gauge, scenario
+from calib.synthetic import Truth, make_truth, true_readings
+from tests.conftest import gauge, part, scenario
 
 EMPTY = Samples(np.array([], dtype=str), np.array([], dtype=str), np.zeros((0, 6)), np.zeros(0))
 
 
-def _as_samples(truth, c, rng):  # type: ignore[no-untyped-def]
+def _as_samples(truth: Truth, c: Candidates, rng: np.random.Generator) -> Samples:
     r = true_readings(truth, c.face, c.q, rng, noise=1e-6, repeatability=1.5e-6)
     return Samples(np.array([f"s{i:03d}" for i in range(len(c))]), c.face, c.q, r)
 
 
-def test_designed_80_touches_match_160_random_ones(jr680) -> None:  # type: ignore[no-untyped-def]
+def test_designed_80_touches_match_160_random_ones(jr680: Robot) -> None:
     """The issue's target on synthetic data (the twin's figures are in
     benchmarks/design_study.py): 80 touches chosen by the aligned-error design reach
     the true accuracy of 160 drawn at random from the same candidates. Pooled over 3
@@ -56,7 +57,7 @@ def test_designed_80_touches_match_160_random_ones(jr680) -> None:  # type: igno
     assert rms["design"] <= 1.2 * rms["random160"], (rms, errs)
 
 
-def test_design_d_criterion_spreads_touches_over_faces(jr680) -> None:  # type: ignore[no-untyped-def]
+def test_design_d_criterion_spreads_touches_over_faces(jr680: Robot) -> None:
     g = gauge("plate_block_angles")
     cand = candidate_touches(jr680, g, 60, np.random.default_rng(1))
     d = greedy_design(Problem(jr680, g, EMPTY), cand, 60, criterion="D")
@@ -65,7 +66,7 @@ def test_design_d_criterion_spreads_touches_over_faces(jr680) -> None:  # type: 
     assert np.all(np.diff(d.history) > 0)     # log det grows with every touch
 
 
-def test_check_program_names_what_a_one_face_program_loses(jr680) -> None:  # type: ignore[no-untyped-def]
+def test_check_program_names_what_a_one_face_program_loses(jr680: Robot) -> None:
     g = gauge("plate_block_angles")
     cand = candidate_touches(jr680, g, 40, np.random.default_rng(2))
     prob = Problem(jr680, g, EMPTY)
@@ -115,7 +116,7 @@ def test_planner_geometry_agrees_with_the_twins_contacts() -> None:
 
 def test_screening_rejects_a_touch_off_the_edge_and_nothing_else() -> None:
     sc = scenario("plate_block_angles", 3)
-    train = sc.samples.subset(sc.samples.split == "train")
+    train = part(sc.samples, "train")
     prob = Problem(sc.nominal, sc.gauge, train)
     clean = screen_outliers(prob)
     assert clean.rejected == ()                  # 6 sigma: no false alarm in 160 touches

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from functools import cache
 from pathlib import Path
 
@@ -11,11 +12,12 @@ import pytest
 
 from calib.compare import Outcome, run_comparison
 from calib.estimators import METHODS, fit
+from calib.fit import Fit
 from calib.identifiability import Identifiability, analyse
 from calib.problem import Problem
 from calib.synthetic import workspace_poses
 from rig.cli import main
-from tests.conftest import GAUGES, ROBOT, ROOT, scenario
+from tests.conftest import GAUGES, ROBOT, ROOT, part, scenario
 
 
 @cache
@@ -23,8 +25,8 @@ def _paper() -> tuple[dict[str, Outcome], float]:
     """One face, 120 train + 35 test, before-calibration residual RMSE about 2.3 mm."""
     sc = scenario("single_face", 1, n_train=120, n_test=35, error_scale=0.5)
     s = sc.samples
-    train = Problem(sc.nominal, sc.gauge, s.subset(s.split == "train"))
-    test = train.with_samples(s.subset(s.split == "test"))
+    train = Problem(sc.nominal, sc.gauge, part(s, "train"))
+    test = train.with_samples(part(s, "test"))
     before = float(np.sqrt(np.mean(test.residuals(test.space.nominal) ** 2)) * 1e3)
     return run_comparison(train, test, analyse(train), seed=0, truth=sc.truth.robot), before
 
@@ -33,8 +35,8 @@ def _paper() -> tuple[dict[str, Outcome], float]:
 def _multi() -> dict[str, Outcome]:
     sc = scenario("plate_block_angles", 1)
     s = sc.samples
-    train = Problem(sc.nominal, sc.gauge, s.subset(s.split == "train"))
-    test = train.with_samples(s.subset(s.split == "test"))
+    train = Problem(sc.nominal, sc.gauge, part(s, "train"))
+    test = train.with_samples(part(s, "test"))
     return run_comparison(train, test, analyse(train), seed=0, truth=sc.truth.robot,
                           workspace_q=workspace_poses(sc.nominal, 200, seed=3))
 
@@ -106,7 +108,7 @@ def test_filters_and_lm_converge_population_methods_say_when_not() -> None:
 
 def test_a_starved_method_reports_non_convergence() -> None:
     sc = scenario("plate_block_angles", 1)
-    train = Problem(sc.nominal, sc.gauge, sc.samples.subset(sc.samples.split == "train"))
+    train = Problem(sc.nominal, sc.gauge, part(sc.samples, "train"))
     ident = analyse(train)
     from calib.estimators import Context, fit_de, fit_pso
 
@@ -182,7 +184,8 @@ def test_a_tight_box_is_reported_at_bound(method: str) -> None:
 
     train, ident = _small()
     ctx = Context(train, ident, train.noise)
-    run = {"pso": fit_pso, "de": fit_de}[method]
+    runs: dict[str, Callable[..., Fit]] = {"pso": fit_pso, "de": fit_de}
+    run = runs[method]
     # 0.1 prior sigma: the truth is drawn about 1 sigma from nominal, so several
     # directions' optimum lies well outside such a box for any data draw (at 0.3 sigma,
     # DE's end point sat just inside the 5 % band on some draws: not a robust test)
@@ -213,7 +216,7 @@ def test_a_filter_pass_over_too_few_touches_is_not_converged(method: str) -> Non
     leave the state's share of the innovation variance at 4e5 and 7.5-50 (tol 1), the
     full 160 at 0.29-0.37."""
     sc = scenario("plate_block_angles", 1)
-    s = sc.samples.subset(sc.samples.split == "train")
+    s = part(sc.samples, "train")
     for n in (5, 30):
         few = Problem(sc.nominal, sc.gauge, s.subset(np.arange(len(s)) < n))
         out = fit(few, method)

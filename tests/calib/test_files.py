@@ -37,7 +37,8 @@ def test_samples_csv_round_trip(tmp_path: Path) -> None:
     back = load_samples(tmp_path / "s.csv")
     np.testing.assert_allclose(back.q, s.q, atol=1e-10)
     np.testing.assert_allclose(back.reading, s.reading, atol=1e-9)
-    assert list(back.face) == list(s.face) and list(back.split) == list(s.split)  # type: ignore[arg-type]
+    assert back.split is not None and s.split is not None
+    assert list(back.face) == list(s.face) and list(back.split) == list(s.split)
 
 
 def test_calibrate_writes_report_and_a_reusable_robot(tmp_path: Path,

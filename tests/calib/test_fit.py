@@ -5,17 +5,17 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from calib.fit import fit_lm
+from calib.fit import Fit, fit_lm
 from calib.problem import Problem
 from calib.report import Evaluation, evaluate
 from calib.synthetic import Scenario, workspace_poses
-from tests.conftest import scenario
+from tests.conftest import part, scenario
 
 
-def _run(sc: Scenario) -> tuple[Evaluation, object]:
+def _run(sc: Scenario) -> tuple[Evaluation, Fit]:
     s = sc.samples
-    train = Problem(sc.nominal, sc.gauge, s.subset(s.split == "train"))
-    test = train.with_samples(s.subset(s.split == "test"))
+    train = Problem(sc.nominal, sc.gauge, part(s, "train"))
+    test = train.with_samples(part(s, "test"))
     fit = fit_lm(train)
     ev = evaluate(train, test, fit, truth=sc.truth.robot,
                   workspace_q=workspace_poses(sc.nominal, 300, seed=2))
@@ -29,7 +29,7 @@ def test_recovery_on_reference_setup(seed: int) -> None:
     assert np.sum(sc.samples.split == "train") == 160
     assert np.sum(sc.samples.split == "test") == 40
     ev, fit = _run(sc)
-    assert fit.converged  # type: ignore[attr-defined]
+    assert fit.converged
     assert ev.true_error is not None
     at_test = ev.true_error["test_touches"]
     assert at_test["before"]["aligned_rms_mm"] > 1.0
@@ -78,13 +78,13 @@ def test_one_face_stays_bounded_and_says_why() -> None:
     # the residual is at the noise floor, the workspace error is not: the prediction says so
     assert ev.predicted["workspace"]["aligned_rms_mm"] > 50 * ev.residuals["after"]["test"][
         "rmse_mm"]
-    train = Problem(sc.nominal, sc.gauge, sc.samples.subset(sc.samples.split == "train"))
-    assert any("one face only" in w for w in warnings_for(train, fit.ident))  # type: ignore[attr-defined]
+    train = Problem(sc.nominal, sc.gauge, part(sc.samples, "train"))
+    assert any("one face only" in w for w in warnings_for(train, fit.ident))
 
 
 def test_budget_exhausted_is_reported_not_hidden() -> None:
     sc = scenario("plate_block_angles", 1)
-    train = Problem(sc.nominal, sc.gauge, sc.samples.subset(sc.samples.split == "train"))
+    train = Problem(sc.nominal, sc.gauge, part(sc.samples, "train"))
     fit = fit_lm(train, max_nfev=2)
     assert not fit.converged
     assert fit.message
@@ -94,13 +94,13 @@ def test_budget_exhausted_is_reported_not_hidden() -> None:
 
 def test_fit_is_deterministic() -> None:
     sc = scenario("plate_block_angles", 1)
-    train = Problem(sc.nominal, sc.gauge, sc.samples.subset(sc.samples.split == "train"))
+    train = Problem(sc.nominal, sc.gauge, part(sc.samples, "train"))
     np.testing.assert_array_equal(fit_lm(train).x, fit_lm(train).x)
 
 
 def test_cost_history_decreases() -> None:
     sc = scenario("plate_block_angles", 1)
-    train = Problem(sc.nominal, sc.gauge, sc.samples.subset(sc.samples.split == "train"))
+    train = Problem(sc.nominal, sc.gauge, part(sc.samples, "train"))
     fit = fit_lm(train, noise=5e-6)
     assert fit.cost_history[-1] < 1e-3 * fit.cost_history[0]
     assert len(fit.cost_history) >= 3

@@ -9,13 +9,13 @@ import pytest
 import yaml
 
 from calib.gauge import load_gauge
-from calib.identifiability import analyse, warnings_for
+from calib.identifiability import Identifiability, analyse, warnings_for
 from calib.problem import Problem
 from calib.robot import Robot
 from tests.conftest import GAUGES, scenario
 
 
-def _ident(name: str, seed: int = 1, hayati: bool = True) -> tuple[Problem, object]:
+def _ident(name: str, seed: int = 1, hayati: bool = True) -> tuple[Problem, Identifiability]:
     sc = scenario(name, seed, n_train=120, n_test=0, hayati=hayati)
     pb = Problem(sc.nominal, sc.gauge, sc.samples)
     return pb, analyse(pb)

@@ -20,10 +20,10 @@ from calib.gauge import load_gauge
 from calib.identifiability import analyse
 from calib.problem import Problem
 from calib.report import evaluate
-from calib.robot import load_robot
+from calib.robot import Robot, load_robot
 from calib.samples import Samples, load_samples, save_samples
 from rig.cli import main
-from tests.conftest import GAUGES, ROBOT, ROOT, scenario
+from tests.conftest import GAUGES, ROBOT, ROOT, part, scenario
 
 EXAMPLE = ROOT / "examples" / "plate_block_angles"
 GAUGE = GAUGES / "plate_block_angles.yaml"
@@ -41,15 +41,15 @@ def corrupt(train: Samples, seed: int, fraction: float = 0.1) -> tuple[Samples, 
 
 
 @cache
-def _example() -> tuple[Problem, Problem, object]:
+def _example() -> tuple[Problem, Problem, Robot]:
     s = load_samples(EXAMPLE / "samples.csv")
-    train = Problem(load_robot(ROBOT), load_gauge(GAUGE), s.subset(s.split == "train"))
-    return train, train.with_samples(s.subset(s.split == "test")), load_robot(
+    train = Problem(load_robot(ROBOT), load_gauge(GAUGE), part(s, "train"))
+    return train, train.with_samples(part(s, "test")), load_robot(
         EXAMPLE / "true_robot.yaml")
 
 
-def _error(train: Problem, test: Problem, f: Fit, truth: object) -> float:
-    ev = evaluate(train, test, f, truth=truth)  # type: ignore[arg-type]
+def _error(train: Problem, test: Problem, f: Fit, truth: Robot) -> float:
+    ev = evaluate(train, test, f, truth=truth)
     assert ev.true_error is not None
     return float(ev.true_error["test_touches"]["after"]["aligned_rms_mm"])
 
@@ -86,8 +86,8 @@ def test_clean_data_costs_less_than_five_percent() -> None:
     for seed in range(1, 7):
         sc = scenario("plate_block_angles", seed)
         s = sc.samples
-        tr = Problem(sc.nominal, sc.gauge, s.subset(s.split == "train"))
-        te = tr.with_samples(s.subset(s.split == "test"))
+        tr = Problem(sc.nominal, sc.gauge, part(s, "train"))
+        te = tr.with_samples(part(s, "test"))
         plain.append(_error(tr, te, fit_lm(tr), sc.truth.robot))
         robust.append(_error(tr, te, fit_lm(tr, loss=DEFAULT_LOSS), sc.truth.robot))
     ratio = float(np.sqrt(np.mean(np.square(robust)) / np.mean(np.square(plain))))
@@ -140,7 +140,8 @@ def test_sckf_lm_and_lm_use_the_loss_the_others_say_they_do_not() -> None:
 
 def _corrupt_file(tmp: Path, seed: int = 0) -> tuple[Path, set[str]]:
     s = load_samples(EXAMPLE / "samples.csv")
-    is_train = s.split == "train"
+    assert s.split is not None
+    is_train = np.asarray(s.split == "train", dtype=bool)
     bad, ids = corrupt(s.subset(is_train), seed)
     reading = s.reading.copy()
     reading[is_train] = bad.reading

@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 from calib.estimators.filters import cubature_points, ekf_update, sckf_update, tria
+from calib.kinematics import FloatArray
 
 
 def _kf_update(x: np.ndarray, p: np.ndarray, h: np.ndarray, z: float, r: float
@@ -28,13 +31,16 @@ def test_sckf_equals_kalman_filter_on_linear_gaussian_problem() -> None:
     x_true = rng.normal(size=n)
     p0 = np.diag(rng.uniform(0.5, 2.0, n))
     x_kf, p_kf = np.zeros(n), p0.copy()
-    x_ck, s_ck = np.zeros(n), np.linalg.cholesky(p0)
+    x_ck, s_ck = np.zeros(n), np.asarray(np.linalg.cholesky(p0), dtype=np.float64)
     r = 0.01**2
     for _ in range(200):
         h = rng.normal(size=n)
         z = float(h @ x_true + rng.normal(0, 0.01))
         x_kf, p_kf = _kf_update(x_kf, p_kf, h, z, r)
-        x_ck, s_ck, _ = sckf_update(x_ck, s_ck, lambda pts, h=h: pts @ h, z, np.sqrt(r))
+        def linear(pts: FloatArray, h: FloatArray = h) -> FloatArray:
+            return pts @ h
+
+        x_ck, s_ck, _ = sckf_update(x_ck, s_ck, linear, z, np.sqrt(r))
         np.testing.assert_allclose(x_ck, x_kf, atol=1e-10, rtol=0)
         np.testing.assert_allclose(s_ck @ s_ck.T, p_kf, atol=1e-10, rtol=0)
     # and the EKF (Joseph form) is the same filter on a linear problem
@@ -52,11 +58,12 @@ def test_sckf_equals_kalman_filter_on_linear_gaussian_problem() -> None:
     np.testing.assert_allclose(p_e, p_kf, atol=1e-10)
 
 
-def _ckf_update(x: np.ndarray, p: np.ndarray, h: object, z: float, r: float
+def _ckf_update(x: np.ndarray, p: np.ndarray, h: Callable[[FloatArray], FloatArray], z: float,
+                r: float
                 ) -> tuple[np.ndarray, np.ndarray]:
     """Covariance-form CKF (Arasaratnam & Haykin, Algorithm 1) for reference."""
     pts = cubature_points(x, np.linalg.cholesky(p))
-    zs = h(pts)  # type: ignore[operator]
+    zs = h(pts)
     z_hat = zs.mean()
     p_zz = np.mean((zs - z_hat) ** 2) + r
     p_xz = np.mean((pts - x) * (zs - z_hat)[:, None], axis=0)
@@ -69,7 +76,7 @@ def test_square_root_form_matches_covariance_form_on_nonlinear_problem() -> None
     n = 4
     x_true = rng.normal(size=n)
 
-    def h_of(a: np.ndarray) -> object:
+    def h_of(a: FloatArray) -> Callable[[FloatArray], FloatArray]:
         return lambda pts: np.sin(pts @ a) + 0.1 * (pts @ a) ** 2
 
     x_c, p_c = np.zeros(n), np.eye(n)
@@ -77,9 +84,9 @@ def test_square_root_form_matches_covariance_form_on_nonlinear_problem() -> None
     r = 0.05**2
     for _ in range(100):
         a = rng.normal(size=n)
-        z = float(h_of(a)(x_true[None])[0] + rng.normal(0, 0.05))  # type: ignore[operator]
+        z = float(h_of(a)(x_true[None])[0] + rng.normal(0, 0.05))
         x_c, p_c = _ckf_update(x_c, p_c, h_of(a), z, r)
-        x_s, s_s, _ = sckf_update(x_s, s_s, h_of(a), z, np.sqrt(r))  # type: ignore[arg-type]
+        x_s, s_s, _ = sckf_update(x_s, s_s, h_of(a), z, np.sqrt(r))
         np.testing.assert_allclose(x_s, x_c, atol=1e-10, rtol=0)
         np.testing.assert_allclose(s_s @ s_s.T, p_c, atol=1e-10, rtol=0)
     assert np.linalg.norm(x_s - x_true) < 0.5
@@ -94,8 +101,10 @@ def test_square_root_factor_stays_triangular_and_finite_over_10000_touches() -> 
         a = rng.normal(size=n)
         # mildly nonlinear, like a plane residual in the kinematic errors
         z = float(x_true @ a + 0.05 * np.sin(x_true @ a) + rng.normal(0, 1e-3))
-        x, s, _ = sckf_update(x, s, lambda pts, a=a: pts @ a + 0.05 * np.sin(pts @ a), z,
-                              1e-3)
+        def mild(pts: FloatArray, a: FloatArray = a) -> FloatArray:
+            return pts @ a + 0.05 * np.sin(pts @ a)
+
+        x, s, _ = sckf_update(x, s, mild, z, 1e-3)
     assert np.all(np.isfinite(s)) and np.all(np.isfinite(x))
     assert np.all(np.triu(s, 1) == 0)
     assert np.all(np.diag(s) > 0)

@@ -20,11 +20,13 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from calib.gauge import load_gauge
 from calib.robot import load_robot
+from drivers.base import Reading
 from rig.program import generate_program, save_program
-from tests.conftest import GAUGES, ROBOT, ROOT
+from tests.conftest import GAUGES, ROBOT, ROOT, twin_of
 
 SCRIPT = ROOT / "scripts" / "jog_and_measure.py"
 RIG = ROOT / "configs" / "rigs" / "twin.yaml"
@@ -59,8 +61,9 @@ def _kill_at(proc: subprocess.Popen[bytes], db: Path, k: int, timeout: float = 1
             proc.wait(10)
             return _committed(db)
         if proc.poll() is not None:
+            assert proc.stdout is not None  # started with stdout=PIPE
             raise AssertionError(f"session ended before touch {k}: "
-                                 f"{proc.stdout.read().decode()[-2000:]}")  # type: ignore[union-attr]
+                                 f"{proc.stdout.read().decode()[-2000:]}")
         time.sleep(0.02)
     proc.kill()
     raise AssertionError(f"no {k} touches within {timeout} s")
@@ -130,7 +133,8 @@ def test_ctrl_c_stops_the_robot_then_saves(tmp_path: Path) -> None:
     assert _committed(db) == 8
 
 
-def test_session_halts_the_robot_on_keyboard_interrupt(tmp_path: Path) -> None:
+def test_session_halts_the_robot_on_keyboard_interrupt(tmp_path: Path,
+                                                       monkeypatch: pytest.MonkeyPatch) -> None:
     """In-process: the interrupt lands inside a touch (an indicator read); the robot
     gets a stop before the exception leaves the session, nothing half-made is stored."""
     from rig.config import load_rig
@@ -146,19 +150,19 @@ def test_session_halts_the_robot_on_keyboard_interrupt(tmp_path: Path) -> None:
         reads = {"n": 0}
         real_read, real_stop = dev.indicator.read, dev.robot.stop
 
-        def read(*a, **k):  # type: ignore[no-untyped-def]
+        def read(timeout: float = 1.0) -> Reading:
             reads["n"] += 1
             if reads["n"] == 30:
                 calls.append("interrupt")
                 raise KeyboardInterrupt
-            return real_read(*a, **k)
+            return real_read(timeout)
 
         def stop() -> None:
             calls.append("stop")
             real_stop()
 
-        dev.indicator.read = read  # type: ignore[method-assign]
-        dev.robot.stop = stop  # type: ignore[method-assign]
+        monkeypatch.setattr(dev.indicator, "read", read)
+        monkeypatch.setattr(dev.robot, "stop", stop)
         store = SessionStore(tmp_path / "s.sqlite")
         s = Session(dev.indicator, dev.robot, program, store, speed=rig.limits.speed_max)
         try:
@@ -167,6 +171,6 @@ def test_session_halts_the_robot_on_keyboard_interrupt(tmp_path: Path) -> None:
         except KeyboardInterrupt:
             pass
         assert calls == ["interrupt", "stop"] and s.interrupted
-        assert not dev.robot.twin.moving  # type: ignore[attr-defined]
+        assert not twin_of(dev.robot).moving
         n = len(store.records())
         assert 0 < n < len(program)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -27,10 +28,11 @@ def test_devices_against_the_emulators(capsys: pytest.CaptureFixture[str]) -> No
     (lambda t: t.replace("  driver: serial-mitutoyo\n", ""), "indicator: missing key 'driver'"),
     (lambda t: t.replace("[-170, 170], [-120, 90]", "[-170, 170]"), "six [min, max]"),
 ])
-def test_bad_rig_yaml_is_one_line_before_any_device(tmp_path: Path, edit: object, match: str,
+def test_bad_rig_yaml_is_one_line_before_any_device(tmp_path: Path, edit: Callable[[str], str],
+                                                    match: str,
                                                     capsys: pytest.CaptureFixture[str]) -> None:
     rig = tmp_path / "rig.yaml"
-    rig.write_text(edit((RIGS / "emulated.yaml").read_text()))  # type: ignore[operator]
+    rig.write_text(edit((RIGS / "emulated.yaml").read_text()))
     code = main(["devices", "--rig", str(rig)])
     err = capsys.readouterr().err
     assert code == 2

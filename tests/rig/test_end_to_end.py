@@ -31,17 +31,17 @@ import yaml
 from rich.console import Console
 
 from calib.fit import fit_lm
-from calib.gauge import load_gauge
+from calib.gauge import Gauge, load_gauge
 from calib.identifiability import consistent, weighted_jacobian
 from calib.problem import Problem
-from calib.robot import load_robot
+from calib.robot import Robot, load_robot
 from calib.samples import Samples, load_samples
 from rig.cli import main as dialcal
 from rig.config import load_rig
 from rig.runner import plan, run
 from rig.store import SessionStore
-from sim.twin import draw_truth, load_profile
-from tests.conftest import ROOT
+from sim.twin import TwinProfile, draw_truth, load_profile
+from tests.conftest import ROOT, part
 
 _spec = importlib.util.spec_from_file_location("simulate_session",
                                                ROOT / "scripts" / "simulate_session.py")
@@ -66,7 +66,8 @@ def _rig(tmp: Path, compliance: bool) -> Path:
     return tmp / "rig.yaml"
 
 
-def _noise_floor(nominal, gauge, profile, seed: int, test: Samples) -> float:  # type: ignore[no-untyped-def]
+def _noise_floor(nominal: Robot, gauge: Gauge, profile: TwinProfile, seed: int,
+                 test: Samples) -> float:
     """RMS (mm) of one touch's residual from the twin's random effects alone."""
     truth = draw_truth(nominal, gauge, profile, seed)
     prob = Problem(nominal, gauge, test)
@@ -80,7 +81,7 @@ def _noise_floor(nominal, gauge, profile, seed: int, test: Samples) -> float:  #
                          + np.mean(np.sum((grad * 1e3) ** 2, axis=1))))
 
 
-def _leverage(nominal, gauge, train: Samples, test: Samples, sigma: float  # type: ignore[no-untyped-def]
+def _leverage(nominal: Robot, gauge: Gauge, train: Samples, test: Samples, sigma: float
               ) -> np.ndarray:
     """h (N_test,) = j P j^T per test touch, rows per ``sigma`` m, P the training
     posterior (prior included) at the LM fit."""
@@ -126,7 +127,7 @@ def test_session_then_calibration(tmp_path: Path, compliance: bool) -> None:
     rejected = {e["sample_id"] for e in report["screening"]["rejected_test"]}
     test = samples.subset((samples.split == "test") & ~np.isin(samples.sample_id,
                                                                list(rejected)))
-    train = samples.subset(samples.split == "train")
+    train = part(samples, "train")
     train = train.subset(~np.isin(train.sample_id, [e["sample_id"] for e in
                                                    report["screening"]["rejected_train"]]))
     floor = _noise_floor(nominal, gauge, load_profile(rig.twin["profile"] if not compliance

@@ -14,19 +14,19 @@ from pathlib import Path
 import numpy as np
 import pexpect
 
-from calib.gauge import load_gauge
-from calib.robot import load_robot
+from calib.gauge import Gauge, load_gauge
+from calib.robot import Robot, load_robot
 from rig.config import load_rig
 from rig.devices import rig_devices
 from rig.jog import Jog
-from rig.program import generate_program, save_program
+from rig.program import Program, generate_program, save_program
 from rig.store import SessionStore, TouchRecord
 from tests.conftest import GAUGES, ROBOT, ROOT
 
 RIG = ROOT / "configs" / "rigs" / "twin.yaml"
 
 
-def _program(tmp: Path):  # type: ignore[no-untyped-def]
+def _program(tmp: Path) -> tuple[Robot, Gauge, Program]:
     nominal, gauge = load_robot(ROBOT), load_gauge(GAUGES / "plate_block_angles.yaml")
     return nominal, gauge, generate_program(nominal, gauge, 3, seed=2, faces=["plate"],
                                             per_face=20)
@@ -64,7 +64,7 @@ def test_jog_keys_move_refuse_and_capture(tmp_path: Path) -> None:
         assert "reading" in jog.status() and "q_deg" in jog.status()
         recs = store.records()
         assert len(recs) == 1 and recs[0].status == "ok" and recs[0].flags == ("manual",)
-        assert abs(recs[0].reading - readings[-1]) < 5e-5  # type: ignore[operator]
+        assert recs[0].reading is not None and abs(recs[0].reading - readings[-1]) < 5e-5
         assert jog.key("q") == "quit" and jog.done
 
 

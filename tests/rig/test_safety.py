@@ -8,29 +8,31 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from calib.gauge import load_gauge
-from calib.kinematics import chain
-from calib.robot import load_robot
+from calib.gauge import Gauge, load_gauge
+from calib.kinematics import FloatArray, chain
+from calib.robot import Robot, load_robot
+from drivers.base import Reading
 from drivers.errors import DeviceError, LinkLost, SafetyError
 from rig.config import load_rig
 from rig.devices import rig_devices
 from rig.jog import Jog
-from rig.program import generate_program
+from rig.program import Program, generate_program
 from rig.safety import Workspace
 from rig.session import Session
 from rig.store import SessionStore
-from tests.conftest import GAUGES, ROBOT, ROOT
+from tests.conftest import GAUGES, ROBOT, ROOT, twin_of
 
 RIG = ROOT / "configs" / "rigs" / "twin.yaml"
 
 
 @pytest.fixture(scope="module")
-def setup():  # type: ignore[no-untyped-def]
+def setup() -> tuple[Robot, Gauge, Program]:
     nominal, gauge = load_robot(ROBOT), load_gauge(GAUGES / "plate_block_angles.yaml")
     return nominal, gauge, generate_program(nominal, gauge, 5, seed=8, per_face=25)
 
 
-def test_workspace_refuses_before_any_motion(tmp_path: Path, setup) -> None:  # type: ignore[no-untyped-def]
+def test_workspace_refuses_before_any_motion(tmp_path: Path, setup: tuple[Robot, Gauge, Program],
+                                             monkeypatch: pytest.MonkeyPatch) -> None:
     nominal, gauge, program = setup
     rig = load_rig(RIG)
     # a box whose floor is above the faces: every approach must be refused
@@ -39,11 +41,11 @@ def test_workspace_refuses_before_any_motion(tmp_path: Path, setup) -> None:  # 
         sent: list[np.ndarray] = []
         real = dev.robot._send_target
 
-        def record(q, speed, accel):  # type: ignore[no-untyped-def]
+        def record(q: FloatArray, speed: FloatArray, accel: FloatArray) -> None:
             sent.append(np.array(q))
             real(q, speed, accel)
 
-        dev.robot._send_target = record  # type: ignore[method-assign]
+        monkeypatch.setattr(dev.robot, "_send_target", record)
         store = SessionStore(tmp_path / "s.sqlite")
         s = Session(dev.indicator, dev.robot, program.touches[:1], store,
                     speed=rig.limits.speed_max, workspace=box, nominal=nominal)
@@ -66,20 +68,21 @@ def test_workspace_refuses_before_any_motion(tmp_path: Path, setup) -> None:  # 
         assert abs(z - z0 - 0.040) < 1e-5 and z < 1.6
 
 
-def test_a_dead_indicator_stops_the_session(tmp_path: Path, setup) -> None:  # type: ignore[no-untyped-def]
+def test_a_dead_indicator_stops_the_session(tmp_path: Path, setup: tuple[Robot, Gauge, Program],
+                                            monkeypatch: pytest.MonkeyPatch) -> None:
     _, _, program = setup
     rig = load_rig(RIG)
     with rig_devices(rig) as dev:
         real = dev.indicator.read
         calls = {"n": 0}
 
-        def read(*a, **k):  # type: ignore[no-untyped-def]
+        def read(timeout: float = 1.0) -> Reading:
             calls["n"] += 1
             if calls["n"] > 12:
                 raise LinkLost("indicator: port gone")
-            return real(*a, **k)
+            return real(timeout)
 
-        dev.indicator.read = read  # type: ignore[method-assign]
+        monkeypatch.setattr(dev.indicator, "read", read)
         store = SessionStore(tmp_path / "s.sqlite")
         s = Session(dev.indicator, dev.robot, program, store, speed=rig.limits.speed_max)
         with pytest.raises(DeviceError, match="3 touches in a row"):
@@ -87,11 +90,13 @@ def test_a_dead_indicator_stops_the_session(tmp_path: Path, setup) -> None:  # t
         recs = store.records()
         assert [r.status for r in recs][-3:] == ["fault"] * 3
         assert all("LinkLost" in r.flags for r in recs[-3:])
-        assert not dev.robot.twin.moving  # type: ignore[attr-defined]
+        assert not twin_of(dev.robot).moving
         assert len(recs) < len(program)
 
 
-def test_contact_before_the_approach_aborts_the_touch(tmp_path: Path, setup) -> None:  # type: ignore[no-untyped-def]
+def test_contact_before_the_approach_aborts_the_touch(
+        tmp_path: Path, setup: tuple[Robot, Gauge, Program],
+        monkeypatch: pytest.MonkeyPatch) -> None:
     """A reading at the stand-off (10 mm before the face) is an unexpected contact: the
     touch is aborted and recorded as such, no approach is made, the session goes on."""
     _, _, program = setup
@@ -99,14 +104,14 @@ def test_contact_before_the_approach_aborts_the_touch(tmp_path: Path, setup) -> 
     with rig_devices(rig) as dev:
         real = dev.indicator.read
 
-        def read(*a, **k):  # type: ignore[no-untyped-def]
-            r = real(*a, **k)
+        def read(timeout: float = 1.0) -> Reading:
+            r = real(timeout)
             return type(r)(r.value + 0.002, r.host_time, r.raw, r.device_time)
 
-        dev.indicator.read = read  # type: ignore[method-assign]
+        monkeypatch.setattr(dev.indicator, "read", read)
         store = SessionStore(tmp_path / "s.sqlite")
         Session(dev.indicator, dev.robot, program.touches[:2], store,
                 speed=rig.limits.speed_max).run()
         recs = store.records()
         assert [r.status for r in recs] == ["unexpected contact"] * 2
-        assert all(abs(r.reading - 0.002) < 1e-4 for r in recs)  # type: ignore[operator]
+        assert all(r.reading is not None and abs(r.reading - 0.002) < 1e-4 for r in recs)

@@ -45,7 +45,7 @@ def test_session_commits_every_touch_once_and_resumes(tmp_path: Path) -> None:
     assert store.meta()["rig"] == rig.text
     ok = [r for r in store.records() if r.status == "ok"]
     for r in ok:
-        assert 0.003 <= r.reading <= 0.008 and r.raw  # type: ignore[operator]
+        assert r.reading is not None and 0.003 <= r.reading <= 0.008 and r.raw
     s = store.export_samples(tmp_path / "samples.csv", n_test=2)
     back = load_samples(tmp_path / "samples.csv")
     np.testing.assert_allclose(back.q, s.q, atol=1e-9)

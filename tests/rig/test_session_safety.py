@@ -40,7 +40,7 @@ from calib.errors import DataError
 from calib.gauge import load_gauge
 from calib.robot import load_robot
 from rig.program import generate_program, save_program
-from tests.conftest import GAUGES, ROBOT, ROOT
+from tests.conftest import GAUGES, ROBOT, ROOT, twin_of
 from tests.rig.test_bad_config import _no_devices, jam
 from tests.rig.test_crash import RIG, SCRIPT, _committed, _start
 
@@ -332,8 +332,9 @@ class _Stops:
 
 
 @pytest.mark.parametrize("failure", ["store", "progress"])
-def test_any_exception_leaving_a_session_halts_the_robot(tmp_path: Path,
-                                                         failure: str) -> None:
+def test_any_exception_leaving_a_session_halts_the_robot(tmp_path: Path, failure: str,
+                                                         monkeypatch: pytest.MonkeyPatch
+                                                         ) -> None:
     """A store that cannot take a touch (sqlite3.DatabaseError, as a damaged file
     gives) or a failing progress callback: the robot is stopped before the exception
     leaves the session; the store error becomes one DataError line."""
@@ -354,7 +355,7 @@ def test_any_exception_leaving_a_session_halts_the_robot(tmp_path: Path,
                 stops.calls.append("fail")
                 raise sqlite3.DatabaseError("database disk image is malformed")
 
-            store.add = add  # type: ignore[method-assign]
+            monkeypatch.setattr(store, "add", add)
             expected: type[BaseException] = DataError
         else:
             def progress(_rec: Any) -> None:
@@ -367,7 +368,7 @@ def test_any_exception_leaving_a_session_halts_the_robot(tmp_path: Path,
         with pytest.raises(expected) as info:
             s.run()
         assert stops.calls == ["fail", "stop"] and not s.interrupted
-        assert not dev.robot.twin.moving  # type: ignore[attr-defined]
+        assert not twin_of(dev.robot).moving
         if failure == "store":
             assert "touch 0" in str(info.value) and "not saved" in str(info.value)
 

@@ -11,7 +11,7 @@ from calib.synthetic import plan_touches
 from drivers.base import LinkState, limits_from_options
 from drivers.errors import SafetyError
 from drivers.registry import make_indicator, make_robot_link
-from sim.backends import register_twin
+from sim.backends import SimIndicator, register_twin
 from sim.touch import standoff
 from tests.sim.test_twin import _twin
 
@@ -44,7 +44,7 @@ def test_sim_backends_move_touch_and_read_on_sim_time() -> None:
     with ind:
         r = ind.read()
     assert 0.003 <= r.value <= 0.008 and b"contact" in r.raw
-    assert ind.last_status == "contact"  # type: ignore[attr-defined]
+    assert isinstance(ind, SimIndicator) and ind.last_status == "contact"
     assert link.move_to(so[0], np.radians(60)).reached
     with ind:
         assert abs(ind.read().value) < 1e-5

@@ -9,7 +9,6 @@ from pathlib import Path
 
 import mujoco
 import numpy as np
-import pytest
 import yaml
 
 from calib.clearance import clearance, fixture_boxes, path_clearance
@@ -184,11 +183,11 @@ def test_same_seed_same_readings() -> None:
     assert [r.reading for _, r in a] != [r.reading for _, r in c]
 
 
-def test_the_truth_is_written_for_evaluation(tmp_path: pytest.TempPathFactory) -> None:
+def test_the_truth_is_written_for_evaluation(tmp_path: Path) -> None:
     from calib.robot import load_robot
 
     twin = _twin()
-    rob, faces = twin.write_truth(tmp_path)  # type: ignore[arg-type]
+    rob, faces = twin.write_truth(tmp_path)
     truth = load_robot(rob)
     np.testing.assert_allclose(truth.kin_vector(), twin.truth.robot.kin_vector(), atol=1e-9)
     assert "plate" in faces.read_text()
