@@ -26,7 +26,8 @@ def _files() -> list[Path]:
 
 
 def _number(node: ast.AST) -> float | None:
-    if isinstance(node, ast.Constant) and type(node.value) in (int, float):
+    if isinstance(node, ast.Constant) and isinstance(node.value, (int, float)) \
+            and not isinstance(node.value, bool):
         return float(node.value)
     return None
 
@@ -37,7 +38,7 @@ def _literals(path: Path) -> list[tuple[int, str]]:
     for node in ast.walk(ast.parse(path.read_text())):
         v = _number(node)
         if v is not None and any(abs(v - t) < 1e-12 for t in (0.0127, 12.7, 0.022, 22.0)):
-            out.append((node.lineno, repr(v)))
+            out.append((getattr(node, "lineno", 0), repr(v)))
         if isinstance(node, ast.Tuple) and len(node.elts) == 2:
             pair = tuple(_number(e) for e in node.elts)
             if pair in ((0.003, 0.008), (3.0, 8.0)):
@@ -62,7 +63,9 @@ def test_the_definitions_agree() -> None:
 
     assert INDICATOR_TRAVEL == pytest.approx(0.0127, abs=1e-12)     # 0.5 in
     assert DEFAULT_RANGE_MM[1] == pytest.approx(12.7, abs=1e-9)
-    assert Tool.__dataclass_fields__["range"].default[1] == pytest.approx(0.0127, abs=1e-12)
+    default_range = Tool.__dataclass_fields__["range"].default
+    assert isinstance(default_range, tuple)
+    assert default_range[1] == pytest.approx(0.0127, abs=1e-12)
     assert PLUNGER_RANGE == INDICATOR_TRAVEL
     assert inspect.signature(SerialIndicator).parameters["range_m"].default[1] == \
         INDICATOR_TRAVEL
