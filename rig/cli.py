@@ -15,6 +15,7 @@ import os
 import sys
 import time
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, NoReturn
 
@@ -51,6 +52,16 @@ SYNTH_FILES = ("samples.csv", "true_robot.yaml", "true_faces.yaml")
 """What ``synth`` writes into --out."""
 EXIT_REJECTED = 3
 """Exit status of a fit that is not a usable calibration (2 is bad input)."""
+COMPARE_METHOD = "sckf+lm"
+"""Whose result ``compare`` writes as robot_calibrated.yaml unless told otherwise."""
+COMPARE_NOISE_MM = 0.005
+"""The residual noise per touch all compared methods weight with by default, mm."""
+DEFAULT_RTOL = 1e-6
+"""Relative singular-value tolerance of the rank (see :data:`RTOL_RANGE`)."""
+DEFAULT_PRIOR = {"length_mm": 1.0, "angle_deg": 0.1, "gain_ppm": 200.0}
+"""Default prior sigmas: D-H and tool lengths (mm), D-H angles (deg), the gain (ppm)."""
+DEFAULT_REJECT_SIGMA = 6.0
+"""Default gross-error threshold of the screening, robust sigmas (0 keeps all)."""
 console = Console(highlight=False)
 
 
@@ -213,33 +224,33 @@ def _split(samples: Samples, seed: int, path: str | Path = "samples"
             f"seeded: {int(np.sum(split == 'test'))} of {len(samples)} held out (seed {seed})")
 
 
-def _screen(args: argparse.Namespace, problem: Problem, test: Samples
+def _screen(reject_sigma: float, loss: str, problem: Problem, test: Samples
             ) -> tuple[Problem, Samples, dict[str, Any]]:
     """Gross-error screening of the training touches (and the held-out ones against the
     screened fit); prints what was rejected and why, returns what the report keeps."""
     from calib.fit import screen_outliers
 
-    info: dict[str, Any] = {"reject_sigma": args.reject_sigma, "rejected_train": [],
+    info: dict[str, Any] = {"reject_sigma": reject_sigma, "rejected_train": [],
                             "rejected_test": []}
-    if not args.reject_sigma or args.reject_sigma <= 0:
+    if not reject_sigma or reject_sigma <= 0:
         return problem, test, info
     with console.status("screening for gross errors ..."):
-        sc = screen_outliers(problem, threshold=args.reject_sigma, loss=args.loss)
+        sc = screen_outliers(problem, threshold=reject_sigma, loss=loss)
     clean = problem.with_samples(sc.kept)
     info["robust_sigma_mm"] = sc.sigma_m * 1e3
     info["rejected_train"] = [{"sample_id": i, "residual_mm": r, "score": z}
                               for i, r, z in sc.rejected]
     if len(test):
-        fit = fit_lm(clean, noise="auto", loss=args.loss)
+        fit = fit_lm(clean, noise="auto", loss=loss)
         r = clean.with_samples(test).residuals(fit.x)
-        bad = np.abs(r) > args.reject_sigma * sc.sigma_m
+        bad = np.abs(r) > reject_sigma * sc.sigma_m
         info["rejected_test"] = [{"sample_id": str(test.sample_id[k]),
                                   "residual_mm": float(r[k] * 1e3)} for k in np.flatnonzero(bad)]
         test = test.subset(~bad)
     for key, what in (("rejected_train", "training"), ("rejected_test", "held-out")):
         for e in info[key]:
             console.print(f"[yellow]rejected[/yellow] {what} touch {e['sample_id']}: residual "
-                          f"{e['residual_mm']:+.4f} mm, over {args.reject_sigma:g} robust "
+                          f"{e['residual_mm']:+.4f} mm, over {reject_sigma:g} robust "
                           f"sigma ({sc.sigma_m * 1e3:.4f} mm) — a gross error (e.g. off a "
                           "face's edge)")
     return clean, test, info
@@ -265,31 +276,48 @@ def print_identifiability(ident: Identifiability, warnings: list[str]) -> None:
 
 
 def _prior(args: argparse.Namespace) -> Prior:
-    for key in ("prior_length_mm", "prior_angle_deg", "prior_gain_ppm"):
-        if not getattr(args, key) > 0:
+    return prior_of(args.prior_length_mm, args.prior_angle_deg, args.prior_gain_ppm)
+
+
+def prior_of(length_mm: float, angle_deg: float, gain_ppm: float) -> Prior:
+    """The prior of the fit from its sigmas in file units: lengths in mm, angles in deg,
+    the indicator gain in ppm (each > 0, else a DataError naming the option)."""
+    given = {"prior_length_mm": length_mm, "prior_angle_deg": angle_deg,
+             "prior_gain_ppm": gain_ppm}
+    for key, value in given.items():
+        if not value > 0:
             raise DataError(f"--{key.replace('_', '-')}: expected a positive number, "
-                            f"got {getattr(args, key)}")
-    return Prior(length=args.prior_length_mm / 1000.0,
-                 angle=float(np.radians(args.prior_angle_deg)),
-                 gain=args.prior_gain_ppm * 1e-6)
+                            f"got {value}")
+    return Prior(length=length_mm / 1000.0, angle=float(np.radians(angle_deg)),
+                 gain=gain_ppm * 1e-6)
 
 
 def _load(args: argparse.Namespace) -> tuple[Robot, Any, Samples]:
-    robot = load_robot(args.robot)
-    gauge = load_gauge(args.gauge)
+    return _load_files(args.robot, args.gauge, args.samples)
+
+
+def _load_files(robot_path: str | Path, gauge_path: str | Path, samples_path: str | Path
+                ) -> tuple[Robot, Any, Samples]:
+    robot = load_robot(robot_path)
+    gauge = load_gauge(gauge_path)
     # checked against both here, where the CSV's line numbers are still known
-    samples = load_samples(args.samples, robot=robot, gauge=gauge)
+    samples = load_samples(samples_path, robot=robot, gauge=gauge)
     return robot, gauge, samples
 
 
 def _refuse_overwriting_inputs(args: argparse.Namespace, outputs: Sequence[str]) -> None:
+    inputs = {k: getattr(args, k, None) for k in ("robot", "gauge", "samples", "truth")}
+    _refuse_overwriting(args.out, inputs, outputs)
+
+
+def _refuse_overwriting(out: str | Path, inputs: dict[str, str | Path | None],
+                        outputs: Sequence[str]) -> None:
     """A DataError when an input file (--robot, --gauge, --samples, --truth) is one of
     the files the command writes into --out (resolved paths compared): the run would
     overwrite, or rename aside, its own input."""
-    out = Path(args.out)
+    out = Path(out)
     written = {(out / name).resolve(): name for name in outputs}
-    for option in ("robot", "gauge", "samples", "truth"):
-        given = getattr(args, option, None)
+    for option, given in inputs.items():
         if given and Path(given).resolve() in written:
             raise DataError(f"--{option} {given} is {written[Path(given).resolve()]}, a file "
                             f"this command writes into --out {out}: it would overwrite its "
@@ -356,7 +384,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     train, test, split_text = _split(samples, args.seed, args.samples)
     noise = args.noise_mm if args.noise_mm == "auto" else float(args.noise_mm) / 1000.0
     problem = Problem(robot, gauge, train, prior=_prior(args))
-    problem, test, screening = _screen(args, problem, test)
+    problem, test, screening = _screen(args.reject_sigma, args.loss, problem, test)
     train = problem.samples
     test_problem = problem.with_samples(test)
     ident = analyse(problem, rtol=args.rtol)
@@ -409,34 +437,81 @@ def _tell(status: int, out: str | Path, report: dict[str, Any]) -> None:
           "robot_calibrated.yaml", file=sys.stderr)
 
 
+@dataclass(frozen=True)
+class CompareResult:
+    """What :func:`run_compare` did and wrote.
+
+    ``status``: 0, or :data:`EXIT_REJECTED` when the ``method`` fit is not a usable
+    calibration (then no robot_calibrated.yaml). ``report``: what report.json holds
+    (per method: residuals, true and predicted 3-D error, in mm). ``outcomes``: per
+    method, the :class:`calib.compare.Outcome` (fit and evaluation, SI units)."""
+
+    status: int
+    method: str
+    report: dict[str, Any]
+    outcomes: dict[str, Any]
+    out: Path
+
+    @property
+    def chosen(self) -> dict[str, Any]:
+        """The report entry of ``method``, the one asked for."""
+        return dict(self.report["methods"][self.method])
+
+
 def cmd_compare(args: argparse.Namespace) -> int:
     """All seven estimators on one split: tables, report, calibrated robot, .rrd."""
+    methods = None if args.methods is None else [m.strip() for m in args.methods.split(",")]
+    return run_compare(args.robot, args.gauge, args.samples, args.out, truth=args.truth,
+                       methods=methods, method=args.method, noise_mm=args.noise_mm,
+                       loss=args.loss, reject_sigma=args.reject_sigma, rtol=args.rtol,
+                       prior_length_mm=args.prior_length_mm,
+                       prior_angle_deg=args.prior_angle_deg,
+                       prior_gain_ppm=args.prior_gain_ppm, seed=args.seed).status
+
+
+def run_compare(robot_path: str | Path, gauge_path: str | Path, samples_path: str | Path,
+                out: str | Path, *, truth: str | Path | None = None,
+                methods: Sequence[str] | None = None, method: str = COMPARE_METHOD,
+                noise_mm: float = COMPARE_NOISE_MM, loss: str = DEFAULT_LOSS,
+                reject_sigma: float = DEFAULT_REJECT_SIGMA, rtol: float = DEFAULT_RTOL,
+                prior_length_mm: float = DEFAULT_PRIOR["length_mm"],
+                prior_angle_deg: float = DEFAULT_PRIOR["angle_deg"],
+                prior_gain_ppm: float = DEFAULT_PRIOR["gain_ppm"],
+                seed: int = 0) -> CompareResult:
+    """``dialcal compare``: the estimators (``methods``, default all seven) on one split
+    of the samples, screened for gross errors; writes comparison.md, comparison.json,
+    calibration.rrd, report.json and, when the ``method`` fit is usable,
+    robot_calibrated.yaml into ``out``, and prints the tables. Noise in mm, prior sigmas
+    in mm / deg / ppm (as the options). Bad input raises a DataError before any file is
+    written; a rejected fit is ``status`` :data:`EXIT_REJECTED`, not an exception."""
     from rich.progress import Progress
 
     from calib.compare import log_to_rerun, markdown, run_comparison, table_rows
     from calib.estimators import METHODS as ALL
     from calib.rerun_log import RerunObserver, open_recording
 
-    _refuse_overwriting_inputs(args, COMPARE_FILES)
-    methods = list(ALL) if args.methods is None else [m.strip() for m in
-                                                      args.methods.split(",")]
+    _refuse_overwriting(out, {"robot": robot_path, "gauge": gauge_path,
+                              "samples": samples_path, "truth": truth}, COMPARE_FILES)
+    methods = list(ALL) if methods is None else list(methods)
     for m in methods:
         if m not in ALL:
             shown = f"unknown method '{m}'" if m else "an empty method name"
-            raise DataError(f"--methods {args.methods!r}: {shown} (known: {', '.join(ALL)}; "
-                            "leave --methods out for all seven)")
-    if args.method not in methods:
-        raise DataError(f"--method {args.method} must be one of the compared methods")
-    robot, gauge, samples = _load(args)
-    truth = load_robot(args.truth) if args.truth else None
-    train, test, split_text = _split(samples, args.seed, args.samples)
-    problem = Problem(robot, gauge, train, prior=_prior(args), noise=args.noise_mm / 1000.0)
-    problem, test, screening = _screen(args, problem, test)
+            raise DataError(f"--methods {','.join(methods)!r}: {shown} (known: "
+                            f"{', '.join(ALL)}; leave --methods out for all seven)")
+    if method not in methods:
+        raise DataError(f"--method {method} must be one of the compared methods")
+    robot, gauge, samples = _load_files(robot_path, gauge_path, samples_path)
+    true_robot = load_robot(truth) if truth else None
+    train, test, split_text = _split(samples, seed, samples_path)
+    problem = Problem(robot, gauge, train, prior=prior_of(prior_length_mm, prior_angle_deg,
+                                                          prior_gain_ppm),
+                      noise=noise_mm / 1000.0)
+    problem, test, screening = _screen(reject_sigma, loss, problem, test)
     train = problem.samples
     test_problem = problem.with_samples(test)
-    ident = analyse(problem, rtol=args.rtol)
+    ident = analyse(problem, rtol=rtol)
     print_identifiability(ident, warnings_for(problem, ident))
-    out = Path(args.out)
+    out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     # every output goes to a temporary file renamed at the end: an interrupted run
     # leaves the previous complete results (recording, tables, report) untouched
@@ -453,9 +528,9 @@ def cmd_compare(args: argparse.Namespace) -> int:
                 for m in methods:
                     progress(m)
                     outcomes.update(run_comparison(
-                        problem, test_problem, ident, [m], seed=args.seed, truth=truth,
-                        workspace_q=workspace_poses(robot, 500, seed=args.seed),
-                        observer=RerunObserver(rec), loss=args.loss))
+                        problem, test_problem, ident, [m], seed=seed, truth=true_robot,
+                        workspace_q=workspace_poses(robot, 500, seed=seed),
+                        observer=RerunObserver(rec), loss=loss))
                     bar.advance(task)
             log_to_rerun(rec, outcomes, test_problem)
             rec.flush()
@@ -465,14 +540,13 @@ def cmd_compare(args: argparse.Namespace) -> int:
         md = markdown(rows)
         entries = {m: method_entry(problem, o.fit, o.evaluation) for m, o in outcomes.items()}
         report = build_report(problem, ident, entries, inputs_block(
-            args.robot, args.gauge, args.samples, len(train), len(test), split_text))
+            robot_path, gauge_path, samples_path, len(train), len(test), split_text))
         report["screening"] = screening
         with replacing(out / "comparison.md") as md_tmp, \
                 replacing(out / "comparison.json") as json_tmp:
             md_tmp.write_text(md)
             json_tmp.write_text(to_json(rows))
-            status = _write(out, problem, outcomes[args.method].fit, report, args.method,
-                            quiet=True)
+            status = _write(out, problem, outcomes[method].fit, report, method, quiet=True)
     console.print(md)
     console.print(f"wrote {out / 'comparison.md'}, {out / 'comparison.json'} and "
                   f"{out / 'calibration.rrd'} (open it with: rerun {out / 'calibration.rrd'})")
@@ -483,9 +557,10 @@ def cmd_compare(args: argparse.Namespace) -> int:
     if bounded:
         console.print(f"[yellow]at the search-box bound:[/yellow] {', '.join(bounded)} "
                       "(see the table)")
-    print_downweighted(entries[args.method]["loss"])
+    print_downweighted(entries[method]["loss"])
     _tell(status, out, report)
-    return status
+    return CompareResult(status=status, method=method, report=report, outcomes=outcomes,
+                         out=out)
 
 
 def cmd_devices(args: argparse.Namespace) -> int:
@@ -643,17 +718,20 @@ def build_parser() -> argparse.ArgumentParser:
         sp.add_argument("--robot", required=True, help="nominal robot YAML")
         sp.add_argument("--gauge", required=True, help="gauge YAML")
         sp.add_argument("--samples", required=True, help="samples CSV")
-        sp.add_argument("--rtol", type=rtol, default=1e-6,
+        sp.add_argument("--rtol", type=rtol, default=DEFAULT_RTOL,
                         help="relative singular-value tolerance for the rank, "
                         f"{RTOL_RANGE[0]:g}..{RTOL_RANGE[1]:g} (default 1e-6)")
-        sp.add_argument("--prior-length-mm", type=prior_length_mm, default=1.0,
+        sp.add_argument("--prior-length-mm", type=prior_length_mm,
+                        default=DEFAULT_PRIOR["length_mm"],
                         help="prior sigma of D-H and tool lengths, mm, "
                         f"{PRIOR_LENGTH_RANGE_MM[0]:g}..{PRIOR_LENGTH_RANGE_MM[1]:g} (default 1)")
-        sp.add_argument("--prior-angle-deg", type=prior_angle_deg, default=0.1,
+        sp.add_argument("--prior-angle-deg", type=prior_angle_deg,
+                        default=DEFAULT_PRIOR["angle_deg"],
                         help="prior sigma of D-H angles, deg, "
                         f"{PRIOR_ANGLE_RANGE_DEG[0]:g}..{PRIOR_ANGLE_RANGE_DEG[1]:g} "
                         "(default 0.1)")
-        sp.add_argument("--prior-gain-ppm", type=prior_gain_ppm, default=200.0,
+        sp.add_argument("--prior-gain-ppm", type=prior_gain_ppm,
+                        default=DEFAULT_PRIOR["gain_ppm"],
                         help="prior sigma of the indicator span error, ppm, "
                         f"{PRIOR_GAIN_RANGE_PPM[0]:g}..{PRIOR_GAIN_RANGE_PPM[1]:g} "
                         "(default 200)")
@@ -670,7 +748,7 @@ def build_parser() -> argparse.ArgumentParser:
         sp.add_argument("--out", required=True, type=out_dir, help="output folder")
         sp.add_argument("--truth",
                         help="TRUE robot YAML (synthetic data / twin) for true 3-D error")
-        sp.add_argument("--reject-sigma", type=non_negative, default=6.0,
+        sp.add_argument("--reject-sigma", type=non_negative, default=DEFAULT_REJECT_SIGMA,
                         help="reject touches whose leave-one-out residual exceeds this many "
                         "robust sigmas, one at a time, at most 5%% (0 = keep all; "
                         "default 6)")
@@ -694,9 +772,9 @@ def build_parser() -> argparse.ArgumentParser:
     m = sub.add_parser("compare", help="run the seven estimators of the paper side by side")
     fitting(m)
     m.add_argument("--methods", help="comma-separated subset (default: all seven)")
-    m.add_argument("--method", default="sckf+lm",
-                   help="whose result becomes robot_calibrated.yaml (default sckf+lm)")
-    m.add_argument("--noise-mm", type=noise_mm, default=0.005,
+    m.add_argument("--method", default=COMPARE_METHOD,
+                   help=f"whose result becomes robot_calibrated.yaml (default {COMPARE_METHOD})")
+    m.add_argument("--noise-mm", type=noise_mm, default=COMPARE_NOISE_MM,
                    help="residual noise all methods weight with, mm (default 0.005)")
     m.add_argument("--seed", type=seed, default=0, help="seed of the split and the methods")
     m.set_defaults(func=cmd_compare)
@@ -745,4 +823,4 @@ if __name__ == "__main__":
     raise SystemExit(main())
 
 
-__all__ = ["main"]
+__all__ = ["COMPARE_METHOD", "CompareResult", "main", "run_compare"]

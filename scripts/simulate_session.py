@@ -31,8 +31,7 @@ from rich.console import Console
 from calib.errors import DialcalError
 from calib.gauge import load_gauge
 from calib.robot import load_robot
-from rig.cli import _Parser, count
-from rig.cli import main as dialcal
+from rig.cli import COMPARE_METHOD, CompareResult, _Parser, count, run_compare
 from rig.cli import seed as seed_type
 from rig.config import load_rig
 from rig.runner import (
@@ -117,12 +116,11 @@ def _job(args: argparse.Namespace, out: Path, held: Held, again: str) -> int:
         return 1
     console.print(f"exported {len(result.samples)} touches to {out / 'samples.csv'}; "
                   f"truth (evaluation only) in {result.truth}\n")
-    rc = dialcal(["compare", "--robot", str(robot_path), "--gauge", str(gauge_path),
-                  "--samples", str(out / "samples.csv"), "--truth", str(result.truth),
-                  "--out", str(out)])
-    if rc == 0:
-        summary(out, result.counts, result.sim_time, result.wall)
-    return rc
+    cal = run_compare(robot_path, gauge_path, out / "samples.csv", out, truth=result.truth,
+                      method=COMPARE_METHOD)
+    if cal.status == 0:
+        summary(cal, result.counts, result.sim_time, result.wall)
+    return cal.status
 
 
 DEFAULT_RIG = str(ROOT / "configs" / "rigs" / "twin.yaml")
@@ -143,22 +141,23 @@ def _resume_cmd(args: argparse.Namespace) -> str:
     return " ".join([run_script(), *(quoted(w) for w in words)])
 
 
-def summary(out: Path, counts: dict[str, int], sim_time: float | None, wall: float) -> None:
-    """The closing lines: what the session gave and what the calibration achieved."""
+def summary(cal: CompareResult, counts: dict[str, int], sim_time: float | None,
+            wall: float) -> None:
+    """The closing lines: what the session gave and what the calibration (the method
+    ``cal`` was asked for) achieved."""
     import json
 
-    report = json.loads((out / "report.json").read_text())
-    m = report["methods"]["sckf+lm"]
+    out, m = cal.out, cal.chosen
     res, true = m["residuals"], m["true_error"]["test_touches"]
     pred = m["predicted_error"]["test_touches"]
-    scr = report.get("screening", {})
+    scr = cal.report.get("screening", {})
     n_rej = len(scr.get("rejected_train", [])) + len(scr.get("rejected_test", []))
     console.rule("[bold]summary[/bold]")
     console.print(f"session: {counts.get('ok', 0)} good of {sum(counts.values())} touches "
                   f"({json.dumps(counts)}), {sim_time or 0:.0f} s of cell time, "
                   f"{wall:.0f} s wall; {n_rej} rejected as gross errors")
     console.print(f"held-out residual RMSE: {res['before']['test']['rmse_mm']:.4f} mm before"
-                  f" -> {res['after']['test']['rmse_mm']:.4f} mm after (SCKF+LM, "
+                  f" -> {res['after']['test']['rmse_mm']:.4f} mm after ({cal.method.upper()}, "
                   f"{res['after']['test']['n']} touches)")
     console.print(f"true 3-D error at the held-out touch poses (aligned): "
                   f"{true['before']['aligned_rms_mm']:.3f} mm -> "

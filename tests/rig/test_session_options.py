@@ -26,6 +26,7 @@ import yaml
 from calib.errors import ConfigError, DialcalError
 from calib.gauge import load_gauge
 from calib.robot import load_robot
+from rig.cli import CompareResult
 from rig.program import load_program
 from tests.conftest import GAUGES, ROBOT, ROOT
 from tests.rig.test_bad_config import _no_devices, jam
@@ -179,15 +180,13 @@ def test_the_main_jobs_summary_names_a_review_command_that_works_anywhere(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     """U1: the closing summary said ``.venv/bin/dialcal review ...``, which works only
     from the repository; it names the repository's ``run`` (absolute from elsewhere)."""
-    import json
-
     err = {"aligned_rms_mm": 0.1}
     split = {"rmse_mm": 0.01, "n": 28}
-    (tmp_path / "report.json").write_text(json.dumps({"methods": {"sckf+lm": {
+    report = {"methods": {"sckf+lm": {
         "residuals": {"before": {"test": split}, "after": {"test": split}},
         "true_error": {"test_touches": {"before": err, "after": err}},
-        "predicted_error": {"test_touches": err}}}}))
-    demo.summary(tmp_path, {"ok": 80}, 320.0, 30.0)
+        "predicted_error": {"test_touches": err}}}}
+    demo.summary(CompareResult(0, "sckf+lm", report, {}, tmp_path), {"ok": 80}, 320.0, 30.0)
     printed = " ".join(capsys.readouterr().out.split())
     run = "./run" if Path.cwd().resolve() == ROOT else shlex.quote(str(ROOT / "run"))
     assert f"(see: {run} review {shlex.quote(str(tmp_path / 'session.rrd'))})" in printed
