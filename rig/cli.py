@@ -17,7 +17,7 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, NoReturn
+from typing import Any, Literal, NoReturn
 
 import numpy as np
 import yaml
@@ -171,7 +171,7 @@ def tilt(text: str) -> float:
     return value
 
 
-def _noise(text: str) -> float | str:
+def _noise(text: str) -> float | Literal["auto"]:
     if text == "auto":
         return "auto"
     try:
@@ -305,11 +305,6 @@ def _load_files(robot_path: str | Path, gauge_path: str | Path, samples_path: st
     return robot, gauge, samples
 
 
-def _refuse_overwriting_inputs(args: argparse.Namespace, outputs: Sequence[str]) -> None:
-    inputs = {k: getattr(args, k, None) for k in ("robot", "gauge", "samples", "truth")}
-    _refuse_overwriting(args.out, inputs, outputs)
-
-
 def _refuse_overwriting(out: str | Path, inputs: dict[str, str | Path | None],
                         outputs: Sequence[str]) -> None:
     """A DataError when an input file (--robot, --gauge, --samples, --truth) is one of
@@ -378,29 +373,54 @@ def _print_prediction(args: argparse.Namespace, problem: Problem, ident: Identif
 
 def cmd_calibrate(args: argparse.Namespace) -> int:
     """Fit, evaluate, write report.json and robot_calibrated.yaml."""
-    _refuse_overwriting_inputs(args, RESULT_FILES)
-    robot, gauge, samples = _load(args)
-    truth = load_robot(args.truth) if args.truth else None
-    train, test, split_text = _split(samples, args.seed, args.samples)
-    noise = args.noise_mm if args.noise_mm == "auto" else float(args.noise_mm) / 1000.0
-    problem = Problem(robot, gauge, train, prior=_prior(args))
-    problem, test, screening = _screen(args.reject_sigma, args.loss, problem, test)
+    return run_calibrate(args.robot, args.gauge, args.samples, args.out, truth=args.truth,
+                         method=args.method, noise_mm=args.noise_mm, loss=args.loss,
+                         reject_sigma=args.reject_sigma, rtol=args.rtol,
+                         prior_length_mm=args.prior_length_mm,
+                         prior_angle_deg=args.prior_angle_deg,
+                         prior_gain_ppm=args.prior_gain_ppm, seed=args.seed)
+
+
+def run_calibrate(robot_path: str | Path, gauge_path: str | Path, samples_path: str | Path,
+                  out: str | Path, *, truth: str | Path | None = None, method: str = "lm",
+                  noise_mm: float | Literal["auto"] = "auto", loss: str = DEFAULT_LOSS,
+                  reject_sigma: float = DEFAULT_REJECT_SIGMA, rtol: float = DEFAULT_RTOL,
+                  prior_length_mm: float = DEFAULT_PRIOR["length_mm"],
+                  prior_angle_deg: float = DEFAULT_PRIOR["angle_deg"],
+                  prior_gain_ppm: float = DEFAULT_PRIOR["gain_ppm"],
+                  seed: int = 0) -> int:
+    """``dialcal calibrate``: screen, fit (``method``, LM), evaluate on the held-out
+    touches; writes report.json and, for a usable fit, robot_calibrated.yaml into
+    ``out``. ``noise_mm``: mm per touch or "auto"; prior sigmas in mm / deg / ppm.
+    Returns 0, or :data:`EXIT_REJECTED` for a fit that is not a usable calibration;
+    bad input raises a DataError."""
+    if method not in METHODS:
+        raise DataError(f"--method {method}: expected one of {', '.join(METHODS)}")
+    _refuse_overwriting(out, {"robot": robot_path, "gauge": gauge_path,
+                              "samples": samples_path, "truth": truth}, RESULT_FILES)
+    robot, gauge, samples = _load_files(robot_path, gauge_path, samples_path)
+    true_robot = load_robot(truth) if truth else None
+    train, test, split_text = _split(samples, seed, samples_path)
+    noise = noise_mm if noise_mm == "auto" else float(noise_mm) / 1000.0
+    problem = Problem(robot, gauge, train, prior=prior_of(prior_length_mm, prior_angle_deg,
+                                                          prior_gain_ppm))
+    problem, test, screening = _screen(reject_sigma, loss, problem, test)
     train = problem.samples
     test_problem = problem.with_samples(test)
-    ident = analyse(problem, rtol=args.rtol)
+    ident = analyse(problem, rtol=rtol)
     print_identifiability(ident, warnings_for(problem, ident))
     t0 = time.perf_counter()
-    with console.status(f"fitting ({args.method}) ..."):
-        fit = fit_lm(problem, ident=ident, noise=noise, loss=args.loss)
-    ev = evaluate(problem, test_problem, fit, truth=truth,
-                  workspace_q=workspace_poses(robot, 500, seed=args.seed))
-    methods = {args.method: method_entry(problem, fit, ev)}
+    with console.status(f"fitting ({method}) ..."):
+        fit = fit_lm(problem, ident=ident, noise=noise, loss=loss)
+    ev = evaluate(problem, test_problem, fit, truth=true_robot,
+                  workspace_q=workspace_poses(robot, 500, seed=seed))
+    methods = {method: method_entry(problem, fit, ev)}
     report = build_report(problem, ident, methods, inputs_block(
-        args.robot, args.gauge, args.samples, len(train), len(test), split_text))
+        robot_path, gauge_path, samples_path, len(train), len(test), split_text))
     report["screening"] = screening
-    print_summary(args.method, fit.converged, ev, time.perf_counter() - t0, fit.iterations)
-    print_downweighted(methods[args.method]["loss"])
-    return _write(args.out, problem, fit, report, args.method)
+    print_summary(method, fit.converged, ev, time.perf_counter() - t0, fit.iterations)
+    print_downweighted(methods[method]["loss"])
+    return _write(out, problem, fit, report, method)
 
 
 def print_downweighted(block: dict[str, Any]) -> None:
@@ -823,4 +843,4 @@ if __name__ == "__main__":
     raise SystemExit(main())
 
 
-__all__ = ["COMPARE_METHOD", "CompareResult", "main", "run_compare"]
+__all__ = ["COMPARE_METHOD", "CompareResult", "main", "run_calibrate", "run_compare"]

@@ -90,3 +90,26 @@ def test_dialcal_compare_is_run_compare_with_the_parsed_options(
     rc = main(["compare", "--robot", "r.yaml", "--gauge", "g.yaml", "--samples", "s.csv",
                "--out", "o"])
     assert seen["methods"] is None and seen["method"] == COMPARE_METHOD
+
+
+def test_dialcal_calibrate_is_run_calibrate_with_the_parsed_options(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    seen: dict[str, Any] = {}
+
+    def fake(*args: Any, **kw: Any) -> int:
+        seen.update(args=args, **kw)
+        return 3
+
+    monkeypatch.setattr(rig.cli, "run_calibrate", fake)
+    assert main(["calibrate", "--robot", "r.yaml", "--gauge", "g.yaml", "--samples", "s.csv",
+                 "--out", "o", "--noise-mm", "0.004", "--loss", "linear"]) == 3
+    assert seen["args"][:3] == ("r.yaml", "g.yaml", "s.csv")
+    assert seen["noise_mm"] == 0.004 and seen["loss"] == "linear" and seen["method"] == "lm"
+
+
+def test_run_calibrate_refuses_an_unknown_method(tmp_path: Path) -> None:
+    from calib.errors import DataError
+
+    with pytest.raises(DataError, match="--method sckf: expected one of lm"):
+        rig.cli.run_calibrate("r.yaml", "g.yaml", "s.csv", tmp_path, method="sckf")
+    assert not any(tmp_path.iterdir())
