@@ -335,12 +335,16 @@ def test_silent_heartbeat_is_link_lost_within_three_periods() -> None:
 
 
 def test_no_controller_is_link_lost_on_configure() -> None:
+    """Three missed 50 ms heartbeats (0.15 s) end configure(), not an SDO or state
+    timeout: those are set to 5 s here, so a driver that waited on one fails the 2 s
+    bound, while the heartbeat path keeps a wide margin on a loaded machine (0.5 s was
+    once exceeded under two test workers)."""
     link = CanopenRobotLink(limits=LIMITS, counts_per_rev=CPR, channel=_channel(),
-                            heartbeat_ms=50)
+                            heartbeat_ms=50, sdo_timeout=5.0, state_timeout=5.0)
     t0 = time.monotonic()
     with pytest.raises(LinkLost, match="no heartbeat from node 1"):
         link.configure()
-    assert time.monotonic() - t0 < 0.5
+    assert time.monotonic() - t0 < 2.0
     assert link.state is LinkState.UNCONFIGURED
 
 
