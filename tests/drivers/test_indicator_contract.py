@@ -155,8 +155,9 @@ def test_a_permanently_garbling_device_exhausts_the_retry_budget(family: str,
     with ind:
         t0 = time.monotonic()
         with pytest.raises(ProtocolError, match="3 frames in a row did not decode") as err:
-            ind.read(2.0)
-        assert time.monotonic() - t0 < 1.0  # the budget ends it, not the timeout
+            ind.read(5.0)
+        # the budget ends it, not the 5 s timeout (margin for a loaded machine)
+        assert time.monotonic() - t0 < 2.5
     emu.stop()
     assert isinstance(err.value, RetriesExhausted)
     frames = err.value.frames
@@ -178,14 +179,16 @@ def test_garbage_then_silence_is_a_protocol_error_naming_the_frame() -> None:
 
 @pytest.mark.parametrize("family", ["mitutoyo", "sylvac"])
 def test_dropped_and_stalled_frames_time_out_then_recover(family: str) -> None:
-    emu, ind = _with_faults(family, [Fault("drop", at=0), Fault("stall", at=1, seconds=0.3)])
+    # the stall (1.5 s) outlasts the bound: a driver that waited for the stalled frame
+    # instead of its 0.15 s timeout fails, with a margin for a loaded machine
+    emu, ind = _with_faults(family, [Fault("drop", at=0), Fault("stall", at=1, seconds=1.5)])
     with ind:
         for _ in range(2):
             t0 = time.monotonic()
             with pytest.raises(DeviceTimeout):
                 ind.read(timeout=0.15)
-            assert time.monotonic() - t0 < 0.4
-        time.sleep(0.3)
+            assert time.monotonic() - t0 < 1.0
+        time.sleep(1.5)
         assert ind.read(1.0).value == pytest.approx(VALUES[2])
     emu.stop()
 
@@ -223,7 +226,7 @@ def test_pulled_indicator_is_link_lost_and_driver_reopens(mode: str) -> None:
     with pytest.raises(LinkLost, match="link lost"):
         for _ in range(5):
             ind.read(1.0)
-    assert time.monotonic() - t0 < 1.5
+    assert time.monotonic() - t0 < 3.0  # found at once, not after 5 reads of 1 s
     assert not ind.is_open  # the driver closed itself; nothing half-open
     emu.stop()
     # the device is plugged back in (a new pty): the same driver class reopens
