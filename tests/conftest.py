@@ -7,7 +7,7 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from functools import cache
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pytest
@@ -91,3 +91,17 @@ def scenario(gauge_name: str, seed: int, n_train: int = 160, n_test: int = 40,
                          patch_mm=patch, tilt_max_deg=tilt, noise=1e-6, repeatability=1.5e-6,
                          sigma_length=1e-3 * error_scale,
                          sigma_angle=float(np.radians(0.1)) * error_scale)
+
+
+def forbid(monkeypatch: pytest.MonkeyPatch, target: object, name: str, what: str,
+           calls: list[str] | None = None) -> list[str]:
+    """Replace ``target.name`` by a function that records ``what`` in ``calls`` and fails
+    the test (a device opened, a program planned where the test says none may be)."""
+    seen: list[str] = [] if calls is None else calls
+
+    def fail(*_a: Any, **_k: Any) -> Any:
+        seen.append(what)
+        raise AssertionError(f"{what}: {name} was called")
+
+    monkeypatch.setattr(target, name, fail)
+    return seen

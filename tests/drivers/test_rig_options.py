@@ -16,7 +16,7 @@ from typing import Any
 import pytest
 
 from rig.cli import main
-from tests.conftest import ROOT
+from tests.conftest import ROOT, forbid
 
 RIGS = ROOT / "configs" / "rigs"
 
@@ -38,14 +38,7 @@ def no_devices(monkeypatch: pytest.MonkeyPatch) -> list[str]:
     """Fails the test if any device (or emulator, or twin) would be started."""
     import rig.devices
 
-    opened: list[str] = []
-
-    def fail(*_a: Any, **_k: Any) -> Any:
-        opened.append("devices")
-        raise AssertionError("devices opened")
-
-    monkeypatch.setattr(rig.devices, "rig_devices", fail)
-    return opened
+    return forbid(monkeypatch, rig.devices, "rig_devices", "devices")
 
 
 def _one_line(capsys: pytest.CaptureFixture[str], code: int) -> str:

@@ -15,7 +15,7 @@ from calib.errors import ConfigError
 from calib.gauge import load_gauge
 from calib.robot import load_robot
 from rig.program import generate_program, save_program
-from tests.conftest import GAUGES, ROBOT, ROOT
+from tests.conftest import GAUGES, ROBOT, ROOT, forbid
 
 spec = importlib.util.spec_from_file_location("jog_and_measure",
                                               ROOT / "scripts" / "jog_and_measure.py")
@@ -35,15 +35,9 @@ def _rig(tmp: Path, edit: Any) -> Path:
 
 
 def _no_devices(monkeypatch: pytest.MonkeyPatch) -> list[str]:
-    opened: list[str] = []
     import rig.runner
 
-    def fail(*_a: Any, **_k: Any) -> Any:
-        opened.append("devices")
-        raise AssertionError("devices opened")
-
-    monkeypatch.setattr(rig.runner, "rig_devices", fail)
-    return opened
+    return forbid(monkeypatch, rig.runner, "rig_devices", "devices")
 
 
 @pytest.mark.parametrize("edit, match", [

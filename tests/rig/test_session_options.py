@@ -28,7 +28,7 @@ from calib.gauge import load_gauge
 from calib.robot import load_robot
 from rig.cli import CompareResult
 from rig.program import load_program
-from tests.conftest import GAUGES, ROBOT, ROOT
+from tests.conftest import GAUGES, ROBOT, ROOT, forbid
 from tests.rig.test_bad_config import _no_devices, jam
 from tests.rig.test_session_safety import demo
 
@@ -69,14 +69,8 @@ def no_planning(monkeypatch: pytest.MonkeyPatch) -> list[str]:
     """Fails the test if a program is generated (or a device opened)."""
     import rig.runner
 
-    called = _no_devices(monkeypatch)
-
-    def fail(*_a: Any, **_k: Any) -> Any:
-        called.append("planning")
-        raise AssertionError("a program was planned")
-
-    monkeypatch.setattr(rig.runner, "generate_program", fail)
-    return called
+    return forbid(monkeypatch, rig.runner, "generate_program", "planning",
+                  calls=_no_devices(monkeypatch))
 
 
 @pytest.mark.parametrize("script, argv, expected", [
