@@ -116,6 +116,8 @@ def markdown(rows: list[dict[str, Any]]) -> str:
                      f"{conv} |")
     if any("true_test_touches_aligned_rms_mm" in r for r in rows):
         lines += ["", "## True 3-D stylus error (mm) — what the paper could not measure", "",
+                  "Against the truth's GEOMETRIC model (its D-H parameters at the encoder "
+                  "angles), not the physical stylus of a twin whose arm sags. "
                   "Aligned = after the best rigid alignment (a co-estimated fixture cannot "
                   "pin the base frame); raw beside it. Predicted = posterior covariance.", "",
                   "| Model | held-out aligned RMS | max | raw RMS | predicted | "

@@ -159,7 +159,7 @@ def summary(cal: CompareResult, counts: dict[str, int], sim_time: float | None,
     console.print(f"held-out residual RMSE: {res['before']['test']['rmse_mm']:.4f} mm before"
                   f" -> {res['after']['test']['rmse_mm']:.4f} mm after ({cal.method.upper()}, "
                   f"{res['after']['test']['n']} touches)")
-    console.print(f"true 3-D error at the held-out touch poses (aligned): "
+    console.print(f"geometric-truth 3-D error at the held-out touch poses (aligned): "
                   f"{true['before']['aligned_rms_mm']:.3f} mm -> "
                   f"{true['after']['aligned_rms_mm']:.4f} mm RMS (predicted "
                   f"{pred['aligned_rms_mm']:.4f} mm)")
