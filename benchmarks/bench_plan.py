@@ -45,7 +45,7 @@ from calib.gauge import Gauge, load_gauge  # noqa: E402
 from calib.ik import pose_error  # noqa: E402
 from calib.kinematics import FloatArray, geometric_jacobian  # noqa: E402
 from calib.robot import Robot, load_robot  # noqa: E402
-from calib.synthetic import draw_touch_targets  # noqa: E402
+from calib.targets import draw_touch_targets  # noqa: E402
 from rig import program, runner  # noqa: E402
 from rig.config import load_rig  # noqa: E402
 from rig.safety import Workspace  # noqa: E402

@@ -33,7 +33,7 @@ from calib.metrics import rigid_basis
 from calib.problem import Problem
 from calib.robot import Robot
 from calib.samples import Samples
-from calib.synthetic import draw_touch_targets
+from calib.targets import draw_touch_targets
 
 CRITERIA = ("aligned", "D")
 

@@ -1,4 +1,5 @@
-"""Pose helpers on a robot model (pure kinematics): stand-off and lift poses by IK."""
+"""Pose helpers on a robot model (pure kinematics): stand-off and lift poses by IK, and
+the random workspace poses accuracy is predicted and judged at."""
 
 from __future__ import annotations
 
@@ -31,3 +32,13 @@ def lift(nominal: Robot, q: FloatArray, normal: FloatArray, distance: float) -> 
     if not np.all(ok):
         raise IKError("lift pose not reachable")
     return out
+
+
+def workspace_poses(robot: Robot, n: int, seed: int = 0,
+                    margin: float = float(np.radians(10))) -> FloatArray:
+    """Random joint angles (n, 6) rad, uniform within the joint limits less ``margin``
+    rad, from ``seed``: the workspace of the predicted and the true 3-D error."""
+    rng = np.random.default_rng(seed)
+    lo = robot.joint_limits[:, 0] + margin
+    hi = robot.joint_limits[:, 1] - margin
+    return rng.uniform(lo, hi, (n, 6))

@@ -1,9 +1,16 @@
 """Synthetic touches with a known truth, independent of MuJoCo (for tests and demos).
 
-A perturbed ("true") robot and gauge, touch poses planned by IK on the NOMINAL model
-within the joint limits and the indicator's range (as a real pose program would be),
-and readings computed exactly on the TRUE model plus noise and joint repeatability.
-This is not the twin: there is no dynamics, compliance or contact here.
+A perturbed ("true") robot and gauge (:func:`make_truth`), touch poses planned on the
+NOMINAL model within the joint limits and the indicator's range, as a real pose program
+would be (targets from :mod:`calib.targets`, IK by :mod:`calib.ik`), then corrected
+along the tool axis to the planned reading on the TRUE model (:func:`plan_touches`, what
+a session's approach to contact does), and readings computed exactly on the TRUE model
+plus noise and joint repeatability (:func:`true_readings`). This is not the twin: there
+is no dynamics, compliance or contact here.
+
+Product code uses this module in two places only (``tests/test_layers.py``): the
+``synth`` command (``rig.cli.cmd_synth``) and the twin's truth draw
+(:func:`make_truth`).
 """
 
 from __future__ import annotations
@@ -12,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from calib.gauge import Face, Gauge
+from calib.gauge import Gauge
 from calib.ik import solve_ik, solve_touch_ik
 from calib.kinematics import (
     I_TOOL,
@@ -26,6 +33,7 @@ from calib.kinematics import (
 from calib.problem import Problem, kinematic_mask
 from calib.robot import INDICATOR_TRAVEL, PRELOAD_WINDOW, Robot
 from calib.samples import Samples
+from calib.targets import draw_touch_targets
 
 
 @dataclass(frozen=True)
@@ -68,66 +76,6 @@ def perturb_robot(
         if hay:
             kin[kin_index("beta", j + 1)] = axis_misalignment
     return nominal.with_kin_vector(kin)
-
-
-def _tool_frames(normal: FloatArray, u: FloatArray, v: FloatArray, tilt: FloatArray,
-                 azimuth: FloatArray, spin: FloatArray) -> FloatArray:
-    """Flange rotations (N, 3, 3) whose z axis points into the face, tilted from -normal."""
-    lateral = np.cos(azimuth)[:, None] * u + np.sin(azimuth)[:, None] * v
-    z = -(np.cos(tilt)[:, None] * normal + np.sin(tilt)[:, None] * lateral)
-    ref = np.where(np.abs(z[:, 2:3]) < 0.9, np.array([0.0, 0.0, 1.0]), np.array([1.0, 0.0, 0.0]))
-    x = np.cross(ref, z)
-    x /= np.linalg.norm(x, axis=1, keepdims=True)
-    y = np.cross(z, x)
-    c, s = np.cos(spin)[:, None], np.sin(spin)[:, None]
-    x, y = c * x + s * y, -s * x + c * y
-    return np.stack([x, y, z], axis=2)
-
-
-def touch_targets(nominal: Robot, face: Face, su: FloatArray, sv: FloatArray,
-                  tilt: FloatArray, azimuth: FloatArray, spin: FloatArray,
-                  reading: FloatArray) -> FloatArray:
-    """Flange poses (M, 4, 4) that put the nominal ball on ``face`` at (su, sv) m from
-    its point along u and v, the tool axis tilted ``tilt`` rad from the inward normal
-    towards ``azimuth`` (rad from u), the wrist spun by ``spin`` rad, with the plunger
-    pushed in by ``reading`` m."""
-    m = np.shape(su)[0]
-    surface = face.point + np.asarray(su)[:, None] * face.u + np.asarray(sv)[:, None] * face.v
-    rot = _tool_frames(face.normal, face.u, face.v, np.asarray(tilt), np.asarray(azimuth),
-                       np.asarray(spin))
-    ball = surface + nominal.tool.ball_radius * face.normal
-    t_tool = np.stack([np.full(m, nominal.tool.offset_x), np.full(m, nominal.tool.offset_y),
-                       nominal.tool.length - np.asarray(reading)], axis=1)
-    target = np.tile(np.eye(4), (m, 1, 1))
-    target[:, :3, :3] = rot
-    target[:, :3, 3] = ball - np.einsum("nij,nj->ni", rot, t_tool)
-    return target
-
-
-def draw_touch_targets(nominal: Robot, gauge: Gauge, face_id: str, m: int,
-                       rng: np.random.Generator, tilt_max: float = float(np.radians(40)),
-                       preload: tuple[float, float] = PRELOAD_WINDOW,
-                       patch: tuple[float, float] | None = None, n_seeds: int = 6,
-                       margin: float = 0.0) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """The ``m`` random touch targets of :func:`plan_touches` on one face, before IK:
-    flange frames (m, 4, 4), planned readings (m,) m and IK seed sets (n_seeds, m, 6)
-    rad, drawn from ``rng`` in a fixed order (so a batch over faces draws the same)."""
-    face = gauge.faces[gauge.index(face_id)]
-    size = face.size if face.size is not None else np.array([0.1, 0.1])
-    if patch is not None:
-        size = np.minimum(size, np.asarray(patch))
-    # keep the touch points ``margin`` m inside the edges (robot errors move them)
-    size = np.maximum(size - 2 * margin, 0.0)
-    su = rng.uniform(-0.5, 0.5, m) * size[0]
-    sv = rng.uniform(-0.5, 0.5, m) * size[1]
-    cos_t = rng.uniform(np.cos(tilt_max), 1.0, m)
-    azimuth = rng.uniform(-np.pi, np.pi, m)
-    spin = rng.uniform(-np.pi, np.pi, m)
-    reading = rng.uniform(preload[0], preload[1], m)
-    target = touch_targets(nominal, face, su, sv, np.arccos(cos_t), azimuth, spin, reading)
-    lo, hi = nominal.joint_limits[:, 0], nominal.joint_limits[:, 1]
-    seeds = rng.uniform(np.maximum(lo, -np.pi), np.minimum(hi, np.pi), (n_seeds, m, 6))
-    return target, reading, seeds
 
 
 def plan_touches(
@@ -280,11 +228,3 @@ def make_scenario(
     )
     return Scenario(nominal=nominal, gauge=gauge, truth=truth, samples=samples)
 
-
-def workspace_poses(robot: Robot, n: int, seed: int = 0,
-                    margin: float = float(np.radians(10))) -> FloatArray:
-    """Random joint angles (n, 6) rad within the joint limits less a margin."""
-    rng = np.random.default_rng(seed)
-    lo = robot.joint_limits[:, 0] + margin
-    hi = robot.joint_limits[:, 1] - margin
-    return rng.uniform(lo, hi, (n, 6))

@@ -30,6 +30,7 @@ from calib.fit import DEFAULT_LOSS, LOSSES, ROBUST_TUNING, Fit, fit_lm, posterio
 from calib.gauge import load_gauge
 from calib.identifiability import Identifiability, analyse, warnings_for
 from calib.metrics import kin_covariance, predicted_error
+from calib.poses import workspace_poses
 from calib.problem import Prior, Problem
 from calib.report import (
     RESULT_FILES,
@@ -43,7 +44,6 @@ from calib.report import (
 )
 from calib.robot import Robot, load_robot, save_robot
 from calib.samples import Samples, load_samples, save_samples, seeded_split
-from calib.synthetic import make_scenario, workspace_poses
 
 METHODS = ("lm",)
 COMPARE_FILES = (*RESULT_FILES, "comparison.md", "comparison.json", "calibration.rrd")
@@ -701,7 +701,10 @@ def print_summary(method: str, converged: bool, ev: Any, seconds: float, iters: 
 
 def cmd_synth(args: argparse.Namespace) -> int:
     """Write a synthetic data set with its truth (samples.csv, true_robot.yaml); refuses
-    an --out that already holds any of these files (it may be a session's)."""
+    an --out that already holds any of these files (it may be a session's). The test-data
+    generator is imported here only, so no other command loads it (tests/test_layers.py)."""
+    from calib.synthetic import make_scenario
+
     out = Path(args.out)
     taken = [name for name in SYNTH_FILES if (out / name).exists()]
     if taken:

@@ -50,7 +50,7 @@ from calib.poses import lift, standoff
 from calib.problem import Problem
 from calib.robot import PRELOAD_WINDOW, Robot
 from calib.samples import Samples
-from calib.synthetic import touch_targets
+from calib.targets import ik_seeds, touch_targets
 from rig.safety import Workspace
 
 STANDOFF = 0.010
@@ -402,10 +402,7 @@ def _touch_pose(nominal: Robot, gauge: Gauge, t: _Touch, k: int, path: Path) -> 
     target = touch_targets(nominal, face, np.array([u]), np.array([v]),
                            np.radians([t.tilt_deg]), np.radians([t.azimuth_deg]),
                            np.radians([t.spin_deg]), np.zeros(1))
-    lo, hi = nominal.joint_limits[:, 0], nominal.joint_limits[:, 1]
-    seeds = np.random.default_rng(k).uniform(np.maximum(lo, -np.pi), np.minimum(hi, np.pi),
-                                             (12, 1, 6))
-    q, ok = solve_touch_ik(nominal, target, seeds)
+    q, ok = solve_touch_ik(nominal, target, ik_seeds(nominal, np.random.default_rng(k), (12, 1)))
     if not ok[0]:
         raise ConfigError(f"{path}: touches[{k}]: no joint configuration within the limits "
                           f"reaches u, v = {u * 1e3:g}, {v * 1e3:g} mm (at_mm) on face {t.face} "

@@ -14,8 +14,8 @@ from calib.compare import Outcome, run_comparison
 from calib.estimators import METHODS, fit
 from calib.fit import Fit
 from calib.identifiability import Identifiability, analyse
+from calib.poses import workspace_poses
 from calib.problem import Problem
-from calib.synthetic import workspace_poses
 from rig.cli import main
 from tests.conftest import GAUGES, ROBOT, ROOT, part, scenario
 

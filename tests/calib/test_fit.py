@@ -6,9 +6,10 @@ import numpy as np
 import pytest
 
 from calib.fit import Fit, fit_lm
+from calib.poses import workspace_poses
 from calib.problem import Problem
 from calib.report import Evaluation, evaluate
-from calib.synthetic import Scenario, workspace_poses
+from calib.synthetic import Scenario
 from tests.conftest import part, scenario
 
 

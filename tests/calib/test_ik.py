@@ -15,7 +15,7 @@ from calib.errors import DialcalError
 from calib.kinematics import FloatArray, flange, geometric_jacobian
 from calib.poses import standoff
 from calib.robot import Robot
-from calib.synthetic import draw_touch_targets
+from calib.targets import draw_touch_targets
 from tests.conftest import gauge
 
 

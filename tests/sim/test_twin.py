@@ -138,8 +138,8 @@ def test_a_touch_that_misses_the_face_is_no_contact() -> None:
     twin = _twin()
     rng = np.random.default_rng(1)
     q = plan_touches(twin.nominal, twin.gauge, "block_top", 1, rng, truth=twin.truth)
+    from calib.ik import solve_ik
     from calib.kinematics import flange
-    from calib.synthetic import solve_ik
 
     t = flange(twin.nominal.kin_vector(), q).copy()
     t[:, :3, 3] += np.array([0.0, 0.030, 0.0])  # beside the 9 mm wide block, above the plate
