@@ -33,7 +33,7 @@ from calib.kinematics import (
 from calib.problem import Problem, kinematic_mask
 from calib.robot import INDICATOR_TRAVEL, PRELOAD_WINDOW, Robot
 from calib.samples import Samples
-from calib.targets import draw_touch_targets
+from calib.targets import TargetError, draw_touch_targets
 
 
 @dataclass(frozen=True)
@@ -101,6 +101,11 @@ def plan_touches(
     pose is then corrected along the tool axis until the TRUE reading equals the planned
     one (what a session's approach-to-contact does), so the touches stay inside the
     indicator's range whatever the errors.
+
+    Raises:
+        TargetError: bad target arguments (:func:`calib.targets.draw_touch_targets`),
+            or a reached pose whose TRUE stylus line is parallel to the face, so it has
+            no true reading to correct to.
     """
     target, reading, seeds = draw_touch_targets(nominal, gauge, face_id, 3 * n, rng,
                                                 tilt_max, preload, patch, n_seeds, margin)
@@ -111,7 +116,13 @@ def plan_touches(
         face_ids = np.full(q.shape[0], face_id)
         for _ in range(2):
             err = true_readings(truth, face_ids, q) - reading
-            err = np.where(np.isfinite(err), err, 0.0)
+            if not np.all(np.isfinite(err)):
+                k = int(np.argmax(~np.isfinite(err)))
+                raise TargetError(
+                    f"face {face_id}: the TRUE stylus line of planned touch {k} is "
+                    "parallel to the face (no true reading), so it cannot be brought to "
+                    "its planned reading; the truth's face tilt or indicator gain is "
+                    "beyond any touch")
             target = target.copy()
             target[:, :3, 3] -= err[:, None] * target[:, :3, 2]
             q, ok2 = solve_ik(nominal.kin_vector(), target, q)
@@ -136,8 +147,8 @@ def true_readings(
     tool0 = np.array([kin[I_TOOL], kin[I_TOOL + 1], kin[I_TOOL + 2]])
     p_free = t[:, :3, 3] + t[:, :3, :3] @ tool0
     z6 = t[:, :3, 2]
-    n = np.array([truth.planes[str(f)][0] for f in face])
-    c = np.array([truth.planes[str(f)][1] for f in face])
+    n = np.array([truth.planes[str(f)][0] for f in face]).reshape(-1, 3)
+    c = np.array([truth.planes[str(f)][1] for f in face], dtype=float)
     d_free = np.sum(n * p_free, axis=1) - c - truth.robot.tool.ball_radius
     denom = (1.0 + kin[I_TOOL + 3]) * np.sum(n * z6, axis=1)
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -184,9 +195,15 @@ def make_scenario(
 
     Touches are spread equally over ``faces`` (default: all of the gauge's faces);
     test touches are drawn the same way as train touches (held out, not reused).
+
+    Raises:
+        TargetError: a face on which fewer touches than asked for are reachable within
+            the joint limits and the indicator's range (after six rounds of planning),
+            or bad target arguments.
     """
     rng = np.random.default_rng(seed)
-    truth = truth or make_truth(nominal, gauge, rng, **truth_args)
+    if truth is None:
+        truth = make_truth(nominal, gauge, rng, **truth_args)
     faces = faces or gauge.ids
     total = n_train + n_test
     per = [total // len(faces) + (1 if i < total % len(faces) else 0) for i in range(len(faces))]
@@ -206,7 +223,7 @@ def make_scenario(
             if got.shape[0] >= k:
                 break
         if got.shape[0] < k:
-            raise RuntimeError(f"face {fid}: only {got.shape[0]} of {k} touches reachable "
+            raise TargetError(f"face {fid}: only {got.shape[0]} of {k} touches reachable "
                                "within the joint limits and the indicator's range")
         qs.append(got[:k])
         rs.append(got_r[:k])
