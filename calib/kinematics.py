@@ -108,6 +108,27 @@ def _dh_constants(kin: FloatArray) -> FloatArray:
     return out
 
 
+def _rotate_z(cos: FloatArray, sin: FloatArray, consts: FloatArray) -> FloatArray:
+    """``Rz(t) C`` for each joint, from cos t, sin t (..., 6) and C (..., 6, 4, 4):
+    the rotation mixes only the first two rows of C."""
+    local = np.empty((*cos.shape, 4, 4))
+    c, s = cos[..., None], sin[..., None]
+    local[..., 0, :] = c * consts[..., 0, :] - s * consts[..., 1, :]
+    local[..., 1, :] = s * consts[..., 0, :] + c * consts[..., 1, :]
+    local[..., 2:, :] = consts[..., 2:, :]
+    return local
+
+
+def joint_transforms(kin: FloatArray, q: FloatArray) -> FloatArray:
+    """The per-joint transforms ``T_i = Rz(theta_i + q_i) Tz(d_i) Tx(a_i) Rx(alpha_i)
+    Ry(beta_i)`` (frame i in frame i-1): (6, 4, 4) for kin (N_KIN,) and q (6,) rad, with
+    leading batch shapes that broadcast as in :func:`chain`. The one D-H definition of
+    the code: :func:`chain` composes these, and the twin's MJCF places its bodies with
+    them (:mod:`sim.mjcf`)."""
+    ang = kin[..., 0 : 5 * N_JOINTS : 5] + np.asarray(q, dtype=float)
+    return _rotate_z(np.cos(ang), np.sin(ang), _dh_constants(kin))
+
+
 def chain(kin: FloatArray, q: FloatArray) -> Chain:
     """Forward kinematics of the arm (no tool).
 
@@ -131,11 +152,8 @@ def chain(kin: FloatArray, q: FloatArray) -> Chain:
     consts = _dh_constants(kin)                      # (..., 6, 4, 4)
     # the six local transforms at once (few numpy calls: small batches are
     # call-overhead bound)
-    local = np.empty((*batch, N_JOINTS, 4, 4))
+    local = _rotate_z(cos, sin, consts)
     c, s = cos[..., None], sin[..., None]
-    local[..., 0, :] = c * consts[..., 0, :] - s * consts[..., 1, :]
-    local[..., 1, :] = s * consts[..., 0, :] + c * consts[..., 1, :]
-    local[..., 2:, :] = consts[..., 2:, :]
     for i in range(N_JOINTS):
         np.matmul(frames[..., i, :, :], local[..., i, :, :], out=frames[..., i + 1, :, :])
     prev = frames[..., :-1, :3, :]
