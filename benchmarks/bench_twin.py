@@ -21,8 +21,9 @@ import numpy as np
 from calib.gauge import load_gauge
 from calib.robot import load_robot
 from calib.synthetic import plan_touches
+from sim.profile import load_profile
 from sim.touch import lift, standoff, touch
-from sim.twin import Twin, load_profile
+from sim.twin import Twin
 
 ROOT = Path(__file__).resolve().parents[1]
 SPEED = np.radians([60, 60, 60, 90, 90, 120])  # travel; the approach is slow (20 mrad/s)

@@ -44,7 +44,7 @@ PARALLEL_TOL_DEG = 1.0
 
 #: Travel of the dial indicator's plunger (m): a 12.7 mm (0.5 in) indicator. The one
 #: definition of it: the default range below, the indicator drivers' default range, the
-#: twin's plunger (``sim.twin.PLUNGER_RANGE``) and the synthetic readings use it.
+#: twin's plunger (``sim.mjcf.PLUNGER_RANGE``) and the synthetic readings use it.
 INDICATOR_TRAVEL = 0.0127
 
 #: The window (m) a touch's settled reading must lie in: 3-8 mm into the travel, clear of

@@ -28,7 +28,8 @@ from drivers.base import (
     to_rad,
 )
 from drivers.frames import decode_mitutoyo, decode_sylvac, encode_mitutoyo, encode_sylvac
-from sim.twin import PLUNGER_RANGE, Twin
+from sim.mjcf import PLUNGER_RANGE
+from sim.twin import Twin
 
 _Positive = Annotated[StrictFloat, Field(gt=0, allow_inf_nan=False)]
 

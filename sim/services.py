@@ -36,7 +36,8 @@ def start_for_rig(*, twin: dict[str, Any] | None, emulate: bool, indicator: dict
                   indicator_source: Callable[[], float] | None = None) -> Services:
     """Start the twin and/or the emulators of a rig; return the options to open with."""
     from sim.backends import register_twin
-    from sim.twin import Twin, load_profile
+    from sim.profile import load_profile
+    from sim.twin import Twin
 
     svc = Services(dict(indicator), dict(robot))
     cell = None

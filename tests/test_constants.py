@@ -59,7 +59,7 @@ def test_the_definitions_agree() -> None:
     from calib.robot import DEFAULT_RANGE_MM, INDICATOR_TRAVEL, PRELOAD_WINDOW, Tool
     from drivers.serial_indicator import SerialIndicator
     from rig.program import OVERTRAVEL, STANDOFF
-    from sim.twin import PLUNGER_RANGE
+    from sim.mjcf import PLUNGER_RANGE
 
     assert INDICATOR_TRAVEL == pytest.approx(0.0127, abs=1e-12)     # 0.5 in
     assert DEFAULT_RANGE_MM[1] == pytest.approx(12.7, abs=1e-9)

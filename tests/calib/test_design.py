@@ -90,7 +90,8 @@ def test_planner_geometry_agrees_with_the_twins_contacts() -> None:
     import mujoco
 
     from calib.robot import load_robot
-    from sim.twin import Twin, load_profile
+    from sim.profile import load_profile
+    from sim.twin import Twin
     from tests.conftest import ROBOT, ROOT
 
     g = gauge("plate_block_angles")

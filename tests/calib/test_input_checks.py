@@ -21,7 +21,7 @@ from calib.robot import DEFAULT_RANGE_MM, load_robot, save_robot
 from calib.samples import load_samples
 from rig.cli import build_parser, main
 from rig.config import load_rig
-from sim.twin import load_profile
+from sim.profile import load_profile
 from tests.conftest import GAUGES, ROBOT, ROOT, scenario
 
 EXAMPLE = ROOT / "examples" / "plate_block_angles" / "samples.csv"

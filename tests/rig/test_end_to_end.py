@@ -40,7 +40,8 @@ from rig.cli import main as dialcal
 from rig.config import load_rig
 from rig.runner import plan, run
 from rig.store import SessionStore
-from sim.twin import TwinProfile, draw_truth, load_profile
+from sim.profile import TwinProfile, load_profile
+from sim.truth import draw_truth
 from tests.conftest import ROOT, part
 
 _spec = importlib.util.spec_from_file_location("simulate_session",

@@ -60,7 +60,7 @@ def test_real_drivers_drive_the_twin_through_the_emulators() -> None:
 
 
 def test_a_protective_stop_of_the_twin_reaches_the_driver_as_emcy() -> None:
-    from sim.twin import PLUNGER_RANGE
+    from sim.mjcf import PLUNGER_RANGE
 
     twin = _twin("geometric-only")
     bridge = TwinBridge(twin, CPR).start()

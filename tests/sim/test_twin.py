@@ -14,8 +14,10 @@ import yaml
 from calib.clearance import clearance, fixture_boxes, path_clearance
 from calib.gauge import Gauge, load_gauge
 from calib.synthetic import plan_touches, true_readings
+from sim.mjcf import PLUNGER_RANGE
+from sim.profile import load_profile
 from sim.touch import TouchResult, lift, standoff, touch
-from sim.twin import PLUNGER_RANGE, Twin, load_profile
+from sim.twin import Twin
 from tests.conftest import GAUGES, ROOT, gauge
 
 PROFILES = ROOT / "configs" / "twins"
