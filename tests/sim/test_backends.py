@@ -7,12 +7,12 @@ import numpy as np
 import pytest
 
 from calib.errors import ConfigError
+from calib.poses import standoff
 from calib.synthetic import plan_touches
 from drivers.base import LinkState, limits_from_options
 from drivers.errors import SafetyError
 from drivers.registry import make_indicator, make_robot_link
 from sim.backends import SimIndicator, register_twin
-from sim.touch import standoff
 from tests.sim.test_twin import _twin
 
 LIMITS = limits_from_options({

@@ -5,13 +5,13 @@ from __future__ import annotations
 
 import numpy as np
 
+from calib.poses import lift, standoff
 from calib.synthetic import plan_touches, true_readings
 from drivers.canopen_link import CanopenRobotLink
 from drivers.serial_indicator import SerialIndicator
 from sim.emulators.controller import ControllerEmulator
 from sim.emulators.indicator import IndicatorEmulator
 from sim.emulators.twin_bridge import TwinBridge
-from sim.touch import lift, standoff
 from tests.sim.test_backends import LIMITS
 from tests.sim.test_twin import _twin
 

@@ -1,5 +1,6 @@
 """The twin: physics readings against the analytic oracle, saturation, misses,
-compliance, determinism."""
+compliance, determinism. Touches are made by the product's touch cycle,
+:class:`rig.session.Session`, on the sim backend (:mod:`sim.backends`)."""
 
 from __future__ import annotations
 
@@ -9,18 +10,27 @@ from pathlib import Path
 
 import mujoco
 import numpy as np
+import pytest
 import yaml
 
-from calib.clearance import clearance, fixture_boxes, path_clearance
 from calib.gauge import Gauge, load_gauge
+from calib.ik import solve_ik
+from calib.kinematics import FloatArray, flange
+from calib.robot import PRELOAD_WINDOW
 from calib.synthetic import plan_touches, true_readings
+from drivers.errors import RangeError
+from rig.config import load_rig
+from rig.program import Program, TouchTarget, assemble, feasible, generate_program
+from rig.session import Session
+from rig.store import SessionStore, TouchRecord
+from sim.backends import SimIndicator, SimRobotLink
 from sim.mjcf import PLUNGER_RANGE
 from sim.profile import load_profile
-from sim.touch import TouchResult, lift, standoff, touch
 from sim.twin import Twin
 from tests.conftest import GAUGES, ROOT, gauge
 
 PROFILES = ROOT / "configs" / "twins"
+RIG = ROOT / "configs" / "rigs" / "twin.yaml"
 SPEED = np.radians([60, 60, 60, 90, 90, 120])
 ACCEL = np.radians([200, 200, 200, 400, 400, 600])
 
@@ -48,108 +58,163 @@ def _twin(profile: str = "geometric-only", seed: int = 1, open_fixture: bool = F
                 load_profile(PROFILES / f"{profile}.yaml"), seed=seed)
 
 
-def _session(twin: Twin, faces: list[str], per_face: int, seed: int,
-             margin: float = 0.010, clear: bool = False) -> list[tuple[str, TouchResult]]:
-    rng = np.random.default_rng(seed)
-    out = []
-    for f in faces:
-        normal = twin.gauge.faces[twin.gauge.index(f)].normal
-        q = plan_touches(twin.nominal, twin.gauge, f, per_face, rng, truth=twin.truth,
-                         margin=margin)
-        so, li = standoff(twin.nominal, q, 0.02), lift(twin.nominal, q, normal, 0.15)
-        if clear:
-            # keep the arm and the indicator body 15 mm off the fixture (nominal model)
-            boxes = fixture_boxes(twin.gauge)
-            own = np.array([[b.face == f for b in boxes]] * q.shape[0])
-            keep = ((clearance(twin.nominal, q, boxes, tool_skip=own, tool_min=0.005) >= 0.015)
-                    & (path_clearance(twin.nominal, li, so, boxes, tool_skip=own,
-                                      tool_min=0.005) >= 0.015))
-            q, so, li = q[keep], so[keep], li[keep]
-        for k in range(q.shape[0]):
-            out.append((f, touch(twin, q[k], so[k], speed=SPEED, accel=ACCEL, q_lift=li[k],
-                                 settle=0.25)))
-    return out
+def _feasible(twin: Twin, face: str, q: FloatArray) -> FloatArray:
+    """Those of the touch poses ``q`` (N, 6) on ``face`` a program may make: stand-off,
+    end and lift poses within the limits and clear of the fixture on the nominal model
+    (:func:`rig.program.feasible`)."""
+    return q[feasible(twin.nominal, twin.gauge, np.full(q.shape[0], face), q)[0]]
+
+
+def _targets(twin: Twin, face: str, q: FloatArray, preload: FloatArray) -> list[TouchTarget]:
+    """Touch targets at the feasible touch poses ``q`` (N, 6) on ``face`` with preloads
+    ``preload`` (N,) m, made by the program's own functions, in the given order
+    (:func:`rig.program.assemble`)."""
+    faces = np.full(q.shape[0], face)
+    ok, poses, reasons = feasible(twin.nominal, twin.gauge, faces, q)
+    assert ok.all(), reasons
+    targets, dropped = assemble(twin.nominal, twin.gauge, faces, poses, preload, order=False)
+    assert dropped == 0
+    return targets
+
+
+def _run(twin: Twin, program: Program | list[TouchTarget],
+         window: tuple[float, float] = PRELOAD_WINDOW
+         ) -> tuple[list[TouchRecord], SimIndicator, SimRobotLink]:
+    """A session on the twin as the twin rig runs it: the sim backends, the rig's
+    limits, ``Twin.rest`` at the start of every touch; ``window`` the preload window
+    (m). The records, and the devices (left open)."""
+    limits = load_rig(RIG).limits
+    ind, robot = SimIndicator(twin), SimRobotLink(twin, limits)
+    store = SessionStore(Path(tempfile.mkdtemp()) / "session.sqlite")
+    Session(ind, robot, program, store, speed=limits.speed_max, begin_touch=twin.rest,
+            window=window).run()
+    records = store.records()
+    store.close()
+    return records, ind, robot
+
+
+def _raw(record: TouchRecord) -> tuple[str, str]:
+    """What the twin's indicator frame says it touched: (contact status, face)."""
+    words = record.raw.decode().split()
+    return " ".join(words[1:-1]), words[-1]
+
+
+def _watch(twin: Twin, monkeypatch: pytest.MonkeyPatch) -> tuple[list[float], set[str]]:
+    """From now on, the deepest plunger position (m, in a one-element list) and the
+    stylus contact statuses seen at any control step."""
+    j = twin.model.jnt_qposadr[mujoco.mj_name2id(twin.model, mujoco.mjtObj.mjOBJ_JOINT,
+                                                 "plunger")]
+    deepest, seen = [-np.inf], set()
+    watch = twin._watch
+
+    def watched() -> None:
+        deepest[0] = max(deepest[0], float(twin.data.qpos[j]))
+        seen.add(twin.contact(fresh=False).status)
+        watch()
+
+    monkeypatch.setattr(twin, "_watch", watched)
+    return deepest, seen
 
 
 #: the oracle's faces: the plate (tool axis near vertical) and both angle plates (tilted)
 ORACLE_FACES = ("plate", "angle_a", "angle_b")
+#: the oracle asks for readings over the whole 3-8 mm preload window: the program draws
+#: preloads 0.5 mm inside the window it is given, so it and the session get one 0.5 mm
+#: wider at each end
+ORACLE_WINDOW = (PRELOAD_WINDOW[0] - 5e-4, PRELOAD_WINDOW[1] + 5e-4)
 
 
 @cache
-def _oracle_run() -> tuple[list[tuple[str, TouchResult]], Twin]:
+def _oracle_run() -> tuple[list[TouchRecord], Twin]:
     twin = _twin(open_fixture=True)
-    return _session(twin, list(ORACLE_FACES), 30, seed=3, clear=True), twin
+    program = generate_program(twin.nominal, twin.gauge, 90, seed=3, design="random",
+                               faces=list(ORACLE_FACES), per_face=60, window=ORACLE_WINDOW)
+    return _run(twin, program, window=ORACLE_WINDOW)[0], twin
 
 
 def test_readings_match_the_analytic_oracle() -> None:
-    """Acceptance 1: geometric-only, noise off, touches on three faces: the physics
-    reading equals the analytic one (true model, true face) within 1 um RMS, 3 um max,
-    over at least 60 clean readings, at least 15 on each face.
+    """Acceptance 1: geometric-only, noise off, touches on three faces: the reading a
+    session records equals the analytic one (true model, true face, at the recorded
+    joints) within 1 um RMS, 3 um max, over at least 60 clean readings, at least 15 on
+    each face.
 
-    The poses come from the synthetic planner, kept 15 mm clear of the fixture on the
-    nominal model (:mod:`calib.clearance`); a touch that still ends in a protective
-    stop is not a reading and must carry its flag (nothing silently wrong).
+    The program is the product's (:func:`rig.program.generate_program`, planned on
+    the nominal model, clear of the fixture), run by :class:`rig.session.Session` on
+    the sim backend: approach, preload, settle on three agreeing readings of the
+    indicator's 1 um data frame. A touch that ends in a protective stop is not a
+    reading and must not be counted 'ok' (nothing silently wrong).
 
-    30 poses a face, not 90 (issue 11 item 19): with noise off the difference is the
-    display's 1 um step plus the contact's physics, and it does not depend on the pose
-    (measured over 216 clean readings of 90 a face: 0.47 um RMS, 1.23 um max, correlation
-    with the preload depth 0.04-0.11; the first 30 a face: the same 1.23 um max). The
-    planner spreads the poses over the face and the whole 3-8 mm preload window, so 30 a
-    face meet every depth and tilt the 90 did; a broken contact or readout is off by far
-    more than 3 um on every reading, and the RMS of 60 readings is known to about
-    0.05 um, well inside the 0.5 um to the bound."""
-    results, twin = _oracle_run()
-    print(f"oracle: {len(results)} attempted")
-    ok = [r.status == "contact" and not r.flags for _, r in results]
-    clean = [fr for fr, good in zip(results, ok, strict=True) if good]
-    for (_f, r), good in zip(results, ok, strict=True):
-        if not good:
-            assert r.flags or r.status != "contact", r
+    With noise off the difference is the display's 1 um step (the mean of three frames)
+    plus the contact's physics, and it does not depend on the pose (measured over 216
+    clean readings of the former stand-alone cycle: 0.47 um RMS, 1.23 um max, without
+    the frame's step). A broken contact or readout is off by far more than 3 um on
+    every reading, and the RMS of 60 readings is known to about 0.05 um, well inside
+    the 0.5 um to the bound."""
+    records, twin = _oracle_run()
+    print(f"oracle: {len(records)} attempted, {sum(r.status == 'ok' for r in records)} ok")
+    for r in records:
+        if {"collision", "saturated", "fault"} & set(r.flags):
+            assert r.status != "ok", r
+    clean = [r for r in records if r.status == "ok" and not r.flags]
     assert len(clean) >= 60, len(clean)
-    per_face = {f: sum(cf == f for cf, _ in clean) for f in ORACLE_FACES}
+    per_face = {f: sum(r.face == f for r in clean) for f in ORACLE_FACES}
     assert min(per_face.values()) >= 15, per_face
-    for f, r in clean:
-        assert r.face == f
-    ana = np.array([true_readings(twin.truth, np.array([f]), r.q[None])[0] for f, r in clean])
-    got = np.array([r.reading for _, r in clean])
+    for r in clean:
+        assert _raw(r) == ("contact", r.face), r.raw
+    ana = np.array([true_readings(twin.truth, np.array([r.face]), r.q[None])[0]
+                    for r in clean])
+    got = np.array([r.reading for r in clean], dtype=float)
     depth = got * 1e3
     assert depth.min() <= 3.5 and depth.max() >= 7.5, (depth.min(), depth.max())
     err = (got - ana) * 1e6
+    print(f"oracle: {len(clean)} clean, {per_face}: {np.sqrt(np.mean(err**2)):.3f} um RMS, "
+          f"{np.max(np.abs(err)):.3f} um max")
     assert np.sqrt(np.mean(err**2)) <= 1.0, err
     assert np.max(np.abs(err)) <= 3.0, err
 
 
-def test_over_travel_is_saturation_not_a_number() -> None:
-    """Acceptance 2a: a target 5 mm past the travel stops the arm, flags saturation and
-    the indicator reports over-range; the plunger never passes its range."""
+def test_over_travel_is_saturation_not_a_number(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Acceptance 2a: a touch pressed past the plunger's travel ends in the twin's
+    protective stop: the touch is a fault flagged 'saturated' with no reading, the
+    plunger never passes its range, and the session goes on (the next touch is ok).
+    At that pose the indicator reports over-range (the driver refuses the reading)."""
     twin = _twin()
     rng = np.random.default_rng(0)
-    q = plan_touches(twin.nominal, twin.gauge, "plate", 1, rng, truth=twin.truth,
-                     margin=0.02, preload=(PLUNGER_RANGE + 0.005, PLUNGER_RANGE + 0.005))
-    so = standoff(twin.nominal, q, 0.02)
-    r = touch(twin, q[0], so[0], speed=SPEED, accel=ACCEL, settle=0.2)
-    assert "saturated" in r.flags
-    assert r.status == "saturated" and r.reading > PLUNGER_RANGE
-    j = twin.model.jnt_qposadr[mujoco.mj_name2id(twin.model, mujoco.mjtObj.mjOBJ_JOINT,
-                                                 "plunger")]
-    assert twin.data.qpos[j] <= PLUNGER_RANGE + 2e-4
+    # the approach line ends 12 mm past the touch pose, inside the 12.7 mm travel: the
+    # touch poses here are 2 mm into the TRUE plate (a face nearer than planned), so the
+    # line ends 14 mm in, and the preload asked of the first is 5 mm past the travel
+    q = plan_touches(twin.nominal, twin.gauge, "plate", 8, rng, truth=twin.truth,
+                     margin=0.02, preload=(0.002, 0.002))
+    program = _targets(twin, "plate", _feasible(twin, "plate", q)[:2],
+                       np.array([PLUNGER_RANGE + 0.005, 0.005]))
+    deepest, _ = _watch(twin, monkeypatch)
+    (over, ok), ind, robot = _run(twin, program)
+    assert over.status == "fault" and "saturated" in over.flags and over.reading is None
+    assert [kind for _, kind, _ in twin.events] == ["saturated"]
+    assert ok.status == "ok" and ok.reading is not None and abs(ok.reading - 0.005) < 2e-4
+    assert robot.move_to(program[0].q_standoff, robot.limits.speed_max).reached
+    assert not robot.move_to(program[0].q_end, 0.05).reached  # the protective stop
+    with pytest.raises(RangeError, match="outside the range"):
+        ind.read()
+    assert PLUNGER_RANGE - 5e-5 <= deepest[0] <= PLUNGER_RANGE + 2e-4  # at the stop, no further
 
 
-def test_a_touch_that_misses_the_face_is_no_contact() -> None:
-    """Acceptance 2b: aim 30 mm outside the block top: nothing is touched."""
+def test_a_touch_that_misses_the_face_is_no_contact(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Acceptance 2b: aim 30 mm beside the block top: the stylus touches nothing at any
+    control step of the session (travel, the whole 22 mm approach line, retract), and
+    the touch is 'no contact'."""
     twin = _twin()
     rng = np.random.default_rng(1)
     q = plan_touches(twin.nominal, twin.gauge, "block_top", 1, rng, truth=twin.truth)
-    from calib.kinematics import flange
-    from calib.synthetic import solve_ik
-
-    t = flange(twin.nominal.kin_vector(), q).copy()
+    kin = twin.nominal.kin_vector()
+    t = flange(kin, q).copy()
     t[:, :3, 3] += np.array([0.0, 0.030, 0.0])  # beside the 9 mm wide block, above the plate
-    q_off, ok = solve_ik(twin.nominal.kin_vector(), t, q)
+    q_off, ok = solve_ik(kin, t, q)
     assert ok.all()
-    so = standoff(twin.nominal, q_off, 0.02)
-    r = touch(twin, q_off[0], so[0], speed=SPEED, accel=ACCEL, settle=0.2)
-    assert r.status == "no contact" and abs(r.reading) < 1e-6 and not r.flags
+    _, seen = _watch(twin, monkeypatch)
+    (r,), _, _ = _run(twin, _targets(twin, "block_top", q_off, np.array([0.005])))
+    assert r.status == "no contact" and r.reading is None and not r.flags, r
+    assert seen == {"no contact"} and not twin.events
 
 
 def test_gravity_sag_matches_the_static_estimate() -> None:
@@ -176,13 +241,22 @@ def test_gravity_sag_matches_the_static_estimate() -> None:
     assert np.abs(sag[1]) > 1e-5  # a real sag: tens of micro-radians
 
 
+def _readings(twin: Twin, program: Program) -> list[float | None]:
+    return [r.reading for r in _run(twin, program)[0]]
+
+
 def test_same_seed_same_readings() -> None:
-    """Acceptance 4: two runs with one seed give identical readings."""
-    a = _session(_twin("default", seed=5), ["plate"], 4, seed=9)
-    b = _session(_twin("default", seed=5), ["plate"], 4, seed=9)
-    assert [r.reading for _, r in a] == [r.reading for _, r in b]
-    c = _session(_twin("default", seed=6), ["plate"], 4, seed=9)
-    assert [r.reading for _, r in a] != [r.reading for _, r in c]
+    """Acceptance 4: two sessions of one program on twins with one seed record identical
+    readings; another seed (another truth and noise) gives others."""
+    twin = _twin("default", seed=5)
+    program = generate_program(twin.nominal, twin.gauge, 4, seed=9, design="random",
+                               faces=["plate"], per_face=20)
+    assert len(program) == 4
+    a = _readings(twin, program)
+    b = _readings(_twin("default", seed=5), program)
+    assert None not in a and a == b
+    c = _readings(_twin("default", seed=6), program)
+    assert a != c
 
 
 def test_the_truth_is_written_for_evaluation(tmp_path: Path) -> None:
