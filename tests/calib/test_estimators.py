@@ -45,13 +45,98 @@ def _test_rmse(o: Outcome) -> float:
     return float(o.evaluation.residuals["after"]["test"]["rmse_mm"])
 
 
-def test_paper_setup_every_method_lowers_held_out_residual() -> None:
+# Per-method bounds (issue 11 item 12), each 1.3x the WORST of three truths, measured
+# on seeds 1, 2, 3 of the scenario (methods at seed 0; /tmp script: run_comparison on
+# scenario(..., seed) for seed in 1..3). The tests run seed 1. The margin: an RMSE from
+# 35-40 held-out touches has a standard error of about rmse / sqrt(2 n) = 11-12 %, so
+# 1.3x the worst draw is about 2.5 standard errors above any measured value. The three
+# mutations the issue names land far outside (measured, same seeds):
+#   EKF with 20x its noise: multi-face held-out 6.8 / 11.2 / 8.8 um (bound 4.8);
+#   a +-1 sigma box for SA/PSO/DE: SA multi-face true 1.07 / 1.54 / 2.62 mm (bound
+#   0.27), held-out 495 / 621 / 777 um (bound 19); paper set-up 245 um on seed 1.
+# (PSO and DE are far from the noise floor with their budgets; their bounds hold them to
+# what they do today, and DE with a +-1 box is no worse, so the box is caught by SA.)
+PAPER_TEST_RMSE_UM = {          # measured seeds 1 / 2 / 3 -> bound
+    "sa": 8.2,                  # 5.34 / 6.31 / 5.40
+    "pso": 281.0,               # 119 / 216 / 214
+    "ekf": 3.5,                 # 2.19 / 2.68 / 2.58
+    "de": 683.0,                # 429 / 525 / 407
+    "sckf": 3.8,                # 2.53 / 2.89 / 2.93
+    "lm": 3.5,                  # 2.24 / 2.68 / 2.64
+    "sckf+lm": 3.5,             # 2.32 / 2.69 / 2.73
+}
+MULTI_TEST_RMSE_UM = {
+    "sa": 19.0,                 # 9.99 / 14.6 / 10.6
+    "pso": 895.0,               # 279 / 688 / 681
+    "ekf": 4.8,                 # 2.72 / 3.66 / 2.88
+    "de": 1706.0,               # 1116 / 1312 / 906
+    "sckf": 3.6,                # 1.96 / 2.08 / 2.77
+    "lm": 3.0,                  # 1.94 / 2.02 / 2.32
+    "sckf+lm": 3.2,             # 1.94 / 1.99 / 2.46
+}
+MULTI_TRUE_ALIGNED_MM = {       # true 3-D error at the held-out touches, aligned
+    "sa": 0.27,                 # 0.115 / 0.211 / 0.158
+    "pso": 3.0,                 # 1.59 / 2.30 / 1.28
+    "ekf": 0.033,               # 0.025 / 0.011 / 0.014
+    "de": 4.5,                  # 2.05 / 2.91 / 3.49
+    "sckf": 0.0105,             # 0.0055 / 0.0065 / 0.0081
+    "lm": 0.011,                # 0.0058 / 0.0086 / 0.0038
+    "sckf+lm": 0.0101,          # 0.0055 / 0.0078 / 0.0050
+}
+
+
+def test_paper_setup_every_method_within_its_measured_bound() -> None:
     outcomes, before = _paper()
     assert 1.8 < before < 2.8
-    assert set(outcomes) == set(METHODS)
-    for m, o in outcomes.items():
+    assert set(outcomes) == set(METHODS) == set(PAPER_TEST_RMSE_UM)
+    got = {m: _test_rmse(o) * 1e3 for m, o in outcomes.items()}
+    for o in outcomes.values():
         assert o.evaluation.residuals["before"]["test"]["rmse_mm"] == pytest.approx(before)
-        assert _test_rmse(o) < 0.5 * before, m
+    over = {m: (round(v, 3), PAPER_TEST_RMSE_UM[m]) for m, v in got.items()
+            if not v <= PAPER_TEST_RMSE_UM[m]}
+    assert not over, over
+
+
+def test_multi_face_every_method_within_its_measured_bounds() -> None:
+    outcomes = _multi()
+    assert set(outcomes) == set(MULTI_TEST_RMSE_UM) == set(MULTI_TRUE_ALIGNED_MM)
+    over: dict[str, tuple[str, float, float]] = {}
+    for m, o in outcomes.items():
+        te = o.evaluation.true_error
+        assert te is not None, m
+        true = float(te["test_touches"]["after"]["aligned_rms_mm"])
+        rmse = _test_rmse(o) * 1e3
+        if not rmse <= MULTI_TEST_RMSE_UM[m]:
+            over[m + " held-out"] = ("um", round(rmse, 3), MULTI_TEST_RMSE_UM[m])
+        if not true <= MULTI_TRUE_ALIGNED_MM[m]:
+            over[m + " true"] = ("mm", round(true, 4), MULTI_TRUE_ALIGNED_MM[m])
+    assert not over, over
+
+
+def test_m7_starts_lm_at_its_sckf_estimate_and_keeps_the_sckf_prior() -> None:
+    """Issue 11 item 12: M7 without its SCKF start and prior (plain LM) passed the suite.
+
+    Start: M7's cost history is its SCKF pass (the same as M5's) and then LM's, which
+    starts from the SCKF estimate, so no later cost exceeds the SCKF's end cost; an LM
+    from the nominal model starts at the prior mean's cost (about 1e5 here).
+    Prior: the SCKF posterior already holds the touches, so M7 weights the data twice
+    against the prior and, in the directions one face identifies weakly, shrinks less
+    towards the prior mean than M6: |w| (prior sigmas) of M7 exceeds M6's (exactly so
+    for a linear model, where the filter posterior is the batch one). Measured on the
+    paper set-up, seeds 1/2/3: |w| 1.90/2.03/2.57 against M6 1.60/1.69/2.29 (+12-20 %),
+    |w7 - w6| 0.77/0.89/1.03; asserted: +5 % and 0.3 sigma (plain LM: 0 and 0)."""
+    outcomes, _ = _paper()
+    m5, m6, m7 = (outcomes[m].fit for m in ("sckf", "lm", "sckf+lm"))
+    k = len(m5.cost_history)
+    np.testing.assert_allclose(m7.cost_history[:k - 1], m5.cost_history[:k - 1], rtol=1e-9)
+    assert max(m7.cost_history[k - 1:]) <= m5.cost_history[-1] * (1 + 1e-9), (
+        m7.cost_history[k - 1:k + 2], m5.cost_history[-1])
+    sc = scenario("single_face", 1, n_train=120, n_test=35, error_scale=0.5)
+    space = Problem(sc.nominal, sc.gauge, part(sc.samples, "train")).space
+    w6, w7 = space.z_from_x(m6.x), space.z_from_x(m7.x)
+    assert np.linalg.norm(w7) > 1.05 * np.linalg.norm(w6), (np.linalg.norm(w6),
+                                                             np.linalg.norm(w7))
+    assert np.linalg.norm(w7 - w6) > 0.3
 
 
 def test_paper_setup_ranking_m7_m6_m5() -> None:
