@@ -38,11 +38,16 @@ def residual_metrics(r: FloatArray) -> dict[str, float]:
 
 
 def kabsch(a: FloatArray, b: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """Rotation R (3, 3) and translation t (3,) minimising |R a_i + t - b_i| over points (N, 3)."""
+    """Rotation R (3, 3) and translation t (3,) minimising |R a_i + t - b_i| over points (N, 3).
+
+    R is always a proper rotation (det +1), also for coplanar or collinear points."""
     ca, cb = a.mean(axis=0), b.mean(axis=0)
     h = (a - ca).T @ (b - cb)
     u, _, vt = np.linalg.svd(h)
-    d = np.sign(np.linalg.det(vt.T @ u.T))
+    # +1 unless V U^T is a reflection: np.sign would give 0 (a singular "rotation") for
+    # a determinant of exactly 0; a planar or collinear set leaves an axis free, and
+    # the sign only chooses the proper rotation among the equally good fits
+    d = 1.0 if np.linalg.det(vt.T @ u.T) >= 0 else -1.0
     rot = vt.T @ np.diag([1.0, 1.0, d]) @ u.T
     return rot, cb - rot @ ca
 
