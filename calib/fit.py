@@ -602,8 +602,10 @@ def rejection(problem: Problem, fit: Fit) -> str | None:
 
 # ---------------------------------------------------------------- sessions
 def held_out_count(n_ok: int) -> int:
-    """How many of a session's n_ok good touches its export holds out for testing."""
-    return max(10, n_ok // 4)
+    """How many of a session's n_ok good touches its export holds out for testing: a
+    quarter (the seeded split's cap, :func:`calib.samples.held_out`; the former "at
+    least 10" was cut back to n_ok // 4 by that cap below 40 touches)."""
+    return n_ok // 4
 
 
 def training_share(n: int, seed: int) -> NDArray[np.bool_]:

@@ -72,12 +72,28 @@ class Samples:
         return replace(self, split=np.asarray(split, dtype=str))
 
 
-def seeded_split(n: int, n_test: int = 35, seed: int = 0) -> NDArray[np.str_]:
-    """A reproducible train/test split: ``n_test`` of ``n`` rows (the paper used 35)."""
-    n_test = min(n_test, n // 4) if n < 4 * n_test else n_test
+HELD_OUT = 35
+"""Touches a seeded split holds out when the samples carry no split column (the paper's 35)."""
+
+
+def held_out(n: int, wanted: int = HELD_OUT) -> tuple[int, str]:
+    """How many of ``n`` rows a seeded split holds out, and why, in words.
+
+    ``wanted``, capped at ``n // 4``: at least three quarters of the touches are fitted
+    (35 of N needs N >= 140; a 64-touch session holds out 16)."""
+    if wanted <= n // 4:
+        return wanted, f"{wanted} of {n} held out"
+    return n // 4, (f"{n // 4} of {n} held out ({wanted} asked for, capped at N//4 so "
+                    "that three quarters of the touches are fitted)")
+
+
+def seeded_split(n: int, n_test: int = HELD_OUT, seed: int = 0) -> NDArray[np.str_]:
+    """A reproducible train/test split: ``n_test`` of ``n`` rows held out ('test'),
+    capped at n // 4 (see :func:`held_out`, which says so in words)."""
+    count, _ = held_out(n, n_test)
     rng = np.random.default_rng(seed)
     split = np.full(n, "train", dtype="<U5")
-    split[rng.choice(n, size=n_test, replace=False)] = "test"
+    split[rng.choice(n, size=count, replace=False)] = "test"
     return split
 
 

@@ -42,7 +42,14 @@ from calib.report import (
     write_results,
 )
 from calib.robot import Robot, load_robot, save_robot
-from calib.samples import Samples, load_samples, save_samples, seeded_split
+from calib.samples import (
+    HELD_OUT,
+    Samples,
+    held_out,
+    load_samples,
+    save_samples,
+    seeded_split,
+)
 from calib.synthetic import make_scenario, workspace_poses
 
 METHODS = ("lm",)
@@ -216,12 +223,13 @@ def _split(samples: Samples, seed: int, path: str | Path = "samples"
             raise DataError(f"{path}: no training touches: column split is 'test' on every "
                             "row (mark the touches to fit 'train', or drop the split column "
                             "for a seeded split)")
+        n_test = int(np.sum(samples.split == "test"))
         return (samples.subset(samples.split == "train"), samples.subset(samples.split == "test"),
-                "split column of the samples file")
-    split = seeded_split(len(samples), 35, seed)
+                f"split column of the samples file: {n_test} of {len(samples)} held out")
+    split = seeded_split(len(samples), HELD_OUT, seed)
     s = samples.with_split(split)
     return (s.subset(split == "train"), s.subset(split == "test"),
-            f"seeded: {int(np.sum(split == 'test'))} of {len(samples)} held out (seed {seed})")
+            f"seeded (seed {seed}): {held_out(len(samples))[1]}")
 
 
 def _screen(reject_sigma: float, loss: str, problem: Problem, test: Samples
@@ -401,6 +409,7 @@ def run_calibrate(robot_path: str | Path, gauge_path: str | Path, samples_path: 
     robot, gauge, samples = _load_files(robot_path, gauge_path, samples_path)
     true_robot = load_robot(truth) if truth else None
     train, test, split_text = _split(samples, seed, samples_path)
+    console.print(f"held-out touches: {split_text}", soft_wrap=True)
     noise = noise_mm if noise_mm == "auto" else float(noise_mm) / 1000.0
     problem = Problem(robot, gauge, train, prior=prior_of(prior_length_mm, prior_angle_deg,
                                                           prior_gain_ppm))
@@ -523,6 +532,7 @@ def run_compare(robot_path: str | Path, gauge_path: str | Path, samples_path: st
     robot, gauge, samples = _load_files(robot_path, gauge_path, samples_path)
     true_robot = load_robot(truth) if truth else None
     train, test, split_text = _split(samples, seed, samples_path)
+    console.print(f"held-out touches: {split_text}", soft_wrap=True)
     problem = Problem(robot, gauge, train, prior=prior_of(prior_length_mm, prior_angle_deg,
                                                           prior_gain_ppm),
                       noise=noise_mm / 1000.0)
