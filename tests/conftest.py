@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from calib.gauge import Gauge, load_gauge
+from calib.problem import Problem
 from calib.robot import Robot, load_robot
 from calib.samples import Samples
 from calib.synthetic import Scenario, make_scenario
@@ -105,3 +106,31 @@ def forbid(monkeypatch: pytest.MonkeyPatch, target: object, name: str, what: str
 
     monkeypatch.setattr(target, name, fail)
     return seen
+
+
+def fd_rows(problem: Problem, x: np.ndarray, step: float = 1e-4) -> np.ndarray:
+    """d(rows)/dz (N + K, n_free) by central differences, independent of the analytic
+    Jacobians the code under test uses: touch residuals per ``problem.noise`` stacked on
+    the constraint pseudo-residuals, per unit prior sigma of each estimated parameter
+    (z = (x - nominal) / sigma); ``step`` in prior sigmas. Taken, as the identifiability
+    analysis defines it, with the readings the model ``x`` itself would give (residuals
+    zero at x: a residual is linear in its reading, whose slope is differenced too)."""
+    s = problem.samples
+    r0 = problem.residuals(x)
+    bumped = problem.with_samples(Samples(s.sample_id, s.face, s.q, s.reading + 1e-3))
+    slope = (bumped.residuals(x) - r0) / 1e-3
+    flat = np.abs(slope) <= 1e-9
+    reading = s.reading - np.where(flat, 0.0, r0 / np.where(flat, 1.0, slope))
+    problem = problem.with_samples(Samples(s.sample_id, s.face, s.q, reading))
+    sp = problem.space
+    cols = []
+    for i, sig in zip(sp.free_index, sp.sigma[sp.free_index], strict=True):
+        dx = np.zeros_like(x)
+        dx[i] = step * sig
+
+        def rows(v: np.ndarray) -> np.ndarray:
+            return np.concatenate([problem.residuals(v) / problem.noise,
+                                   problem.constraint_residuals(v)[0]])
+
+        cols.append((rows(x + dx) - rows(x - dx)) / (2 * step))
+    return np.stack(cols, axis=1)

@@ -12,7 +12,7 @@ from calib.gauge import load_gauge
 from calib.identifiability import Identifiability, analyse, warnings_for
 from calib.problem import Problem
 from calib.robot import Robot
-from tests.conftest import GAUGES, scenario
+from tests.conftest import GAUGES, fd_rows, scenario
 
 
 def _ident(name: str, seed: int = 1, hayati: bool = True) -> tuple[Problem, Identifiability]:
@@ -57,15 +57,46 @@ def test_parallel_pair_with_known_separation_fixes_scale(tmp_path: Path) -> None
     assert any("scale" in w for w in warnings_for(free, ident_free))
 
 
-def test_rank_and_observability_are_consistent() -> None:
+def test_rank_singular_values_and_null_space_match_a_finite_difference_svd() -> None:
+    """Issue 11 item 13: rank + null = n, orthonormality and cond = 1/O2 held by
+    construction. Here every figure is recomputed from central differences of
+    Problem.residuals and its constraint rows (tests.conftest.fd_rows, not the analytic
+    Jacobian the analysis uses), columns scaled to unit norm, one SVD: the rank (with a
+    clear gap), the kept singular values, the condition number and O2, and the null
+    basis must be directions (per prior sigma) that change no residual."""
     pb, ident = _ident("plate_block_angles")
-    n = len(pb.space.free_names)
-    assert ident.rank + ident.null_basis.shape[1] == n
-    assert ident.basis.shape == (n, ident.rank)
-    # the two bases are orthonormal and complementary
-    full = np.hstack([ident.basis, ident.null_basis])
-    np.testing.assert_allclose(full.T @ full, np.eye(n), atol=1e-9)
-    assert len(ident.base_parameters) == ident.rank
-    o = ident.observability
-    assert 0 < o["O4"] <= o["O3"] and 0 < o["O2"] <= 1
-    assert ident.condition_number == pytest.approx(1 / o["O2"])
+    x = pb.space.nominal
+    j = fd_rows(pb, x)
+    norms = np.linalg.norm(j, axis=0)
+    js = j / np.where(norms > 1e-10 * norms.max(), norms, np.inf)
+    s = np.linalg.svd(js, compute_uv=False)
+    rank = int(np.sum(s > ident.rtol * s[0]))
+    assert s[rank - 1] / s[0] > 1e2 * ident.rtol and s[rank] / s[0] < 1e-3 * ident.rtol, (
+        s[rank - 1] / s[0], s[rank] / s[0])                 # an unambiguous rank
+    assert ident.rank == rank
+    np.testing.assert_allclose(ident.singular_values[:rank], s[:rank], rtol=1e-5)
+    assert ident.condition_number == pytest.approx(s[0] / s[rank - 1], rel=1e-5)
+    assert ident.observability["O2"] == pytest.approx(s[rank - 1] / s[0], rel=1e-5)
+    # the null basis (per prior sigma) moves no residual; the basis moves every direction
+    n = j.shape[1]
+    assert ident.null_basis.shape == (n, n - rank)
+    scale = np.linalg.norm(j, 2)
+    assert np.linalg.norm(j @ ident.null_basis, 2) < 1e-7 * scale
+    assert np.linalg.svd(j @ ident.basis, compute_uv=False)[-1] > 1e-5 * scale
+
+
+def test_standard_dh_null_space_holds_the_parallel_axes_combination() -> None:
+    """A known analytic case: with joints 2 and 3 parallel (standard D-H), d2 + e and
+    d3 - e give the same kinematics for any e, so that direction (per prior sigma) lies in
+    the null basis, and it changes no finite-difference residual."""
+    pb, ident = _ident("plate_block_angles", hayati=False)
+    names = list(pb.space.free_names)
+    sig = pb.space.sigma[pb.space.free_index]
+    dz = np.zeros(len(names))
+    dz[names.index("d2")] = 1.0 / sig[names.index("d2")]
+    dz[names.index("d3")] = -1.0 / sig[names.index("d3")]
+    dz /= np.linalg.norm(dz)
+    j = fd_rows(pb, pb.space.nominal)
+    assert np.linalg.norm(j @ dz) < 1e-7 * np.linalg.norm(j, 2)
+    assert np.linalg.norm(ident.null_basis.T @ dz) == pytest.approx(1.0, abs=1e-9)
+    assert np.linalg.norm(ident.basis.T @ dz) < 1e-6
