@@ -13,7 +13,7 @@ from calib.problem import Problem
 from calib.robot import Robot
 from calib.samples import Samples
 from calib.synthetic import Truth, make_truth, true_readings
-from tests.conftest import gauge, part, scenario
+from tests.conftest import fd_rows, gauge, part, scenario
 
 EMPTY = Samples(np.array([], dtype=str), np.array([], dtype=str), np.zeros((0, 6)), np.zeros(0))
 
@@ -63,7 +63,38 @@ def test_design_d_criterion_spreads_touches_over_faces(jr680: Robot) -> None:
     d = greedy_design(Problem(jr680, g, EMPTY), cand, 60, criterion="D")
     faces = cand.face[np.array(d.picks)]
     assert set(faces) == set(g.ids)          # the scale pair and every face are used
-    assert np.all(np.diff(d.history) > 0)     # log det grows with every touch
+
+
+def test_d_design_takes_the_best_touch_at_every_step_and_beats_random_programs(
+        jr680: Robot) -> None:
+    """Issue 11 item 13: 'log det grows with every touch' holds for any picks. Here the
+    information is recomputed from central differences of the residuals
+    (tests.conftest.fd_rows), and by brute force over every candidate: each of the first
+    picks must be the candidate that raises log det(I + J_S^T J_S) most given the
+    earlier ones (a greedy that scored the candidates against a stale posterior, or
+    the prior alone, picks others), the history must be that log det, and the 20-touch
+    design must beat each of 200 random 20-touch programs from the same candidates."""
+    g = gauge("plate_block_angles")
+    cand = candidate_touches(jr680, g, 40, np.random.default_rng(1))
+    prob = Problem(jr680, g, EMPTY)
+    d = greedy_design(prob, cand, 20, criterion="D")
+    rows = fd_rows(prob.with_samples(cand.samples()), prob.space.nominal)
+    j, jc = rows[:len(cand)], rows[len(cand):]
+    base = np.eye(j.shape[1]) + jc.T @ jc
+
+    def logdet(picks: list[int]) -> float:
+        return float(np.linalg.slogdet(base + j[picks].T @ j[picks])[1])
+
+    for step in range(6):
+        before = d.picks[:step]
+        gains = [logdet([*before, c]) if c not in before else -np.inf for c in range(len(cand))]
+        assert d.picks[step] == int(np.argmax(gains)), (step, d.picks[step], np.argmax(gains))
+    want = [logdet(d.picks[:k + 1]) for k in range(len(d.picks))]
+    np.testing.assert_allclose(d.history, want, rtol=1e-6)
+    rng = np.random.default_rng(7)
+    best_random = max(logdet(list(rng.choice(len(cand), 20, replace=False)))
+                      for _ in range(200))
+    assert logdet(d.picks) > best_random, (logdet(d.picks), best_random)
 
 
 def test_check_program_names_what_a_one_face_program_loses(jr680: Robot) -> None:
