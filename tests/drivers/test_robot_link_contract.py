@@ -22,7 +22,7 @@ import numpy as np
 import pytest
 
 from calib.errors import ConfigError
-from drivers.base import Limits, LinkState, RobotLink, limits_from_options
+from drivers.base import LinkState, RobotLink, limits_from_options
 from drivers.canopen_link import CanopenRobotLink
 from drivers.canopen_od import PROFILE_ACCELERATION, PROFILE_DECELERATION, index
 from drivers.errors import DeviceError, LinkLost, SafetyError
@@ -386,4 +386,18 @@ def test_unit_conversion_round_trips() -> None:
     q = np.array([0.5, -1.0, 2.0, -3.0, 0.25, 6.0])
     half_count = np.pi / np.array([4096, 8192, 2**20, 2**20, 1000, 36000])
     assert np.all(np.abs(link.to_rad(link.to_counts(q)) - q) <= half_count + 1e-15)
-    assert isinstance(LIMITS, Limits)
+
+
+def test_limits_from_options_reads_degrees_and_checks_in_radians() -> None:
+    """Issue 11 item 13 (was ``isinstance(LIMITS, Limits)``): the rig YAML's degrees
+    arrive in radians, joint by joint, and a target just past a limit is refused while
+    the limit itself is not (a degree left unconverted, or min and max swapped, fails)."""
+    np.testing.assert_allclose(LIMITS.q_min, np.radians([-170, -120, -90, -180, -125, -360]))
+    np.testing.assert_allclose(LIMITS.q_max, np.radians([170, 90, 220, 180, 125, 360]))
+    np.testing.assert_allclose(LIMITS.speed_max, np.radians([90] * 6))
+    np.testing.assert_allclose(LIMITS.accel_max, np.radians([300] * 6))
+    at = np.zeros(6)
+    at[2] = np.radians(220)
+    LIMITS.check_target(at, "test")
+    with pytest.raises(SafetyError, match=r"joint 3 target 220\.010 deg"):
+        LIMITS.check_target(at + np.radians([0, 0, 0.01, 0, 0, 0]), "test")
