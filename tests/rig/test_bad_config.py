@@ -115,11 +115,34 @@ def test_the_shipped_program_passes_its_check() -> None:
              program_path=ROOT / "configs" / "programs" / "jr680_plate_block_angles_80.yaml")
     assert not p.refused and len(p.program) == 80
     assert {t.face for t in p.program} == set(gauge.ids)
-    # 32 of 37: only the five symmetries any such set-up has (the plunger's travel
-    # varies the stylus length, so the indicator gain and the wrist lengths separate)
-    assert p.lines[0].startswith("program: 80 touches; 32 of 37"), p.lines
+    # Issue 11 item 13: the figures the check prints, against an independent count: the
+    # rank of the program's rows by central differences (tests.conftest.fd_rows), and
+    # the three combinations along the tool axis known to be free whatever the touches
+    # (theta6 spins the ball on its own axis; d6 and tool_length, a6 and tool_x move the
+    # ball along the same lines), which must change no residual and be named
+    from calib.problem import Problem
+    from tests.conftest import fd_rows
+
+    prob = Problem(nominal, gauge, p.program.samples())
+    names = list(prob.space.free_names)
+    j = fd_rows(prob, prob.space.nominal)
+    sv = np.linalg.svd(j / np.linalg.norm(j, axis=0).clip(1e-300), compute_uv=False)
+    rank = int(np.sum(sv > 1e-6 * sv[0]))
+    assert sv[rank - 1] > 1e-4 * sv[0] and (rank == len(sv) or sv[rank] < 1e-9 * sv[0]), sv
+    assert p.lines[0].startswith(f"program: 80 touches; {rank} of {len(names)} "), p.lines
     unident = next(ln for ln in p.lines if ln.startswith("not identifiable"))
-    assert "indicator_gain" not in unident and unident.count(";") == 4, unident
+    listed = unident.split(": ", 1)[1].split("; ")
+    assert len(listed) == len(names) - rank, (listed, rank)
+    sig = prob.space.sigma[prob.space.free_index]
+    for combo, terms in (("theta6", {"theta6": 1}), ("d6 - tool_length",
+                         {"d6": 1, "tool_length": -1}), ("a6 - tool_x", {"a6": 1, "tool_x": -1})):
+        dz = np.zeros(len(names))
+        for name, sign in terms.items():
+            dz[names.index(name)] = sign / sig[names.index(name)]
+        assert np.linalg.norm(j @ dz) < 1e-9 * np.linalg.norm(j, 2) * np.linalg.norm(dz), combo
+        assert combo in listed, (combo, listed)
+    # the plunger's travel varies the stylus length: the indicator gain separates
+    assert not any("indicator_gain" in c for c in listed), listed
     predicted = [ln for ln in p.lines if ln.startswith("predicted")]
     assert predicted and float(predicted[0].split(":")[1].split("mm")[0]) < 0.02
 
