@@ -8,8 +8,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from calib.metrics import position_error
 from calib.robot import Robot, load_robot, save_robot
 from calib.samples import load_samples, save_samples
+from calib.synthetic import workspace_poses
 from rig.cli import main
 from tests.conftest import GAUGES, ROBOT, ROOT, scenario
 
@@ -41,7 +43,7 @@ def test_samples_csv_round_trip(tmp_path: Path) -> None:
     assert list(back.face) == list(s.face) and list(back.split) == list(s.split)
 
 
-def test_calibrate_writes_report_and_a_reusable_robot(tmp_path: Path,
+def test_calibrate_writes_report_and_a_reusable_robot(jr680: Robot, tmp_path: Path,
                                                       capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "out"
     code = main(["calibrate", "--robot", str(ROBOT), "--gauge",
@@ -67,6 +69,21 @@ def test_calibrate_writes_report_and_a_reusable_robot(tmp_path: Path,
     assert calibrated.calibration is not None
     assert calibrated.calibration["method"] == "lm"
     assert calibrated.calibration["samples_sha256"] == report["inputs"]["samples"]["sha256"]
+    # better, judged against the truth from the FILE (not the fit in memory): at the
+    # held-out touches it is the robot the report judged, and over 200 workspace poses
+    # (extrapolation beyond the touched region) its true aligned error is a small
+    # fraction of the nominal model's. Measured: 0.0057 mm at the held-out touches;
+    # workspace 3.73 -> 0.079 mm. Asserted: 0.12 mm (1.5x) and a 20x gain (47x measured)
+    truth = load_robot(EXAMPLE / "true_robot.yaml")
+    samples = load_samples(EXAMPLE / "samples.csv")
+    held = samples.subset(samples.split == "test")
+    at_test = position_error(calibrated, truth, held.q, held.reading)["aligned_rms_mm"]
+    assert at_test == pytest.approx(
+        lm["true_error"]["test_touches"]["after"]["aligned_rms_mm"], rel=1e-6)
+    q = workspace_poses(jr680, 200, seed=11)
+    after = position_error(calibrated, truth, q)["aligned_rms_mm"]
+    before = position_error(jr680, truth, q)["aligned_rms_mm"]
+    assert after <= 0.12 and after < before / 20, (before, after)
     capsys.readouterr()
     code = main(["check", "--robot", str(out / "robot_calibrated.yaml"), "--gauge",
                  str(GAUGES / "plate_block_angles.yaml"), "--samples",
