@@ -13,7 +13,7 @@ from calib.robot import Robot, load_robot, save_robot
 from calib.samples import load_samples, save_samples
 from calib.synthetic import workspace_poses
 from rig.cli import main
-from tests.conftest import GAUGES, ROBOT, ROOT, scenario
+from tests.conftest import GAUGES, ROBOT, ROOT, part, scenario
 
 EXAMPLE = ROOT / "examples" / "plate_block_angles"
 
@@ -76,7 +76,7 @@ def test_calibrate_writes_report_and_a_reusable_robot(jr680: Robot, tmp_path: Pa
     # workspace 3.73 -> 0.079 mm. Asserted: 0.12 mm (1.5x) and a 20x gain (47x measured)
     truth = load_robot(EXAMPLE / "true_robot.yaml")
     samples = load_samples(EXAMPLE / "samples.csv")
-    held = samples.subset(samples.split == "test")
+    held = part(samples, "test")
     at_test = position_error(calibrated, truth, held.q, held.reading)["aligned_rms_mm"]
     assert at_test == pytest.approx(
         lm["true_error"]["test_touches"]["after"]["aligned_rms_mm"], rel=1e-6)
