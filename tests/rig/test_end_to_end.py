@@ -2,21 +2,28 @@
 gross-error screening -> calibration, on the twin; with the DEFAULT profile (sag, joint
 scatter, noise, outliers) and with the joints made rigid (``compliance: false``).
 
-- The true 3-D error at the held-out touch poses, after the best rigid alignment,
-  <= 0.1 mm RMS.
-- The held-out residual RMSE within 1.5x of the twin's noise floor AT THE HELD-OUT
-  TOUCHES: sigma * sqrt(1 + mean h). sigma is the indicator noise, display resolution
-  and joint scatter propagated through the joint Jacobian (2.3 um); h is a held-out
-  touch's leverage under the training posterior, the variance the fitted parameters
-  add there. A designed program has no redundant touches: its held-out touches are
-  the informative ones the other 48 do not repeat, and h averages about 2 (measured),
-  so even a perfect model shows about 1.8 sigma there (measured 5.1 um default, 4.7 um
-  rigid against a 2.4 um sigma: 2.1x and 2.0x sigma, 1.20x and 1.10x the held-out
-  floor). The test prints every ratio.
+Bounds (issue 11 item 13: the former 0.1 mm stood against 0.018 mm measured), set from
+the test's set-up run with session seeds 3, 4, 5 (the test runs 3; /tmp script calling
+this module's helpers with --seed 3/4/5):
+
+- The true 3-D error at the held-out touch poses, after the best rigid alignment:
+  measured 0.0179 / 0.0292 / 0.0255 mm default, 0.0139 / 0.0243 / 0.0193 mm rigid;
+  asserted <= 0.04 mm (1.37x the worst draw) and a 20x gain over the nominal model.
+- The held-out residual RMSE: measured 5.09 / 4.14 / 4.44 um default, 4.70 / 4.80 /
+  6.05 um rigid; asserted <= 7.5 um absolute (1.24x the worst), and within 1.5x of the
+  twin's noise floor AT THE HELD-OUT TOUCHES: sigma * sqrt(1 + mean h). sigma is the
+  indicator noise, display resolution and joint scatter propagated through the joint
+  Jacobian (2.3 um); h is a held-out touch's leverage under the training posterior,
+  computed here independently of the code under test: central differences of the
+  residuals at the twin's TRUE parameters (tests.conftest.fd_rows) and the posterior
+  (I + J^T J)^-1 per prior sigma. A designed program has no redundant touches: its
+  held-out touches are the informative ones the other 48 do not repeat, and h averages
+  about 2, so even a perfect model shows about 1.8 sigma there (measured 1.20x and
+  1.10x the held-out floor). The test prints every ratio.
 
 Gravity sag is not a D-H error; the fit absorbs most of it (the true D-H parameters
-leave about 0.1 mm at the touches), and the rest shows in the true error: 0.018 mm
-default against 0.014 mm rigid.
+leave about 0.1 mm at the touches), and the rest shows in the true error (default
+above rigid on every seed but 5).
 """
 
 from __future__ import annotations
@@ -30,9 +37,7 @@ import pytest
 import yaml
 from rich.console import Console
 
-from calib.fit import fit_lm
 from calib.gauge import Gauge, load_gauge
-from calib.identifiability import consistent, weighted_jacobian
 from calib.problem import Problem
 from calib.robot import Robot, load_robot
 from calib.samples import Samples, load_samples
@@ -41,7 +46,7 @@ from rig.config import load_rig
 from rig.runner import plan, run
 from rig.store import SessionStore
 from sim.twin import TwinProfile, draw_truth, load_profile
-from tests.conftest import ROOT, part
+from tests.conftest import ROOT, fd_rows, part
 
 _spec = importlib.util.spec_from_file_location("simulate_session",
                                                ROOT / "scripts" / "simulate_session.py")
@@ -81,15 +86,14 @@ def _noise_floor(nominal: Robot, gauge: Gauge, profile: TwinProfile, seed: int,
                          + np.mean(np.sum((grad * 1e3) ** 2, axis=1))))
 
 
-def _leverage(nominal: Robot, gauge: Gauge, train: Samples, test: Samples, sigma: float
-              ) -> np.ndarray:
-    """h (N_test,) = j P j^T per test touch, rows per ``sigma`` m, P the training
-    posterior (prior included) at the LM fit."""
+def _leverage(nominal: Robot, gauge: Gauge, train: Samples, test: Samples, sigma: float,
+              x: np.ndarray) -> np.ndarray:
+    """h (N_test,) = j P j^T per test touch, rows per ``sigma`` m, P = (I + J^T J)^-1 the
+    training posterior per prior sigma, J by central differences at x (the truth)."""
     prob = Problem(nominal, gauge, train, noise=sigma)
-    fit = fit_lm(prob, noise=sigma)
-    jw = weighted_jacobian(consistent(prob, fit.x), fit.x)
+    jw = fd_rows(prob, x)
     p = np.linalg.inv(np.eye(jw.shape[1]) + jw.T @ jw)
-    jt = weighted_jacobian(consistent(prob.with_samples(test), fit.x), fit.x)[:len(test)]
+    jt = fd_rows(prob.with_samples(test), x)[:len(test)]
     return np.asarray(np.einsum("ij,jk,ik->i", jt, p, jt))
 
 
@@ -130,16 +134,17 @@ def test_session_then_calibration(tmp_path: Path, compliance: bool) -> None:
     train = part(samples, "train")
     train = train.subset(~np.isin(train.sample_id, [e["sample_id"] for e in
                                                    report["screening"]["rejected_train"]]))
-    floor = _noise_floor(nominal, gauge, load_profile(rig.twin["profile"] if not compliance
-                                                       else ROOT / rig.twin["profile"]),
-                         int(rig.twin["seed"]), test)
-    lev = _leverage(nominal, gauge, train, test, floor / 1e3)
+    profile = load_profile(rig.twin["profile"] if not compliance else ROOT / rig.twin["profile"])
+    floor = _noise_floor(nominal, gauge, profile, int(rig.twin["seed"]), test)
+    truth_x = draw_truth(nominal, gauge, profile, int(rig.twin["seed"])).x
+    lev = _leverage(nominal, gauge, train, test, floor / 1e3, truth_x)
     held_floor = floor * float(np.sqrt(1.0 + np.mean(lev)))
     print(f"e2e ({'default' if compliance else 'rigid joints'}): {len(samples)} good; held-out "
           f"RMSE {rmse * 1e3:.2f} um = {rmse / floor:.2f}x the noise floor "
           f"{floor * 1e3:.2f} um, {rmse / held_floor:.2f}x that at held-out touches "
           f"{held_floor * 1e3:.2f} um (mean leverage {np.mean(lev):.2f}); true aligned "
           f"error {before:.3f} -> {aligned:.4f} mm")
-    assert aligned <= 0.1, aligned
+    assert aligned <= 0.04, aligned
     assert aligned < before / 20
+    assert rmse <= 0.0075, rmse
     assert rmse <= 1.5 * held_floor, (rmse, floor, held_floor)
