@@ -36,7 +36,7 @@ def sckf_unbatched(ctx: Context) -> np.ndarray:
         one = pb.with_samples(pb.samples.subset(np.arange(len(pb.samples)) == k))
 
         def h(pts: np.ndarray, one: Problem = one) -> np.ndarray:
-            return np.array([one.residuals(ctx.x(p))[0] / ctx.noise for p in pts])
+            return np.array([one.residuals(ctx.objective.x(p))[0] / ctx.noise for p in pts])
 
         w, s, _ = sckf_update(w, s, h, 0.0, 1.0)
     return w

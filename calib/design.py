@@ -25,11 +25,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from calib.errors import ProblemError
 from calib.gauge import Gauge
-from calib.identifiability import Identifiability, analyse, consistent, weighted_jacobian
+from calib.identifiability import Identifiability, analyse, consistent
 from calib.ik import solve_touch_ik
-from calib.kinematics import N_KIN, FloatArray, stylus_jacobian
-from calib.metrics import rigid_basis
+from calib.kinematics import FloatArray
+from calib.objective import MapObjective, spd_inverse
 from calib.problem import Problem
 from calib.robot import Robot
 from calib.samples import Samples
@@ -89,20 +90,6 @@ def candidate_touches(nominal: Robot, gauge: Gauge, per_face: int, rng: np.rando
                       np.full(face_ids.shape[0], 0.5 * (preload[0] + preload[1])))
 
 
-def _aligned_stylus_jacobian(problem: Problem, q: FloatArray, reading: FloatArray
-                             ) -> FloatArray:
-    """Stylus-point Jacobian (3E, n_free) per prior sigma, rigid motions projected out."""
-    kin = problem.space.nominal[:N_KIN]
-    p, j_kin, _ = stylus_jacobian(kin, q, reading)
-    e = p.shape[0]
-    g = np.zeros((3 * e, problem.n_params))
-    g[:, :N_KIN] = j_kin.reshape(3 * e, N_KIN)
-    idx = problem.space.free_index
-    g = g[:, idx] * problem.space.sigma[idx]
-    qr = rigid_basis(p)
-    return np.asarray(g - qr @ (qr.T @ g))
-
-
 @dataclass
 class Design:
     """The chosen candidate indices, in pick order, and the criterion after each pick."""
@@ -129,16 +116,14 @@ def greedy_design(problem: Problem, candidates: Candidates, n: int, *,
         raise ValueError(f"criterion must be one of {CRITERIA}, got '{criterion}'")
     cand = problem.with_samples(candidates.samples())
     x0 = problem.space.nominal
-    rows = weighted_jacobian(consistent(cand, x0), x0)       # (C + K, n) per sigma
+    obj = MapObjective(consistent(cand, x0))                 # all free coordinates
+    j, jc = obj.rows(x0)                                      # (C, n), (K, n) per sigma
     n_c = len(candidates)
-    j, jc = rows[:n_c], rows[n_c:]
-    nf = j.shape[1]
-    info = np.eye(nf) + jc.T @ jc
-    p: FloatArray = np.asarray(np.linalg.inv(info), dtype=float)
+    p = spd_inverse(np.eye(j.shape[1]) + jc.T @ jc, "design: prior and constraint rows")
     if criterion == "aligned":
-        eq = candidates.q if eval_q is None else eval_q
-        er = candidates.reading if eval_reading is None else eval_reading
-        g = _aligned_stylus_jacobian(problem, eq, np.zeros(eq.shape[0]) if er is None else er)
+        eq = candidates.q if eval_q is None else np.asarray(eval_q, dtype=float)
+        er = _eval_readings(candidates, eval_q, eval_reading)
+        g = obj.stylus_rows(eq, er)
         a = g.T @ g / eq.shape[0]                             # mean square per unit P
     taken = np.zeros(n_c, dtype=bool)
     design = Design([], criterion, unit="mm" if criterion == "aligned" else "")
@@ -168,6 +153,21 @@ def greedy_design(problem: Problem, candidates: Candidates, n: int, *,
         p = _exchange(j, p, a, taken, design, fixed=len(required or []), rounds=exchange)
         design.history.append(float(np.sqrt(max(np.sum(a * p), 0.0)) * 1e3))
     return design
+
+
+def _eval_readings(candidates: Candidates, eval_q: FloatArray | None,
+                   eval_reading: FloatArray | None) -> FloatArray:
+    """Readings (E,) m of the evaluation poses: given, the candidates' own when the poses
+    are the candidates, else 0 (the stylus at the indicator's zero, as the workspace
+    figures take it)."""
+    e = len(candidates) if eval_q is None else np.asarray(eval_q).shape[0]
+    if eval_reading is None:
+        return candidates.reading if eval_q is None else np.zeros(e)
+    er = np.asarray(eval_reading, dtype=float)
+    if er.shape != (e,):
+        raise ProblemError(f"eval_reading has shape {er.shape}, expected ({e},): one "
+                           "reading per evaluation pose")
+    return er
 
 
 def _exchange(j: FloatArray, p: FloatArray, a: FloatArray, taken: np.ndarray, design: Design,
@@ -234,19 +234,11 @@ def check_program(problem: Problem, samples: Samples, reference: Identifiability
     prob = problem.with_samples(samples)
     x0 = prob.space.nominal
     ident = analyse(prob, x0)
-    jw = weighted_jacobian(consistent(prob, x0), x0)
-    nf = jw.shape[1]
-    p = np.linalg.inv(np.eye(nf) + jw.T @ jw)
-    g = _aligned_stylus_jacobian(prob, samples.q, samples.reading)
+    obj = MapObjective(consistent(prob, x0))                 # all free coordinates
+    cov, _ = obj.posterior(x0)
     e = samples.q.shape[0]
-    aligned = float(np.sqrt(max(np.sum((g @ p) * g) / max(e, 1), 0.0)) * 1e3)
-    kin = x0[:N_KIN]
-    _, jk, _ = stylus_jacobian(kin, samples.q, samples.reading)
-    idx = prob.space.free_index
-    graw = np.zeros((3 * e, prob.n_params))
-    graw[:, :N_KIN] = jk.reshape(3 * e, N_KIN)
-    graw = graw[:, idx] * prob.space.sigma[idx]
-    raw = float(np.sqrt(max(np.sum((graw @ p) * graw) / max(e, 1), 0.0)) * 1e3)
+    pred = obj.predicted_error(cov, samples.q, samples.reading)
+    aligned, raw = pred["aligned_rms_mm"], pred["raw_rms_mm"]
     missing: tuple[str, ...] = ()
     if reference is not None and e < reference.rank:
         missing = (f"{e} touches cannot identify the {reference.rank} parameters the gauge "

@@ -9,7 +9,9 @@ stiff constraint rows, ``z`` the estimated parameters in units of their prior si
 ``S``, and ``B`` an orthonormal basis of the identifiable directions (from
 :mod:`calib.identifiability`): unidentifiable combinations stay at their prior mean
 instead of wandering. The engine is ``scipy.optimize.least_squares(method='lm')``
-(MINPACK) with the analytic Jacobian.
+(MINPACK) with the analytic Jacobian; ``F``, its Jacobian, the cost, the posterior and
+the noise re-estimate are those of :class:`calib.objective.MapObjective` (which also
+defines the losses below).
 
 ``noise='auto'`` re-estimates sigma from the post-fit residuals (dof-corrected) and
 refits when it differs from the assumed value by more than 1.5x either way, so the
@@ -45,34 +47,34 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
-import scipy.linalg
 from numpy.typing import NDArray
 from scipy.optimize import least_squares
 
 from calib.errors import FitError, ProblemError
-from calib.identifiability import Identifiability, analyse, consistent, weighted_jacobian
+from calib.identifiability import Identifiability, analyse, consistent
 from calib.kinematics import FloatArray
+from calib.objective import (
+    DEFAULT_LOSS,
+    LOSSES,
+    ROBUST_TUNING,
+    Loss,
+    MapObjective,
+    loss_rho,
+    robust_noise,
+    robust_sigma,
+)
 from calib.problem import Problem
 from calib.samples import Samples, seeded_split
 
-Loss = Literal["linear", "soft_l1", "huber", "cauchy"]
-LOSSES: tuple[str, ...] = ("linear", "soft_l1", "huber", "cauchy")
-DEFAULT_LOSS: Loss = "cauchy"
-ROBUST_TUNING: dict[str, float] = {"linear": float("inf"), "soft_l1": 1.345,
-                                   "huber": 1.345, "cauchy": 5.0}
-"""Loss scale C per loss, in units of the residual sigma (the loss scale in m is
-C sigma). Cauchy (the default), 5: measured on 8 synthetic plate_block_angles truths
-(1 um noise, ~3 um repeatability), on clean data its held-out aligned 3-D error is the
-plain fit's to 1% RMS over the truths (per truth 0.92-1.24x: a 3-4 sigma touch of high
-leverage gets a weight of 0.6-0.7; C = 3 gave 1.06 RMS and up to 1.54x), while with
-10% gross errors of 0.2-0.5 mm (about 100 sigma: weights below 0.003) it stays
-<= 0.010 mm (plain least squares: 0.10-0.28 mm). Huber and soft-L1, 1.345 (Huber's
-95%-efficiency constant): they never stop pulling (constant force past C), so a
-larger C lets 10% of gross errors through (C = 5: 0.05-0.09 mm)."""
+__all__ = ["DEFAULT_LOSS", "LOSSES", "ROBUST_TUNING", "Fit", "Loss", "fit_lm", "loss_rho",
+           "rejection", "robust_noise", "screen_outliers"]
+
 DOWNWEIGHT_REPORT = 0.5
 """Touches whose final weight is below this are listed as down-weighted in the report."""
 IRLS_ROUNDS = 60
 IRLS_WEIGHT_TOL = 1e-4
+NOISE_ROUNDS = 4
+"""Rounds of the least-squares fit with ``noise='auto'`` (each re-estimates sigma)."""
 
 Observer = Callable[[str, int, float, FloatArray], None]
 """observer(method, iteration, cost, x): called once per iteration (cost = 0.5 |F|^2)."""
@@ -126,165 +128,52 @@ class Fit:
     at_bound: list[str] = field(default_factory=list)
 
 
-def loss_rho(u: FloatArray, loss: str) -> tuple[FloatArray, FloatArray]:
-    """scipy's rho(z) and rho'(z) at z = u^2, for residuals u (N,) in units of the
-    loss scale (so the touch cost is C^2 rho(z) and its IRLS weight rho'(z))."""
-    z = np.asarray(u, dtype=float) ** 2
-    if loss == "linear":
-        return z, np.ones_like(z)
-    if loss == "soft_l1":
-        t = np.sqrt(1.0 + z)
-        return 2.0 * (t - 1.0), 1.0 / t
-    if loss == "huber":
-        big = z > 1.0
-        zs = np.where(big, z, 1.0)
-        return np.where(big, 2.0 * np.sqrt(zs) - 1.0, z), np.where(big, 1.0 / np.sqrt(zs), 1.0)
-    if loss == "cauchy":
-        return np.log1p(z), 1.0 / (1.0 + z)
-    raise FitError(f"unknown loss '{loss}' (known: {', '.join(LOSSES)})")
+@dataclass
+class _Rounds:
+    """What the LM rounds of one fit gathered: histories and counts."""
+
+    cost: list[float] = field(default_factory=list)
+    rms: list[float] = field(default_factory=list)
+    xs: list[FloatArray] = field(default_factory=list)
+    nfev: int = 0
+    converged: bool = False
+    message: str = ""
+    sigma_hat: float | None = None
+    """The sigma the last settled round's residuals show (None before one)."""
+
+    def run(self, obj: MapObjective, w: FloatArray, max_nfev: int,
+            observer: Observer | None) -> FloatArray:
+        """One MINPACK LM fit of ``obj`` from w; its histories appended; the estimate."""
+        res = least_squares(obj.fun, w, jac=obj.jac, method="lm", xtol=1e-10, ftol=1e-10,
+                            gtol=1e-10, max_nfev=max_nfev)
+        for c_k, rms_k, x_k in obj.trace:
+            self.cost.append(c_k)
+            self.rms.append(rms_k)
+            self.xs.append(x_k)
+            if observer is not None:
+                observer("lm", len(self.cost) - 1, c_k, x_k)
+        self.nfev += obj.nfev
+        self.converged, self.message = bool(res.status > 0), str(res.message)
+        return np.asarray(res.x, dtype=float)
 
 
-def data_cost(r: FloatArray, noise: float, loss: str) -> float:
-    """The touch term sum C^2 rho((r / noise)^2 / C^2) (= |r / noise|^2 for 'linear')."""
-    if loss == "linear":
-        return float(np.sum((r / noise) ** 2))
-    c = ROBUST_TUNING[loss]
-    return float(c * c * np.sum(loss_rho(r / (noise * c), loss)[0]))
-
-
-def robust_noise(r: FloatArray, dof: float) -> float:
-    """Residual sigma (m) robust to gross errors: 1.4826 MAD of r (N,) m, times
-    sqrt(N / (N - dof)) for the fitted degrees of freedom (floored at 1 nm)."""
-    n = r.size
-    return max(_robust_sigma(r) * float(np.sqrt(n / max(n - dof, 1.0))), 1e-9)
-
-
-class _Objective:
-    """F(w) and its Jacobian with one shared evaluation per w."""
-
-    def __init__(self, problem: Problem, basis: FloatArray, noise: float,
-                 prior_w: tuple[FloatArray, FloatArray] | None = None,
-                 sqrt_w: FloatArray | None = None, loss: str = "linear") -> None:
-        self.problem = problem
-        # IRLS: touch rows scaled by sqrt(weight); the recorded cost is the robust one
-        self.sqrt_w = np.ones(len(problem.samples)) if sqrt_w is None else sqrt_w
-        self.loss = loss
-        # prior on w: default N(0, I); else N(w0, S S^T) -> residual S^-1 (w - w0)
-        if prior_w is None:
-            self.w0: FloatArray = np.zeros(basis.shape[1])
-            self.s_inv: FloatArray | None = None
-        else:
-            self.w0 = prior_w[0]
-            self.s_inv = scipy.linalg.solve_triangular(prior_w[1], np.eye(basis.shape[1]),
-                                                       lower=True)
-        self.basis = basis
-        self.noise = noise
-        idx = problem.space.free_index
-        self.idx = idx
-        self.sig = problem.space.sigma[idx]
-        self._w: FloatArray | None = None
-        self._f: FloatArray = np.zeros(0)
-        self._j: FloatArray = np.zeros((0, 0))
-        self._r: FloatArray = np.zeros(0)
-        self._cost = 0.0
-        self.nfev = 0
-        self.cost: list[float] = []
-        self.rms: list[float] = []
-        self.xs: list[FloatArray] = []
-
-    def x(self, w: FloatArray) -> FloatArray:
-        return self.problem.space.x_from_z(self.basis @ w)
-
-    def _eval(self, w: FloatArray) -> None:
-        if self._w is not None and np.array_equal(w, self._w):
-            return
-        x = self.x(w)
-        r, jac = self.problem.jacobian(x)
-        c, jc = self.problem.constraint_residuals(x)
-        if self.s_inv is None:
-            prior_r, prior_j = w, np.eye(w.shape[0])
-        else:
-            prior_r, prior_j = self.s_inv @ (w - self.w0), self.s_inv
-        sw = self.sqrt_w / self.noise
-        self._f = np.concatenate([r * sw, c, prior_r])
-        jz = np.vstack([jac[:, self.idx] * sw[:, None], jc[:, self.idx]]) * self.sig
-        self._j = np.vstack([jz @ self.basis, prior_j])
-        self._w = w.copy()
-        self._r = r
-        n = r.shape[0]
-        self._cost = 0.5 * (data_cost(r, self.noise, self.loss)
-                            + float(self._f[n:] @ self._f[n:]))
-
-    def fun(self, w: FloatArray) -> FloatArray:
-        self.nfev += 1
-        self._eval(w)
-        if not np.all(np.isfinite(self._f)):
-            raise FitError("LM: residuals became non-finite (NaN/inf) during the fit")
-        return self._f
-
-    def jac(self, w: FloatArray) -> FloatArray:
-        self._eval(w)
-        self.cost.append(self._cost)
-        self.rms.append(float(np.sqrt(np.mean(self._r**2)) * 1e3))
-        self.xs.append(self.x(w))
-        return self._j
-
-    def cached_residuals(self, w: FloatArray) -> FloatArray | None:
-        """Touch residuals (N,) m if the last evaluation was at w."""
-        if self._w is None or not np.array_equal(w, self._w):
-            return None
-        return self._r
-
-    def cached_rows(self, w: FloatArray) -> tuple[FloatArray, FloatArray] | None:
-        """(data rows, constraint rows) of dF/dw if the last evaluation was at w."""
-        if self._w is None or not np.array_equal(w, self._w):
-            return None
-        n = self.problem.samples.q.shape[0]
-        k = len(self.problem.gauge.perpendicular)
-        return self._j[:n], self._j[n: n + k]
-
-    def data_jacobian(self, w: FloatArray, noise: float) -> tuple[FloatArray, FloatArray]:
-        """Data rows (N, rank) and constraint rows (K, rank) of dF/dw at w."""
-        x = self.x(w)
-        _, jac = self.problem.jacobian(x)
-        _, jc = self.problem.constraint_residuals(x)
-        return (jac[:, self.idx] / noise * self.sig) @ self.basis, \
-            (jc[:, self.idx] * self.sig) @ self.basis
-
-
-def posterior(problem: Problem, ident: Identifiability, x: FloatArray,
-              noise: float, rows: tuple[FloatArray, FloatArray] | None = None,
-              ) -> tuple[FloatArray, float]:
-    """Posterior covariance (P, P) SI of x and the effective number of parameters.
-
-    Identifiable directions: (A^T A + I)^-1 with A the data and constraint rows per
-    prior sigma; unidentifiable directions keep their prior (unit variance in z).
-    ``rows`` may pass (A, C) already evaluated at x with this noise.
-    """
-    if rows is None:
-        obj = _Objective(problem, ident.basis, noise)
-        w = ident.basis.T @ problem.space.z_from_x(x)
-        a, c = obj.data_jacobian(w, noise)
-    else:
-        a, c = rows
-    h_data = a.T @ a
-    h = h_data + c.T @ c + np.eye(a.shape[1])
-    cov_w = np.linalg.inv(h)
-    dof = float(np.trace(cov_w @ h_data))
-    nb = ident.null_basis
-    cov_z = ident.basis @ cov_w @ ident.basis.T + nb @ nb.T
-    idx = problem.space.free_index
-    sig = problem.space.sigma[idx]
-    cov = np.zeros((problem.n_params, problem.n_params))
-    cov[np.ix_(idx, idx)] = cov_z * np.outer(sig, sig)
-    return cov, dof
-
-
-def estimate_noise(problem: Problem, x: FloatArray, dof: float,
-                   r: FloatArray | None = None) -> float:
-    """Residual sigma (m) from the residuals at x (or given r), corrected for the dof."""
-    r = problem.residuals(x) if r is None else r
-    return float(np.sqrt(np.sum(r**2) / max(r.size - dof, 1.0)))
+def _reweigh(obj: MapObjective, x: FloatArray, auto: bool, done: _Rounds
+             ) -> tuple[float, FloatArray, bool]:
+    """After a round at x: the sigma and touch weights of the next round, and whether
+    they settled (the fit at ``obj``'s sigma and weights is the answer); the sigma the
+    residuals show goes to ``done.sigma_hat``."""
+    dof = obj.posterior(x)[1]
+    if obj.loss != "linear":
+        s_new = obj.noise_estimate(x, dof) if auto else obj.noise
+        w_new = loss_rho(obj.residuals(x) / (s_new * obj.tuning), obj.loss)[1]
+        done.sigma_hat = s_new
+        settled = (np.max(np.abs(w_new - obj.weights), initial=0.0) < IRLS_WEIGHT_TOL
+                   and abs(s_new / obj.noise - 1.0) < 1e-3)
+        return s_new, w_new, bool(settled)
+    s_new = done.sigma_hat = obj.noise_estimate(x, dof)
+    if not auto or 1 / 1.5 <= s_new / obj.noise <= 1.5:
+        return obj.noise, obj.weights, True
+    return s_new, obj.weights, False
 
 
 def fit_lm(
@@ -299,7 +188,8 @@ def fit_lm(
     loss: str = "linear",
     weights0: FloatArray | None = None,
 ) -> Fit:
-    """Levenberg-Marquardt MAP fit (see the module docstring).
+    """Levenberg-Marquardt MAP fit of the :class:`calib.objective.MapObjective` (see the
+    module docstring).
 
     Args:
         problem: the training touches.
@@ -315,100 +205,55 @@ def fit_lm(
         weights0: (N,) IRLS weights of the first round (default ones: a plain fit).
     """
     t0 = time.perf_counter()
-    if loss not in LOSSES:
-        raise FitError(f"unknown loss '{loss}' (known: {', '.join(LOSSES)})")
-    ident = ident or analyse(problem)
+    ident = analyse(problem) if ident is None else ident
     require_touches(len(problem.samples), len(problem.space.free_names), ident.rank)
-    robust = loss != "linear"
-    tuning = ROBUST_TUNING[loss]
     sigma = problem.noise if noise == "auto" else float(noise)
-    x_start = problem.space.nominal if x0 is None else x0
-    w = ident.basis.T @ problem.space.z_from_x(x_start)
-    cost: list[float] = []
-    rms: list[float] = []
-    nfev = iters = 0
-    xs: list[FloatArray] = []
-    converged, message = False, ""
-    sigma_hat = sigma
-    weights = np.ones(len(problem.samples)) if weights0 is None else np.asarray(weights0)
-    last: _Objective | None = None
-    rounds = IRLS_ROUNDS if robust else 4
-    for _round in range(rounds):
-        obj = _Objective(problem, ident.basis, sigma, prior_w, np.sqrt(weights), loss)
-        if ident.rank == 0:
-            message = "no identifiable parameter (rank 0): nothing to fit"
+    obj = MapObjective(problem, ident, sigma, loss=loss, prior_w=prior_w, weights=weights0)
+    w = obj.w_of(problem.space.nominal if x0 is None else x0)
+    weights = obj.weights
+    done = _Rounds(message="no identifiable parameter (rank 0): nothing to fit")
+    rounds = IRLS_ROUNDS if loss != "linear" else NOISE_ROUNDS
+    for k in range(rounds if ident.rank else 0):
+        if k:
+            obj = MapObjective(problem, ident, sigma, loss=loss, prior_w=prior_w,
+                               weights=weights)
+        w = done.run(obj, w, max_nfev, observer)
+        if not done.converged:
             break
-        res = least_squares(obj.fun, w, jac=obj.jac, method="lm", xtol=1e-10, ftol=1e-10,
-                            gtol=1e-10, max_nfev=max_nfev)
-        w = res.x
-        nfev += obj.nfev
-        iters += len(obj.cost)
-        cost += obj.cost
-        rms += obj.rms
-        xs += obj.xs
-        if observer is not None:
-            for k, (c_k, x_k) in enumerate(zip(obj.cost, obj.xs, strict=True)):
-                observer("lm", len(cost) - len(obj.cost) + k, c_k, x_k)
-        converged = bool(res.status > 0)
-        message = str(res.message)
-        if not converged:
+        sigma, weights, settled = _reweigh(obj, obj.x(w), noise == "auto", done)
+        if settled:
+            if loss != "linear":
+                done.message += f" (IRLS {loss}: settled after {k + 1} rounds)"
             break
-        x = obj.x(w)
-        _, dof = posterior(problem, ident, x, sigma, rows=obj.cached_rows(w))
-        last = obj
-        r_w = obj.cached_residuals(w)
-        r_w = problem.residuals(x) if r_w is None else r_w
-        if robust:
-            # IRLS: new scale and weights from these residuals; settled -> done
-            s_new = robust_noise(r_w, dof) if noise == "auto" else sigma
-            w_new = loss_rho(r_w / (s_new * tuning), loss)[1]
-            sigma_hat = s_new
-            if (np.max(np.abs(w_new - weights), initial=0.0) < IRLS_WEIGHT_TOL
-                    and abs(s_new / sigma - 1.0) < 1e-3):
-                message = f"{message} (IRLS {loss}: settled after {_round + 1} rounds)"
-                break
-            sigma, weights = s_new, w_new
-            if _round == rounds - 1:
-                change = float(np.max(np.abs(w_new - obj.sqrt_w**2), initial=0.0))
-                converged = False
-                message = (f"IRLS ({loss}) did not settle in {rounds} rounds "
-                           f"(weights still changing by {change:.2g})")
-            continue
-        sigma_hat = estimate_noise(problem, x, dof, r_w)
-        if noise != "auto" or 1 / 1.5 <= sigma_hat / sigma <= 1.5:
-            break
-        sigma = sigma_hat
-    x = problem.space.x_from_z(ident.basis @ w)
+        if k == rounds - 1 and loss != "linear":
+            change = float(np.max(np.abs(weights - obj.weights), initial=0.0))
+            done.converged = False
+            done.message = (f"IRLS ({loss}) did not settle in {rounds} rounds "
+                            f"(weights still changing by {change:.2g})")
+    return _fit_record(obj, ident, w, done, time.perf_counter() - t0)
+
+
+def _fit_record(obj: MapObjective, ident: Identifiability, w: FloatArray, done: _Rounds,
+                wall: float) -> Fit:
+    """The Fit of LM's estimate w under its last objective: the covariance with the
+    sigma the residuals show, the final cost under the sigma the fit used."""
+    x = obj.x(w)
     if not np.all(np.isfinite(x)):
         raise FitError("LM produced non-finite parameters")
     # the covariance follows the data: sigma estimated from the residuals, whatever
     # sigma weighted the fit (with a fixed noise the two may differ)
-    final_sigma = sigma_hat
-    rows = last.cached_rows(w) if last is not None else None
-    if rows is not None and last is not None and final_sigma != last.noise:
-        rows = (rows[0] * (last.noise / final_sigma), rows[1])
-    cov, dof = posterior(problem, ident, x, final_sigma, rows=rows)
-    r_end = last.cached_residuals(w) if last is not None else None
-    if r_end is None:
-        r_end = problem.residuals(x)
-    sigma_hat = robust_noise(r_end, dof) if robust else estimate_noise(problem, x, dof, r_end)
-    # the final cost, if the engine's last Jacobian was not at the final point
-    final_rms = float(np.sqrt(np.mean(r_end**2)) * 1e3)
-    if not rms or abs(rms[-1] - final_rms) > 1e-12:
-        rms.append(final_rms)
-        prior_end = w if prior_w is None else scipy.linalg.solve_triangular(
-            prior_w[1], w - prior_w[0], lower=True)
-        c_end = problem.constraint_residuals(x)[0]
-        cost.append(0.5 * (data_cost(r_end, sigma, loss) + float(c_end @ c_end)
-                           + float(prior_end @ prior_end)))
-    used = last.sqrt_w**2 if last is not None else weights
+    sigma_cov = obj.noise if done.sigma_hat is None else done.sigma_hat
+    cov, dof = obj.posterior(x, noise=sigma_cov)
+    sigma_hat = obj.noise_estimate(x, dof)
+    if not done.rms or abs(done.rms[-1] - obj.rms_mm(w)) > 1e-12:
+        done.rms.append(obj.rms_mm(w))
+        done.cost.append(obj.cost(w))
     return Fit(
-        method="lm", x=x, cov=cov, cost_history=cost, rms_history_mm=rms, iterations=iters,
-        nfev=nfev, wall_time_s=time.perf_counter() - t0, converged=converged,
-        message=message, noise_m=sigma, noise_estimated_m=sigma_hat, ident=ident,
-        extra={"x_history": xs}, loss=loss,
-        loss_scale_m=tuning * (last.noise if last is not None else sigma), weights=used,
-    )
+        method="lm", x=x, cov=cov, cost_history=done.cost, rms_history_mm=done.rms,
+        iterations=len(done.xs), nfev=done.nfev, wall_time_s=wall, converged=done.converged,
+        message=done.message, noise_m=obj.noise, noise_estimated_m=sigma_hat,
+        ident=ident, extra={"x_history": done.xs}, loss=obj.loss,
+        loss_scale_m=obj.tuning * obj.noise, weights=obj.weights)
 
 
 def require_touches(n_touch: int, n_free: int, rank: int) -> None:
@@ -434,10 +279,6 @@ class Screening:
     rejected: tuple[tuple[str, float, float], ...]
     threshold: float
     sigma_m: float
-
-
-def _robust_sigma(r: FloatArray) -> float:
-    return float(1.4826 * np.median(np.abs(r - np.median(r))))
 
 
 SCREEN_MAX_FRACTION = 0.05
@@ -484,12 +325,10 @@ def screen_outliers(problem: Problem, *, threshold: float = 6.0,
                 f"gross-error screening rejected {len(rejected)} of {len(samples)} training "
                 f"touches ({ids}), and the {int(keep.sum())} left are too few: {err}") from err
         r = prob.residuals(fit.x)
-        sigma = max(_robust_sigma(r), problem.noise)
-        jw = weighted_jacobian(consistent(prob, fit.x), fit.x)
+        sigma = max(robust_sigma(r), problem.noise)
+        # leverage at consistent readings, the touch rows per unit of the robust sigma
+        h = MapObjective(consistent(prob, fit.x), noise=sigma).leverage(fit.x)
         n = len(prob.samples)
-        jd = jw[:n] * (problem.noise / sigma)  # rows per unit of the robust sigma
-        info = np.eye(jw.shape[1]) + jw[n:].T @ jw[n:] + jd.T @ jd
-        h = np.einsum("ij,ij->i", jd, np.linalg.solve(info, jd.T).T)
         score = np.abs(r) / (sigma * np.sqrt(np.clip(1.0 - h, 1e-6, None)))
         worst = int(np.argmax(score)) if n else 0
         if n == 0 or score[worst] <= threshold or len(rejected) >= limit:
@@ -584,7 +423,7 @@ def rejection(problem: Problem, fit: Fit) -> str | None:
         return (f"the fit ({fit.method}) left the physical range: {'; '.join(bad[:3])}{more}")
     lim = PHYSICAL_RANGE
     r = problem.residuals(fit.x)
-    sigma = _robust_sigma(r) if r.size else 0.0
+    sigma = robust_sigma(r) if r.size else 0.0
     if not sigma <= lim["residual_sigma_m"]:
         return (f"the fit ({fit.method}) leaves training residuals of {sigma * 1e3:.3g} mm "
                 f"(robust sigma), over the {lim['residual_sigma_m'] * 1e3:g} mm a dial "

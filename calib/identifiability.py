@@ -22,8 +22,11 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 import scipy.linalg
+from numpy.typing import NDArray
 
+from calib.errors import DataError
 from calib.kinematics import I_TOOL, KIN_IS_LENGTH, N_KIN, FloatArray, flange, kin_index
+from calib.objective import MapObjective
 from calib.problem import Problem
 
 DEFAULT_RTOL = 1e-6
@@ -85,28 +88,33 @@ class Identifiability:
         }
 
 
+SLOPE_MIN = 1e-9
+"""Below this ``|d residual / d reading|`` (m/m: ``(1 + g) |n . z_tool|``) the tool axis
+lies in the face: no reading moves the ball onto it."""
+
+
 def consistent(problem: Problem, x: FloatArray) -> Problem:
-    """A copy of ``problem`` whose readings make every residual under ``x`` exactly zero."""
+    """A copy of ``problem`` whose readings make every residual under ``x`` exactly zero.
+
+    Raises DataError naming the touches whose tool axis lies in their face under ``x``
+    (``|d r / d reading|`` below :data:`SLOPE_MIN`): no reading zeroes their residual, and
+    keeping them would leave the analysis at an inconsistent point without a word."""
     s = problem.samples
-    r, _ = problem.jacobian(x)
+    r = problem.residuals(x)
     t = flange(x[:N_KIN], s.q)
     n, _ = problem.face_normals(x)
     nk = n[problem.faces.root] * problem.faces.sign[:, None]
     # residual is linear in the reading: d r / d reading = -(1 + g) n . z6
     slope = -(1.0 + x[I_TOOL + 3]) * np.sum(nk * t[:, :3, 2], axis=1)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        reading = np.where(np.abs(slope) > 1e-9, s.reading - r / slope, s.reading)
-    return problem.with_samples(replace(s, reading=reading))
-
-
-def weighted_jacobian(problem: Problem, x: FloatArray) -> FloatArray:
-    """Rows: touches / noise and constraint rows; columns: estimated parameters, per unit
-    of prior sigma. Shape (N + K, n_free)."""
-    _, jac = problem.jacobian(x)
-    _, jc = problem.constraint_residuals(x)
-    idx = problem.space.free_index
-    sig = problem.space.sigma[idx]
-    return np.vstack([jac[:, idx] / problem.noise, jc[:, idx]]) * sig
+    flat = np.abs(slope) <= SLOPE_MIN
+    if np.any(flat):
+        ids = [str(i) for i in s.sample_id[flat]]
+        more = f" (and {len(ids) - 10} more)" if len(ids) > 10 else ""
+        raise DataError(
+            f"touch {', '.join(ids[:10])}{more}: the tool axis lies in the touched face "
+            f"(|n . z_tool| <= {SLOPE_MIN:g}), so no reading puts the ball on it; "
+            "a touch needs the plunger to move against the face")
+    return problem.with_samples(replace(s, reading=s.reading - r / slope))
 
 
 def symmetry_directions(problem: Problem, x: FloatArray) -> dict[str, FloatArray]:
@@ -189,45 +197,78 @@ def _name_combination(vec: FloatArray, names: tuple[str, ...]) -> str:
 def analyse(problem: Problem, x: FloatArray | None = None,
             rtol: float = DEFAULT_RTOL) -> Identifiability:
     """Identifiability of the estimated parameters from the problem's touches at ``x``
-    (default: nominal)."""
+    (default: nominal): the weighted Jacobian of the
+    :class:`~calib.objective.MapObjective` at consistent readings, column-scaled, ranked
+    by SVD (null space) and pivoted QR (a maximal identifiable subset)."""
     x = problem.space.nominal if x is None else x
     cons = consistent(problem, x)
-    jw = weighted_jacobian(cons, x)
     names = problem.space.free_names
-    n = len(names)
+    js, scale, zero_cols = _column_scaled(MapObjective(cons).weighted_jacobian(x))
+    s, null_basis = _null_space(js, scale, zero_cols, rtol)
+    basis = _complement(null_basis, len(names))
+    rank = basis.shape[1]
+    base = tuple(names[i] for i in _base_columns(js, rtol, rank))
+    kept = s[:rank]
+    if rank:
+        o1 = float(np.exp(np.mean(np.log(kept))) / np.sqrt(max(cons.samples.q.shape[0], 1)))
+        obs = {"O1": o1, "O2": float(kept[-1] / kept[0]), "O3": float(kept[-1]),
+               "O4": float(kept[-1] ** 2 / kept[0])}
+        cond = float(kept[0] / kept[-1])
+    else:
+        obs = {"O1": 0.0, "O2": 0.0, "O3": 0.0, "O4": 0.0}
+        cond = float("inf")
+    return Identifiability(
+        names=names, singular_values=s, rank=rank, rtol=rtol, base_parameters=base,
+        dependent=tuple(nm for nm in names if nm not in base), null_basis=null_basis,
+        basis=basis, combinations=_name_null_space(problem, x, null_basis),
+        condition_number=cond, observability=obs, n_touches=len(problem.samples),
+    )
+
+
+def _column_scaled(jw: FloatArray) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
+    """Columns of jw (m, n) scaled to unit norm: the scaled matrix, the scale (n,) and
+    the columns that are zero but for rounding (e.g. theta1 on a horizontal face)."""
     norms = np.linalg.norm(jw, axis=0)
-    # a column that is zero but for rounding (e.g. theta1 on a horizontal face) is zero
     zero_cols = norms <= 1e-10 * (norms.max() if norms.size else 0.0)
     scale = np.where(zero_cols, 0.0, 1.0 / np.where(zero_cols, 1.0, norms))
-    js = jw * scale
+    return jw * scale, scale, zero_cols
+
+
+def _null_space(js: FloatArray, scale: FloatArray, zero_cols: NDArray[np.bool_],
+                rtol: float) -> tuple[FloatArray, FloatArray]:
+    """Singular values (n,) of the column-scaled js and the orthonormal basis (n, k) of
+    its null space in z coordinates (per prior sigma), canonical signs."""
+    n = js.shape[1]
     if js.shape[0] == 0:
-        s = np.zeros(n)
-        vt = np.eye(n)
+        s, vt = np.zeros(n), np.eye(n)
     else:
         _, s, vt = np.linalg.svd(js, full_matrices=True)
         s = np.concatenate([s, np.zeros(n - s.shape[0])]) if s.shape[0] < n else s
     s1 = s[0] if s.size and s[0] > 0 else 1.0
     rank = int(np.sum(s > rtol * s1))
     # null vectors in column-scaled coordinates -> z coordinates (per prior sigma)
-    null_s = vt[rank:].T
-    null_z = null_s * scale[:, None]
+    null_z = vt[rank:].T * scale[:, None]
     if np.any(zero_cols):
         null_z[zero_cols] = 0.0
         null_z = np.hstack([null_z, np.eye(n)[:, zero_cols]])
-    null_basis = canonical_sign(_orthonormal(null_z))
-    basis = _complement(null_basis, n)
-    rank = basis.shape[1]
-    if js.shape[0]:
-        _, r_qr, piv = scipy.linalg.qr(js, pivoting=True, mode="economic")
-        diag = np.abs(np.diag(r_qr))
-        q_rank = int(np.sum(diag > rtol * (diag[0] if diag.size and diag[0] > 0 else 1.0)))
-        q_rank = min(q_rank, rank)
-        base_idx = sorted(piv[:q_rank].tolist())
-    else:
-        base_idx = []
-    base = tuple(names[i] for i in base_idx)
-    dependent = tuple(nm for nm in names if nm not in base)
+    return s, canonical_sign(_orthonormal(null_z))
 
+
+def _base_columns(js: FloatArray, rtol: float, rank: int) -> list[int]:
+    """Columns of a maximal identifiable subset (pivoted QR, at most ``rank``), sorted."""
+    if not js.shape[0]:
+        return []
+    _, r_qr, piv = scipy.linalg.qr(js, pivoting=True, mode="economic")
+    diag = np.abs(np.diag(r_qr))
+    q_rank = int(np.sum(diag > rtol * (diag[0] if diag.size and diag[0] > 0 else 1.0)))
+    return sorted(piv[:min(q_rank, rank)].tolist())
+
+
+def _name_null_space(problem: Problem, x: FloatArray, null_basis: FloatArray
+                     ) -> tuple[str, ...]:
+    """Plain-words names of the null directions: the fixture symmetries first, then
+    the rest by its dominant parameters (a sparse basis of what is left)."""
+    names = problem.space.free_names
     combos: list[str] = []
     matched: list[FloatArray] = []
     idx = problem.space.free_index
@@ -258,20 +299,7 @@ def analyse(problem: Problem, x: FloatArray | None = None,
         vecs = sorted((coeffs[:, j] for j in range(coeffs.shape[1])),
                       key=lambda v: _canonical_order(v)[0])
         combos.extend(_name_combination(v, names) for v in vecs)
-    kept = s[:rank]
-    if rank:
-        o1 = float(np.exp(np.mean(np.log(kept))) / np.sqrt(max(cons.samples.q.shape[0], 1)))
-        obs = {"O1": o1, "O2": float(kept[-1] / kept[0]), "O3": float(kept[-1]),
-               "O4": float(kept[-1] ** 2 / kept[0])}
-        cond = float(kept[0] / kept[-1])
-    else:
-        obs = {"O1": 0.0, "O2": 0.0, "O3": 0.0, "O4": 0.0}
-        cond = float("inf")
-    return Identifiability(
-        names=names, singular_values=s, rank=rank, rtol=rtol, base_parameters=base,
-        dependent=dependent, null_basis=null_basis, basis=basis, combinations=tuple(combos),
-        condition_number=cond, observability=obs, n_touches=len(problem.samples),
-    )
+    return tuple(combos)
 
 
 def _orthonormal(a: FloatArray, drop: int = 0) -> FloatArray:

@@ -1,4 +1,4 @@
-"""Accuracy metrics: residual statistics, true 3-D error, predicted 3-D error.
+"""Accuracy metrics: residual statistics and the true 3-D error.
 
 Residual statistics (NOTES.md fixes the paper's eqs. 29-31): RMSE = sqrt(mean r^2),
 MAE = mean |r|, STD = standard deviation of r, MAX = max |r|.
@@ -9,16 +9,16 @@ alignment (Kabsch): a co-estimated fixture cannot pin the base frame (theta1 and
 trade against the fixture's pose), so only the aligned figure measures what a
 calibration can deliver; the raw one is reported beside it.
 
-Predicted 3-D error: the posterior covariance of the parameters propagated to the
-stylus position (first order), with the rigid-alignment directions projected out for
-the aligned figure. It needs no truth, so it judges a set-up on real hardware.
+The predicted 3-D error (the posterior covariance propagated to the stylus) is
+:meth:`calib.objective.MapObjective.predicted_error`; :func:`rigid_basis` here gives it
+the rigid motions it projects out.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from calib.kinematics import N_KIN, FloatArray, stylus, stylus_jacobian
+from calib.kinematics import FloatArray, stylus
 from calib.robot import Robot
 
 
@@ -68,31 +68,6 @@ def position_error(model: Robot, truth: Robot, q: FloatArray,
     }
 
 
-def predicted_error(kin: FloatArray, cov_kin: FloatArray, q: FloatArray,
-                    reading: FloatArray | None = None) -> dict[str, float]:
-    """Predicted RMS 3-D stylus error (mm) from a kinematic covariance (N_KIN, N_KIN) SI.
-
-    The aligned figure projects the six rigid motions of the point set out of the
-    propagated covariance before taking its trace.
-    """
-    reading = np.zeros(q.shape[0]) if reading is None else reading
-    p, j_kin, _ = stylus_jacobian(kin, q, reading)
-    n = p.shape[0]
-    g = j_kin.reshape(3 * n, N_KIN)
-    # factor the covariance once: C = L L^T, then work with G L (3N, k)
-    w, v = np.linalg.eigh(0.5 * (cov_kin + cov_kin.T))
-    gl = g @ (v * np.sqrt(np.clip(w, 0.0, None)))
-    raw_ms = float(np.sum(gl**2) / n)
-    qr = rigid_basis(p)
-    gl_aligned = gl - qr @ (qr.T @ gl)
-    aligned_ms = float(np.sum(gl_aligned**2) / n)
-    return {
-        "n": int(n),
-        "raw_rms_mm": float(np.sqrt(raw_ms) * 1e3),
-        "aligned_rms_mm": float(np.sqrt(aligned_ms) * 1e3),
-    }
-
-
 def rigid_basis(p: FloatArray) -> FloatArray:
     """Orthonormal basis (3N, 6) of the rigid motions of points p (N, 3): three
     translations and the rotations omega x (p - centroid), rows stacked x, y, z per
@@ -108,7 +83,3 @@ def rigid_basis(p: FloatArray) -> FloatArray:
     qr, _ = np.linalg.qr(rigid)
     return np.asarray(qr)
 
-
-def kin_covariance(cov_full: FloatArray) -> FloatArray:
-    """The kinematic block (N_KIN, N_KIN) of a full-vector covariance."""
-    return cov_full[:N_KIN, :N_KIN]

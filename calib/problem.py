@@ -356,6 +356,19 @@ class Problem:
                 jac[row, N_KIN + 3 * rb + j] += float(n[ra] @ dn[rb, j]) / SIGMA_PERPENDICULAR
         return res, jac
 
+    def constraint_residuals_many(self, xs: FloatArray) -> FloatArray:
+        """Perpendicularity pseudo-residuals (K, n_perpendicular) of K full vectors xs
+        (K, P) at once (as :meth:`constraint_residuals`, without the Jacobian)."""
+        k = xs.shape[0]
+        par = xs[:, N_KIN:].reshape(k, len(self.roots), 3)
+        m = self._n0[None] + par[:, :, :1] * self._u[None] + par[:, :, 1:2] * self._v[None]
+        n = m / np.linalg.norm(m, axis=2, keepdims=True)             # (K, F, 3)
+        pos = {self.gauge.faces[i].id: j for j, i in enumerate(self.roots)}
+        tie = {p.b: p.a for p in self.gauge.parallel}
+        ra = np.array([pos[tie.get(c.a, c.a)] for c in self.gauge.perpendicular], dtype=int)
+        rb = np.array([pos[tie.get(c.b, c.b)] for c in self.gauge.perpendicular], dtype=int)
+        return np.sum(n[:, ra] * n[:, rb], axis=2) / SIGMA_PERPENDICULAR
+
     def robot_at(self, x: FloatArray) -> Robot:
         """The robot with the kinematic part of x."""
         return self.robot.with_kin_vector(x[:N_KIN])

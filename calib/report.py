@@ -43,7 +43,8 @@ from calib.fit import DOWNWEIGHT_REPORT, ROBUST_TUNING, Fit
 from calib.identifiability import Identifiability, warnings_for
 from calib.io import sha256_file
 from calib.kinematics import FloatArray
-from calib.metrics import kin_covariance, position_error, predicted_error, residual_metrics
+from calib.metrics import position_error, residual_metrics
+from calib.objective import MapObjective
 from calib.problem import Problem
 from calib.robot import Robot, save_robot
 
@@ -82,7 +83,6 @@ def evaluate(train: Problem, test: Problem, fit: Fit, truth: Robot | None = None
         "after": {"train": residual_metrics(train.residuals(fit.x)),
                   "test": residual_metrics(test.residuals(fit.x))},
     }
-    kin = fit.x[: len(train.robot.kin_vector())]
     predicted: dict[str, dict[str, float]] = {}
     sets: dict[str, tuple[FloatArray, FloatArray | None]] = {}
     if len(test.samples):
@@ -90,9 +90,9 @@ def evaluate(train: Problem, test: Problem, fit: Fit, truth: Robot | None = None
     if workspace_q is not None:
         sets["workspace"] = (workspace_q, None)
     if fit.cov is not None:
-        cov = kin_covariance(fit.cov)
+        obj = MapObjective(train)
         for key, (q, rd) in sets.items():
-            predicted[key] = predicted_error(kin, cov, q, rd)
+            predicted[key] = obj.predicted_error(fit.cov, q, rd, x=fit.x)
     true_error = None
     if truth is not None:
         calibrated = train.robot_at(fit.x)

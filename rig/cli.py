@@ -26,10 +26,10 @@ from rich.table import Table
 
 from calib import __version__
 from calib.errors import DataError, DialcalError
-from calib.fit import DEFAULT_LOSS, LOSSES, ROBUST_TUNING, Fit, fit_lm, posterior, rejection
+from calib.fit import DEFAULT_LOSS, LOSSES, ROBUST_TUNING, Fit, fit_lm, rejection
 from calib.gauge import load_gauge
 from calib.identifiability import Identifiability, analyse, warnings_for
-from calib.metrics import kin_covariance, predicted_error
+from calib.objective import MapObjective
 from calib.problem import Prior, Problem
 from calib.report import (
     RESULT_FILES,
@@ -358,10 +358,10 @@ def cmd_check(args: argparse.Namespace) -> int:
 def _print_prediction(args: argparse.Namespace, problem: Problem, ident: Identifiability,
                       robot: Robot, samples: Samples) -> None:
     """The predicted 3-D stylus error after calibration, at the touches and the workspace."""
-    cov, _ = posterior(problem, ident, problem.space.nominal, problem.noise)
-    kin = problem.space.nominal[: len(robot.kin_vector())]
-    at_touches = predicted_error(kin, kin_covariance(cov), samples.q, samples.reading)
-    ws = predicted_error(kin, kin_covariance(cov), workspace_poses(robot, 300, seed=0))
+    obj = MapObjective(problem, ident)
+    cov, _ = obj.posterior(problem.space.nominal)
+    at_touches = obj.predicted_error(cov, samples.q, samples.reading)
+    ws = obj.predicted_error(cov, workspace_poses(robot, 300, seed=0))
     console.print(f"[bold]Predicted 3-D stylus error[/bold] after calibration "
                   f"(noise {args.noise_mm:g} mm per touch, prior {args.prior_length_mm:g} mm / "
                   f"{args.prior_angle_deg:g} deg):")

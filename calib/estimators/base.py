@@ -11,22 +11,16 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Protocol, TypeVar
 
 import numpy as np
 
 from calib.errors import FitError
-from calib.fit import (
-    ROBUST_TUNING,
-    Fit,
-    Observer,
-    estimate_noise,
-    loss_rho,
-    posterior,
-    robust_noise,
-)
+from calib.fit import Fit, Observer
 from calib.identifiability import Identifiability, analyse
 from calib.kinematics import FloatArray
+from calib.objective import ROBUST_TUNING, MapObjective, loss_rho
 from calib.problem import Problem
 
 BOX = 4.0
@@ -56,24 +50,23 @@ PAPER_LABEL = {"sa": "M1", "pso": "M2", "ekf": "M3", "de": "M4", "sckf": "M5", "
 
 @dataclass
 class Context:
-    """What every estimator shares: the problem, its identifiable basis, the noise."""
+    """What every estimator shares: the problem, its identifiable basis, the noise, the
+    loss, and the :class:`~calib.objective.MapObjective` they make (``objective``)."""
 
     problem: Problem
     ident: Identifiability
     noise: float
     loss: str = "linear"
 
+    @cached_property
+    def objective(self) -> MapObjective:
+        """The MAP objective on the identifiable subspace (cost, gradient, rows)."""
+        return MapObjective(self.problem, self.ident, self.noise, loss=self.loss)
+
     @property
     def tuning(self) -> float:
         """The loss scale in units of the noise (inf for 'linear')."""
         return ROBUST_TUNING[self.loss]
-
-    def data_terms(self, f: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """C^2 rho(f^2 / C^2) and rho' of touch rows f (any shape) per noise."""
-        if self.loss == "linear":
-            return f * f, np.ones_like(f)
-        rho, drho = loss_rho(f / self.tuning, self.loss)
-        return self.tuning**2 * rho, drho
 
     def gate(self) -> Callable[[float], float] | None:
         """The robust weight of a normalised innovation, for the filters (None: linear)."""
@@ -93,47 +86,6 @@ class Context:
     def rank(self) -> int:
         return self.ident.rank
 
-    def x(self, w: FloatArray) -> FloatArray:
-        """Full SI parameter vector of subspace coordinates w (rank,)."""
-        return self.problem.space.x_from_z(self.basis @ w)
-
-    def xs(self, ws: FloatArray) -> FloatArray:
-        """Full vectors (K, P) of subspace coordinates (K, rank)."""
-        sp = self.problem.space
-        out = np.tile(sp.nominal, (ws.shape[0], 1))
-        idx = sp.free_index
-        out[:, idx] += (ws @ self.basis.T) * sp.sigma[idx]
-        return out
-
-    def cost_many(self, ws: FloatArray) -> FloatArray:
-        """0.5 |F|^2 of K points (K, rank) at once: data, constraints and prior."""
-        xs = self.xs(ws)
-        r = self.problem.residuals_many(xs) / self.noise
-        cost = np.sum(self.data_terms(r)[0], axis=1) + np.sum(ws * ws, axis=1)
-        if self.problem.gauge.perpendicular:
-            cost += np.array([np.sum(self.problem.constraint_residuals(x)[0] ** 2) for x in xs])
-        return 0.5 * cost
-
-    def cost(self, w: FloatArray) -> float:
-        return float(self.cost_many(w[None])[0])
-
-    def cost_and_grad(self, w: FloatArray) -> tuple[float, FloatArray]:
-        """0.5 |F|^2 and its gradient J_F^T F (analytic)."""
-        x = self.x(w)
-        r, jac = self.problem.jacobian(x)
-        c, jc = self.problem.constraint_residuals(x)
-        idx = self.problem.space.free_index
-        sig = self.problem.space.sigma[idx]
-        f = r / self.noise
-        data, drho = self.data_terms(f)
-        jw = np.vstack([jac[:, idx] / self.noise, jc[:, idx]]) * sig @ self.basis
-        grad = jw.T @ np.concatenate([drho * f, c]) + w
-        return 0.5 * float(np.sum(data) + c @ c + w @ w), grad
-
-    def rms_mm(self, w: FloatArray) -> float:
-        r = self.problem.residuals(self.x(w))
-        return float(np.sqrt(np.mean(r**2)) * 1e3)
-
 
 def finish(ctx: Context, method: str, w: FloatArray, cost: list[float], rms: list[float],
             iterations: int, nfev: int, t0: float, converged: bool, message: str,
@@ -144,24 +96,21 @@ def finish(ctx: Context, method: str, w: FloatArray, cost: list[float], rms: lis
     unbounded); the coordinates of w on it go to ``Fit.at_bound``."""
     if not np.all(np.isfinite(w)):
         raise FitError(f"{method}: produced non-finite parameters")
-    x = ctx.x(w)
-    start_cost = cost[0] if cost else ctx.cost(np.zeros(ctx.rank))
-    end_cost = ctx.cost(w)
+    obj = ctx.objective
+    x = obj.x(w)
+    start_cost = cost[0] if cost else obj.cost(np.zeros(ctx.rank))
+    end_cost = obj.cost(w)
     if not end_cost < start_cost:
         converged = False
         message = f"no improvement over the start point ({message})"
     if not cost or cost[-1] != end_cost:
         cost.append(end_cost)
-        rms.append(ctx.rms_mm(w))
-    a, c = data_rows(ctx, x)
-    r = ctx.problem.residuals(x)
-    weights = ctx.data_terms(r / ctx.noise)[1]
-    a = a * np.sqrt(weights)[:, None]   # robust: the touches as weighted at the estimate
-    _, dof = posterior(ctx.problem, ctx.ident, x, ctx.noise, rows=(a, c))
-    sigma_hat = (estimate_noise(ctx.problem, x, dof, r) if ctx.loss == "linear"
-                 else robust_noise(r, dof))
-    cov, _ = posterior(ctx.problem, ctx.ident, x, sigma_hat,
-                       rows=(a * (ctx.noise / sigma_hat), c))
+        rms.append(obj.rms_mm(w))
+    # robust: the touches as weighted at the estimate
+    weights = obj.data_terms(obj.residuals(x) / ctx.noise)[1]
+    _, dof = obj.posterior(x, weights=weights)
+    sigma_hat = obj.noise_estimate(x, dof)
+    cov, _ = obj.posterior(x, noise=sigma_hat, weights=weights)
     return Fit(method=method, x=x, cov=cov, cost_history=cost, rms_history_mm=rms,
                iterations=iterations, nfev=nfev, wall_time_s=time.perf_counter() - t0,
                converged=converged, message=message, noise_m=ctx.noise,
@@ -184,25 +133,16 @@ def at_bound(ctx: Context, w: FloatArray, box: float) -> list[str]:
     on = gap <= AT_BOUND_TOL
     near = gap <= AT_BOUND_NEAR * box
     if np.any(near & ~on):
-        outward = np.sign(w) * ctx.cost_and_grad(w)[1] < 0.0
+        outward = np.sign(w) * ctx.objective.cost_and_grad(w)[1] < 0.0
         on |= near & outward
     return [f"w{i}~{names[int(np.argmax(np.abs(ctx.basis[:, i])))]}"
             for i in np.flatnonzero(on)]
 
 
-def data_rows(ctx: Context, x: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """Data rows (per noise) and constraint rows of dF/dw at x."""
-    _, jac = ctx.problem.jacobian(x)
-    _, jc = ctx.problem.constraint_residuals(x)
-    idx = ctx.problem.space.free_index
-    sig = ctx.problem.space.sigma[idx]
-    return (jac[:, idx] / ctx.noise * sig) @ ctx.basis, (jc[:, idx] * sig) @ ctx.basis
-
-
 def notify(observer: Observer | None, method: str, ctx: Context, k: int, cost: float,
             w: FloatArray) -> None:
     if observer is not None:
-        observer(method, k, cost, ctx.x(w))
+        observer(method, k, cost, ctx.objective.x(w))
 
 
 class Estimator(Protocol):

@@ -155,31 +155,26 @@ def fit_ekf(ctx: Context, seed: int, observer: Observer | None = None) -> Fit:
     Constraint pseudo-measurements are processed first. Iterations = touches.
     Converged: :func:`filter_converged` on ``H P H^T`` of each touch."""
     t0 = time.perf_counter()
-    pb = ctx.problem
-    idx = pb.space.free_index
-    sig = pb.space.sigma[idx]
-    r = ctx.rank
-    w, p = np.zeros(r), np.eye(r)
-    cost, rms = [ctx.cost(w)], [ctx.rms_mm(w)]
-    every = max(1, len(pb.samples) // 10)
-    c, jc = pb.constraint_residuals(ctx.x(w))
+    obj = ctx.objective
+    n = len(ctx.problem.samples)
+    w, p = np.zeros(ctx.rank), np.eye(ctx.rank)
+    cost, rms = [obj.cost(w)], [obj.rms_mm(w)]
+    every = max(1, n // 10)
+    c, jc = obj.constraints(obj.x(w))
     for row in range(c.shape[0]):
-        w, p, _ = ekf_update(w, p, float(c[row]), (jc[row, idx] * sig) @ ctx.basis, 0.0, 1.0)
-    single = [pb.with_samples(pb.samples.subset(np.arange(len(pb.samples)) == k))
-              for k in _touch_order(ctx)]
+        w, p, _ = ekf_update(w, p, float(c[row]), jc[row], 0.0, 1.0)
     share: list[float] = []
-    for k, one in enumerate(single):
-        res, jac = one.jacobian(ctx.x(w))
-        h_row = (jac[0, idx] / ctx.noise * sig) @ ctx.basis
+    for k in _touch_order(ctx):
+        f_k, h_row = obj.touch_row(k, obj.x(w))
         share.append(float(h_row @ p @ h_row))          # R = 1 in noise units
-        w, p, _ = ekf_update(w, p, float(res[0]) / ctx.noise, h_row, 0.0, 1.0)
+        w, p, _ = ekf_update(w, p, f_k, h_row, 0.0, 1.0)
         if (k + 1) % every == 0:
-            cost.append(ctx.cost(w))
-            rms.append(ctx.rms_mm(w))
+            cost.append(obj.cost(w))
+            rms.append(obj.rms_mm(w))
             notify(observer, "ekf", ctx, k + 1, cost[-1], w)
     done, why = filter_converged(share)
-    return finish(ctx, "ekf", w, cost, rms, len(single), len(single), t0, done,
-                  f"one pass over {len(single)} touches; {why}",
+    return finish(ctx, "ekf", w, cost, rms, n, n, t0, done,
+                  f"one pass over {n} touches; {why}",
                   {"history_every_touches": every})
 
 
@@ -197,27 +192,28 @@ def sckf_pass(ctx: Context, observer: Observer | None = None, method: str = "sck
     innovation variance (``H P H^T / R``, from the update's information gain
     ``det P_before / det P_after - 1``, exact for a linear measurement)."""
     pb = ctx.problem
+    obj = ctx.objective
     r = ctx.rank
     w, s = np.zeros(r), np.eye(r)
-    cost, rms = [ctx.cost(w)], [ctx.rms_mm(w)]
+    cost, rms = [obj.cost(w)], [obj.rms_mm(w)]
     every = max(1, len(pb.samples) // 10)
     for row in range(len(pb.gauge.perpendicular)):
         def h_c(pts: FloatArray, row: int = row) -> FloatArray:
-            return np.array([pb.constraint_residuals(x)[0][row] for x in ctx.xs(pts)])
+            return obj.constraints_many(pts)[:, row]
         w, s, _ = sckf_update(w, s, h_c, 0.0, 1.0)
     gate = ctx.gate() if weights is None else None
     share: list[float] = []
     for k in range(len(pb.samples)):
         def h(pts: FloatArray, k: int = k) -> FloatArray:
-            return pb.residuals_many(ctx.xs(pts), np.array([k]))[:, 0] / ctx.noise
+            return obj.touch_many(pts, k)
         s_r = 1.0 if weights is None else 1.0 / np.sqrt(max(float(weights[k]), 1e-12))
         logdet = float(np.sum(np.log(np.diag(s))))
         w, s, _ = sckf_update(w, s, h, 0.0, s_r, gate)
         gain = 2.0 * (logdet - float(np.sum(np.log(np.diag(s)))))
         share.append(float(np.expm1(max(gain, 0.0))))
         if (k + 1) % every == 0:
-            cost.append(ctx.cost(w))
-            rms.append(ctx.rms_mm(w))
+            cost.append(obj.cost(w))
+            rms.append(obj.rms_mm(w))
             notify(observer, method, ctx, k + 1, cost[-1], w)
     return w, s, cost, rms, share
 

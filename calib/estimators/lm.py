@@ -34,6 +34,7 @@ def fit_sckf_lm(ctx: Context, seed: int, observer: Observer | None = None) -> Fi
     robust, LM starts from those weights: measured on the example with 10% gross
     errors, the gated SCKF alone passed some (0.28 mm held-out aligned), this 0.005 mm."""
     t0 = time.perf_counter()
+    obj = ctx.objective
     weights = None
     pilot_nfev = 0
     if ctx.loss != "linear":
@@ -41,14 +42,14 @@ def fit_sckf_lm(ctx: Context, seed: int, observer: Observer | None = None) -> Fi
         weights, pilot_nfev = pilot.weights, pilot.nfev
     w_s, s_s, cost, rms, _ = sckf_pass(ctx, observer, method="sckf+lm", weights=weights)
     lm = fit_lm(ctx.problem, ident=ctx.ident, noise=ctx.noise,
-                x0=ctx.x(w_s), prior_w=(w_s, s_s), loss=ctx.loss, weights0=weights)
-    w = ctx.basis.T @ ctx.problem.space.z_from_x(lm.x)
+                x0=obj.x(w_s), prior_w=(w_s, s_s), loss=ctx.loss, weights0=weights)
+    w = obj.w_of(lm.x)
     # LM's history in the common cost (original prior), after the SCKF part
     history = lm.extra.get("x_history", [])
     for x_k in history if isinstance(history, list) else []:
-        wk = ctx.basis.T @ ctx.problem.space.z_from_x(x_k)
-        cost.append(ctx.cost(wk))
-        rms.append(ctx.rms_mm(wk))
+        wk = obj.w_of(x_k)
+        cost.append(obj.cost(wk))
+        rms.append(obj.rms_mm(wk))
         notify(observer, "sckf+lm", ctx, len(cost) - 1, cost[-1], wk)
     n = len(ctx.problem.samples)
     return finish(ctx, "sckf+lm", w, cost, rms, n + lm.iterations,

@@ -27,21 +27,22 @@ def fit_sa(ctx: Context, seed: int, observer: Observer | None = None,
     when the function budget ``maxfun`` (or a callback) stopped it first (``status``
     is 0 in both cases in scipy 1.17, so it does not tell them apart)."""
     t0 = time.perf_counter()
-    cost: list[float] = [ctx.cost(np.zeros(ctx.rank))]
-    rms: list[float] = [ctx.rms_mm(np.zeros(ctx.rank))]
+    obj = ctx.objective
+    cost: list[float] = [obj.cost(np.zeros(ctx.rank))]
+    rms: list[float] = [obj.rms_mm(np.zeros(ctx.rank))]
     nfev = 0
 
     def f(w: FloatArray) -> float:
         nonlocal nfev
         nfev += 1
-        return ctx.cost(w)
+        return obj.cost(w)
 
     def jac(w: FloatArray) -> FloatArray:
-        return ctx.cost_and_grad(w)[1]
+        return obj.cost_and_grad(w)[1]
 
     def callback(w: FloatArray, value: float, context: int) -> bool:
         cost.append(float(value))
-        rms.append(ctx.rms_mm(w))
+        rms.append(obj.rms_mm(w))
         notify(observer, "sa", ctx, len(cost) - 1, float(value), w)
         return False
 
@@ -63,23 +64,24 @@ def fit_pso(ctx: Context, seed: int, observer: Observer | None = None, particles
     width; converged when the best cost improves less than ``rtol`` (relative) over
     ``stall`` iterations. One particle starts at the prior mean."""
     t0 = time.perf_counter()
+    obj = ctx.objective
     rng = np.random.default_rng(seed)
     r = ctx.rank
     # initial swarm drawn from the prior (clipped to the box); one particle at its mean
     pos = np.clip(rng.normal(0.0, 1.0, (particles, r)), -box, box)
     pos[0] = 0.0
     vel = rng.normal(0.0, 0.1, (particles, r))
-    val = ctx.cost_many(pos)
+    val = obj.cost_many(pos)
     best_pos, best_val = pos.copy(), val.copy()
     g = int(np.argmin(val))
-    cost, rms = [float(val[g])], [ctx.rms_mm(pos[g])]
+    cost, rms = [float(val[g])], [obj.rms_mm(pos[g])]
     converged, it = False, 0
     for it in range(1, iterations + 1):
         r1, r2 = rng.random((particles, r)), rng.random((particles, r))
         vel = inertia * vel + c1 * r1 * (best_pos - pos) + c2 * r2 * (best_pos[g] - pos)
         np.clip(vel, -box, box, out=vel)
         pos = np.clip(pos + vel, -box, box)
-        val = ctx.cost_many(pos)
+        val = obj.cost_many(pos)
         better = val < best_val
         best_pos[better], best_val[better] = pos[better], val[better]
         g = int(np.argmin(best_val))
@@ -89,7 +91,7 @@ def fit_pso(ctx: Context, seed: int, observer: Observer | None = None, particles
             converged = True
             break
     rms += [float("nan")] * (len(cost) - 2)
-    rms.append(ctx.rms_mm(best_pos[g]))
+    rms.append(obj.rms_mm(best_pos[g]))
     msg = (f"best cost stalled for {stall} iterations" if converged
            else f"iteration budget ({iterations}) reached while still improving")
     return finish(ctx, "pso", best_pos[g], cost, rms, it, particles * (it + 1), t0,
@@ -103,11 +105,12 @@ def fit_de(ctx: Context, seed: int, observer: Observer | None = None, popsize: i
     """M4: scipy differential_evolution (best1bin), vectorised population evaluation,
     no gradient polish (so the result is DE's own). One member starts at the prior mean."""
     t0 = time.perf_counter()
-    cost: list[float] = [ctx.cost(np.zeros(ctx.rank))]
-    rms: list[float] = [ctx.rms_mm(np.zeros(ctx.rank))]
+    obj = ctx.objective
+    cost: list[float] = [obj.cost(np.zeros(ctx.rank))]
+    rms: list[float] = [obj.rms_mm(np.zeros(ctx.rank))]
 
     def f(ws: FloatArray) -> FloatArray:  # (rank, S) -> (S,)
-        return ctx.cost_many(np.ascontiguousarray(ws.T))
+        return obj.cost_many(np.ascontiguousarray(ws.T))
 
     def callback(intermediate_result: object) -> None:
         value = float(intermediate_result.fun)  # type: ignore[attr-defined]
@@ -123,6 +126,6 @@ def fit_de(ctx: Context, seed: int, observer: Observer | None = None, popsize: i
     res = differential_evolution(f, bounds=[(-box, box)] * ctx.rank, vectorized=True,
                                  updating="deferred", maxiter=maxiter, init=init, tol=1e-10,
                                  seed=seed, polish=False, callback=callback)
-    rms[-1:] = [ctx.rms_mm(res.x)]
+    rms[-1:] = [obj.rms_mm(res.x)]
     return finish(ctx, "de", res.x, cost, rms, int(res.nit), int(res.nfev), t0,
                   bool(res.success), str(res.message), box=box)

@@ -104,12 +104,12 @@ def test_irls_reaches_the_robust_optimum_with_a_quadratic_prior() -> None:
     f = fit_lm(prob, ident=ident, noise=5e-6, loss="cauchy")
     ctx = Context(prob, ident, 5e-6, "cauchy")
     w = ident.basis.T @ prob.space.z_from_x(f.x)
-    g = ctx.cost_and_grad(w)[1]
-    g0 = ctx.cost_and_grad(np.zeros_like(w))[1]
+    g = ctx.objective.cost_and_grad(w)[1]
+    g0 = ctx.objective.cost_and_grad(np.zeros_like(w))[1]
     assert np.linalg.norm(g) < 1e-4 * np.linalg.norm(g0)  # IRLS stops at weights to 1e-4
     # and it is not the least-squares point: there the robust gradient is large
     ls = fit_lm(prob, ident=ident, noise=5e-6)
-    g_ls = ctx.cost_and_grad(ident.basis.T @ prob.space.z_from_x(ls.x))[1]
+    g_ls = ctx.objective.cost_and_grad(ident.basis.T @ prob.space.z_from_x(ls.x))[1]
     assert np.linalg.norm(g_ls) > 100 * np.linalg.norm(g), (np.linalg.norm(g_ls), np.linalg.norm(g))
 
 

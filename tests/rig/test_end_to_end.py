@@ -32,7 +32,8 @@ from rich.console import Console
 
 from calib.fit import fit_lm
 from calib.gauge import Gauge, load_gauge
-from calib.identifiability import consistent, weighted_jacobian
+from calib.identifiability import consistent
+from calib.objective import MapObjective
 from calib.problem import Problem
 from calib.robot import Robot, load_robot
 from calib.samples import Samples, load_samples
@@ -87,9 +88,10 @@ def _leverage(nominal: Robot, gauge: Gauge, train: Samples, test: Samples, sigma
     posterior (prior included) at the LM fit."""
     prob = Problem(nominal, gauge, train, noise=sigma)
     fit = fit_lm(prob, noise=sigma)
-    jw = weighted_jacobian(consistent(prob, fit.x), fit.x)
+    jw = MapObjective(consistent(prob, fit.x), noise=sigma).weighted_jacobian(fit.x)
     p = np.linalg.inv(np.eye(jw.shape[1]) + jw.T @ jw)
-    jt = weighted_jacobian(consistent(prob.with_samples(test), fit.x), fit.x)[:len(test)]
+    jt = MapObjective(consistent(prob.with_samples(test), fit.x), noise=sigma).weighted_jacobian(
+        fit.x)[:len(test)]
     return np.asarray(np.einsum("ij,jk,ik->i", jt, p, jt))
 
 
