@@ -14,8 +14,11 @@ the noise re-estimate are those of :class:`calib.objective.MapObjective` (which 
 defines the losses below).
 
 ``noise='auto'`` re-estimates sigma from the post-fit residuals (dof-corrected) and
-refits when it differs from the assumed value by more than 1.5x either way, so the
-balance between data and prior, and the posterior covariance, follow the data.
+refits with it until the two agree to ``NOISE_RTOL`` (0.1%), at most ``NOISE_ROUNDS``
+rounds, so the balance between data and prior, and the posterior covariance, follow
+the data. The Fit's ``noise_m`` is the sigma the final round was weighted with (its
+last cost too), ``noise_estimated_m`` what its residuals show, and ``noise_settled``
+says whether they agreed before the cap.
 
 Robust loss (``loss='soft_l1'|'huber'|'cauchy'``, scipy's definitions). The touch
 term becomes ``sum C^2 rho((r_i / sigma)^2 / C^2)`` with ``C = ROBUST_TUNING[loss]``
@@ -73,8 +76,16 @@ DOWNWEIGHT_REPORT = 0.5
 """Touches whose final weight is below this are listed as down-weighted in the report."""
 IRLS_ROUNDS = 60
 IRLS_WEIGHT_TOL = 1e-4
-NOISE_ROUNDS = 4
-"""Rounds of the least-squares fit with ``noise='auto'`` (each re-estimates sigma)."""
+NOISE_RTOL = 1e-3
+"""``noise='auto'`` (and the IRLS scale) has settled when the sigma the residuals show
+differs from the sigma the round was weighted with by less than this (relative). Far
+below the estimate's own sampling error (1 / sqrt(2 (N - dof)): 6% for 160 touches);
+measured, each round shrinks the mismatch 100x or more (plate_block_angles, starts from
+1 nm to 3 mm: 1.3x off -> 7e-4 in one round), so it costs one round more than 1% would."""
+NOISE_ROUNDS = 10
+"""At most this many least-squares rounds with ``noise='auto'`` (measured: 2-5 from
+starts 1 nm to 3 mm, against 1.76 um); a fit that reaches it reports
+``noise_settled=False``."""
 
 Observer = Callable[[str, int, float, FloatArray], None]
 """observer(method, iteration, cost, x): called once per iteration (cost = 0.5 |F|^2)."""
@@ -95,8 +106,12 @@ class Fit:
         wall_time_s: wall time of the fit.
         converged: True if the engine reported convergence.
         message: the engine's message.
-        noise_m: residual sigma used for weighting at the end (m).
+        noise_m: residual sigma (m) the final fit was weighted with (and its final cost
+            computed with).
         noise_estimated_m: sigma estimated from the post-fit residuals (m).
+        noise_settled: False when ``noise='auto'`` (or IRLS) stopped at its round cap
+            with noise_m still more than :data:`NOISE_RTOL` from the sigma the
+            residuals show (fixed noise: True).
         ident: the identifiability analysis the fit used.
         loss: the loss on the touch rows ('linear' or a robust one, see the module).
         loss_scale_m: the loss scale C sigma (m) at the end (inf for 'linear').
@@ -126,6 +141,7 @@ class Fit:
     loss_scale_m: float = float("inf")
     weights: FloatArray | None = None
     at_bound: list[str] = field(default_factory=list)
+    noise_settled: bool = True
 
 
 @dataclass
@@ -140,6 +156,7 @@ class _Rounds:
     message: str = ""
     sigma_hat: float | None = None
     """The sigma the last settled round's residuals show (None before one)."""
+    noise_settled: bool = True
 
     def run(self, obj: MapObjective, w: FloatArray, max_nfev: int,
             observer: Observer | None) -> FloatArray:
@@ -168,10 +185,10 @@ def _reweigh(obj: MapObjective, x: FloatArray, auto: bool, done: _Rounds
         w_new = loss_rho(obj.residuals(x) / (s_new * obj.tuning), obj.loss)[1]
         done.sigma_hat = s_new
         settled = (np.max(np.abs(w_new - obj.weights), initial=0.0) < IRLS_WEIGHT_TOL
-                   and abs(s_new / obj.noise - 1.0) < 1e-3)
+                   and abs(s_new / obj.noise - 1.0) < NOISE_RTOL)
         return s_new, w_new, bool(settled)
     s_new = done.sigma_hat = obj.noise_estimate(x, dof)
-    if not auto or 1 / 1.5 <= s_new / obj.noise <= 1.5:
+    if not auto or abs(s_new / obj.noise - 1.0) < NOISE_RTOL:
         return obj.noise, obj.weights, True
     return s_new, obj.weights, False
 
@@ -225,11 +242,16 @@ def fit_lm(
             if loss != "linear":
                 done.message += f" (IRLS {loss}: settled after {k + 1} rounds)"
             break
-        if k == rounds - 1 and loss != "linear":
+        if k == rounds - 1:
+            done.noise_settled = False
             change = float(np.max(np.abs(weights - obj.weights), initial=0.0))
-            done.converged = False
-            done.message = (f"IRLS ({loss}) did not settle in {rounds} rounds "
-                            f"(weights still changing by {change:.2g})")
+            done.message += (f" (noise did not settle in {rounds} rounds: weighted with "
+                             f"{obj.noise * 1e3:.4g} mm, the residuals show "
+                             f"{sigma * 1e3:.4g} mm)")
+            if loss != "linear":
+                done.converged = False
+                done.message = (f"IRLS ({loss}) did not settle in {rounds} rounds "
+                                f"(weights still changing by {change:.2g})")
     return _fit_record(obj, ident, w, done, time.perf_counter() - t0)
 
 
@@ -252,6 +274,7 @@ def _fit_record(obj: MapObjective, ident: Identifiability, w: FloatArray, done: 
         method="lm", x=x, cov=cov, cost_history=done.cost, rms_history_mm=done.rms,
         iterations=len(done.xs), nfev=done.nfev, wall_time_s=wall, converged=done.converged,
         message=done.message, noise_m=obj.noise, noise_estimated_m=sigma_hat,
+        noise_settled=done.noise_settled,
         ident=ident, extra={"x_history": done.xs}, loss=obj.loss,
         loss_scale_m=obj.tuning * obj.noise, weights=obj.weights)
 
