@@ -104,13 +104,16 @@ def spd_inverse(h: FloatArray, what: str) -> FloatArray:
 
 @dataclass(frozen=True)
 class _Point:
-    """The model at one full vector x: touch residuals r (N,) m and dr/dw (N, rank) m,
-    constraint rows c (K,) and dc/dw (K, rank)."""
+    """The model at one full vector x: touch residuals r (N,) m and their Jacobian
+    (N, n_free) over the free parameters (SI), constraint rows c (K,) and theirs
+    (K, n_free); dr/dw (N, rank) m and dc/dw (K, rank)."""
 
     x: FloatArray
     r: FloatArray
-    a: FloatArray
+    jf: FloatArray
     c: FloatArray
+    cf: FloatArray
+    a: FloatArray
     cj: FloatArray
 
 
@@ -189,8 +192,9 @@ class MapObjective:
         r, jac = self.problem.jacobian(x)
         c, jc = self.problem.constraint_residuals(x)
         b = self.basis
-        pt = _Point(x=x.copy(), r=r, a=(jac[:, self.idx] * self.sig) @ b, c=c,
-                    cj=(jc[:, self.idx] * self.sig) @ b)
+        jf, cf = jac[:, self.idx], jc[:, self.idx]
+        pt = _Point(x=x.copy(), r=r, jf=jf, c=c, cf=cf, a=(jf * self.sig) @ b,
+                    cj=(cf * self.sig) @ b)
         self._point = pt
         return pt
 
@@ -218,7 +222,7 @@ class MapObjective:
         pt = self._at(x)
         s = self.noise if noise is None else noise
         u = self.weights if weights is None else weights
-        return pt.a * (np.sqrt(u) / s)[:, None], pt.cj
+        return (pt.jf / (s / np.sqrt(u))[:, None] * self.sig) @ self.basis, pt.cj
 
     def weighted_jacobian(self, x: FloatArray) -> FloatArray:
         """Data and constraint rows of dF/dw at x stacked, (N + K, rank)."""
@@ -268,11 +272,9 @@ class MapObjective:
 
     # ------------------------------------------------------------- cost
     def cost(self, w: FloatArray) -> float:
-        """0.5 |F|^2 at w, robust on the touch rows (see the module)."""
-        pt = self._at(self.x(w))
-        p = self._prior(w)[0]
-        data = self.data_terms(pt.r / self.noise)[0]
-        return 0.5 * (float(np.sum(data)) + float(pt.c @ pt.c) + float(p @ p))
+        """0.5 |F|^2 at w (rank,), robust on the touch rows (see the module): the
+        batched :meth:`cost_many` of one point, so every estimator's costs compare."""
+        return float(self.cost_many(w[None])[0])
 
     def cost_many(self, ws: FloatArray) -> FloatArray:
         """0.5 |F|^2 (K,) of K points ws (K, rank) at once, constraint rows included: one
@@ -291,7 +293,8 @@ class MapObjective:
         f = pt.r / self.noise
         data, drho = self.data_terms(f)
         p, pj = self._prior(w)
-        grad = (pt.a / self.noise).T @ (drho * f) + pt.cj.T @ pt.c + pj.T @ p
+        jw = np.vstack([pt.jf / self.noise, pt.cf]) * self.sig @ self.basis
+        grad = jw.T @ np.concatenate([drho * f, pt.c]) + pj.T @ p
         return 0.5 * float(np.sum(data) + pt.c @ pt.c + p @ p), grad
 
     def rms_mm(self, w: FloatArray) -> float:

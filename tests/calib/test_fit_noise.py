@@ -21,10 +21,12 @@ def _train(noise: float) -> Problem:
 
 def _used_sigma_is_consistent(pb: Problem, fit: Fit) -> None:
     """The Fit's noise_m weighted its estimate: a fit at that fixed sigma lands on the
-    same x, and the last cost is the objective's cost there under noise_m."""
+    same x (to 1e-4 prior sigma: LM's stopping tolerance on the weakest directions
+    leaves ~2e-6; the old loop's unused sigma put x 0.15 prior sigma away), and the last
+    cost is the objective's cost there under noise_m."""
     fixed = fit_lm(pb, ident=fit.ident, noise=fit.noise_m)
     scale = pb.space.sigma
-    assert np.max(np.abs(fixed.x - fit.x) / scale) < 1e-6
+    assert np.max(np.abs(fixed.x - fit.x) / scale) < 1e-4
     obj = MapObjective(pb, fit.ident, fit.noise_m)
     assert fit.cost_history[-1] == pytest.approx(obj.cost(obj.w_of(fit.x)), rel=1e-9)
 

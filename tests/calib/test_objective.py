@@ -81,13 +81,21 @@ def test_batched_cost_equals_the_per_member_cost(tmp_path: Path, loss: str) -> N
     obj, _ = _objective(tmp_path, loss=loss)
     ws = np.random.default_rng(5).normal(0.0, 1.0, (9, obj.rank))
     batched = obj.cost_many(ws)
-    one_by_one = np.array([obj.cost(w) for w in ws])
+    # per member, from the one-point evaluation (residuals and constraint rows of
+    # Problem.jacobian / constraint_residuals, not the batched kinematics)
+    one_by_one, constraint = [], []
+    for w in ws:
+        x = obj.x(w)
+        c = obj.constraints(x)[0]
+        prior = obj.fun(w)[-obj.rank:]
+        data = obj.data_terms(obj.residuals(x) / obj.noise)[0]
+        one_by_one.append(0.5 * (np.sum(data) + c @ c + prior @ prior))
+        constraint.append(0.5 * c @ c)
     np.testing.assert_allclose(batched, one_by_one, rtol=1e-10)
-    constraint = 0.5 * np.array([obj.constraints(obj.x(w))[0] @ obj.constraints(obj.x(w))[0]
-                                 for w in ws])
+    assert [obj.cost(w) for w in ws] == pytest.approx(batched, rel=1e-12)
     # the constraint term of every member is far above the tolerance above: a batched
     # cost that dropped it would fail
-    assert np.all(constraint > 1e-6 * batched)
+    assert np.all(np.array(constraint) > 1e-6 * batched)
 
 
 def test_posterior_is_a_cholesky_solve_that_names_a_bad_matrix(tmp_path: Path) -> None:
