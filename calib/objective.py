@@ -90,16 +90,26 @@ def robust_noise(r: FloatArray, dof: float) -> float:
 
 
 def spd_inverse(h: FloatArray, what: str) -> FloatArray:
-    """The inverse (n, n) of a symmetric positive definite ``h`` by Cholesky; a
-    :class:`FitError` naming ``what`` when ``h`` is not positive definite (or finite)."""
-    if h.shape[0] == 0:
+    """The inverse (n, n) of a symmetric positive definite ``h`` by Cholesky,
+    ``h = L L^T``, ``h^-1 = L^-T L^-1`` (symmetric to rounding); a :class:`FitError`
+    naming ``what`` when ``h`` is not positive definite (or not finite).
+
+    numpy's LAPACK, not scipy's ``cho_solve``: scipy's bundled OpenBLAS threads its
+    triangular solves, and on a loaded 2-core machine one 32 x 32 solve took 10-25 ms
+    (single-threaded: 0.04 ms); this takes 0.04 ms either way."""
+    n = h.shape[0]
+    if n == 0:
         return np.zeros((0, 0))
+    if not np.all(np.isfinite(h)):
+        raise FitError(f"{what}: the information matrix ({n} x {n}) is not positive "
+                       "definite (it has non-finite entries)")
     try:
-        factor = scipy.linalg.cho_factor(h, lower=True)
-        return np.asarray(scipy.linalg.cho_solve(factor, np.eye(h.shape[0])))
-    except (np.linalg.LinAlgError, ValueError) as err:
-        raise FitError(f"{what}: the information matrix ({h.shape[0]} x {h.shape[0]}) is "
-                       f"not positive definite ({err})") from err
+        lower = np.linalg.cholesky(h)
+    except np.linalg.LinAlgError as err:
+        raise FitError(f"{what}: the information matrix ({n} x {n}) is not positive "
+                       f"definite ({err})") from err
+    inv_lower = np.linalg.solve(lower, np.eye(n))
+    return np.asarray(inv_lower.T @ inv_lower)
 
 
 @dataclass(frozen=True)
