@@ -107,7 +107,10 @@ def greedy_design(problem: Problem, candidates: Candidates, n: int, *,
     """Pick ``n`` candidates greedily (a candidate at most once).
 
     ``problem`` gives the parameter space, prior, noise and constraint rows (its own
-    samples are ignored). ``required`` candidates are taken first. History: for
+    samples are ignored). The 'aligned' criterion is evaluated at ``eval_q`` (E, 6) rad
+    with ``eval_reading`` (E,) m: default the candidates with their planned readings;
+    ``eval_q`` alone is evaluated at reading 0 (as the workspace figures are).
+    ``required`` candidates are taken first. History: for
     'aligned' the predicted aligned RMS error over the evaluation poses (mm), for 'D'
     the log-determinant of the posterior information per prior sigma. The 'aligned'
     design starts from the D-optimal greedy and improves it by up to ``exchange`` swaps.
