@@ -11,6 +11,10 @@ first against the symmetries a co-estimated fixture cannot break (overall scale;
 rotation about, and a translation along, the base z axis together with the faces),
 then the rest by its dominant parameters (e.g. ``d6 - tool_length``).
 
+The identifiable basis (the subspace coordinates every estimator searches in) is a
+function of the identifiable subspace alone, not of the SVD that found it: see
+:func:`subspace_bases`.
+
 Observability indices of the retained singular values ``s_1 >= ... >= s_L`` of the
 column-scaled Jacobian over ``m`` touches: O1 = (s_1...s_L)^(1/L) / sqrt(m) (Borm & Menq),
 O2 = s_L / s_1, O3 = s_L, O4 = s_L^2 / s_1 (Nahvi & Hollerbach).
@@ -47,7 +51,11 @@ class Identifiability:
         dependent: names of the estimated parameters outside that subset.
         null_basis: (n, k) orthonormal basis (prior-scaled coordinates z) of the
             unidentifiable directions.
-        basis: (n, rank) orthonormal basis (z coordinates) of the identifiable ones.
+        basis: (n, rank) orthonormal basis (z coordinates) of the identifiable ones:
+            column i is the unit vector of the identifiable subspace closest to the axis
+            of parameter ``basis_axes[i]`` (see :func:`subspace_bases`).
+        basis_axes: (rank,) the free parameters whose axes the basis columns follow,
+            in parameter order.
         combinations: plain-words names of the unidentifiable directions.
         condition_number: s_1 / s_L of the identifiable part (column-scaled).
         observability: {'O1'..'O4'}.
@@ -62,6 +70,7 @@ class Identifiability:
     dependent: tuple[str, ...]
     null_basis: FloatArray
     basis: FloatArray
+    basis_axes: tuple[str, ...]
     combinations: tuple[str, ...]
     condition_number: float
     observability: dict[str, float]
@@ -204,8 +213,8 @@ def analyse(problem: Problem, x: FloatArray | None = None,
     cons = consistent(problem, x)
     names = problem.space.free_names
     js, scale, zero_cols = _column_scaled(MapObjective(cons).weighted_jacobian(x))
-    s, null_basis = _null_space(js, scale, zero_cols, rtol)
-    basis = _complement(null_basis, len(names))
+    s, null_z = _null_space(js, scale, zero_cols, rtol)
+    basis, null_basis, axes = subspace_bases(null_z)
     rank = basis.shape[1]
     base = tuple(names[i] for i in _base_columns(js, rtol, rank))
     kept = s[:rank]
@@ -220,7 +229,8 @@ def analyse(problem: Problem, x: FloatArray | None = None,
     return Identifiability(
         names=names, singular_values=s, rank=rank, rtol=rtol, base_parameters=base,
         dependent=tuple(nm for nm in names if nm not in base), null_basis=null_basis,
-        basis=basis, combinations=_name_null_space(problem, x, null_basis),
+        basis=basis, basis_axes=tuple(names[i] for i in axes),
+        combinations=_name_null_space(problem, x, null_basis),
         condition_number=cond, observability=obs, n_touches=len(problem.samples),
     )
 
@@ -236,8 +246,9 @@ def _column_scaled(jw: FloatArray) -> tuple[FloatArray, FloatArray, NDArray[np.b
 
 def _null_space(js: FloatArray, scale: FloatArray, zero_cols: NDArray[np.bool_],
                 rtol: float) -> tuple[FloatArray, FloatArray]:
-    """Singular values (n,) of the column-scaled js and the orthonormal basis (n, k) of
-    its null space in z coordinates (per prior sigma), canonical signs."""
+    """Singular values (n,) of the column-scaled js and an orthonormal basis (n, k) of
+    its null space in z coordinates (per prior sigma), in whatever rotation the SVD
+    gives (:func:`subspace_bases` makes the bases the estimators use)."""
     n = js.shape[1]
     if js.shape[0] == 0:
         s, vt = np.zeros(n), np.eye(n)
@@ -251,7 +262,65 @@ def _null_space(js: FloatArray, scale: FloatArray, zero_cols: NDArray[np.bool_],
     if np.any(zero_cols):
         null_z[zero_cols] = 0.0
         null_z = np.hstack([null_z, np.eye(n)[:, zero_cols]])
-    return s, canonical_sign(_orthonormal(null_z))
+    return s, _orthonormal(null_z)
+
+
+TIE_RTOL = 1e-6
+"""Null-space weights of two parameter axes within this fraction of each other are tied
+(e.g. ``d6`` and ``tool_length``, exactly 1/sqrt(2) each in ``d6 - tool_length``): the
+tie goes by parameter order, not by the rounding noise that separates them."""
+
+
+def subspace_bases(null_z: FloatArray) -> tuple[FloatArray, FloatArray, list[int]]:
+    """Canonical orthonormal bases of the identifiable subspace and of the null space, from
+    any orthonormal basis ``null_z`` (n, k) of the null space (z coordinates).
+
+    Returns ``(basis (n, n-k), null_basis (n, k), kept)``; ``kept`` (n-k,) are the
+    parameter indices, ascending, whose axes the basis columns follow.
+
+    Why: the SVD determines the identifiable subspace, but the orthonormal basis it
+    returns of it is any rotation within it (all its vectors have singular value 1 in
+    the projector ``I - N N^T``), so noise at the 1e-16 level in the Jacobian, or the
+    order of the touches, rotated the basis, and with it the +-4 sigma box of SA, PSO
+    and DE, the cubature points of the SCKF and the ``at_bound`` names. Everything here
+    is a function of the projector ``P = I - N N^T`` alone (unique for the subspace,
+    continuous in the Jacobian while the rank holds):
+
+    1. Axes to drop (k of them, the dependent parameters): greedily the parameter axis
+       that lies most in the null space (largest row norm of N), deflated after each
+       pick (a column-pivoted QR of ``N^T``, which depends on N only through
+       ``N N^T``); ties within :data:`TIE_RTOL` drop the later parameter. Greedy
+       maximises ``|det N_dropped|``, which is ``|det|`` of the kept columns' block
+       of any basis, so the kept axes are as independent in the subspace as they get.
+    2. ``basis`` = the polar factor of ``P E`` (E: the kept axes), i.e.
+       ``P E (E^T P E)^(-1/2)``: among all orthonormal bases of the subspace, the one
+       closest (Frobenius) to the kept parameter axes (orthogonal Procrustes), so each
+       identifiable coordinate w_i is as nearly one parameter's prior-scaled deviation
+       as the subspace allows and the box ``|w_i| <= 4`` is as near a per-parameter
+       +-4 prior-sigma box as it can be. Its sign is fixed by construction:
+       ``basis^T E = (E^T P E)^(1/2)`` is positive definite, so each column's component
+       along its own axis is positive.
+    3. ``null_basis`` likewise: the polar factor of ``(I - P) D`` (D: the dropped axes),
+       signs by :func:`canonical_sign`.
+    """
+    n, k = null_z.shape
+    resid = np.array(null_z, dtype=float, copy=True)
+    dropped: list[int] = []
+    for _ in range(k):
+        norms = np.linalg.norm(resid, axis=1)
+        norms[dropped] = -1.0
+        top = float(norms.max())
+        j = int(np.flatnonzero(norms >= top * (1.0 - TIE_RTOL))[-1])
+        dropped.append(j)
+        u = resid[j] / top
+        resid -= np.outer(resid @ u, u)
+    kept = [i for i in range(n) if i not in dropped]
+    null_proj = null_z @ null_z.T
+    proj = np.eye(n) - null_proj
+    basis = (scipy.linalg.polar(proj[:, kept])[0] if kept else np.zeros((n, 0)))
+    null_basis = (canonical_sign(scipy.linalg.polar(null_proj[:, sorted(dropped)])[0])
+                  if dropped else np.zeros((n, 0)))
+    return basis, null_basis, kept
 
 
 def _base_columns(js: FloatArray, rtol: float, rank: int) -> list[int]:
@@ -310,14 +379,6 @@ def _orthonormal(a: FloatArray, drop: int = 0) -> FloatArray:
     keep = int(np.sum(s > 1e-9 * max(s[0], 1e-300)))
     keep = min(keep, a.shape[1] - drop)
     return u[:, :keep]
-
-
-def _complement(basis: FloatArray, n: int) -> FloatArray:
-    """Orthonormal basis of the orthogonal complement of ``basis`` (n, k) in R^n."""
-    if basis.shape[1] == 0:
-        return np.eye(n)
-    full, _, _ = np.linalg.svd(np.eye(n) - basis @ basis.T)
-    return full[:, : n - basis.shape[1]]
 
 
 def warnings_for(problem: Problem, ident: Identifiability) -> list[str]:

@@ -126,17 +126,16 @@ def at_bound(ctx: Context, w: FloatArray, box: float) -> list[str]:
     cost gradient pointing into the box (the cost still falls outward).
 
     Coordinate i is the i-th identifiable direction (column i of the basis, prior-scaled
-    parameters); it is named ``w<i>~<name>`` after the free parameter with the largest
-    weight in that direction."""
-    names = ctx.problem.space.free_names
+    parameters); it is named ``w<i>~<name>`` after the free parameter whose axis that
+    direction follows (``Identifiability.basis_axes``)."""
+    names = ctx.ident.basis_axes
     gap = box - np.abs(w)
     on = gap <= AT_BOUND_TOL
     near = gap <= AT_BOUND_NEAR * box
     if np.any(near & ~on):
         outward = np.sign(w) * ctx.objective.cost_and_grad(w)[1] < 0.0
         on |= near & outward
-    return [f"w{i}~{names[int(np.argmax(np.abs(ctx.basis[:, i])))]}"
-            for i in np.flatnonzero(on)]
+    return [f"w{i}~{names[i]}" for i in np.flatnonzero(on)]
 
 
 def notify(observer: Observer | None, method: str, ctx: Context, k: int, cost: float,

@@ -100,3 +100,74 @@ def test_standard_dh_null_space_holds_the_parallel_axes_combination() -> None:
     assert np.linalg.norm(j @ dz) < 1e-7 * np.linalg.norm(j, 2)
     assert np.linalg.norm(ident.null_basis.T @ dz) == pytest.approx(1.0, abs=1e-9)
     assert np.linalg.norm(ident.basis.T @ dz) < 1e-6
+
+
+def _noisy_jacobian(monkeypatch: pytest.MonkeyPatch, rel: float) -> None:
+    """Make MapObjective.weighted_jacobian return its matrix times (1 + rel * N(0, 1))."""
+    from calib.objective import MapObjective
+
+    exact = MapObjective.weighted_jacobian
+
+    def noisy(self: MapObjective, x: np.ndarray) -> np.ndarray:
+        j = exact(self, x)
+        return j * (1.0 + rel * np.random.default_rng(5).standard_normal(j.shape))
+
+    monkeypatch.setattr(MapObjective, "weighted_jacobian", noisy)
+
+
+@pytest.mark.parametrize("name", ["single_face", "plate_block_angles"])
+def test_basis_does_not_turn_with_rounding_noise_or_touch_order(
+        name: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Issue 11 item 10 (numerics): the basis came from an SVD of a projector whose
+    eigenvalues are all 1, so a change of the weighted Jacobian at the rounding level
+    turned it inside the identifiable subspace by O(1) (measured: max |dB| 1.1 for the
+    touches in another order; it moved DE's held-out error 2.35 -> 2.96 mm). The
+    subspace moves by noise / gap (measured 2.5e-10 for a relative 1e-13 here, 3e-13
+    for a reordering); the basis and the null basis must follow it, no more."""
+    pb, ident = _ident(name)
+    perm = np.random.default_rng(0).permutation(len(pb.samples))
+    shuffled = analyse(pb.with_samples(pb.samples.subset(perm)))
+    _noisy_jacobian(monkeypatch, 1e-13)
+    noisy = analyse(pb)
+    for other in (shuffled, noisy):
+        assert other.rank == ident.rank
+        assert np.abs(other.basis - ident.basis).max() < 1e-8
+        assert np.abs(other.null_basis - ident.null_basis).max() < 1e-8
+        assert other.basis_axes == ident.basis_axes
+
+
+@pytest.mark.parametrize("name", ["single_face", "plate_block_angles"])
+def test_basis_spans_the_svd_subspace_and_follows_the_parameter_axes(name: str) -> None:
+    """The basis spans the subspace the SVD finds (its projector to 1e-10, recomputed here
+    from the column-scaled weighted Jacobian at consistent readings), is orthonormal,
+    orthogonal to the null basis, and is the orthonormal basis of that subspace closest
+    to the axes of ``basis_axes`` (orthogonal Procrustes: ``B^T E`` symmetric positive
+    definite, E those axes; a Gram-Schmidt or an SVD basis fails it), so the +-4 sigma
+    box of the population methods is as near a per-parameter box as the subspace allows."""
+    from calib.identifiability import consistent
+    from calib.objective import MapObjective
+
+    pb, ident = _ident(name)
+    x = pb.space.nominal
+    j = MapObjective(consistent(pb, x)).weighted_jacobian(x)
+    norms = np.linalg.norm(j, axis=0)
+    scale = np.zeros_like(norms)
+    np.divide(1.0, norms, out=scale, where=norms > 1e-10 * norms.max())
+    _, s, vt = np.linalg.svd(j * scale)
+    s = np.concatenate([s, np.zeros(j.shape[1] - s.shape[0])])
+    rank = int(np.sum(s > ident.rtol * s[0]))
+    null = np.hstack([vt[rank:].T * scale[:, None], np.eye(j.shape[1])[:, scale == 0]])
+    u, sv, _ = np.linalg.svd(null, full_matrices=False)
+    q = u[:, sv > 1e-9]
+    n = j.shape[1]
+    b, nb = ident.basis, ident.null_basis
+    assert b.shape == (n, rank) and nb.shape == (n, n - rank)
+    np.testing.assert_allclose(b @ b.T, np.eye(n) - q @ q.T, atol=1e-10)
+    np.testing.assert_allclose(b.T @ b, np.eye(rank), atol=1e-12)
+    np.testing.assert_allclose(nb.T @ nb, np.eye(n - rank), atol=1e-12)
+    assert np.abs(b.T @ nb).max() < 1e-12
+    axes = [ident.names.index(a) for a in ident.basis_axes]
+    assert axes == sorted(axes) and len(set(axes)) == rank
+    bte = b[axes]                                            # B^T E, (rank, rank)
+    np.testing.assert_allclose(bte, bte.T, atol=1e-12)
+    assert np.linalg.eigvalsh(bte).min() > 0.0
