@@ -204,6 +204,77 @@ def test_a_starved_method_reports_non_convergence() -> None:
     assert not de.converged
 
 
+@cache
+def _perturbed() -> tuple[Problem, Identifiability, Problem, Identifiability, Identifiability]:
+    """60 touches on one face: the problem and its analysis, the same touches in another
+    order with theirs, and the analysis of a weighted Jacobian with 1e-13 relative noise."""
+    from calib.objective import MapObjective
+
+    sc = scenario("single_face", 1, n_train=60, n_test=0, error_scale=0.5)
+    train = Problem(sc.nominal, sc.gauge, sc.samples)
+    shuffled = train.with_samples(
+        train.samples.subset(np.random.default_rng(0).permutation(len(train.samples))))
+    exact = MapObjective.weighted_jacobian
+
+    def noisy(self: MapObjective, x: np.ndarray) -> np.ndarray:
+        j = exact(self, x)
+        return j * (1.0 + 1e-13 * np.random.default_rng(5).standard_normal(j.shape))
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(MapObjective, "weighted_jacobian", noisy)
+        ident_noisy = analyse(train)
+    return train, analyse(train), shuffled, analyse(shuffled), ident_noisy
+
+
+def _z(problem: Problem, f: Fit) -> np.ndarray:
+    idx = problem.space.free_index
+    return (f.x[idx] - problem.space.nominal[idx]) / problem.space.sigma[idx]
+
+
+def _rel(problem: Problem, a: Fit, b: Fit) -> float:
+    za, zb = _z(problem, a), _z(problem, b)
+    return float(np.linalg.norm(zb - za) / np.linalg.norm(za))
+
+
+@pytest.mark.parametrize("method", ["pso", "de", "sckf"])
+def test_estimates_do_not_move_with_rounding_noise_in_the_jacobian(method: str) -> None:
+    """Issue 11 item 10: the basis turned with rounding noise in the weighted Jacobian,
+    and with it the +-4 sigma box (PSO, DE) and the cubature points (SCKF), moving their
+    estimates by O(1) (a previous measurement: DE held-out 2.35 -> 2.96 mm). With 1e-13
+    relative noise the subspace moves ~2.5e-10 and these estimates 1e-10 (measured).
+    SA is not held to this: its L-BFGS-B local search, truncated at 200 iterations on
+    this ill-conditioned cost, is itself chaotic (measured alone, same basis, touches
+    reordered: iterates apart 4e-12 after 5 iterations, 6e-7 after 50, 4e-2 after 100),
+    so SA moves ~0.1-0.2 relative whatever the basis; LM moves ~1.6e-7, its stopping
+    tolerance (xtol 1e-10 on a poorly conditioned step)."""
+    train, ident, _, _, ident_noisy = _perturbed()
+    a = fit(train, method, seed=7, ident=ident)
+    b = fit(train, method, seed=7, ident=ident_noisy)
+    assert _rel(train, a, b) < 1e-8
+    assert a.at_bound == b.at_bound
+
+
+@pytest.mark.parametrize("method", ["pso", "de", "lm"])
+def test_batch_estimates_do_not_depend_on_the_touch_order(method: str) -> None:
+    """The batch methods see a set of touches, not a sequence: the same touches in
+    another order give the same estimate (PSO, DE: 3e-13 measured, asserted 1e-8; LM to
+    1e-6, its stopping tolerance: 1.6e-7 measured). SA is left out (see above)."""
+    train, ident, shuffled, ident_shuffled, _ = _perturbed()
+    a = fit(train, method, seed=7, ident=ident)
+    b = fit(shuffled, method, seed=7, ident=ident_shuffled)
+    assert _rel(train, a, b) < (1e-6 if method == "lm" else 1e-8)
+
+
+@pytest.mark.parametrize("method", ["ekf", "sckf"])
+def test_sequential_estimates_repeat_for_the_same_touch_order(method: str) -> None:
+    """The filters depend on the order (one pass); the same order twice, with the
+    analysis redone, gives the same estimate bit for bit."""
+    train, ident, _, _, _ = _perturbed()
+    a = fit(train, method, seed=7, ident=ident)
+    b = fit(train, method, seed=7, ident=analyse(train))
+    np.testing.assert_array_equal(a.x, b.x)
+
+
 @pytest.mark.parametrize("method", ["pso", "de", "sa"])
 def test_stochastic_methods_are_deterministic_for_a_seed(method: str) -> None:
     sc = scenario("single_face", 1, n_train=40, n_test=0, error_scale=0.5)
