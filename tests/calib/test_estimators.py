@@ -49,39 +49,45 @@ def _test_rmse(o: Outcome) -> float:
 # on seeds 1, 2, 3 of the scenario (methods at seed 0; /tmp script: run_comparison on
 # scenario(..., seed) for seed in 1..3). The tests run seed 1. The margin: an RMSE from
 # 35-40 held-out touches has a standard error of about rmse / sqrt(2 n) = 11-12 %, so
-# 1.3x the worst draw is about 2.5 standard errors above any measured value. The three
+# 1.3x the worst draw is about 2.5 standard errors above any measured value. Measured
+# again with the canonical identifiable basis (calib.identifiability.subspace_bases),
+# which moved SA, PSO, DE and the SCKF once; EKF and LM do not depend on the basis'
+# orientation and kept their figures. SA's figures are one draw of a chaotic search
+# (see test_estimates_do_not_move_with_rounding_noise_in_the_jacobian). The three
 # mutations the issue names land far outside (measured, same seeds):
 #   EKF with 20x its noise: multi-face held-out 6.8 / 11.2 / 8.8 um (bound 4.8);
-#   a +-1 sigma box for SA/PSO/DE: SA multi-face true 1.07 / 1.54 / 2.62 mm (bound
-#   0.27), held-out 495 / 621 / 777 um (bound 19); paper set-up 245 um on seed 1.
+#   a +-1 sigma box for SA/PSO/DE: SA multi-face true 1.15 / 1.90 / 2.70 mm (bound
+#   0.192), held-out 423 / 598 / 360 um (bound 25.5); on the paper set-up SA's
+#   2.6 / 4.6 / 128 um does not catch it on the tested seed 1.
 # (PSO and DE are far from the noise floor with their budgets; their bounds hold them to
-# what they do today, and DE with a +-1 box is no worse, so the box is caught by SA.)
+# what they do today, and with a +-1 box they do better, not worse (paper set-up: PSO
+# 41 / 42 / 71 um, DE 249 / 239 / 205 um), so the box is caught by SA.)
 PAPER_TEST_RMSE_UM = {          # measured seeds 1 / 2 / 3 -> bound
-    "sa": 8.2,                  # 5.34 / 6.31 / 5.40
-    "pso": 281.0,               # 119 / 216 / 214
+    "sa": 10.6,                 # 3.26 / 8.17 / 5.77
+    "pso": 158.0,               # 115 / 74.1 / 121
     "ekf": 3.5,                 # 2.19 / 2.68 / 2.58
-    "de": 683.0,                # 429 / 525 / 407
-    "sckf": 3.8,                # 2.53 / 2.89 / 2.93
+    "de": 501.0,                # 386 / 347 / 306
+    "sckf": 3.84,               # 2.53 / 2.96 / 2.93
     "lm": 3.5,                  # 2.24 / 2.68 / 2.64
-    "sckf+lm": 3.5,             # 2.32 / 2.69 / 2.73
+    "sckf+lm": 3.55,            # 2.33 / 2.68 / 2.73
 }
 MULTI_TEST_RMSE_UM = {
-    "sa": 19.0,                 # 9.99 / 14.6 / 10.6
-    "pso": 895.0,               # 279 / 688 / 681
+    "sa": 25.5,                 # 14.6 / 19.6 / 4.53
+    "pso": 395.0,               # 267 / 304 / 179
     "ekf": 4.8,                 # 2.72 / 3.66 / 2.88
-    "de": 1706.0,               # 1116 / 1312 / 906
-    "sckf": 3.6,                # 1.96 / 2.08 / 2.77
+    "de": 1269.0,               # 854 / 976 / 651
+    "sckf": 3.54,               # 1.97 / 2.21 / 2.72
     "lm": 3.0,                  # 1.94 / 2.02 / 2.32
-    "sckf+lm": 3.2,             # 1.94 / 1.99 / 2.46
+    "sckf+lm": 3.16,            # 1.94 / 2.03 / 2.43
 }
 MULTI_TRUE_ALIGNED_MM = {       # true 3-D error at the held-out touches, aligned
-    "sa": 0.27,                 # 0.115 / 0.211 / 0.158
-    "pso": 3.0,                 # 1.59 / 2.30 / 1.28
+    "sa": 0.192,                # 0.148 / 0.093 / 0.052
+    "pso": 3.23,                # 2.48 / 2.11 / 0.497
     "ekf": 0.033,               # 0.025 / 0.011 / 0.014
-    "de": 4.5,                  # 2.05 / 2.91 / 3.49
-    "sckf": 0.0105,             # 0.0055 / 0.0065 / 0.0081
+    "de": 5.68,                 # 1.30 / 2.98 / 4.37
+    "sckf": 0.0107,             # 0.0058 / 0.0056 / 0.0082
     "lm": 0.011,                # 0.0058 / 0.0086 / 0.0038
-    "sckf+lm": 0.0101,          # 0.0055 / 0.0078 / 0.0050
+    "sckf+lm": 0.0091,          # 0.0056 / 0.0070 / 0.0050
 }
 
 
@@ -123,8 +129,8 @@ def test_m7_starts_lm_at_its_sckf_estimate_and_keeps_the_sckf_prior() -> None:
     against the prior and, in the directions one face identifies weakly, shrinks less
     towards the prior mean than M6: |w| (prior sigmas) of M7 exceeds M6's (exactly so
     for a linear model, where the filter posterior is the batch one). Measured on the
-    paper set-up, seeds 1/2/3: |w| 1.90/2.03/2.57 against M6 1.60/1.69/2.29 (+12-20 %),
-    |w7 - w6| 0.77/0.89/1.03; asserted: +5 % and 0.3 sigma (plain LM: 0 and 0)."""
+    paper set-up, seeds 1/2/3: |w| 2.13/2.14/2.34 against M6 1.92/1.86/2.20 (+6-15 %),
+    |w7 - w6| 0.49/0.66/0.57; asserted: +5 % and 0.3 sigma (plain LM: 0 and 0)."""
     outcomes, _ = _paper()
     m5, m6, m7 = (outcomes[m].fit for m in ("sckf", "lm", "sckf+lm"))
     k = len(m5.cost_history)
@@ -145,9 +151,10 @@ def test_paper_setup_ranking_m7_m6_m5() -> None:
     On exact synthetic data all three reach the noise floor (about 2.2 um here: 1 um
     indicator noise + ~2 um repeatability). An RMSE from n = 35 touches has a standard
     error of about rmse / sqrt(2 n) = 0.27 um, while the three differ by 0.1-0.3 um
-    (measured: M6 2.24, M7 2.35, M5 2.57 um), so their order is not resolvable and is
-    not asserted beyond that error; what is asserted is that none of them is worse than
-    another by more than 3 standard errors, and that all sit at the noise floor."""
+    (measured, seed 1: M6 2.24, M7 2.33, M5 2.53 um), so their order is not resolvable
+    and is not asserted beyond that error; what is asserted is that none of them is
+    worse than another by more than 3 standard errors, and that all sit at the noise
+    floor."""
     outcomes, _ = _paper()
     m5, m6, m7 = (_test_rmse(outcomes[m]) for m in ("sckf", "lm", "sckf+lm"))
     n_test = outcomes["lm"].evaluation.residuals["after"]["test"]["n"]
