@@ -47,7 +47,8 @@ class Identifiability:
         singular_values: (n,) of the column-scaled Jacobian, descending.
         rank: number of identifiable directions.
         rtol: relative tolerance used.
-        base_parameters: names of a maximal identifiable subset (QR pivot order).
+        base_parameters: names of a maximal identifiable subset: the kept axes of the
+            basis, in parameter order (a function of the subspace alone).
         dependent: names of the estimated parameters outside that subset.
         null_basis: (n, k) orthonormal basis (prior-scaled coordinates z) of the
             unidentifiable directions.
@@ -208,7 +209,7 @@ def analyse(problem: Problem, x: FloatArray | None = None,
     """Identifiability of the estimated parameters from the problem's touches at ``x``
     (default: nominal): the weighted Jacobian of the
     :class:`~calib.objective.MapObjective` at consistent readings, column-scaled, ranked
-    by SVD (null space) and pivoted QR (a maximal identifiable subset)."""
+    by SVD (null space); the maximal identifiable subset is the basis' kept axes."""
     x = problem.space.nominal if x is None else x
     cons = consistent(problem, x)
     names = problem.space.free_names
@@ -216,7 +217,7 @@ def analyse(problem: Problem, x: FloatArray | None = None,
     s, null_z = _null_space(js, scale, zero_cols, rtol)
     basis, null_basis, axes = subspace_bases(null_z)
     rank = basis.shape[1]
-    base = tuple(names[i] for i in _base_columns(js, rtol, rank))
+    base = tuple(names[i] for i in sorted(axes))
     kept = s[:rank]
     if rank:
         o1 = float(np.exp(np.mean(np.log(kept))) / np.sqrt(max(cons.samples.q.shape[0], 1)))
@@ -321,16 +322,6 @@ def subspace_bases(null_z: FloatArray) -> tuple[FloatArray, FloatArray, list[int
     null_basis = (canonical_sign(scipy.linalg.polar(null_proj[:, sorted(dropped)])[0])
                   if dropped else np.zeros((n, 0)))
     return basis, null_basis, kept
-
-
-def _base_columns(js: FloatArray, rtol: float, rank: int) -> list[int]:
-    """Columns of a maximal identifiable subset (pivoted QR, at most ``rank``), sorted."""
-    if not js.shape[0]:
-        return []
-    _, r_qr, piv = scipy.linalg.qr(js, pivoting=True, mode="economic")
-    diag = np.abs(np.diag(r_qr))
-    q_rank = int(np.sum(diag > rtol * (diag[0] if diag.size and diag[0] > 0 else 1.0)))
-    return sorted(piv[:min(q_rank, rank)].tolist())
 
 
 def _name_null_space(problem: Problem, x: FloatArray, null_basis: FloatArray

@@ -134,6 +134,10 @@ def test_basis_does_not_turn_with_rounding_noise_or_touch_order(
         assert np.abs(other.basis - ident.basis).max() < 1e-8
         assert np.abs(other.null_basis - ident.null_basis).max() < 1e-8
         assert other.basis_axes == ident.basis_axes
+        # the identifiable set the report lists is the basis' axes, not a QR pivot
+        # order that rounding noise can swap between identical columns (d6, tool_length)
+        assert other.base_parameters == ident.base_parameters
+        assert set(ident.base_parameters) == set(ident.basis_axes)
 
 
 @pytest.mark.parametrize("name", ["single_face", "plate_block_angles"])
