@@ -14,9 +14,10 @@ import csv
 import io
 import math
 import re
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -119,6 +120,43 @@ def _number(text: str, where: str) -> float:
     return value
 
 
+def _header(reader: Any, path: Path, required: Sequence[str], allowed: Sequence[str] | None
+            ) -> list[str]:
+    """The checked header of a CSV: every column known (``allowed``; None: any other
+    column is ignored), none twice, the ``required`` ones present."""
+    try:
+        header = [h.strip() for h in next(reader)]
+    except StopIteration:
+        raise DataError(f"{path}: empty file, expected a header "
+                        f"'{','.join(required)}'") from None
+    except csv.Error as err:
+        raise DataError(f"{path} line 1: not a CSV header ({err})") from None
+    for i, h in enumerate(header):
+        if allowed is not None and h not in allowed:
+            hint = unit_hint(h, allowed)
+            raise DataError(f"{path} line 1, column {h!r}: "
+                            f"{hint or 'unknown column (expected ' + ','.join(allowed) + ')'}")
+        if h in header[:i]:
+            raise DataError(f"{path} line 1, column {h!r}: given twice (fields "
+                            f"{header.index(h) + 1} and {i + 1}); each column once")
+    missing = [c for c in required if c not in header]
+    if missing:
+        hint = next((unit_hint(h, required) for h in header if unit_hint(h, required)), None)
+        raise DataError(f"{path} line 1: missing column(s) {', '.join(missing)} "
+                        f"(header must hold {','.join(required)})"
+                        + (f"; {hint}" if hint else ""))
+    return header
+
+
+def _unique_ids(ids: list[str], lines: list[int], path: Path) -> None:
+    first: dict[str, int] = {}
+    for k, sid in enumerate(ids):
+        if sid in first:
+            raise DataError(f"{path} line {lines[k]}, column sample_id: {sid!r} appears more "
+                            f"than once (first on line {lines[first[sid]]})")
+        first[sid] = k
+
+
 def load_samples(path: str | Path, robot: Robot | None = None,
                  gauge: Gauge | None = None) -> Samples:
     """Read a samples CSV (mm, deg; UTF-8 with or without a BOM) into :class:`Samples` (SI).
@@ -127,28 +165,8 @@ def load_samples(path: str | Path, robot: Robot | None = None,
     (:func:`check_samples`), so a refusal names the file, line and column.
     """
     path = Path(path)
-    text = read_text(path, "samples")
-    reader = csv.reader(io.StringIO(text, newline=""))
-    try:
-        header = [h.strip() for h in next(reader)]
-    except StopIteration:
-        raise DataError(f"{path}: empty file, expected a header "
-                        f"'{','.join(REQUIRED)}'") from None
-    except csv.Error as err:
-        raise DataError(f"{path} line 1: not a CSV header ({err})") from None
-    allowed = (*REQUIRED, *OPTIONAL)
-    for i, h in enumerate(header):
-        if h not in allowed:
-            hint = unit_hint(h, allowed)
-            raise DataError(f"{path} line 1, column {h!r}: "
-                            f"{hint or 'unknown column (expected ' + ','.join(allowed) + ')'}")
-        if h in header[:i]:
-            raise DataError(f"{path} line 1, column {h!r}: given twice (fields "
-                            f"{header.index(h) + 1} and {i + 1}); each column once")
-    missing = [c for c in REQUIRED if c not in header]
-    if missing:
-        raise DataError(f"{path} line 1: missing column(s) {', '.join(missing)} "
-                        f"(header must hold {','.join(REQUIRED)})")
+    reader = csv.reader(io.StringIO(read_text(path, "samples"), newline=""))
+    header = _header(reader, path, REQUIRED, (*REQUIRED, *OPTIONAL))
     col = {h: i for i, h in enumerate(header)}
     ids: list[str] = []
     faces: list[str] = []
@@ -193,12 +211,7 @@ def load_samples(path: str | Path, robot: Robot | None = None,
         raise DataError(f"{path} line {reader.line_num}: not valid CSV ({err})") from None
     if not ids:
         raise DataError(f"{path}: no sample rows after the header")
-    first: dict[str, int] = {}
-    for k, sid in enumerate(ids):
-        if sid in first:
-            raise DataError(f"{path} line {lines[k]}, column sample_id: {sid!r} appears more "
-                            f"than once (first on line {lines[first[sid]]})")
-        first[sid] = k
+    _unique_ids(ids, lines, path)
     samples = Samples(
         sample_id=np.array(ids, dtype=str),
         face=np.array(faces, dtype=str),
@@ -209,6 +222,86 @@ def load_samples(path: str | Path, robot: Robot | None = None,
     )
     check_samples(samples, robot, gauge, where=lambda k, c: f"{path} line {lines[k]}, column {c}")
     return samples
+
+
+def _outside_limits(q: FloatArray, robot: Robot, at: Callable[[int, str], str]
+                    ) -> list[tuple[int, int, str]]:
+    """(row, joint, message) of the first angle of each joint outside its limit."""
+    lim = np.degrees(robot.joint_limits)
+    deg = np.degrees(q)
+    out = (deg < lim[:, 0]) | (deg > lim[:, 1])
+    bad = []
+    for j in range(N_JOINTS):
+        rows = np.flatnonzero(out[:, j])
+        if rows.size:
+            k = int(rows[0])
+            bad.append((k, j, f"{at(k, Q_COLUMNS[j])}: {deg[k, j]:.6g} deg is outside "
+                              f"the joint limit [{lim[j, 0]:g}, {lim[j, 1]:g}] deg"))
+    return bad
+
+
+@dataclass(frozen=True)
+class Poses:
+    """Joint configurations with identifiers (a joints or a tracker CSV), SI.
+
+    ``sample_id`` (N,) str, ``q`` (N, 6) rad, ``values`` (N, K) the further numeric
+    columns asked for (in the file's units), ``lines`` (N,) the file's line numbers."""
+
+    sample_id: NDArray[np.str_]
+    q: FloatArray
+    values: FloatArray
+    lines: NDArray[np.int_]
+
+    def __len__(self) -> int:
+        return int(self.q.shape[0])
+
+
+POSE_COLUMNS = ("sample_id", *Q_COLUMNS)
+
+
+def load_poses(path: str | Path, robot: Robot | None = None, values: Sequence[str] = (),
+               what: str = "joints") -> Poses:
+    """Read a CSV with ``sample_id,q1_deg..q6_deg`` (+ the ``values`` columns; any other
+    column is ignored, so a samples CSV is a joints CSV too) into :class:`Poses`. Every
+    cell is a plain finite decimal, ids are unique, and with ``robot`` every angle is
+    inside its joint limit: else one DataError naming the file, line and column."""
+    path = Path(path)
+    reader = csv.reader(io.StringIO(read_text(path, what), newline=""))
+    wanted = (*POSE_COLUMNS, *values)
+    header = _header(reader, path, wanted, None)
+    col = {h: i for i, h in enumerate(header)}
+    ids: list[str] = []
+    rows: list[list[float]] = []
+    lines: list[int] = []
+    try:
+        for row in reader:
+            if not row or all(not c.strip() for c in row):
+                continue
+            n = reader.line_num
+            if len(row) != len(header):
+                raise DataError(f"{path} line {n}: expected {len(header)} fields, "
+                                f"got {len(row)}")
+            sid = row[col["sample_id"]].strip()
+            if not sid:
+                raise DataError(f"{path} line {n}, column sample_id: empty (every pose "
+                                "needs an identifier)")
+            ids.append(sid)
+            lines.append(n)
+            rows.append([_number(row[col[c]], f"{path} line {n}, column {c}")
+                         for c in wanted[1:]])
+    except csv.Error as err:
+        raise DataError(f"{path} line {reader.line_num}: not valid CSV ({err})") from None
+    if not ids:
+        raise DataError(f"{path}: no rows after the header")
+    _unique_ids(ids, lines, path)
+    table = np.array(rows, dtype=float)
+    q = np.radians(table[:, :N_JOINTS])
+    if robot is not None:
+        bad = _outside_limits(q, robot, lambda k, c: f"{path} line {lines[k]}, column {c}")
+        if bad:
+            raise DataError(min(bad)[2])
+    return Poses(np.array(ids, dtype=str), q, table[:, N_JOINTS:],
+                 np.array(lines, dtype=int))
 
 
 def check_samples(samples: Samples, robot: Robot | None = None, gauge: Gauge | None = None,
@@ -224,15 +317,7 @@ def check_samples(samples: Samples, robot: Robot | None = None, gauge: Gauge | N
     n = len(samples)
     bad: list[tuple[int, int, str]] = []   # (row, column order, message)
     if robot is not None:
-        lim = np.degrees(robot.joint_limits)
-        q = np.degrees(samples.q)
-        out = (q < lim[:, 0]) | (q > lim[:, 1])
-        for j in range(N_JOINTS):
-            rows = np.flatnonzero(out[:, j])
-            if rows.size:
-                k = int(rows[0])
-                bad.append((k, 2 + j, f"{at(k, Q_COLUMNS[j])}: {q[k, j]:.6g} deg is outside "
-                                      f"the joint limit [{lim[j, 0]:g}, {lim[j, 1]:g}] deg"))
+        bad += [(k, 2 + j, m) for k, j, m in _outside_limits(samples.q, robot, at)]
         lo, hi = robot.tool.range
         rows = np.flatnonzero((samples.reading < lo) | (samples.reading > hi))
         if rows.size:

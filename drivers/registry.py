@@ -42,7 +42,8 @@ ROBOT_LINKS: dict[str, tuple[str, str, str]] = {
 
 
 #: services a rig may need behind its devices (the twin, the emulators), by name
-SERVICES: dict[str, tuple[str, str]] = {"sim": ("sim.services", "start_for_rig")}
+SERVICES: dict[str, tuple[str, str]] = {"sim": ("sim.services", "start_for_rig"),
+                                        "sim-tracker": ("sim.services", "tracker_for_rig")}
 
 
 def _import(module: str, name: str, what: str, where: str) -> Any:

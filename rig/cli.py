@@ -741,6 +741,17 @@ def cmd_synth(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_track(args: argparse.Namespace) -> int:
+    """The twin as a tracker: physical stylus positions at the joints of a CSV."""
+    from rig.track import run_track
+
+    t = run_track(args.rig, args.joints, args.out)
+    console.print(f"tracked {len(t.sample_id)} poses on the twin of {args.rig}: "
+                  f"{args.out} (+ true_robot.yaml, true_faces.yaml beside it; evaluation "
+                  "only)")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the dialcal command."""
     p = _Parser(prog="dialcal", description=__doc__.splitlines()[0])
@@ -816,6 +827,15 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--rig", required=True, help="rig YAML (configs/rigs/)")
     d.add_argument("--timeout", type=positive, default=2.0, help="reading timeout, s")
     d.set_defaults(func=cmd_devices)
+
+    tr = sub.add_parser("track", help="the twin as a tracker: its physical stylus-ball "
+                        "centre at the joints of a CSV (evaluation only)")
+    tr.add_argument("--rig", required=True, help="rig YAML with a twin: key")
+    tr.add_argument("--joints", required=True,
+                    help="CSV with sample_id,q1_deg..q6_deg (other columns ignored)")
+    tr.add_argument("--out", required=True,
+                    help="T.csv to write (true_robot.yaml, true_faces.yaml beside it)")
+    tr.set_defaults(func=cmd_track)
 
     r = sub.add_parser("review", help="list what an .rrd recording holds, and how to open it")
     r.add_argument("rrd", help="session.rrd or calibration.rrd")

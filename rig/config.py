@@ -11,6 +11,9 @@ Schema (``configs/rigs/<name>.yaml``; mm, degrees, unit in the key)::
             counts_per_rev: [...], heartbeat_ms: 100}
     limits: {joint_limits_deg: [[-170, 170], ...], speed_deg_s: [...], accel_deg_s2: [...],
              workspace_mm: {min: [x, y, z], max: [x, y, z]}}   # optional, base frame
+    accuracy_workspace:  # optional: where accuracy is judged and predicted (base frame)
+      {box_mm: {min: [x, y, z], max: [x, y, z]}, poses: 200, seed: 0,
+       fixture_clearance_mm: 100}          # or: {joints_deg: [[q1, ..., q6], ...]}
 
 The drivers' own options are validated here, at load, against the schema of the
 backend chosen by ``driver`` (:func:`drivers.registry.check_options`; each backend
@@ -24,7 +27,7 @@ link on a python-can ``virtual`` bus (the emulators run there, not on a real int
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -33,6 +36,7 @@ from pydantic import BaseModel, ConfigDict, Field, StrictBool, field_validator
 
 from calib.errors import ConfigError
 from calib.io import YamlMapping, load_yaml_mapping, validate
+from calib.poses import DEFAULT_BOX, DEFAULT_FIXTURE_CLEARANCE, DEFAULT_POSES, AccuracyWorkspace
 from drivers.base import Limits, limits_from_options
 from drivers.registry import INDICATORS, ROBOT_LINKS, check_options
 from rig.safety import Workspace
@@ -70,9 +74,22 @@ class _Limits(BaseModel):
         return v
 
 
+class _Accuracy(BaseModel):
+    """``accuracy_workspace:``: a box with a number of random poses, or the joints."""
+
+    model_config = ConfigDict(extra="forbid")
+    box_mm: _Box | None = None
+    poses: int = Field(default=DEFAULT_POSES, ge=1, le=100_000)
+    seed: int = Field(default=0, ge=0)
+    fixture_clearance_mm: float = Field(default=DEFAULT_FIXTURE_CLEARANCE * 1e3, ge=0)
+    joints_deg: list[tuple[float, float, float, float, float, float]] | None = Field(
+        default=None, min_length=1)
+
+
 class _Rig(BaseModel):
     model_config = ConfigDict(extra="forbid")
     name: str
+    accuracy_workspace: _Accuracy | None = None
     emulate: StrictBool = False   # a YAML boolean: the text 'yes' is not one
     twin: dict[str, Any] | None = None
     indicator: dict[str, Any]
@@ -93,6 +110,40 @@ class RigConfig:
     text: str
     twin: dict[str, Any] | None = None
     workspace: Workspace | None = None
+    #: where accuracy is judged and predicted (default: :class:`calib.poses.AccuracyWorkspace`)
+    accuracy: AccuracyWorkspace = field(default_factory=AccuracyWorkspace)
+
+
+def _accuracy(data: YamlMapping, a: _Accuracy | None, robot_limits: Limits
+              ) -> AccuracyWorkspace:
+    """The rig's accuracy workspace in SI; a ConfigError naming the key for a box with
+    min >= max, a box beside joints, or a joint configuration outside the limits."""
+    if a is None:
+        return AccuracyWorkspace()
+    key = "accuracy_workspace"
+    if a.joints_deg is not None:
+        if a.box_mm is not None:
+            raise ConfigError(f"{data.where((key,))}: {key}: give box_mm or joints_deg, "
+                              "not both")
+        q = np.radians(np.array(a.joints_deg, dtype=float))
+        lim = np.column_stack([robot_limits.q_min, robot_limits.q_max])
+        out = np.argwhere((q < lim[:, 0]) | (q > lim[:, 1]))
+        if out.size:
+            k, j = (int(v) for v in out[0])
+            raise ConfigError(f"{data.where((key, 'joints_deg', k))}: {key}.joints_deg[{k}]: "
+                              f"q{j + 1} {a.joints_deg[k][j]:g} deg is outside the joint "
+                              f"limit [{np.degrees(lim[j, 0]):g}, {np.degrees(lim[j, 1]):g}] "
+                              "deg (limits.joint_limits_deg)")
+        return AccuracyWorkspace(joints=q)
+    lo, hi = DEFAULT_BOX
+    if a.box_mm is not None:
+        lo, hi = np.asarray(a.box_mm.min) / 1e3, np.asarray(a.box_mm.max) / 1e3
+        if not np.all(lo < hi):
+            raise ConfigError(f"{data.where((key, 'box_mm'))}: {key}.box_mm: expected min < "
+                              f"max on every axis, got min {list(a.box_mm.min)} max "
+                              f"{list(a.box_mm.max)}")
+    return AccuracyWorkspace(lo=np.array(lo), hi=np.array(hi), n=a.poses, seed=a.seed,
+                             fixture_clearance=a.fixture_clearance_mm / 1e3)
 
 
 def _check_emulated(data: YamlMapping, indicator: dict[str, Any], robot: dict[str, Any]
@@ -150,4 +201,5 @@ def load_rig(path: str | Path) -> RigConfig:
                                   "profile YAML paths)")
     return RigConfig(name=r.name, emulate=r.emulate, indicator=dict(r.indicator),
                      robot=dict(r.robot), limits=limits, path=path, text=path.read_text(),
-                     twin=dict(r.twin) if r.twin else None, workspace=workspace)
+                     twin=dict(r.twin) if r.twin else None, workspace=workspace,
+                     accuracy=_accuracy(data, r.accuracy_workspace, limits))

@@ -31,6 +31,40 @@ class Services:
     describe: dict[str, Any] = field(default_factory=dict)
 
 
+@dataclass
+class TrackerService:
+    """The twin as a tracker (evaluation only, :mod:`sim.tracker`): ``measure(q)`` with
+    commanded angles (N, 6) rad gives the physical stylus-ball centre (N, 3) m, the
+    flange origin (N, 3) m and the flange quaternion (N, 4) (w, x, y, z), base frame;
+    ``write_truth(folder)`` writes the twin's true_robot.yaml and true_faces.yaml."""
+
+    measure: Callable[[Any], tuple[Any, Any, Any]]
+    write_truth: Callable[[Path], tuple[Path, Path]]
+    describe: dict[str, Any]
+
+
+def tracker_for_rig(*, twin: dict[str, Any], base: Path) -> TrackerService:
+    """The tracker of the twin a rig's ``twin:`` key builds (same truth draw, same
+    model, same seed); no cell runs and nothing is registered."""
+    from sim.profile import load_profile
+    from sim.tracker import twin_tracker
+    from sim.truth import write_truth
+
+    paths = {k: config_path(base, twin[k]) for k in ("robot", "gauge", "profile")}
+    profile = load_profile(paths["profile"])
+    seed = profile.seed if twin.get("seed") is None else int(twin["seed"])
+    tracker, truth = twin_tracker(load_robot(paths["robot"]), load_gauge(paths["gauge"]),
+                                  profile, seed)
+
+    def measure(q: Any) -> tuple[Any, Any, Any]:
+        m = tracker.measure(q)
+        return m.ball, m.flange_pos, m.flange_quat
+
+    header = f"twin profile {profile.name} (seed {seed})"
+    return TrackerService(measure, lambda folder: write_truth(truth, folder, header),
+                          {"profile": profile.name, "seed": seed})
+
+
 def start_for_rig(*, twin: dict[str, Any] | None, emulate: bool, indicator: dict[str, Any],
                   robot: dict[str, Any], limits: Limits, base: Path,
                   indicator_source: Callable[[], float] | None = None) -> Services:

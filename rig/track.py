@@ -1,0 +1,96 @@
+"""The twin as a tracker, for judging a calibration against the PHYSICAL stylus
+(evaluation only): ``dialcal track --rig RIG.yaml --joints J.csv --out T.csv``.
+
+The rig's twin (its ``twin:`` key) is asked, through the driver registry's
+``sim-tracker`` service (so ``rig`` never imports ``sim``), for the stylus-ball centre
+and the flange pose of the cell at rest under gravity at the commanded joint angles,
+plunger free, contacts off (:mod:`sim.tracker`). The truth files of the same twin
+(``true_robot.yaml``, ``true_faces.yaml``) are written beside the output.
+
+T.csv: ``sample_id,q1_deg..q6_deg`` as given, then ``x_mm,y_mm,z_mm`` (the ball
+centre), ``flange_x_mm,flange_y_mm,flange_z_mm`` and ``qw,qx,qy,qz`` (the flange
+orientation), base frame. :func:`calib.samples.load_poses` reads it back.
+"""
+
+from __future__ import annotations
+
+import csv
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from calib.errors import ConfigError, DataError
+from calib.kinematics import FloatArray
+from calib.report import replacing
+from calib.robot import load_robot
+from calib.samples import POSE_COLUMNS, load_poses
+from drivers.registry import start_services
+from rig.config import RigConfig, load_rig
+
+#: the tracker columns after the pose ones (mm; the quaternion is w, x, y, z)
+BALL_COLUMNS = ("x_mm", "y_mm", "z_mm")
+TRACK_COLUMNS = (*BALL_COLUMNS, "flange_x_mm", "flange_y_mm", "flange_z_mm",
+                 "qw", "qx", "qy", "qz")
+
+
+@dataclass(frozen=True)
+class Tracked:
+    """Physical positions at poses: ``sample_id`` (N,), ``q`` (N, 6) rad, ``ball`` (N, 3)
+    m, ``flange`` (N, 3) m, ``quat`` (N, 4)."""
+
+    sample_id: NDArray[np.str_]
+    q: FloatArray
+    ball: FloatArray
+    flange: FloatArray
+    quat: FloatArray
+
+
+def track(rig: RigConfig, sample_id: NDArray[np.str_], q: FloatArray, out: str | Path
+          ) -> Tracked:
+    """Measure the rig's twin at commanded angles ``q`` (N, 6) rad; write T.csv to
+    ``out`` and the twin's truth files beside it. A ConfigError for a rig without a
+    twin."""
+    if rig.twin is None:
+        raise ConfigError(f"{rig.path}: twin: the tracker needs a rig with a twin: key "
+                          "(a hardware cell has none; measure it with a real tracker)")
+    service = start_services("sim-tracker", twin=rig.twin, base=rig.path.parent)
+    ball, flange, quat = service.measure(np.asarray(q, dtype=float))
+    result = Tracked(np.asarray(sample_id, dtype=str), np.asarray(q, dtype=float),
+                     np.asarray(ball), np.asarray(flange), np.asarray(quat))
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    save_tracked(result, out)
+    service.write_truth(out.parent)
+    return result
+
+
+def save_tracked(t: Tracked, path: str | Path) -> None:
+    """Write T.csv (see the module), atomically."""
+    q_deg = np.degrees(t.q)
+    with replacing(path) as tmp, tmp.open("w", newline="") as handle:
+        w = csv.writer(handle)
+        w.writerow([*POSE_COLUMNS, *TRACK_COLUMNS])
+        for k in range(len(t.sample_id)):
+            w.writerow([str(t.sample_id[k]), *(f"{v:.9f}" for v in q_deg[k]),
+                        *(f"{v * 1e3:.9f}" for v in t.ball[k]),
+                        *(f"{v * 1e3:.9f}" for v in t.flange[k]),
+                        *(f"{v:.12f}" for v in t.quat[k])])
+
+
+def run_track(rig_path: str | Path, joints_path: str | Path, out: str | Path) -> Tracked:
+    """``dialcal track``: the joints CSV ``sample_id,q1_deg..q6_deg`` (other columns
+    ignored: a samples.csv will do) checked against the twin's nominal joint limits,
+    measured, written to ``out``. Bad input is a DataError / ConfigError naming the
+    file, line and column."""
+    rig = load_rig(rig_path)
+    if rig.twin is None:
+        raise ConfigError(f"{rig_path}: twin: the tracker needs a rig with a twin: key")
+    if Path(out).resolve() == Path(joints_path).resolve():
+        raise DataError(f"--out {out}: is the --joints file; choose another output")
+    from calib.io import config_path
+
+    nominal = load_robot(config_path(rig.path.parent, rig.twin["robot"]))
+    poses = load_poses(joints_path, nominal)
+    return track(rig, poses.sample_id, poses.q, out)

@@ -1,0 +1,107 @@
+"""Issue 12 item 2: ``scripts/twin_tracker.py --rig RIG.yaml --joints J.csv --out T.csv``
+(= ``dialcal track``): the twin's physical stylus at the joints of a CSV, its truth
+files beside the output, bad input refused in one line with exit 2."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from calib.kinematics import stylus
+from calib.poses import workspace_poses
+from calib.robot import load_robot
+from calib.samples import load_poses
+from rig.cli import main
+from rig.track import BALL_COLUMNS, TRACK_COLUMNS
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _rig(tmp: Path, profile: str) -> Path:
+    text = (ROOT / "configs" / "rigs" / "twin.yaml").read_text()
+    rig = tmp / "rig.yaml"
+    rig.write_text(text.replace("configs/twins/default.yaml", f"configs/twins/{profile}.yaml"))
+    return rig
+
+
+def _joints(path: Path, q_deg: np.ndarray, header: str | None = None) -> Path:
+    rows = [header or "sample_id," + ",".join(f"q{i + 1}_deg" for i in range(6))]
+    rows += [f"p{k:03d}," + ",".join(f"{v:.9f}" for v in q) for k, q in enumerate(q_deg)]
+    path.write_text("\n".join(rows) + "\n")
+    return path
+
+
+def test_the_script_tracks_the_geometric_only_twin_at_its_dh_model(tmp_path: Path) -> None:
+    """Through the script in a subprocess: T.csv repeats ids and joints, adds the ball
+    centre (mm) and the flange pose; on the geometric-only profile the positions are the
+    D-H forward kinematics of the true_robot.yaml written beside it, to <= 1 um."""
+    q = np.degrees(workspace_poses(load_robot(ROOT / "configs/robots/hsr_jr680.yaml"), 50,
+                                   seed=2))
+    joints = _joints(tmp_path / "J.csv", q)
+    out = tmp_path / "o" / "T.csv"
+    run = subprocess.run([sys.executable, str(ROOT / "scripts" / "twin_tracker.py"), "--rig",
+                          str(_rig(tmp_path, "geometric-only")), "--joints", str(joints),
+                          "--out", str(out)], capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0, run.stderr
+    t = load_poses(out, values=TRACK_COLUMNS, what="tracker")
+    assert list(t.sample_id) == [f"p{k:03d}" for k in range(50)]
+    assert np.allclose(np.degrees(t.q), q, atol=1e-8)
+    truth = load_robot(out.parent / "true_robot.yaml")
+    assert (out.parent / "true_faces.yaml").exists()
+    geo = stylus(truth.kin_vector(), t.q, np.zeros(len(t)))
+    ball = t.values[:, :len(BALL_COLUMNS)] / 1e3
+    assert np.max(np.linalg.norm(ball - geo, axis=1)) <= 1e-6
+    assert np.allclose(np.linalg.norm(t.values[:, 6:10], axis=1), 1.0, atol=1e-9)
+
+
+def test_on_the_default_twin_the_tracker_sees_the_sag(tmp_path: Path) -> None:
+    """The default profile's arm sags: the tracked ball differs from the truth's D-H
+    model by 0.1-0.2 mm RMS over workspace poses (what the report's geometric 'true
+    error' could not see)."""
+    q = np.degrees(workspace_poses(load_robot(ROOT / "configs/robots/hsr_jr680.yaml"), 50,
+                                   seed=2))
+    out = tmp_path / "T.csv"
+    assert main(["track", "--rig", str(_rig(tmp_path, "default")), "--joints",
+                 str(_joints(tmp_path / "J.csv", q)), "--out", str(out)]) == 0
+    t = load_poses(out, values=BALL_COLUMNS)
+    geo = stylus(load_robot(tmp_path / "true_robot.yaml").kin_vector(), t.q, np.zeros(len(t)))
+    sag = np.linalg.norm(t.values / 1e3 - geo, axis=1)
+    assert 0.08e-3 < np.sqrt(np.mean(sag ** 2)) < 0.25e-3
+
+
+@pytest.mark.parametrize(("edit", "expected"), [
+    (lambda rows: [rows[0].replace(",q6_deg", "")] + [r.rsplit(",", 1)[0] for r in rows[1:]],
+     "J.csv line 1: missing column(s) q6_deg"),
+    (lambda rows: [*rows[:2], rows[2].replace("p001,0.000000000", "p001,nan"), *rows[3:]],
+     "J.csv line 3, column q1_deg: expected a finite number, got 'nan'"),
+    (lambda rows: [*rows[:3], "p002,0,95,0,0,0,0"],
+     "J.csv line 4, column q2_deg: 95 deg is outside the joint limit [-120, 90] deg"),
+    (lambda rows: [*rows, "p001,0,0,0,0,0,0"],
+     "J.csv line 5, column sample_id: 'p001' appears more than once (first on line 3)"),
+])
+def test_bad_joints_are_one_line_naming_file_line_and_column(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str],
+        edit: Callable[[list[str]], list[str]], expected: str) -> None:
+    """A missing column, a NaN, a joint outside its limit, a repeated id: one line on
+    stderr naming the file, line and column, exit 2, no T.csv written."""
+    joints = _joints(tmp_path / "J.csv", np.zeros((3, 6)))
+    joints.write_text("\n".join(edit(joints.read_text().splitlines())) + "\n")
+    out = tmp_path / "T.csv"
+    assert main(["track", "--rig", str(_rig(tmp_path, "default")), "--joints", str(joints),
+                 "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and expected in err, err
+    assert not out.exists()
+
+
+def test_a_rig_without_a_twin_is_refused(tmp_path: Path,
+                                         capsys: pytest.CaptureFixture[str]) -> None:
+    joints = _joints(tmp_path / "J.csv", np.zeros((1, 6)))
+    assert main(["track", "--rig", str(ROOT / "configs/rigs/emulated.yaml"), "--joints",
+                 str(joints), "--out", str(tmp_path / "T.csv")]) == 2
+    assert "twin: the tracker needs a rig with a twin: key" in capsys.readouterr().err
