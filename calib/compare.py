@@ -19,7 +19,7 @@ from calib.fit import Fit, Observer
 from calib.identifiability import Identifiability
 from calib.kinematics import FloatArray
 from calib.problem import Problem
-from calib.report import Evaluation, evaluate
+from calib.report import PHYSICAL, Evaluation, PhysicalTruth, evaluate
 from calib.robot import Robot
 
 
@@ -40,19 +40,22 @@ def run_comparison(
     seed: int = 0,
     truth: Robot | None = None,
     workspace_q: FloatArray | None = None,
+    physical: PhysicalTruth | None = None,
     observer: Observer | None = None,
     progress: Callable[[str], None] | None = None,
     noise: float | None = None,
     loss: str = "linear",
 ) -> dict[str, Outcome]:
     """Run the methods (default all seven, in the paper's order) and evaluate each;
-    ``loss`` is the loss on the touch rows of every method."""
+    ``loss`` is the loss on the touch rows of every method; ``physical``: the measured
+    stylus centres the true error is judged against (see :func:`calib.report.evaluate`)."""
     out: dict[str, Outcome] = {}
     for m in methods or list(METHODS):
         if progress is not None:
             progress(m)
         f = fit(train, m, seed=seed, ident=ident, observer=observer, noise=noise, loss=loss)
-        out[m] = Outcome(f, evaluate(train, test, f, truth=truth, workspace_q=workspace_q))
+        out[m] = Outcome(f, evaluate(train, test, f, truth=truth, workspace_q=workspace_q,
+                                           physical=physical))
     return out
 
 
@@ -69,10 +72,11 @@ def table_rows(outcomes: dict[str, Outcome]) -> list[dict[str, Any]]:
     for part in ("train", "test"):
         for k, v in first.residuals["before"][part].items():
             before[f"{part}_{k}"] = v
-    if first.true_error:
-        for where, d in first.true_error.items():
+    for prefix, errors in (("true", first.true_error), ("geometric", first.geometric_error)):
+        for where, d in (errors or {}).items():
             for k, v in d["before"].items():
-                before[f"true_{where}_{k}"] = v
+                before[f"{prefix}_{where}_{k}"] = v
+    before["true_against"] = first.truth_kind
     rows.append(before)
     for m, o in outcomes.items():
         row: dict[str, Any] = {"method": m, "label": f"{PAPER_LABEL[m]} {m.upper()}",
@@ -84,10 +88,12 @@ def table_rows(outcomes: dict[str, Outcome]) -> list[dict[str, Any]]:
                 row[f"{part}_{k}"] = v
         for where, d in o.evaluation.predicted.items():
             row[f"predicted_{where}_aligned_rms_mm"] = d["aligned_rms_mm"]
-        if o.evaluation.true_error:
-            for where, d in o.evaluation.true_error.items():
+        ev = o.evaluation
+        for prefix, errors in (("true", ev.true_error), ("geometric", ev.geometric_error)):
+            for where, d in (errors or {}).items():
                 for k, v in d["after"].items():
-                    row[f"true_{where}_{k}"] = v
+                    row[f"{prefix}_{where}_{k}"] = v
+        row["true_against"] = ev.truth_kind
         rows.append(row)
     return rows
 
@@ -115,21 +121,31 @@ def markdown(rows: list[dict[str, Any]]) -> str:
         lines.append(f"| {r['label']} | {r['time_s']:.3f} | {r['iterations']} | {r['nfev']} | "
                      f"{conv} |")
     if any("true_test_touches_aligned_rms_mm" in r for r in rows):
+        physical = rows[0].get("true_against") == PHYSICAL
+        against = ("Against the PHYSICAL stylus: the ball centres a tracker measured at the "
+                   "encoder angles (the twin's: the arm at rest under gravity, plunger "
+                   "free; the model at reading 0)." if physical else
+                   "Against the truth's GEOMETRIC model (its D-H parameters at the encoder "
+                   "angles), not a physical stylus: the sag of a compliant arm is not in it.")
+        geo = any("geometric_workspace_aligned_rms_mm" in r for r in rows)
         lines += ["", "## True 3-D stylus error (mm) — what the paper could not measure", "",
-                  "Against the truth's GEOMETRIC model (its D-H parameters at the encoder "
-                  "angles), not the physical stylus of a twin whose arm sags. "
-                  "Aligned = after the best rigid alignment (a co-estimated fixture cannot "
-                  "pin the base frame); raw beside it. Predicted = posterior covariance.", "",
+                  against + " Aligned = after the best rigid alignment (a co-estimated "
+                  "fixture cannot pin the base frame); raw beside it. Predicted = posterior "
+                  "covariance." + (" Geometric = against the true D-H model." if geo else ""),
+                  "",
                   "| Model | held-out aligned RMS | max | raw RMS | predicted | "
-                  "workspace aligned RMS | raw RMS |", "|---|---|---|---|---|---|---|"]
+                  "workspace aligned RMS | max | raw RMS | predicted |"
+                  + (" geometric workspace aligned RMS |" if geo else ""),
+                  "|---|---|---|---|---|---|---|---|---|" + ("---|" if geo else "")]
         for r in rows:
-            lines.append(
-                f"| {r['label']} | {_f(r.get('true_test_touches_aligned_rms_mm', np.nan))} | "
-                f"{_f(r.get('true_test_touches_aligned_max_mm', np.nan))} | "
-                f"{_f(r.get('true_test_touches_raw_rms_mm', np.nan))} | "
-                f"{_f(r.get('predicted_test_touches_aligned_rms_mm', np.nan))} | "
-                f"{_f(r.get('true_workspace_aligned_rms_mm', np.nan))} | "
-                f"{_f(r.get('true_workspace_raw_rms_mm', np.nan))} |")
+            cells = [r["label"]] + [_f(r.get(k, np.nan)) for k in (
+                "true_test_touches_aligned_rms_mm", "true_test_touches_aligned_max_mm",
+                "true_test_touches_raw_rms_mm", "predicted_test_touches_aligned_rms_mm",
+                "true_workspace_aligned_rms_mm", "true_workspace_aligned_max_mm",
+                "true_workspace_raw_rms_mm", "predicted_workspace_aligned_rms_mm")]
+            if geo:
+                cells.append(_f(r.get("geometric_workspace_aligned_rms_mm", np.nan)))
+            lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
 

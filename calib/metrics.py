@@ -3,11 +3,13 @@
 Residual statistics (NOTES.md fixes the paper's eqs. 29-31): RMSE = sqrt(mean r^2),
 MAE = mean |r|, STD = standard deviation of r, MAX = max |r|.
 
-True 3-D error (where the truth is known): the distance between the stylus-ball centres
-of two models at the same joint angles and readings, raw and after the best rigid
-alignment (Kabsch): a co-estimated fixture cannot pin the base frame (theta1 and d1
-trade against the fixture's pose), so only the aligned figure measures what a
-calibration can deliver; the raw one is reported beside it.
+True 3-D error (where the truth is known): the distance between the model's stylus-ball
+centre and the true one at the same joint angles: PHYSICAL (:func:`physical_error`:
+against measured centres, e.g. the twin's tracker, :mod:`sim.tracker`) or GEOMETRIC
+(:func:`position_error`: against the truth's D-H model, all that synthetic data has);
+raw and after the best rigid alignment (Kabsch): a co-estimated fixture cannot pin the
+base frame (theta1 and d1 trade against the fixture's pose), so only the aligned figure
+measures what a calibration can deliver; the raw one is reported beside it.
 
 The predicted 3-D error (the posterior covariance propagated to the stylus) is
 :meth:`calib.objective.MapObjective.predicted_error`; :func:`rigid_basis` here gives it
@@ -52,25 +54,35 @@ def kabsch(a: FloatArray, b: FloatArray) -> tuple[FloatArray, FloatArray]:
     return rot, cb - rot @ ca
 
 
-def position_error(model: Robot, truth: Robot, q: FloatArray,
-                   reading: FloatArray | None = None) -> dict[str, float]:
-    """True 3-D stylus error of ``model`` against ``truth`` at joint angles q (N, 6) rad.
-
-    Returns RMS and max (mm), raw and after the best rigid alignment of the point sets.
-    """
-    reading = np.zeros(q.shape[0]) if reading is None else reading
-    pm = stylus(model.kin_vector(), q, reading)
-    pt = stylus(truth.kin_vector(), q, reading)
+def point_error(pm: FloatArray, pt: FloatArray) -> dict[str, float]:
+    """3-D error of model points ``pm`` against true points ``pt`` (N, 3) m: RMS and
+    max (mm), raw and after the best rigid alignment (Kabsch) of the point sets."""
     raw = np.linalg.norm(pm - pt, axis=1)
     rot, t = kabsch(pm, pt)
     aligned = np.linalg.norm(pm @ rot.T + t - pt, axis=1)
     return {
-        "n": int(q.shape[0]),
+        "n": int(pm.shape[0]),
         "raw_rms_mm": float(np.sqrt(np.mean(raw**2)) * 1e3),
         "raw_max_mm": float(raw.max() * 1e3),
         "aligned_rms_mm": float(np.sqrt(np.mean(aligned**2)) * 1e3),
         "aligned_max_mm": float(aligned.max() * 1e3),
     }
+
+
+def position_error(model: Robot, truth: Robot, q: FloatArray,
+                   reading: FloatArray | None = None) -> dict[str, float]:
+    """GEOMETRIC true 3-D stylus error of ``model`` against the truth's D-H model at
+    joint angles q (N, 6) rad (see :func:`point_error`)."""
+    reading = np.zeros(q.shape[0]) if reading is None else reading
+    return point_error(stylus(model.kin_vector(), q, reading),
+                       stylus(truth.kin_vector(), q, reading))
+
+
+def physical_error(model: Robot, q: FloatArray, ball: FloatArray) -> dict[str, float]:
+    """PHYSICAL true 3-D stylus error of ``model`` at joint angles q (N, 6) rad against
+    the measured stylus-ball centres ``ball`` (N, 3) m there (a tracker, plunger free:
+    the model at reading 0), see :func:`point_error`."""
+    return point_error(stylus(model.kin_vector(), q, np.zeros(q.shape[0])), ball)
 
 
 def rigid_basis(p: FloatArray) -> FloatArray:

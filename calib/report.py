@@ -10,9 +10,17 @@ Report layout (version 1)::
                         "rms_history_mm", "parameters": {name: {...}},
                         "residuals": {"before": {train, test}, "after": {train, test}},
                         "predicted_error": {...}, "true_error": {...},
+                        "true_error_against": "physical: ..." | "geometric: ...",
+                        "geometric_error": {...},
                         "loss": {"name", "scale_mm", "scale_sigmas",
                                  "downweighted": [{sample_id, residual_mm, weight}]}}},
      "result": {"method", "accepted", "reason"}}
+
+``true_error``: per evaluation set (``test_touches``, ``workspace``) the 3-D stylus
+error before and after, raw and aligned, against what ``true_error_against`` names: the
+PHYSICAL stylus (measured centres, e.g. the twin's tracker, ``--truth-positions``) or
+the truth's GEOMETRIC model (``--truth`` alone, synthetic data); with both,
+``geometric_error`` holds the geometric figures beside the physical ones.
 
 ``loss``: the loss on the touch residuals (``linear``: least squares, scale null), its
 scale (mm and in noise sigmas) and the training touches it down-weighted below
@@ -43,7 +51,7 @@ from calib.fit import DOWNWEIGHT_REPORT, ROBUST_TUNING, Fit
 from calib.identifiability import Identifiability, warnings_for
 from calib.io import sha256_file
 from calib.kinematics import FloatArray
-from calib.metrics import position_error, residual_metrics
+from calib.metrics import physical_error, position_error, residual_metrics
 from calib.objective import MapObjective
 from calib.problem import Problem
 from calib.robot import Robot, save_robot
@@ -67,14 +75,32 @@ class Evaluation:
     residuals: dict[str, dict[str, dict[str, float]]]
     predicted: dict[str, dict[str, float]]
     true_error: dict[str, dict[str, dict[str, float]]] | None
+    #: what ``true_error`` was measured against: :data:`PHYSICAL` or :data:`GEOMETRIC`
+    truth_kind: str | None = None
+    #: the GEOMETRIC error beside a physical ``true_error`` (both truths given)
+    geometric_error: dict[str, dict[str, dict[str, float]]] | None = None
+
+
+#: what a true 3-D error was measured against
+PHYSICAL = "physical: measured stylus-ball centres (tracker), plunger free"
+GEOMETRIC = "geometric: the true D-H model at the encoder angles"
+
+#: measured stylus-ball centres by evaluation set ('test_touches', 'workspace'):
+#: (joint angles (M, 6) rad, centres (M, 3) m)
+PhysicalTruth = dict[str, tuple[FloatArray, FloatArray]]
 
 
 def evaluate(train: Problem, test: Problem, fit: Fit, truth: Robot | None = None,
-             workspace_q: FloatArray | None = None) -> Evaluation:
-    """Residuals before/after on train and test, predicted and (with truth) true 3-D error.
+             workspace_q: FloatArray | None = None,
+             physical: PhysicalTruth | None = None) -> Evaluation:
+    """Residuals before/after on train and test, predicted and (with a truth) true 3-D
+    error.
 
-    3-D errors are evaluated at the held-out touch poses (with their readings) and, if
-    ``workspace_q`` (M, 6) rad is given, at those workspace poses (reading 0).
+    3-D errors are evaluated at the held-out touch poses (predicted and geometric: with
+    their readings) and, if ``workspace_q`` (M, 6) rad is given, at those workspace
+    poses (reading 0). With ``physical`` (measured centres of the held-out touch poses
+    and of the workspace poses, whose joints are then the workspace) the true error is
+    PHYSICAL, at reading 0, and the geometric one (with ``truth``) is given beside it.
     """
     x0 = train.space.nominal
     residuals = {
@@ -87,21 +113,29 @@ def evaluate(train: Problem, test: Problem, fit: Fit, truth: Robot | None = None
     sets: dict[str, tuple[FloatArray, FloatArray | None]] = {}
     if len(test.samples):
         sets["test_touches"] = (test.samples.q, test.samples.reading)
+    if physical is not None and "workspace" in physical:
+        workspace_q = physical["workspace"][0]
     if workspace_q is not None:
         sets["workspace"] = (workspace_q, None)
     if fit.cov is not None:
         obj = MapObjective(train)
         for key, (q, rd) in sets.items():
             predicted[key] = obj.predicted_error(fit.cov, q, rd, x=fit.x)
-    true_error = None
+    calibrated = train.robot_at(fit.x)
+    geometric = None
     if truth is not None:
-        calibrated = train.robot_at(fit.x)
-        true_error = {
+        geometric = {
             key: {"before": position_error(train.robot, truth, q, rd),
                   "after": position_error(calibrated, truth, q, rd)}
             for key, (q, rd) in sets.items()
         }
-    return Evaluation(residuals=residuals, predicted=predicted, true_error=true_error)
+    if physical is not None:
+        true_error = {key: {"before": physical_error(train.robot, q, ball),
+                            "after": physical_error(calibrated, q, ball)}
+                      for key, (q, ball) in physical.items()}
+        return Evaluation(residuals, predicted, true_error, PHYSICAL, geometric)
+    return Evaluation(residuals, predicted, geometric,
+                      GEOMETRIC if geometric is not None else None)
 
 
 def parameter_table(problem: Problem, fit: Fit) -> dict[str, dict[str, Any]]:
@@ -145,6 +179,9 @@ def method_entry(problem: Problem, fit: Fit, ev: Evaluation) -> dict[str, Any]:
     }
     if ev.true_error is not None:
         entry["true_error"] = ev.true_error
+        entry["true_error_against"] = ev.truth_kind
+    if ev.geometric_error is not None:
+        entry["geometric_error"] = ev.geometric_error
     entry["loss"] = loss_block(problem, fit)
     entry.update({k: v for k, v in fit.extra.items() if k != "x_history"})
     return entry

@@ -34,6 +34,7 @@ from calib.poses import workspace_poses
 from calib.problem import Prior, Problem
 from calib.report import (
     RESULT_FILES,
+    PhysicalTruth,
     build_report,
     evaluate,
     inputs_block,
@@ -47,6 +48,7 @@ from calib.samples import (
     HELD_OUT,
     Samples,
     held_out,
+    load_poses,
     load_samples,
     save_samples,
     seeded_split,
@@ -327,6 +329,37 @@ def _refuse_overwriting(out: str | Path, inputs: dict[str, str | Path | None],
                             "own input; copy the input elsewhere or choose another --out")
 
 
+def physical_truth(path: str | Path, samples: Samples, test: Samples) -> PhysicalTruth:
+    """The measured stylus centres of ``--truth-positions`` (T.csv of ``dialcal track``:
+    sample_id, q1_deg..q6_deg, x_mm, y_mm, z_mm) by evaluation set: the rows of the
+    held-out touches (``test``; every one must be there, at its joints) and, as the
+    workspace, the rows whose id is no touch of ``samples``. A DataError naming the file,
+    line and column otherwise."""
+    from rig.track import BALL_COLUMNS
+
+    t = load_poses(path, values=BALL_COLUMNS, what="truth positions")
+    row = {str(sid): k for k, sid in enumerate(t.sample_id)}
+    missing = [str(s) for s in test.sample_id if str(s) not in row]
+    if missing:
+        raise DataError(f"{path}: no row for held-out touch(es) {', '.join(missing[:5])}"
+                        f"{' ...' if len(missing) > 5 else ''} (track the joints of the "
+                        "whole samples CSV: dialcal track --joints samples.csv)")
+    idx = np.array([row[str(s)] for s in test.sample_id], dtype=int)
+    off = np.abs(np.degrees(t.q[idx] - test.q))
+    if off.size and off.max() > 1e-6:
+        k, j = np.unravel_index(int(np.argmax(off)), off.shape)
+        raise DataError(f"{path} line {t.lines[idx[k]]}, column q{j + 1}_deg: touch "
+                        f"{test.sample_id[k]} is at {np.degrees(test.q[k, j]):.9g} deg in the "
+                        "samples, not here: positions of other joints")
+    ball = t.values / 1e3
+    out: PhysicalTruth = {"test_touches": (test.q, ball[idx])} if len(idx) else {}
+    touches = {str(s) for s in samples.sample_id}
+    ws = np.array([str(s) not in touches for s in t.sample_id], dtype=bool)
+    if ws.any():
+        out["workspace"] = (t.q[ws], ball[ws])
+    return out
+
+
 def calibrate_refusal(problem: Problem, samples: Samples, path: str | Path,
                       seed: int = 0) -> str | None:
     """Why ``calibrate`` (default options, split seed ``seed``) would refuse these
@@ -382,7 +415,8 @@ def _print_prediction(args: argparse.Namespace, problem: Problem, ident: Identif
 def cmd_calibrate(args: argparse.Namespace) -> int:
     """Fit, evaluate, write report.json and robot_calibrated.yaml."""
     return run_calibrate(args.robot, args.gauge, args.samples, args.out, truth=args.truth,
-                         method=args.method, noise_mm=args.noise_mm, loss=args.loss,
+                         truth_positions=args.truth_positions, method=args.method,
+                         noise_mm=args.noise_mm, loss=args.loss,
                          reject_sigma=args.reject_sigma, rtol=args.rtol,
                          prior_length_mm=args.prior_length_mm,
                          prior_angle_deg=args.prior_angle_deg,
@@ -390,7 +424,8 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
 
 
 def run_calibrate(robot_path: str | Path, gauge_path: str | Path, samples_path: str | Path,
-                  out: str | Path, *, truth: str | Path | None = None, method: str = "lm",
+                  out: str | Path, *, truth: str | Path | None = None,
+                  truth_positions: str | Path | None = None, method: str = "lm",
                   noise_mm: float | Literal["auto"] = "auto", loss: str = DEFAULT_LOSS,
                   reject_sigma: float = DEFAULT_REJECT_SIGMA, rtol: float = DEFAULT_RTOL,
                   prior_length_mm: float = DEFAULT_PRIOR["length_mm"],
@@ -405,7 +440,8 @@ def run_calibrate(robot_path: str | Path, gauge_path: str | Path, samples_path: 
     if method not in METHODS:
         raise DataError(f"--method {method}: expected one of {', '.join(METHODS)}")
     _refuse_overwriting(out, {"robot": robot_path, "gauge": gauge_path,
-                              "samples": samples_path, "truth": truth}, RESULT_FILES)
+                              "samples": samples_path, "truth": truth,
+                              "truth-positions": truth_positions}, RESULT_FILES)
     robot, gauge, samples = _load_files(robot_path, gauge_path, samples_path)
     true_robot = load_robot(truth) if truth else None
     train, test, split_text = _split(samples, seed, samples_path)
@@ -421,8 +457,10 @@ def run_calibrate(robot_path: str | Path, gauge_path: str | Path, samples_path: 
     t0 = time.perf_counter()
     with console.status(f"fitting ({method}) ..."):
         fit = fit_lm(problem, ident=ident, noise=noise, loss=loss)
+    physical = None if truth_positions is None else physical_truth(truth_positions, samples,
+                                                                      test)
     ev = evaluate(problem, test_problem, fit, truth=true_robot,
-                  workspace_q=workspace_poses(robot, 500, seed=seed))
+                  workspace_q=workspace_poses(robot, 500, seed=seed), physical=physical)
     methods = {method: method_entry(problem, fit, ev)}
     report = build_report(problem, ident, methods, inputs_block(
         robot_path, gauge_path, samples_path, len(train), len(test), split_text))
@@ -491,7 +529,8 @@ def cmd_compare(args: argparse.Namespace) -> int:
     """All seven estimators on one split: tables, report, calibrated robot, .rrd."""
     methods = None if args.methods is None else [m.strip() for m in args.methods.split(",")]
     return run_compare(args.robot, args.gauge, args.samples, args.out, truth=args.truth,
-                       methods=methods, method=args.method, noise_mm=args.noise_mm,
+                       truth_positions=args.truth_positions, methods=methods,
+                       method=args.method, noise_mm=args.noise_mm,
                        loss=args.loss, reject_sigma=args.reject_sigma, rtol=args.rtol,
                        prior_length_mm=args.prior_length_mm,
                        prior_angle_deg=args.prior_angle_deg,
@@ -500,6 +539,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
 def run_compare(robot_path: str | Path, gauge_path: str | Path, samples_path: str | Path,
                 out: str | Path, *, truth: str | Path | None = None,
+                truth_positions: str | Path | None = None,
                 methods: Sequence[str] | None = None, method: str = COMPARE_METHOD,
                 noise_mm: float = COMPARE_NOISE_MM, loss: str = DEFAULT_LOSS,
                 reject_sigma: float = DEFAULT_REJECT_SIGMA, rtol: float = DEFAULT_RTOL,
@@ -520,7 +560,8 @@ def run_compare(robot_path: str | Path, gauge_path: str | Path, samples_path: st
     from calib.rerun_log import RerunObserver, open_recording
 
     _refuse_overwriting(out, {"robot": robot_path, "gauge": gauge_path,
-                              "samples": samples_path, "truth": truth}, COMPARE_FILES)
+                              "samples": samples_path, "truth": truth,
+                              "truth-positions": truth_positions}, COMPARE_FILES)
     methods = list(ALL) if methods is None else list(methods)
     for m in methods:
         if m not in ALL:
@@ -541,6 +582,8 @@ def run_compare(robot_path: str | Path, gauge_path: str | Path, samples_path: st
     test_problem = problem.with_samples(test)
     ident = analyse(problem, rtol=rtol)
     print_identifiability(ident, warnings_for(problem, ident))
+    physical = None if truth_positions is None else physical_truth(truth_positions, samples,
+                                                                      test)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     # every output goes to a temporary file renamed at the end: an interrupted run
@@ -559,7 +602,7 @@ def run_compare(robot_path: str | Path, gauge_path: str | Path, samples_path: st
                     progress(m)
                     outcomes.update(run_comparison(
                         problem, test_problem, ident, [m], seed=seed, truth=true_robot,
-                        workspace_q=workspace_poses(robot, 500, seed=seed),
+                        workspace_q=workspace_poses(robot, 500, seed=seed), physical=physical,
                         observer=RerunObserver(rec), loss=loss))
                     bar.advance(task)
             log_to_rerun(rec, outcomes, test_problem)
@@ -701,11 +744,12 @@ def print_summary(method: str, converged: bool, ev: Any, seconds: float, iters: 
                       f"{a[k]:.4f}")
     for key, pred in ev.predicted.items():
         t.add_row(f"predicted 3-D {key} aligned RMS (mm)", "", f"{pred['aligned_rms_mm']:.4f}")
-    if ev.true_error:
-        for key, d in ev.true_error.items():
+    for kind, errors in ((str(ev.truth_kind).split(":")[0], ev.true_error),
+                         ("geometric", ev.geometric_error)):
+        for key, d in (errors or {}).items():
             for k in ("aligned_rms_mm", "raw_rms_mm"):
-                t.add_row(f"TRUE 3-D {key} {k.replace('_mm', '').replace('_', ' ')} (mm)",
-                          f"{d['before'][k]:.4f}", f"{d['after'][k]:.4f}")
+                t.add_row(f"TRUE 3-D {key} {k.replace('_mm', '').replace('_', ' ')} (mm, "
+                          f"{kind})", f"{d['before'][k]:.4f}", f"{d['after'][k]:.4f}")
     console.print(t)
 
 
@@ -791,7 +835,12 @@ def build_parser() -> argparse.ArgumentParser:
         common(sp)
         sp.add_argument("--out", required=True, type=out_dir, help="output folder")
         sp.add_argument("--truth",
-                        help="TRUE robot YAML (synthetic data / twin) for true 3-D error")
+                        help="TRUE robot YAML (synthetic data / twin): the GEOMETRIC true "
+                        "3-D error (the true D-H model at the encoder angles)")
+        sp.add_argument("--truth-positions", metavar="T.csv",
+                        help="measured stylus-ball centres (dialcal track on a twin, or a "
+                        "tracker): the PHYSICAL true 3-D error at the held-out touches "
+                        "(their sample_id rows) and over the workspace (the other rows)")
         sp.add_argument("--reject-sigma", type=non_negative, default=DEFAULT_REJECT_SIGMA,
                         help="reject touches whose leave-one-out residual exceeds this many "
                         "robust sigmas, one at a time, at most 5%% (0 = keep all; "

@@ -21,11 +21,13 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
+from calib.clearance import fixture_boxes
 from calib.errors import ConfigError, DataError
+from calib.gauge import Gauge
 from calib.kinematics import FloatArray
 from calib.report import replacing
-from calib.robot import load_robot
-from calib.samples import POSE_COLUMNS, load_poses
+from calib.robot import Robot, load_robot
+from calib.samples import POSE_COLUMNS, Samples, load_poses
 from drivers.registry import start_services
 from rig.config import RigConfig, load_rig
 
@@ -94,3 +96,25 @@ def run_track(rig_path: str | Path, joints_path: str | Path, out: str | Path) ->
     nominal = load_robot(config_path(rig.path.parent, rig.twin["robot"]))
     poses = load_poses(joints_path, nominal)
     return track(rig, poses.sample_id, poses.q, out)
+
+
+#: what the main job names the tracker's output in its folder
+TRUTH_POSITIONS = "truth_positions.csv"
+#: the sample_id prefix of the workspace rows of a truth-positions file
+WORKSPACE_ID = "workspace-"
+
+
+def track_for_evaluation(rig: RigConfig, nominal: Robot, gauge: Gauge, samples: Samples,
+                         out: str | Path) -> Path:
+    """The physical truth a session on the twin is judged against: the tracker at the
+    joints of every touch of ``samples`` and at the rig's accuracy workspace
+    (:attr:`rig.config.RigConfig.accuracy`, planned on the nominal model and fixture),
+    written to ``out`` (T.csv; the ``dialcal compare --truth-positions`` input)."""
+    ws = rig.accuracy.poses(nominal, fixture_boxes(gauge))
+    ids = [*(str(s) for s in samples.sample_id), *(f"{WORKSPACE_ID}{k:04d}"
+                                                     for k in range(len(ws)))]
+    if len(set(ids)) != len(ids):
+        raise DataError(f"samples: a sample_id starts with {WORKSPACE_ID!r}, the prefix of "
+                        "the workspace poses")
+    track(rig, np.array(ids, dtype=str), np.vstack([samples.q, ws]), out)
+    return Path(out)

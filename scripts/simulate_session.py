@@ -9,7 +9,10 @@
    ``<out>/session.sqlite`` before it is counted (``--resume`` continues a session),
    logged live to ``<out>/session.rrd``;
 4. export ``samples.csv`` (with a seeded held-out split) and the twin's truth;
-5. the seven estimators side by side with the true 3-D error: ``comparison.md``,
+5. the physical truth: the twin as a tracker (``rig.track``) at every touch and at the
+   rig's accuracy workspace, ``truth_positions.csv``;
+6. the seven estimators side by side with the true 3-D error (physical, with the
+   geometric beside it): ``comparison.md``,
    ``report.json``, ``robot_calibrated.yaml`` and ``calibration.rrd``.
 
     ./run demo [--touches 80] [--design aligned|D|random] [--out out/demo] [--seed 1]
@@ -47,6 +50,7 @@ from rig.runner import (
     run_script,
     stop_signals,
 )
+from rig.track import TRUTH_POSITIONS, track_for_evaluation
 
 ROOT = Path(__file__).resolve().parents[1]
 console = Console(highlight=False)
@@ -115,9 +119,14 @@ def _job(args: argparse.Namespace, out: Path, held: Held, again: str) -> int:
         console.print("[red]error:[/red] the session produced no successful touches")
         return 1
     console.print(f"exported {len(result.samples)} touches to {out / 'samples.csv'}; "
-                  f"truth (evaluation only) in {result.truth}\n")
+                  f"truth (evaluation only) in {result.truth}")
+    # the physical truth: the twin as a tracker at the touches and the accuracy workspace
+    positions = track_for_evaluation(rig, nominal, gauge, result.samples,
+                                     out / TRUTH_POSITIONS)
+    console.print(f"physical truth (twin tracker, evaluation only) at the touches and "
+                  f"{rig.accuracy.describe()}: {positions}\n", soft_wrap=True)
     cal = run_compare(robot_path, gauge_path, out / "samples.csv", out, truth=result.truth,
-                      method=COMPARE_METHOD)
+                      truth_positions=positions, method=COMPARE_METHOD)
     if cal.status == 0:
         summary(cal, result.counts, result.sim_time, result.wall)
     return cal.status
@@ -127,7 +136,7 @@ DEFAULT_RIG = str(ROOT / "configs" / "rigs" / "twin.yaml")
 
 #: what the main job writes into its folder: a fresh run refuses to overwrite any of
 #: them (``--overwrite`` moves them aside, never deletes); nothing else is touched
-OUTPUTS = (*SESSION_FILES, "comparison.md", "comparison.json", "report.json",
+OUTPUTS = (*SESSION_FILES, TRUTH_POSITIONS, "comparison.md", "comparison.json", "report.json",
            "robot_calibrated.yaml", "calibration.rrd")
 
 
@@ -144,7 +153,9 @@ def _resume_cmd(args: argparse.Namespace) -> str:
 def summary(cal: CompareResult, counts: dict[str, int], sim_time: float | None,
             wall: float) -> None:
     """The closing lines: what the session gave and what the calibration (the method
-    ``cal`` was asked for) achieved."""
+    ``cal`` was asked for) achieved, led by the accuracy over the workspace against
+    the twin's physical stylus (tracker), the geometric figure (true D-H model) beside
+    it; then at the held-out touch poses, then the held-out residuals."""
     import json
 
     out, m = cal.out, cal.chosen
@@ -156,14 +167,31 @@ def summary(cal: CompareResult, counts: dict[str, int], sim_time: float | None,
     console.print(f"session: {counts.get('ok', 0)} good of {sum(counts.values())} touches "
                   f"({json.dumps(counts)}), {sim_time or 0:.0f} s of cell time, "
                   f"{wall:.0f} s wall; {n_rej} rejected as gross errors")
+    geo = m.get("geometric_error", {})
+    ws, ws_pred = m["true_error"].get("workspace"), m["predicted_error"].get("workspace")
+    kind = str(m.get("true_error_against", "geometric")).split(":")[0]
+    if ws is not None:
+        a = ws["after"]
+        geo_ws = geo.get("workspace", {}).get("after")
+        console.print(
+            f"{kind} accuracy over the workspace ({a['n']} poses, aligned): "
+            f"{ws['before']['aligned_rms_mm']:.3f} mm -> {a['aligned_rms_mm']:.3f} mm RMS, "
+            f"{a['aligned_max_mm']:.3f} mm max"
+            + (f" (predicted {ws_pred['aligned_rms_mm']:.3f} mm)" if ws_pred else "")
+            + (f"; geometric (true D-H model) {geo_ws['aligned_rms_mm']:.3f} mm RMS"
+               if geo_ws and kind == "physical" else ""), soft_wrap=True)
+    geo_t = geo.get("test_touches", {}).get("after")
+    console.print(f"{kind} 3-D error at the held-out touch poses (aligned): "
+                  f"{true['before']['aligned_rms_mm']:.3f} mm -> "
+                  f"{true['after']['aligned_rms_mm']:.4f} mm RMS (predicted "
+                  f"{pred['aligned_rms_mm']:.4f} mm)"
+                  + (f"; geometric {geo_t['aligned_rms_mm']:.4f} mm" if geo_t else ""),
+                  soft_wrap=True)
     console.print(f"held-out residual RMSE: {res['before']['test']['rmse_mm']:.4f} mm before"
                   f" -> {res['after']['test']['rmse_mm']:.4f} mm after ({cal.method.upper()}, "
                   f"{res['after']['test']['n']} touches)")
-    console.print(f"geometric-truth 3-D error at the held-out touch poses (aligned): "
-                  f"{true['before']['aligned_rms_mm']:.3f} mm -> "
-                  f"{true['after']['aligned_rms_mm']:.4f} mm RMS (predicted "
-                  f"{pred['aligned_rms_mm']:.4f} mm)")
     console.print(f"files in {out}: session.sqlite, session.rrd, samples.csv, "
+                  f"{TRUTH_POSITIONS}, "
                   "comparison.md, report.json, robot_calibrated.yaml, calibration.rrd "
                   f"(see: {run_script()} review {quoted(out / 'session.rrd')})",
                   soft_wrap=True)

@@ -2,13 +2,28 @@
 gross-error screening -> calibration, on the twin; with the DEFAULT profile (sag, joint
 scatter, noise, outliers) and with the joints made rigid (``compliance: false``).
 
+Issue 12 item 3: the true 3-D error is PHYSICAL: against the twin's stylus as its
+tracker sees it (:mod:`sim.tracker`: the arm at rest under gravity, plunger free), at
+the held-out touch poses and over the rig's accuracy workspace (the default: 200 poses
+in front of the robot, clear of the fixture); the geometric one (the true D-H model at
+the encoder angles) is reported beside it.
+
 Bounds (issue 11 item 13: the former 0.1 mm stood against 0.018 mm measured), set from
 the test's set-up run with session seeds 3, 4, 5 (the test runs 3; /tmp script calling
-this module's helpers with --seed 3/4/5):
+:func:`session` with seed 3/4/5):
 
-- The true 3-D error at the held-out touch poses, after the best rigid alignment:
-  measured 0.0179 / 0.0292 / 0.0255 mm default, 0.0139 / 0.0243 / 0.0193 mm rigid;
-  asserted <= 0.04 mm (1.37x the worst draw) and a 20x gain over the nominal model.
+- The physical error at the held-out touch poses, after the best rigid alignment:
+  measured 0.0162 / 0.0316 / 0.0207 mm default, 0.0142 / 0.0241 / 0.0191 mm rigid;
+  asserted <= 0.04 mm (1.27x the worst draw) and a 20x gain over the nominal model.
+- Over the workspace (aligned): measured 0.287 / 0.439 / 0.309 mm RMS, 0.730 / 1.017 /
+  0.873 mm max default; 0.338 / 0.312 / 0.411 RMS, 0.792 / 0.819 / 0.946 max rigid
+  (nominal 3.70 mm). Asserted RMS <= 0.6 mm (1.37x the worst), max <= 1.4 mm (1.38x),
+  a 6x gain (worst 8.4x). The physics: a 64-touch program near the gauge leaves the
+  model's far-reach and wrist-orientation directions to the prior (the predicted
+  workspace error, 0.24-0.74 mm, says so too); the sag the geometric model absorbs
+  near the fixture adds little beside that (default: physical - geometric = 0.008 /
+  -0.036 / 0.039 mm). On the rigid twin the tracker's stylus IS the true D-H model, so
+  physical = geometric there to 1e-6 mm (asserted).
 - The held-out residual RMSE: measured 5.09 / 4.14 / 4.44 um default, 4.70 / 4.80 /
   6.05 um rigid; asserted <= 7.5 um absolute (1.24x the worst), and within 1.5x of the
   twin's noise floor AT THE HELD-OUT TOUCHES: sigma * sqrt(1 + mean h). sigma is the
@@ -22,8 +37,7 @@ this module's helpers with --seed 3/4/5):
   1.10x the held-out floor). The test prints every ratio.
 
 Gravity sag is not a D-H error; the fit absorbs most of it (the true D-H parameters
-leave about 0.1 mm at the touches), and the rest shows in the true error (default
-above rigid on every seed but 5).
+leave about 0.1 mm at the touches).
 """
 
 from __future__ import annotations
@@ -31,6 +45,7 @@ from __future__ import annotations
 import importlib.util
 import json
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -45,6 +60,7 @@ from rig.cli import main as dialcal
 from rig.config import load_rig
 from rig.runner import plan, run
 from rig.store import SessionStore
+from rig.track import track_for_evaluation
 from sim.profile import TwinProfile, load_profile
 from sim.truth import draw_truth
 from tests.conftest import ROOT, fd_rows, part
@@ -98,8 +114,8 @@ def _leverage(nominal: Robot, gauge: Gauge, train: Samples, test: Samples, sigma
     return np.asarray(np.einsum("ij,jk,ik->i", jt, p, jt))
 
 
-@pytest.mark.parametrize("compliance", [True, False], ids=["default", "rigid-joints"])
-def test_session_then_calibration(tmp_path: Path, compliance: bool) -> None:
+def session(tmp_path: Path, compliance: bool, seed: int = 3) -> dict[str, Any]:
+    """Run the session and the calibration; the figures the test judges (mm)."""
     rig_path = _rig(tmp_path, compliance)
     rig = load_rig(rig_path)
     assert rig.twin is not None
@@ -107,27 +123,29 @@ def test_session_then_calibration(tmp_path: Path, compliance: bool) -> None:
     gauge = load_gauge(ROOT / rig.twin["gauge"])
     out = tmp_path / "out"
     if compliance:
-        # the README's main job itself, shortened: session -> export -> compare (all seven)
-        assert main_job(["--rig", str(rig_path), "--touches", "64", "--seed", "3",
+        # the README's main job itself, shortened: session -> export -> tracker -> compare
+        assert main_job(["--rig", str(rig_path), "--touches", "64", "--seed", str(seed),
                          "--out", str(out)]) == 0
         report = json.loads((out / "report.json").read_text())
         planned = json.loads(SessionStore(out / "session.sqlite").meta()["touches"])
         assert planned >= 60
     else:
-        # the same through the runner and 'dialcal calibrate'
+        # the same through the runner, the tracker and 'dialcal calibrate'
         console = Console(file=open(tmp_path / "log.txt", "w"), width=120)
-        p = plan(nominal, gauge, touches=64, seed=3, console=console)
+        p = plan(nominal, gauge, touches=64, seed=seed, console=console)
         assert not p.refused and len(p.program) >= 60
-        res = run(rig, nominal, gauge, p, out, seed=3, console=console, n_test=16)
+        res = run(rig, nominal, gauge, p, out, seed=seed, console=console, n_test=16)
         assert res.counts.get("ok", 0) >= 60, res.counts
+        assert res.samples is not None
+        positions = track_for_evaluation(rig, nominal, gauge, res.samples,
+                                         out / "truth_positions.csv")
         assert dialcal(["calibrate", "--robot", str(ROOT / rig.twin["robot"]), "--gauge",
                         str(ROOT / rig.twin["gauge"]), "--samples", str(out / "samples.csv"),
-                        "--truth", str(res.truth), "--out", str(out / "cal")]) == 0
+                        "--truth", str(res.truth), "--truth-positions", str(positions),
+                        "--out", str(out / "cal")]) == 0
         report = json.loads((out / "cal" / "report.json").read_text())
     lm = report["methods"]["lm"]
-    rmse = lm["residuals"]["after"]["test"]["rmse_mm"]
-    aligned = lm["true_error"]["test_touches"]["after"]["aligned_rms_mm"]
-    before = lm["true_error"]["test_touches"]["before"]["aligned_rms_mm"]
+    true, geo = lm["true_error"], lm["geometric_error"]
     samples = load_samples(out / "samples.csv")
     rejected = {e["sample_id"] for e in report["screening"]["rejected_test"]}
     test = samples.subset((samples.split == "test") & ~np.isin(samples.sample_id,
@@ -139,13 +157,48 @@ def test_session_then_calibration(tmp_path: Path, compliance: bool) -> None:
     floor = _noise_floor(nominal, gauge, profile, int(rig.twin["seed"]), test)
     truth_x = draw_truth(nominal, gauge, profile, int(rig.twin["seed"])).x
     lev = _leverage(nominal, gauge, train, test, floor / 1e3, truth_x)
-    held_floor = floor * float(np.sqrt(1.0 + np.mean(lev)))
-    print(f"e2e ({'default' if compliance else 'rigid joints'}): {len(samples)} good; held-out "
-          f"RMSE {rmse * 1e3:.2f} um = {rmse / floor:.2f}x the noise floor "
-          f"{floor * 1e3:.2f} um, {rmse / held_floor:.2f}x that at held-out touches "
-          f"{held_floor * 1e3:.2f} um (mean leverage {np.mean(lev):.2f}); true aligned "
-          f"error {before:.3f} -> {aligned:.4f} mm")
-    assert aligned <= 0.04, aligned
-    assert aligned < before / 20
-    assert rmse <= 0.0075, rmse
-    assert rmse <= 1.5 * held_floor, (rmse, floor, held_floor)
+    return {
+        "against": lm["true_error_against"], "n_good": len(samples),
+        "rmse": lm["residuals"]["after"]["test"]["rmse_mm"], "floor": floor,
+        "held_floor": floor * float(np.sqrt(1.0 + np.mean(lev))), "lev": float(np.mean(lev)),
+        "held": true["test_touches"]["after"]["aligned_rms_mm"],
+        "held_before": true["test_touches"]["before"]["aligned_rms_mm"],
+        "held_geometric": geo["test_touches"]["after"]["aligned_rms_mm"],
+        "ws": true["workspace"]["after"]["aligned_rms_mm"],
+        "ws_max": true["workspace"]["after"]["aligned_max_mm"],
+        "ws_before": true["workspace"]["before"]["aligned_rms_mm"],
+        "ws_n": true["workspace"]["after"]["n"],
+        "ws_geometric": geo["workspace"]["after"]["aligned_rms_mm"],
+        "ws_predicted": lm["predicted_error"]["workspace"]["aligned_rms_mm"],
+    }
+
+
+def describe(f: dict[str, Any]) -> str:
+    """One line of the figures of :func:`session`."""
+    return (f"{f['n_good']} good; held-out RMSE {f['rmse'] * 1e3:.2f} um = "
+            f"{f['rmse'] / f['floor']:.2f}x the noise floor {f['floor'] * 1e3:.2f} um, "
+            f"{f['rmse'] / f['held_floor']:.2f}x that at held-out touches "
+            f"{f['held_floor'] * 1e3:.2f} um (mean leverage {f['lev']:.2f}); physical "
+            f"aligned error at the held-out touches {f['held_before']:.3f} -> "
+            f"{f['held']:.4f} mm (geometric {f['held_geometric']:.4f}); over the workspace "
+            f"({f['ws_n']} poses) {f['ws_before']:.3f} -> {f['ws']:.4f} mm RMS, "
+            f"{f['ws_max']:.4f} max (geometric {f['ws_geometric']:.4f}, predicted "
+            f"{f['ws_predicted']:.4f})")
+
+
+@pytest.mark.parametrize("compliance", [True, False], ids=["default", "rigid-joints"])
+def test_session_then_calibration(tmp_path: Path, compliance: bool) -> None:
+    f = session(tmp_path, compliance)
+    print(f"e2e ({'default' if compliance else 'rigid joints'}): {describe(f)}")
+    # issue 12 item 3: judged against the twin's physical stylus (its tracker)
+    assert f["against"].startswith("physical"), f["against"]
+    assert f["held"] <= 0.04, f["held"]
+    assert f["held"] < f["held_before"] / 20
+    assert f["rmse"] <= 0.0075, f["rmse"]
+    assert f["rmse"] <= 1.5 * f["held_floor"], (f["rmse"], f["floor"], f["held_floor"])
+    assert f["ws_n"] == 200
+    assert f["ws"] <= 0.6, f["ws"]
+    assert f["ws_max"] <= 1.4, f["ws_max"]
+    assert f["ws"] < f["ws_before"] / 6
+    if not compliance:  # a rigid cell's physical stylus is its D-H model
+        assert abs(f["ws"] - f["ws_geometric"]) <= 1e-6, (f["ws"], f["ws_geometric"])

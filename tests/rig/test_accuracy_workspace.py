@@ -1,0 +1,78 @@
+"""Issue 12 item 3: the accuracy workspace is a rig setting (``accuracy_workspace:``: a
+box with a number of random poses, or a list of joint configurations), strictly
+validated; by default the reachable volume in front of the robot, away from the
+fixture."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+import yaml
+
+from calib.clearance import clearance, fixture_boxes
+from calib.errors import ConfigError
+from calib.gauge import load_gauge
+from calib.kinematics import stylus
+from calib.robot import load_robot
+from rig.config import load_rig
+from tests.conftest import ROOT
+
+NOMINAL = load_robot(ROOT / "configs" / "robots" / "hsr_jr680.yaml")
+FIXTURE = fixture_boxes(load_gauge(ROOT / "configs" / "gauges" / "plate_block_angles.yaml"))
+
+
+def _rig(tmp: Path, block: Any) -> Path:
+    data = yaml.safe_load((ROOT / "configs" / "rigs" / "twin.yaml").read_text())
+    if block is not None:
+        data["accuracy_workspace"] = block
+    path = tmp / "rig.yaml"
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    return path
+
+
+def test_the_default_workspace_is_in_front_of_the_robot_and_clear_of_the_fixture(
+        tmp_path: Path) -> None:
+    """200 poses, the stylus in the box 0.6..2.2 m out, +-1.2 m aside, 0.7..2.0 m up,
+    arm and indicator >= 100 mm from the fixture; the same poses on every load."""
+    ws = load_rig(_rig(tmp_path, None)).accuracy
+    q = ws.poses(NOMINAL, FIXTURE)
+    assert q.shape == (200, 6)
+    p = stylus(NOMINAL.kin_vector(), q, np.zeros(len(q)))
+    assert np.all(p >= [0.6, -1.2, 0.7]) and np.all(p <= [2.2, 1.2, 2.0])
+    assert np.all(clearance(NOMINAL, q, FIXTURE) >= 0.1)
+    assert np.array_equal(q, load_rig(_rig(tmp_path, None)).accuracy.poses(NOMINAL, FIXTURE))
+    # the stylus spans the box, not one corner of it
+    assert np.all(p.max(axis=0) - p.min(axis=0) > [1.2, 1.8, 1.0])
+
+
+def test_a_box_or_the_joints_from_the_rig(tmp_path: Path) -> None:
+    box = {"box_mm": {"min": [1000, -300, 800], "max": [1600, 300, 1200]}, "poses": 30,
+           "seed": 4, "fixture_clearance_mm": 50}
+    q = load_rig(_rig(tmp_path, box)).accuracy.poses(NOMINAL, FIXTURE)
+    p = stylus(NOMINAL.kin_vector(), q, np.zeros(len(q)))
+    assert q.shape == (30, 6) and np.all(p >= [1.0, -0.3, 0.8]) and np.all(p <= [1.6, 0.3, 1.2])
+    joints = {"joints_deg": [[0, 0, 0, 0, 0, 0], [10, 20, 30, 40, 50, 60]]}
+    q = load_rig(_rig(tmp_path, joints)).accuracy.poses(NOMINAL, FIXTURE)
+    assert np.allclose(np.degrees(q), joints["joints_deg"])
+
+
+@pytest.mark.parametrize(("block", "expected"), [
+    ({"box_mm": {"min": [1000, 0, 800], "max": [900, 300, 1200]}},
+     "accuracy_workspace.box_mm: expected min < max on every axis"),
+    ({"box_mm": {"min": [1000, 0, 800], "max": [1600, 300, 1200]}, "joints_deg": [[0] * 6]},
+     "accuracy_workspace: give box_mm or joints_deg, not both"),
+    ({"joints_deg": [[0] * 6, [0, 100, 0, 0, 0, 0]]},
+     "accuracy_workspace.joints_deg[1]: q2 100 deg is outside the joint limit [-120, 90]"),
+    ({"joints_deg": [[0] * 5]}, "accuracy_workspace"),
+    ({"box": {"min": [0, 0, 0], "max": [1, 1, 1]}}, "box"),
+    ({"poses": 0}, "poses"),
+])
+def test_a_bad_workspace_is_one_config_error_naming_the_key(
+        tmp_path: Path, block: Any, expected: str) -> None:
+    with pytest.raises(ConfigError) as err:
+        load_rig(_rig(tmp_path, block))
+    text = str(err.value)
+    assert "\n" not in text and "rig.yaml" in text and expected in text, text
