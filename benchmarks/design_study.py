@@ -3,9 +3,12 @@
 random touches from the same feasible candidate set, each run as a session on the twin
 (default profile: sag, scatter, noise, outliers) and calibrated with LM.
 
-The figure is the true 3-D stylus error (mm RMS, after the best rigid alignment) at a
-common held-out set of feasible touch poses, medians over program seeds; the baseline
-(random 160) runs in the same process on the same twin truth.
+The figures are the true 3-D stylus error (mm RMS, after the best rigid alignment)
+against the twin's PHYSICAL stylus (its tracker, :mod:`rig.track`: the arm at rest under
+gravity, plunger free) at a common held-out set of feasible touch poses and over the
+rig's accuracy workspace, with the GEOMETRIC error (the true D-H model) at the held-out
+poses beside them; medians over program seeds. The baseline (random 160) runs in the
+same process on the same twin truth.
 
     .venv/bin/python benchmarks/design_study.py [--seeds 3] [--n 80]
 """
@@ -20,9 +23,10 @@ from pathlib import Path
 
 import numpy as np
 
+from calib.clearance import fixture_boxes
 from calib.fit import fit_lm, screen_outliers
 from calib.gauge import load_gauge
-from calib.metrics import position_error
+from calib.metrics import physical_error, position_error
 from calib.problem import Problem
 from calib.robot import load_robot
 from rig.config import load_rig
@@ -30,12 +34,14 @@ from rig.devices import rig_devices
 from rig.program import generate_program, program_check, reference_candidates
 from rig.session import Session
 from rig.store import SessionStore
+from rig.track import tracker
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def run(design: str, n: int, seed: int, rig_path: Path, eval_q: np.ndarray,
-        eval_r: np.ndarray) -> dict[str, float]:
+        eval_r: np.ndarray, physical: dict[str, tuple[np.ndarray, np.ndarray]]
+        ) -> dict[str, float]:
     rig = load_rig(rig_path)
     assert rig.twin is not None
     nominal = load_robot(ROOT / rig.twin["robot"])
@@ -56,10 +62,15 @@ def run(design: str, n: int, seed: int, rig_path: Path, eval_q: np.ndarray,
     screened = screen_outliers(Problem(nominal, gauge, samples))
     problem = Problem(nominal, gauge, screened.kept)
     fit = fit_lm(problem, noise="auto")
-    err = position_error(problem.robot_at(fit.x), truth, eval_q, eval_r)
+    model = problem.robot_at(fit.x)
+    geo = position_error(model, truth, eval_q, eval_r)
+    held = physical_error(model, *physical["held"])
+    ws = physical_error(model, *physical["workspace"])
     return {"ok": counts.get("ok", 0), "faults": counts.get("fault", 0),
             "rejected": len(screened.rejected),
-            "aligned_mm": err["aligned_rms_mm"], "predicted_mm": predicted,
+            "aligned_mm": held["aligned_rms_mm"], "geometric_mm": geo["aligned_rms_mm"],
+            "workspace_mm": ws["aligned_rms_mm"], "workspace_max_mm": ws["aligned_max_mm"],
+            "predicted_mm": predicted,
             "cell_s": cell, "wall_s": wall}
 
 
@@ -74,25 +85,35 @@ def main() -> None:
     nominal = load_robot(ROOT / rig.twin["robot"])
     gauge = load_gauge(ROOT / rig.twin["gauge"])
     held = reference_candidates(nominal, gauge, seed=1000, per_face=60)
-    print(f"held-out evaluation: {len(held)} feasible touch poses (seed 1000)")
+    ws = rig.accuracy.poses(nominal, fixture_boxes(gauge))
+    cell = tracker(rig)
+    physical = {"held": (held.q, cell.measure(held.q)[0]),
+                "workspace": (ws, cell.measure(ws)[0])}
+    print(f"held-out evaluation: {len(held)} feasible touch poses (seed 1000); workspace: "
+          f"{rig.accuracy.describe()}; true error against the twin's physical stylus")
     cases = [("aligned", args.n), ("random", 2 * args.n), ("random", args.n)]
     results: dict[str, list[dict[str, float]]] = {}
     for design, n in cases:
         key = f"{design} {n}"
         for seed in range(args.seeds):
-            r = run(design, n, seed + 1, Path(args.rig), held.q, held.reading + 0.0055)
+            r = run(design, n, seed + 1, Path(args.rig), held.q, held.reading + 0.0055,
+                    physical)
             results.setdefault(key, []).append(r)
             print(f"{key:12s} seed {seed + 1}: ok {r['ok']:3.0f}, faults {r['faults']:2.0f}, "
                   f"rejected {r['rejected']:.0f}, "
-                  f"true aligned {r['aligned_mm']:.4f} mm (predicted {r['predicted_mm']:.4f}),"
+                  f"physical aligned {r['aligned_mm']:.4f} mm (geometric "
+                  f"{r['geometric_mm']:.4f}, predicted {r['predicted_mm']:.4f}), workspace "
+                  f"{r['workspace_mm']:.4f} RMS / {r['workspace_max_mm']:.4f} max,"
                   f" cell {r['cell_s']:.0f} s, wall {r['wall_s']:.1f} s", flush=True)
-    print("\n| program | ok touches | true aligned error, median (mm) | cell time (s) |")
-    print("|---|---|---|---|")
+    print("\n| program | ok touches | physical aligned error at held-out poses, median "
+          "(mm) | workspace aligned RMS, median (mm) | cell time (s) |")
+    print("|---|---|---|---|---|")
     base = statistics.median(r["aligned_mm"] for r in results[f"random {2 * args.n}"])
     for key, rs in results.items():
         med = statistics.median(r["aligned_mm"] for r in rs)
         print(f"| {key} | {statistics.median(r['ok'] for r in rs):.0f} | {med:.4f} "
               f"({med / base:.2f}x random {2 * args.n}) | "
+              f"{statistics.median(r['workspace_mm'] for r in rs):.4f} | "
               f"{statistics.median(r['cell_s'] for r in rs):.0f} |")
 
 

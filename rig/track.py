@@ -17,6 +17,7 @@ from __future__ import annotations
 import csv
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -54,10 +55,7 @@ def track(rig: RigConfig, sample_id: NDArray[np.str_], q: FloatArray, out: str |
     """Measure the rig's twin at commanded angles ``q`` (N, 6) rad; write T.csv to
     ``out`` and the twin's truth files beside it. A ConfigError for a rig without a
     twin."""
-    if rig.twin is None:
-        raise ConfigError(f"{rig.path}: twin: the tracker needs a rig with a twin: key "
-                          "(a hardware cell has none; measure it with a real tracker)")
-    service = start_services("sim-tracker", twin=rig.twin, base=rig.path.parent)
+    service = tracker(rig)
     ball, flange, quat = service.measure(np.asarray(q, dtype=float))
     result = Tracked(np.asarray(sample_id, dtype=str), np.asarray(q, dtype=float),
                      np.asarray(ball), np.asarray(flange), np.asarray(quat))
@@ -66,6 +64,15 @@ def track(rig: RigConfig, sample_id: NDArray[np.str_], q: FloatArray, out: str |
     save_tracked(result, out)
     service.write_truth(out.parent)
     return result
+
+
+def tracker(rig: RigConfig) -> Any:
+    """The rig's twin as a tracker (``sim.services.TrackerService``: ``measure(q)`` ->
+    ball, flange origin, flange quaternion); a ConfigError for a rig without a twin."""
+    if rig.twin is None:
+        raise ConfigError(f"{rig.path}: twin: the tracker needs a rig with a twin: key "
+                          "(a hardware cell has none; measure it with a real tracker)")
+    return start_services("sim-tracker", twin=rig.twin, base=rig.path.parent)
 
 
 def save_tracked(t: Tracked, path: str | Path) -> None:
