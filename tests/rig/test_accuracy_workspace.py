@@ -66,9 +66,10 @@ def test_a_box_or_the_joints_from_the_rig(tmp_path: Path) -> None:
      "accuracy_workspace: give box_mm or joints_deg, not both"),
     ({"joints_deg": [[0] * 6, [0, 100, 0, 0, 0, 0]]},
      "accuracy_workspace.joints_deg[1]: q2 100 deg is outside the joint limit [-120, 90]"),
-    ({"joints_deg": [[0] * 5]}, "accuracy_workspace"),
-    ({"box": {"min": [0, 0, 0], "max": [1, 1, 1]}}, "box"),
-    ({"poses": 0}, "poses"),
+    ({"joints_deg": [[0] * 5]}, "accuracy_workspace.joints_deg[0][5]: required key is missing"),
+    ({"box": {"min": [0, 0, 0], "max": [1, 1, 1]}},
+     "accuracy_workspace.box: key 'box' has no unit: expected 'box_mm' (millimetres)"),
+    ({"poses": 0}, "accuracy_workspace.poses: Input should be greater than or equal to 1"),
 ])
 def test_a_bad_workspace_is_one_config_error_naming_the_key(
         tmp_path: Path, block: Any, expected: str) -> None:
