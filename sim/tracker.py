@@ -26,9 +26,8 @@ from calib.gauge import Gauge
 from calib.kinematics import N_JOINTS, FloatArray
 from calib.robot import Robot
 from calib.synthetic import Truth
-from sim.mjcf import build_mjcf
 from sim.profile import TwinProfile
-from sim.truth import draw_truth
+from sim.twin import Twin
 
 #: the static equilibrium is solved to this joint-angle step, rad (1e-13 rad at 2 m is
 #: 2e-10 mm): far below what any figure shows
@@ -114,14 +113,11 @@ class Tracker:
 
 def twin_tracker(nominal: Robot, gauge: Gauge, profile: TwinProfile,
                  seed: int | None = None) -> tuple[Tracker, Truth]:
-    """The tracker of the twin :class:`sim.twin.Twin` builds for (nominal, gauge,
-    profile, seed), and its truth: the same draw (:func:`sim.truth.draw_truth`) and the
-    same model (:func:`sim.mjcf.build_mjcf`), without a cell to run."""
-    s = profile.seed if seed is None else seed
-    truth = draw_truth(nominal, gauge, profile, s)
-    model = mujoco.MjModel.from_xml_string(build_mjcf(truth.robot, gauge, truth.planes,
-                                                      profile))
-    return Tracker(model), truth
+    """The tracker of the twin (nominal, gauge, profile, seed) and its truth: the very
+    model :class:`sim.twin.Twin` builds and runs (so the two cannot drift apart), in a
+    copy with contacts off; the cell itself is not run."""
+    twin = Twin(nominal, gauge, profile, seed=seed)
+    return Tracker(twin.model), twin.truth
 
 
 def _copy(model: mujoco.MjModel) -> mujoco.MjModel:
