@@ -119,3 +119,54 @@ def test_tied_face_residual_is_distance_to_its_own_surface(jr680: Robot) -> None
     pb = Problem(jr680, g, s)
     r = pb.residuals(pb.space.nominal)
     assert r[0] - r[1] == pytest.approx(0.100, abs=1e-12)
+
+
+# ---- contracts the mutation run (benchmarks/mutation.py) found untested -------------
+
+
+def test_kin_index_names_the_parameter_it_indexes() -> None:
+    """kin_index(field, joint) is the position of '<field><joint>' in KIN_NAMES."""
+    for joint in range(1, k.N_JOINTS + 1):
+        for field in k.DH_FIELDS:
+            assert k.KIN_NAMES[k.kin_index(field, joint)] == f"{field}{joint}"
+
+
+@pytest.mark.parametrize(("shape_a", "shape_b"), [((4, 3), (3,)), ((3,), (4, 3)),
+                                                  ((2, 1, 3), (5, 3))])
+def test_cross_broadcasts_like_numpy(shape_a: tuple[int, ...], shape_b: tuple[int, ...]) -> None:
+    rng = np.random.default_rng(7)
+    a, b = rng.normal(size=shape_a), rng.normal(size=shape_b)
+    np.testing.assert_allclose(k.cross(a, b), np.cross(a, b), atol=1e-15)
+
+
+def test_reading_moves_the_stylus_up_the_flange_axis_by_its_gain(jr680: Robot) -> None:
+    """p(r) = p(0) - (1 + g) r z6: a reading of r pushes the ball centre r (1 + g) back
+    along the plunger axis (the tool model of calib.kinematics)."""
+    kin = jr680.kin_vector().copy()
+    kin[k.I_TOOL + 3] = 0.05                      # a large gain error, so (1 + g) shows
+    rng = np.random.default_rng(8)
+    q = rng.uniform(-1.5, 1.5, (10, 6))
+    reading = rng.uniform(0.002, 0.012, 10)
+    z6 = k.flange(kin, q)[:, :3, 2]
+    expected = k.stylus(kin, q, np.zeros(10)) - (1.05 * reading)[:, None] * z6
+    np.testing.assert_allclose(k.stylus(kin, q, reading), expected, atol=1e-12)
+    p, _, _ = k.stylus_jacobian(kin, q, reading)
+    np.testing.assert_allclose(p, expected, atol=1e-12)
+
+
+def test_stylus_many_equals_one_stylus_call_per_vector(jr680: Robot) -> None:
+    """The batched chain (populations, cubature points) agrees with K separate calls."""
+    rng = np.random.default_rng(9)
+    kins = jr680.kin_vector() + rng.normal(0, 0.01, (4, k.N_KIN))
+    q = rng.uniform(-1.5, 1.5, (7, 6))
+    reading = rng.uniform(0.003, 0.008, 7)
+    many = k.stylus_many(kins, q, reading)
+    assert many.shape == (4, 7, 3)
+    for i in range(4):
+        np.testing.assert_allclose(many[i], k.stylus(kins[i], q, reading), atol=1e-13)
+
+
+def test_a_single_pose_may_be_given_as_a_vector(jr680: Robot) -> None:
+    q = np.radians([10.0, 20, -30, 40, -50, 60])
+    np.testing.assert_array_equal(k.flange(jr680.kin_vector(), q),
+                                  k.flange(jr680.kin_vector(), q[None]))
