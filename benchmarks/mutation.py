@@ -26,6 +26,7 @@ This is a benchmark, not a test: pytest collects only ``tests/`` (``testpaths``)
 from __future__ import annotations
 
 import argparse
+import difflib
 import json
 import shutil
 import subprocess
@@ -35,6 +36,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+# the console script beside this interpreter (mutmut warns against `python -m mutmut`)
+_BESIDE = Path(sys.executable).parent / "mutmut"
+MUTMUT = str(_BESIDE) if _BESIDE.is_file() else (shutil.which("mutmut") or "mutmut")
 
 DEFAULT_MODULES = [
     "calib/kinematics.py",
@@ -154,7 +158,7 @@ def prepare(work: Path, module: str, tests: list[str]) -> None:
 
 def mutmut(work: Path, *args: str, log: Path | None = None) -> str:
     """Run ``mutmut ARGS`` in ``work``; its stdout (or, with ``log``, write it there)."""
-    cmd = [sys.executable, "-m", "mutmut", *args]
+    cmd = [MUTMUT, *args]
     if log is None:
         done = subprocess.run(cmd, cwd=work, capture_output=True, text=True, check=False)
         if done.returncode != 0:
@@ -170,12 +174,41 @@ def mutmut(work: Path, *args: str, log: Path | None = None) -> str:
     return ""
 
 
-def change_of(work: Path, name: str) -> str:
-    """The mutated line as ``old -> new``, from ``mutmut show``'s diff."""
-    diff = mutmut(work, "show", name).splitlines()
+def _diff_lines(diff: list[str]) -> str:
     old = [d[1:].strip() for d in diff if d.startswith("-") and not d.startswith("---")]
     new = [d[1:].strip() for d in diff if d.startswith("+") and not d.startswith("+++")]
     return f"{' / '.join(old)}  ->  {' / '.join(new) or '(removed)'}"
+
+
+def changes_from_spans(work: Path, module: str) -> dict[str, str]:
+    """``old -> new`` per mutant name, read from mutmut's mutated copy of ``module`` and
+    its ``.spans`` index (one read, instead of one ``mutmut show`` per survivor); empty
+    when that index is missing or of another format (then ``mutmut show`` is asked)."""
+    src, index = work / "mutants" / module, work / "mutants" / f"{module}.spans"
+    if not (src.is_file() and index.is_file()):
+        return {}
+    data = json.loads(index.read_text(encoding="utf-8"))
+    if data.get("version") != 1:
+        return {}
+    spans: dict[str, list[int]] = data["spans"]
+    lines = src.read_text(encoding="utf-8").splitlines()
+    prefix = module.removesuffix(".py").replace("/", ".") + "."
+    out: dict[str, str] = {}
+    for key, (a, b) in spans.items():
+        base, sep, tag = key.rpartition("__mutmut_")
+        orig = spans.get(f"{base}__mutmut_orig")
+        if not sep or tag == "orig" or orig is None:
+            continue
+        old = lines[orig[0]:orig[1]]
+        new = [line.replace(key, f"{base}__mutmut_orig") for line in lines[a:b]]
+        out[prefix + key] = _diff_lines(list(difflib.unified_diff(old, new, lineterm="")))
+    return out
+
+
+def change_of(work: Path, name: str) -> str:
+    """The mutated line as ``old -> new``, from ``mutmut show``'s diff."""
+    diff = mutmut(work, "show", name).splitlines()
+    return _diff_lines(diff)
 
 
 def score(work: Path, module: str) -> Score:
@@ -186,6 +219,7 @@ def score(work: Path, module: str) -> Score:
     if meta.is_file():
         data = json.loads(meta.read_text(encoding="utf-8"))
         spans = {**data.get("removed_span_by_key", {}), **data.get("source_span_by_key", {})}
+    changes = changes_from_spans(work, module)
     for row in mutmut(work, "results", "--all", "true").splitlines():
         name, sep, status = row.strip().rpartition(": ")
         if not sep or "__mutmut_" not in name:
@@ -193,8 +227,8 @@ def score(work: Path, module: str) -> Score:
         result.counts[status] = result.counts.get(status, 0) + 1
         if status not in ("killed", "timeout"):
             span = spans.get(name)
-            result.survivors.append(Survivor(name, status, span[0] if span else None,
-                                             change_of(work, name)))
+            change = changes.get(name) or change_of(work, name)
+            result.survivors.append(Survivor(name, status, span[0] if span else None, change))
     return result
 
 
@@ -222,6 +256,10 @@ def main(argv: list[str] | None = None) -> int:
                     help="scratch directory (default: a new temporary one)")
     ap.add_argument("--keep", action="store_true",
                     help="keep the scratch directory (for `mutmut show`/`browse`)")
+    ap.add_argument("--only", nargs="+", default=[], metavar="GLOB",
+                    help="mutmut mutant-name globs to run, e.g. 'calib.fit.x_loss_rho*' "
+                         "(default: every mutant of the module); the others count as "
+                         "'not checked'")
     ap.add_argument("--max-children", type=int, default=1,
                     help="mutmut workers (default 1: the machine is shared)")
     args = ap.parse_args(argv)
@@ -241,7 +279,7 @@ def main(argv: list[str] | None = None) -> int:
             work.mkdir()
             prepare(work, module, tests)
             print(f"mutation: {module} against {' '.join(tests)}", file=sys.stderr, flush=True)
-            mutmut(work, "run", "--max-children", str(args.max_children),
+            mutmut(work, "run", "--max-children", str(args.max_children), *args.only,
                    log=work / "mutmut-run.log")
             scores.append(score(work, module))
             report(scores[-1])

@@ -92,7 +92,19 @@ def test_position_error_raw_and_aligned(jr680: Robot) -> None:
         m.position_error(jr680.with_kin_vector(kin), jr680, q, np.zeros(20))
 
 
-@pytest.mark.parametrize("name", ["d1", "tool_length", "a2", "alpha3"])
+def test_position_error_uses_the_readings(jr680: Robot) -> None:
+    """A gain error g moves each ball centre g r along its flange axis: raw error g r."""
+    q = _poses(10, 17)
+    reading = np.linspace(0.002, 0.012, 10)
+    kin = jr680.kin_vector().copy()
+    kin[I_TOOL + 3] += 0.01
+    got = m.position_error(jr680.with_kin_vector(kin), jr680, q, reading)
+    assert got["raw_max_mm"] == pytest.approx(0.01 * 12e-3 * 1e3, rel=1e-9)
+    assert got["raw_rms_mm"] == pytest.approx(0.01 * np.sqrt(np.mean(reading**2)) * 1e3,
+                                              rel=1e-9)
+
+
+@pytest.mark.parametrize("name", ["d1", "tool_length", "a2", "alpha3", "indicator_gain"])
 def test_predicted_error_of_one_parameter_matches_its_displacement(
         jr680: Robot, name: str) -> None:
     """One parameter with sigma s: the predicted raw RMS is s times the RMS length of its

@@ -3,15 +3,19 @@ benchmarks/mutation.py found these contracts untested)."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
+import yaml
 
 from calib.errors import DataError, ProblemError
+from calib.gauge import load_gauge
 from calib.kinematics import KIN_NAMES, N_KIN, stylus
-from calib.problem import Prior, Problem, kinematic_mask
+from calib.problem import SIGMA_PERPENDICULAR, Prior, Problem, kinematic_mask
 from calib.robot import Robot
 from calib.samples import Samples
-from tests.conftest import gauge
+from tests.conftest import GAUGES, gauge
 
 
 def _samples(n: int, seed: int, faces: tuple[str, ...] = ("plate", "block_top", "angle_a",
@@ -66,8 +70,9 @@ def test_fixed_names_are_held_and_unknown_ones_refused(jr680: Robot) -> None:
     assert "tool_x" not in pb.space.free_names
     assert "plate.offset" not in pb.space.free_names
     assert "tool_y" in pb.space.free_names
-    with pytest.raises(ProblemError, match="cannot fix unknown parameter 'nope'"):
+    with pytest.raises(ProblemError, match="cannot fix unknown parameter 'nope'") as err:
         _problem(jr680, fix=("nope",))
+    assert "(known: theta1, d1, a1, alpha1, beta1, theta2," in str(err.value)
 
 
 @pytest.mark.parametrize("noise", [0.0, -1e-6])
@@ -79,8 +84,10 @@ def test_noise_must_be_positive(jr680: Robot, noise: float) -> None:
 def test_unknown_face_is_a_data_error_naming_the_sample(jr680: Robot) -> None:
     s = _samples(3, 2)
     s.face[1] = "lid"
-    with pytest.raises(DataError, match="sample s1: unknown face 'lid'"):
+    with pytest.raises(DataError, match="sample s1: unknown face 'lid'") as err:
         Problem(jr680, gauge("plate_block_angles"), s)
+    assert str(err.value).endswith(
+        "(gauge plate_block_angles has: plate, block_top, angle_a, angle_b)")
 
 
 def test_prior_scaled_coordinates_round_trip(jr680: Robot) -> None:
@@ -162,3 +169,31 @@ def test_views_of_the_problem(jr680: Robot) -> None:
     held = pb.with_samples(other)
     assert held.samples is other and held.space.names == pb.space.names
     np.testing.assert_allclose(held.residuals(x), Problem(jr680, pb.gauge, other).residuals(x))
+
+
+def test_perpendicular_constraint_on_a_tied_face_and_a_later_root(jr680: Robot,
+                                                                   tmp_path: Path) -> None:
+    """angle_a (the second root face) perpendicular to block_top (tied to the plate): the
+    row is n_angle_a . n_plate / sigma_perp, its Jacobian lands in the columns of those
+    two roots and matches central differences."""
+    data = yaml.safe_load((GAUGES / "plate_block_angles.yaml").read_text())
+    data["constraints"].append({"type": "perpendicular", "faces": ["angle_a", "block_top"]})
+    path = tmp_path / "g.yaml"
+    path.write_text(yaml.safe_dump(data))
+    pb = Problem(jr680, load_gauge(path), _samples(4, 10))
+    rng = np.random.default_rng(11)
+    x = pb.space.nominal.copy()
+    x[N_KIN:] += rng.normal(0, 1e-3, x.size - N_KIN)
+    res, jac = pb.constraint_residuals(x)
+    planes = pb.face_planes(x)
+    assert res[0] == pytest.approx(
+        float(planes["angle_a"][0] @ planes["plate"][0]) / SIGMA_PERPENDICULAR, rel=1e-12)
+    names = pb.space.names
+    touched = {names[i] for i in np.flatnonzero(jac[0])}
+    assert touched == {"plate.tilt_u", "plate.tilt_v", "angle_a.tilt_u", "angle_a.tilt_v"}
+    h = 1e-7
+    for i in range(N_KIN, x.size):
+        e = np.zeros(x.size)
+        e[i] = h
+        fd = (pb.constraint_residuals(x + e)[0] - pb.constraint_residuals(x - e)[0]) / (2 * h)
+        np.testing.assert_allclose(jac[:, i], fd, rtol=1e-5, atol=1e-3, err_msg=names[i])
