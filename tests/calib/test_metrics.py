@@ -127,7 +127,9 @@ def test_predicted_error_of_one_parameter_matches_its_displacement(
     moved = kin.copy()
     moved[i] += s
     actual = m.position_error(jr680.with_kin_vector(moved), jr680, q, reading)
-    assert got["aligned_rms_mm"] == pytest.approx(actual["aligned_rms_mm"], rel=2e-3)
+    # second-order terms at s = 1 um: measured 3e-8 relative; 1e-5 leaves room for the
+    # conditioning of the alignment and still fails a 0.1 % unit slip
+    assert got["aligned_rms_mm"] == pytest.approx(actual["aligned_rms_mm"], rel=1e-5)
     if name == "d1":        # a base-z shift is rigid: nothing left after alignment
         assert got["aligned_rms_mm"] < 1e-6 * got["raw_rms_mm"]
     else:

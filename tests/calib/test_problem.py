@@ -105,9 +105,9 @@ def test_display_units(jr680: Robot) -> None:
     sp = _problem(jr680).space
     assert sp.display(sp.names.index("a1"), 0.25) == (250.0, "mm")
     value, unit = sp.display(sp.names.index("alpha1"), np.pi / 2)
-    assert (value, unit) == (pytest.approx(90.0), "deg")
+    assert (value, unit) == (pytest.approx(90.0, rel=1e-12), "deg")
     value, unit = sp.display(sp.names.index("indicator_gain"), 2.5e-4)
-    assert (value, unit) == (pytest.approx(250.0), "ppm")
+    assert (value, unit) == (pytest.approx(250.0, rel=1e-12), "ppm")
 
 
 def test_face_planes_put_every_face_where_its_parameters_say(jr680: Robot) -> None:
@@ -171,13 +171,14 @@ def test_views_of_the_problem(jr680: Robot) -> None:
     np.testing.assert_allclose(held.residuals(x), Problem(jr680, pb.gauge, other).residuals(x))
 
 
-def test_perpendicular_constraint_on_a_tied_face_and_a_later_root(jr680: Robot,
-                                                                   tmp_path: Path) -> None:
-    """angle_a (the second root face) perpendicular to block_top (tied to the plate): the
-    row is n_angle_a . n_plate / sigma_perp, its Jacobian lands in the columns of those
-    two roots and matches central differences."""
+@pytest.mark.parametrize("faces", [["angle_a", "block_top"], ["block_top", "angle_a"]])
+def test_perpendicular_constraint_on_a_tied_face_and_a_later_root(
+        jr680: Robot, tmp_path: Path, faces: list[str]) -> None:
+    """angle_a (the second root face) perpendicular to block_top (tied to the plate), in
+    either order: the row is n_angle_a . n_plate / sigma_perp, its Jacobian lands in the
+    columns of those two roots and matches central differences."""
     data = yaml.safe_load((GAUGES / "plate_block_angles.yaml").read_text())
-    data["constraints"].append({"type": "perpendicular", "faces": ["angle_a", "block_top"]})
+    data["constraints"].append({"type": "perpendicular", "faces": faces})
     path = tmp_path / "g.yaml"
     path.write_text(yaml.safe_dump(data))
     pb = Problem(jr680, load_gauge(path), _samples(4, 10))
