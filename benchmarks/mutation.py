@@ -7,8 +7,10 @@ copy's ``setup.cfg`` naming the module (``only_mutate``) and a fast, targeted se
 the calib unit tests (no subprocess, end-to-end or twin tests), runs ``mutmut run`` there
 with one worker, and prints per module: killed / survived / timeout / no tests / total and
 the score, then each survivor as ``file:line  old -> new`` with mutmut's mutant name (see
-it whole with ``mutmut show NAME`` in the kept work directory). The repository itself is
-never modified; mutmut makes its own ``mutants/`` copy inside the scratch directory.
+it whole with ``mutmut show NAME``, or all of them with ``mutmut browse``, run in the
+module's directory of a kept work directory, e.g. ``WORKDIR/calib_kinematics``). The
+repository itself is never modified; mutmut makes its own ``mutants/`` copy inside the
+scratch directory.
 
     .venv/bin/python benchmarks/mutation.py                                # the whole core
     .venv/bin/python benchmarks/mutation.py --modules calib/kinematics.py
@@ -17,8 +19,10 @@ never modified; mutmut makes its own ``mutants/`` copy inside the scratch direct
 
 Score = (killed + timeout) / total; "no tests" (no selected test calls the function) counts
 as not killed. Modules that do not exist (e.g. ``calib/objective.py`` before it lands) are
-skipped with a note. Run time: about 1 min for kinematics.py on a loaded 2-core machine;
-fit.py and the estimators take longer (their tests run the solvers).
+skipped with a note. Run time with one worker on this shared 2-core machine: about 6 min
+for kinematics.py, metrics.py and problem.py together (1,234 mutants); fit.py (about
+1,000 mutants, each survivor re-running the fits that cover it) about 35 min. Narrow a
+run with ``--only 'calib.fit.x_loss_rho*'`` (mutmut's mutant-name globs).
 
 This is a benchmark, not a test: pytest collects only ``tests/`` (``testpaths``).
 """
@@ -49,8 +53,8 @@ DEFAULT_MODULES = [
     "calib/estimators/*.py",
 ]
 
-# Copied beside calib/ so the tests import as they do in the repository.
-COPIED = ["drivers", "sim", "rig", "scripts", "configs", "examples"]
+# Copied beside the mutated package so the tests import as they do in the repository.
+COPIED = ["calib", "drivers", "sim", "rig", "scripts", "configs", "examples"]
 
 # Per module, the calib unit tests that exercise it (fast, in-process); a module not named
 # here gets FALLBACK_TESTS. mutmut runs, per mutant, only the selected tests that call the
@@ -80,7 +84,13 @@ TESTS: dict[str, list[str]] = {
         "tests/calib/test_fit.py",
     ],
     "calib/objective.py": FAST_UNIT,
-    "calib/fit.py": [*FAST_UNIT, "tests/calib/test_robust.py"],
+    # not test_robust.py: its robust fits make each survivor cost ~15 s (run it with
+    # --tests to score the IRLS path)
+    "calib/fit.py": [
+        "tests/calib/test_fit.py",
+        "tests/calib/test_constraints.py",
+        "tests/calib/test_identifiability.py",
+    ],
 }
 FALLBACK_TESTS = [*FAST_UNIT, "tests/calib/test_estimators.py"]
 
@@ -137,16 +147,17 @@ def tests_for(module: str, override: list[str] | None) -> list[str]:
 def prepare(work: Path, module: str, tests: list[str]) -> None:
     """Copy the tree into ``work`` and write the mutmut configuration there."""
     ignore = shutil.ignore_patterns("__pycache__", "*.pyc", "mutants", ".pytest_cache")
-    for name in ["calib", "tests", *COPIED]:
+    package = module.split("/", 1)[0]         # mutmut's source_paths: calib, rig, ...
+    for name in ["tests", *COPIED]:
         if (ROOT / name).is_dir():
             shutil.copytree(ROOT / name, work / name, ignore=ignore)
     shutil.copy2(ROOT / "pyproject.toml", work / "pyproject.toml")
-    also = "".join(f"\n    {n}" for n in COPIED if (ROOT / n).is_dir())
+    also = "".join(f"\n    {n}" for n in COPIED if n != package and (ROOT / n).is_dir())
     selected = "".join(f"\n    {t}" for t in tests)
     # one line per argument: mutmut splits list options on newlines
     (work / "setup.cfg").write_text(
         "[mutmut]\n"
-        "source_paths = calib\n"
+        f"source_paths = {package}\n"
         f"only_mutate = {module}\n"
         f"also_copy ={also}\n"
         f"pytest_add_cli_args_test_selection ={selected}\n"
@@ -253,9 +264,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--tests", nargs="+", default=None,
                     help="test files to select for every module (default: per module)")
     ap.add_argument("--workdir", type=Path, default=None,
-                    help="scratch directory (default: a new temporary one)")
+                    help="scratch directory, kept (default: a new temporary one, removed "
+                         "at the end unless --keep)")
     ap.add_argument("--keep", action="store_true",
-                    help="keep the scratch directory (for `mutmut show`/`browse`)")
+                    help="keep the temporary scratch directory (for `mutmut show`/`browse`)")
     ap.add_argument("--only", nargs="+", default=[], metavar="GLOB",
                     help="mutmut mutant-name globs to run, e.g. 'calib.fit.x_loss_rho*' "
                          "(default: every mutant of the module); the others count as "
