@@ -167,8 +167,14 @@ def prepare(work: Path, module: str, tests: list[str]) -> None:
     )
 
 
+NOTHING_COVERED = "could not find any test case for any mutant"
+"""mutmut's message (exit 1) when no selected test calls any mutated function."""
+
+
 def mutmut(work: Path, *args: str, log: Path | None = None) -> str:
-    """Run ``mutmut ARGS`` in ``work``; its stdout (or, with ``log``, write it there)."""
+    """Run ``mutmut ARGS`` in ``work``; its stdout (or, with ``log``, write it there).
+    A run in which no selected test reaches any mutant is not a failure: its mutants are
+    scored 'no tests'."""
     cmd = [MUTMUT, *args]
     if log is None:
         done = subprocess.run(cmd, cwd=work, capture_output=True, text=True, check=False)
@@ -178,8 +184,11 @@ def mutmut(work: Path, *args: str, log: Path | None = None) -> str:
     with log.open("w", encoding="utf-8") as fh:
         code = subprocess.run(cmd, cwd=work, stdout=fh, stderr=subprocess.STDOUT,
                               check=False).returncode
-    if code != 0:
-        tail = log.read_text(encoding="utf-8", errors="replace")[-3000:]
+    text = log.read_text(encoding="utf-8", errors="replace")
+    if code != 0 and NOTHING_COVERED in text:
+        print(f"mutation: no selected test reaches {work.name}'s mutants", file=sys.stderr)
+    elif code != 0:
+        tail = text[-3000:]
         raise SystemExit(f"mutation: mutmut {' '.join(args)} failed in {work} "
                          f"(exit {code}); end of {log}:\n{tail}")
     return ""
@@ -246,11 +255,11 @@ def score(work: Path, module: str) -> Score:
 def report(s: Score) -> None:
     """Print one module's score and survivors."""
     c = s.counts
-    pct = 100.0 * s.detected / s.total if s.total else float("nan")
+    pct = f"{100.0 * s.detected / s.total:.1f}%" if s.total else "n/a (no mutant reached)"
     named = ("killed", "survived", "timeout", "no tests")
     other = s.total - sum(c.get(k, 0) for k in named)
     print(f"\n{s.module}: " + "  ".join(f"{k} {c.get(k, 0)}" for k in named)
-          + f"  other {other}  total {s.total}  score {pct:.1f}%")
+          + f"  other {other}  total {s.total}  score {pct}")
     for v in sorted(s.survivors, key=lambda v: (v.line or 0, v.name)):
         where = f"{s.module}:{v.line}" if v.line else s.module
         print(f"  {where:<28} {v.status:<9} {v.change}   [{v.name.rsplit('.', 1)[-1]}]")

@@ -61,8 +61,14 @@ def test_posterior_is_the_inverse_map_hessian(tmp_path: Path, constrained: bool)
     h = a.T @ a + c.T @ c + np.eye(basis.shape[1])
     want = scipy.linalg.cho_solve(scipy.linalg.cho_factor(h), np.eye(h.shape[0]))
     d = np.sqrt(np.diag(want))
-    err = (basis.T @ cov_z @ basis - want) / np.outer(d, d)
+    cov_w = basis.T @ cov_z @ basis
+    err = (cov_w - want) / np.outer(d, d)
     assert np.abs(err).max() < TOL[constrained]
+    if constrained:
+        # along the stiff row (1 urad) the variance is tiny and invisible in the
+        # correlation units above: compare it on its own
+        u = c[0] / np.linalg.norm(c[0])
+        assert float(u @ cov_w @ u) == pytest.approx(float(u @ want @ u), rel=0.1)
     # unidentifiable directions: their prior, unit variance in z, uncorrelated
     assert null.shape[1] > 0
     np.testing.assert_allclose(null.T @ cov_z @ null, np.eye(null.shape[1]), atol=1e-9)
