@@ -4,7 +4,8 @@ model (calib.fit's module docstring): in prior-scaled coordinates the cost is
 A^T A + C^T C + I (A, C the data and constraint rows per prior sigma) and the
 unidentifiable directions keep their prior. The whole calib suite passed with the prior
 term's sign flipped, the constraint term's sign flipped, the null-space prior negated and
-the noise estimate's dof correction reversed (benchmarks/mutation.py on calib/fit.py)."""
+the noise estimate's dof correction reversed, or the fresh posterior's (``dialcal check``)
+rows scaled by 1/sigma instead of sigma (benchmarks/mutation.py on calib/fit.py)."""
 
 from __future__ import annotations
 
@@ -15,7 +16,7 @@ import pytest
 import scipy.linalg
 import yaml
 
-from calib.fit import Fit, fit_lm
+from calib.fit import Fit, fit_lm, posterior
 from calib.gauge import load_gauge
 from calib.problem import Problem
 from tests.conftest import GAUGES, part, scenario
@@ -64,6 +65,11 @@ def test_posterior_is_the_inverse_map_hessian(tmp_path: Path, constrained: bool)
     cov_w = basis.T @ cov_z @ basis
     err = (cov_w - want) / np.outer(d, d)
     assert np.abs(err).max() < TOL[constrained]
+    # the same posterior evaluated afresh at x (the path of `dialcal check`): no fit
+    # history, this sigma, the formula to rounding
+    fresh, _ = posterior(pb, f.ident, f.x, f.noise_estimated_m)
+    fresh_w = basis.T @ (fresh[np.ix_(idx, idx)] / np.outer(sig, sig)) @ basis
+    assert np.abs((fresh_w - want) / np.outer(d, d)).max() < 1e-6
     if constrained:
         # along the stiff row (1 urad) the variance is tiny and invisible in the
         # correlation units above: compare it on its own
