@@ -60,6 +60,7 @@ COPIED = ["calib", "drivers", "sim", "rig", "scripts", "configs", "examples"]
 # here gets FALLBACK_TESTS. mutmut runs, per mutant, only the selected tests that call the
 # mutated function, stopping at the first failure.
 FAST_UNIT = [
+    "tests/calib/test_posterior.py",
     "tests/calib/test_kinematics.py",
     "tests/calib/test_metrics.py",
     "tests/calib/test_problem.py",
@@ -88,6 +89,7 @@ TESTS: dict[str, list[str]] = {
     # --tests to score the IRLS path)
     "calib/fit.py": [
         "tests/calib/test_fit.py",
+        "tests/calib/test_posterior.py",
         "tests/calib/test_constraints.py",
         "tests/calib/test_identifiability.py",
     ],
