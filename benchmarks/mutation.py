@@ -20,9 +20,12 @@ scratch directory.
 Score = (killed + timeout) / total; "no tests" (no selected test calls the function) counts
 as not killed. Modules that do not exist (e.g. ``calib/objective.py`` before it lands) are
 skipped with a note. Run time with one worker on this shared 2-core machine: about 6 min
-for kinematics.py, metrics.py and problem.py together (1,234 mutants); fit.py (about
-1,000 mutants, each survivor re-running the fits that cover it) about 35 min. Narrow a
-run with ``--only 'calib.fit.x_loss_rho*'`` (mutmut's mutant-name globs).
+for kinematics.py, metrics.py and problem.py together (1,234 mutants); fit.py (1,031
+mutants, each survivor re-running the fits that cover it) more than 20 min; the
+estimators longer still (test_estimators.py runs every method). Narrow a run with
+``--only 'calib.fit.x_posterior*'`` (mutmut's mutant-name globs). mutmut 3 does not
+mutate decorated functions: the ``@register``-ed estimator entry points are not scored,
+only the helpers they call.
 
 This is a benchmark, not a test: pytest collects only ``tests/`` (``testpaths``).
 """
