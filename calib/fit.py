@@ -370,6 +370,7 @@ PHYSICAL_RANGE: dict[str, float] = {
     "gain_error": 0.02,
     "face_offset_change_m": 0.050,
     "face_tilt_change_rad": float(np.radians(5.0)),
+    "compliance_change_rad_per_Nm": 10e-6,
     "prior_sigmas": 20.0,
     "residual_sigma_m": 50e-6,
     "downweighted_share": 0.25,
@@ -385,6 +386,8 @@ PHYSICAL_RANGE: dict[str, float] = {
   12.7 mm (< 0.1%); 2% is 100 default prior sigmas.
 - face offsets and tilts: 50 mm and 5 deg from the gauge file's nominal placement (a
   fixture placed by hand is a few mm and tenths of a degree off).
+- joint compliance: 10 urad/(N m) from the file's nominal. An 80 kg-class arm's joints
+  give 0.05-1; 10 would be a servo tuned like a spring, or a mass model in grams.
 - and never less than ``prior_sigmas`` prior sigmas: a user who declares a looser prior
   is not refused by a bound tighter than the prior they gave.
 - the tool length stays positive (the ball sits beyond the flange): a length <= 0 is
@@ -412,6 +415,8 @@ def out_of_range(problem: Problem, x: FloatArray) -> list[str]:
         change = float(x[i] - sp.nominal[i])
         if name == "indicator_gain":
             bound, value, unit = lim["gain_error"], float(x[i]), "ppm"
+        elif sp.unit[i] == "rad/Nm":
+            bound, value, unit = lim["compliance_change_rad_per_Nm"], change, "urad/Nm"
         elif "." in name:
             bound = lim["face_offset_change_m"] if sp.unit[i] == "m" else lim[
                 "face_tilt_change_rad"]
@@ -420,7 +425,7 @@ def out_of_range(problem: Problem, x: FloatArray) -> list[str]:
             bound = lim["length_change_m"] if sp.unit[i] == "m" else lim["angle_change_rad"]
             value, unit = change, "mm" if sp.unit[i] == "m" else "deg"
         bound = max(bound, lim["prior_sigmas"] * float(sp.sigma[i]))
-        shown = {"mm": 1e3, "deg": float(np.degrees(1.0)), "ppm": 1e6}[unit]
+        shown = {"mm": 1e3, "deg": float(np.degrees(1.0)), "ppm": 1e6, "urad/Nm": 1e6}[unit]
         if not np.isfinite(value) or abs(value) > bound:
             what = "value" if unit == "ppm" else "change"
             out.append(f"{name} {what} {value * shown:+.6g} {unit} beyond +-{bound * shown:g} "

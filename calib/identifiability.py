@@ -101,7 +101,7 @@ def consistent(problem: Problem, x: FloatArray) -> Problem:
     keeping them would leave the analysis at an inconsistent point without a word."""
     s = problem.samples
     r = problem.residuals(x)
-    t = flange(x[:N_KIN], s.q)
+    t = flange(x[:N_KIN], problem.link_q(x))
     n, _ = problem.face_normals(x)
     nk = n[problem.faces.root] * problem.faces.sign[:, None]
     # residual is linear in the reading: d r / d reading = -(1 + g) n . z6

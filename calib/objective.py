@@ -36,7 +36,7 @@ import numpy as np
 import scipy.linalg
 
 from calib.errors import FitError
-from calib.kinematics import N_KIN, FloatArray, stylus_jacobian
+from calib.kinematics import FloatArray
 from calib.metrics import rigid_basis
 from calib.problem import Problem
 
@@ -368,11 +368,8 @@ class MapObjective:
         """Stylus points (E, 3) m and their Jacobian (3E, n_free) SI at poses q."""
         x = self.problem.space.nominal if x is None else x
         reading = np.zeros(q.shape[0]) if reading is None else reading
-        p, j_kin, _ = stylus_jacobian(x[:N_KIN], q, reading)
-        e = p.shape[0]
-        g = np.zeros((3 * e, self.problem.n_params))
-        g[:, :N_KIN] = j_kin.reshape(3 * e, N_KIN)
-        return p, g[:, self.idx]
+        p, g = self.problem.stylus_jacobian_at(x, q, reading)
+        return p, g.reshape(3 * p.shape[0], -1)[:, self.idx]
 
     def predicted_error(self, cov: FloatArray, q: FloatArray,
                         reading: FloatArray | None = None, x: FloatArray | None = None

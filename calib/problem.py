@@ -21,6 +21,14 @@ trivial zero at normal -> 0; NOTES.md). Constraints:
 Parameters. One full vector ``x`` (SI) of the kinematic parameters of
 :mod:`calib.kinematics` followed by three per root face, with a boolean mask of what is
 estimated and a Gaussian prior (nominal, sigma) per parameter (pybotics style).
+Compliance. When the robot file has a mass model and a ``compliance:`` block
+(:mod:`calib.compliance`), six parameters ``c1..c6`` (rad/(N m)) follow the faces, each
+estimated where the file says ``estimate: true`` with the file's prior sigma. The stylus
+is then evaluated at the link angles ``q + c tau(q)``, the gravity torque ``tau`` taken
+at the encoder angles on the NOMINAL geometry and mass model once per problem (the
+geometry's errors change tau by ~1e-3 of itself, i.e. the sag by ~0.1 um), so the
+residual's Jacobian columns of the c_i are exact: ``n . (dp/dq_i) tau_i``.
+
 Estimators work in prior-scaled coordinates ``z = (x - x_nominal)[free] / sigma[free]``
 so that the problem is well conditioned and the prior is ``|z|^2``.
 """
@@ -32,6 +40,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from numpy.typing import NDArray
 
+from calib.compliance import gravity_torque
 from calib.errors import DataError, ProblemError
 from calib.gauge import Gauge
 from calib.kinematics import (
@@ -77,7 +86,7 @@ class ParamSpace:
         nominal: (P,) SI nominal values (the prior mean).
         sigma: (P,) SI prior standard deviations.
         free: (P,) bool, estimated or held at nominal.
-        unit: (P,) 'm', 'rad' or '1' (the unit of each parameter in SI).
+        unit: (P,) 'm', 'rad', '1' or 'rad/Nm' (the unit of each parameter in SI).
     """
 
     names: tuple[str, ...]
@@ -115,6 +124,8 @@ class ParamSpace:
             return value * 1e3, "mm"
         if u == "rad":
             return float(np.degrees(value)), "deg"
+        if u == "rad/Nm":
+            return value * 1e6, "urad_per_Nm"
         return value * 1e6, "ppm"
 
 
@@ -172,6 +183,11 @@ class Problem:
     space: ParamSpace = field(init=False)
     faces: FaceMap = field(init=False)
     roots: tuple[int, ...] = field(init=False)
+    i_comp: int = field(init=False)
+    """Index of c1 in the full vector (the end of the face parameters)."""
+    tau: FloatArray | None = field(init=False, repr=False)
+    """(N, 6) N m gravity torques of the touches (nominal geometry, encoder angles), or
+    None without compliance."""
     _n0: FloatArray = field(init=False, repr=False)
     _u: FloatArray = field(init=False, repr=False)
     _v: FloatArray = field(init=False, repr=False)
@@ -200,6 +216,18 @@ class Problem:
                 sigma.append(gauge.prior_offset if fld == "offset" else gauge.prior_tilt)
                 free.append(not f.known)
                 nominal.append(0.0)
+        self.i_comp = len(names)
+        comp, mass = self.robot.compliance, self.robot.mass
+        self.tau = None
+        if comp is not None and mass is not None:
+            for i in range(N_JOINTS):
+                names.append(f"c{i + 1}")
+                unit.append("rad/Nm")
+                # a held c_i keeps a nominal scale so that z stays finite
+                sigma.append(comp.sigma[i] if comp.sigma[i] > 0 else 1e-7)
+                free.append(comp.estimate[i])
+                nominal.append(comp.c[i])
+            self.tau = gravity_torque(self.robot.kin_vector(), self.samples.q, mass)
         free_arr = np.array(free, dtype=bool)
         for name in self.fix:
             if name not in names:
@@ -254,10 +282,42 @@ class Problem:
         """Length of the full parameter vector."""
         return len(self.space.names)
 
+    @property
+    def has_compliance(self) -> bool:
+        """True when the parameters include the joint compliances c1..c6."""
+        return self.tau is not None
+
+    def link_q(self, x: FloatArray) -> FloatArray:
+        """Link angles (N, 6) rad of the touches under x: ``q + c tau`` (the encoder
+        angles without compliance)."""
+        if self.tau is None:
+            return self.samples.q
+        return self.samples.q + x[self.i_comp: self.i_comp + N_JOINTS] * self.tau
+
+    def torques(self, q: FloatArray) -> FloatArray | None:
+        """Gravity torques (E, 6) N m at other encoder angles q (E, 6) rad, as the touches'
+        (nominal geometry and mass model), or None without compliance."""
+        if self.tau is None or self.robot.mass is None:
+            return None
+        return gravity_torque(self.robot.kin_vector(), q, self.robot.mass)
+
+    def stylus_jacobian_at(self, x: FloatArray, q: FloatArray, reading: FloatArray
+                           ) -> tuple[FloatArray, FloatArray]:
+        """Stylus points (E, 3) m under x at encoder angles q (E, 6) rad, readings (E,) m,
+        and their Jacobian (E, 3, P) w.r.t. the full vector (zero on the faces)."""
+        tau = self.torques(q)
+        q_link = q if tau is None else q + x[self.i_comp: self.i_comp + N_JOINTS] * tau
+        p, j_kin, j_q = stylus_jacobian(x[:N_KIN], q_link, reading)
+        g = np.zeros((p.shape[0], 3, self.n_params))
+        g[:, :, :N_KIN] = j_kin
+        if tau is not None:
+            g[:, :, self.i_comp: self.i_comp + N_JOINTS] = j_q * tau[:, None, :]
+        return p, g
+
     def face_normals(self, x: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Root-face normals (F, 3) and their derivatives d n / d(tu, tv): (F, 2, 3)."""
         n0, u, v = self._n0, self._u, self._v
-        par = x[N_KIN:].reshape(len(self.roots), 3)
+        par = x[N_KIN: self.i_comp].reshape(len(self.roots), 3)
         m = n0 + par[:, :1] * u + par[:, 1:2] * v
         norm = np.linalg.norm(m, axis=1, keepdims=True)
         n = m / norm
@@ -268,7 +328,7 @@ class Problem:
     def face_planes(self, x: FloatArray) -> dict[str, tuple[FloatArray, float]]:
         """Every face's surface as (unit outward normal (3,), c) with n . x = c (SI)."""
         n, _ = self.face_normals(x)
-        par = x[N_KIN:].reshape(len(self.roots), 3)
+        par = x[N_KIN: self.i_comp].reshape(len(self.roots), 3)
         out: dict[str, tuple[FloatArray, float]] = {}
         pos = {self.gauge.faces[i].id: k for k, i in enumerate(self.roots)}
         for fid, k in pos.items():
@@ -285,13 +345,13 @@ class Problem:
 
     def _point_terms(self, x: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
         p0 = self._p0[self.faces.root]
-        offset = x[N_KIN:].reshape(len(self.roots), 3)[self.faces.root, 2]
+        offset = x[N_KIN: self.i_comp].reshape(len(self.roots), 3)[self.faces.root, 2]
         return p0, offset, self.faces.sign
 
     def residuals(self, x: FloatArray) -> FloatArray:
         """Signed touch residuals (N,) m for the full parameter vector x (P,)."""
         kin = x[:N_KIN]
-        p = stylus(kin, self.samples.q, self.samples.reading)
+        p = stylus(kin, self.link_q(x), self.samples.reading)
         n, _ = self.face_normals(x)
         nk = n[self.faces.root]
         p0, offset, sign = self._point_terms(x)
@@ -306,9 +366,13 @@ class Problem:
         q, reading = self.samples.q[sel], self.samples.reading[sel]
         root, sign = self.faces.root[sel], self.faces.sign[sel]
         sep = self.faces.separation[sel]
-        p = stylus_many(xs[:, :N_KIN], q, reading)                     # (K, n, 3)
+        if self.tau is not None:
+            q = q + xs[:, None, self.i_comp: self.i_comp + N_JOINTS] * self.tau[sel][None]
+            p = stylus(xs[:, None, :N_KIN], q, reading)                  # (K, n, 3)
+        else:
+            p = stylus_many(xs[:, :N_KIN], q, reading)                 # (K, n, 3)
         k = xs.shape[0]
-        par = xs[:, N_KIN:].reshape(k, len(self.roots), 3)
+        par = xs[:, N_KIN: self.i_comp].reshape(k, len(self.roots), 3)
         m = (self._n0[None] + par[:, :, :1] * self._u[None] + par[:, :, 1:2] * self._v[None])
         n = m / np.linalg.norm(m, axis=2, keepdims=True)             # (K, F, 3)
         nk = n[:, root]                                               # (K, n, 3)
@@ -319,7 +383,7 @@ class Problem:
     def jacobian(self, x: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Residuals (N,) m and their analytic Jacobian (N, P) w.r.t. the full vector."""
         kin = x[:N_KIN]
-        p, j_kin, _ = stylus_jacobian(kin, self.samples.q, self.samples.reading)
+        p, j_kin, j_q = stylus_jacobian(kin, self.link_q(x), self.samples.reading)
         n, dn = self.face_normals(x)
         root = self.faces.root
         nk = n[root]
@@ -329,6 +393,9 @@ class Problem:
         r = r - self.robot.tool.ball_radius
         jac = np.zeros((p.shape[0], self.n_params))
         jac[:, :N_KIN] = sign[:, None] * np.einsum("ni,nij->nj", nk, j_kin)
+        if self.tau is not None:
+            jac[:, self.i_comp: self.i_comp + N_JOINTS] = (
+                sign[:, None] * np.einsum("ni,nij->nj", nk, j_q) * self.tau)
         rows = np.arange(p.shape[0])
         cols = N_KIN + 3 * root
         jac[rows, cols] = sign * np.einsum("ni,ni->n", dn[root, 0], d)
@@ -360,7 +427,7 @@ class Problem:
         """Perpendicularity pseudo-residuals (K, n_perpendicular) of K full vectors xs
         (K, P) at once (as :meth:`constraint_residuals`, without the Jacobian)."""
         k = xs.shape[0]
-        par = xs[:, N_KIN:].reshape(k, len(self.roots), 3)
+        par = xs[:, N_KIN: self.i_comp].reshape(k, len(self.roots), 3)
         m = self._n0[None] + par[:, :, :1] * self._u[None] + par[:, :, 1:2] * self._v[None]
         n = m / np.linalg.norm(m, axis=2, keepdims=True)             # (K, F, 3)
         pos = {self.gauge.faces[i].id: j for j, i in enumerate(self.roots)}
@@ -371,8 +438,13 @@ class Problem:
 
     def robot_at(self, x: FloatArray) -> Robot:
         """The robot with the kinematic part of x."""
-        return self.robot.with_kin_vector(x[:N_KIN])
+        robot = self.robot.with_kin_vector(x[:N_KIN])
+        comp = robot.compliance
+        if self.tau is None or comp is None:
+            return robot
+        return replace(robot, compliance=replace(
+            comp, c=np.array(x[self.i_comp: self.i_comp + N_JOINTS], dtype=float)))
 
     def stylus_points(self, x: FloatArray) -> FloatArray:
         """Stylus-ball centres (N, 3) m of this problem's touches under x."""
-        return stylus(x[:N_KIN], self.samples.q, self.samples.reading)
+        return stylus(x[:N_KIN], self.link_q(x), self.samples.reading)

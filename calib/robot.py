@@ -13,6 +13,24 @@ File schema (``configs/robots/<name>.yaml``, mm and degrees)::
     joint_limits_deg: [[-170, 170], ...]
     calibration: {...}           # written by a fit; ignored on load except for display
 
+The mass model and the joint compliance (:mod:`calib.compliance`; optional, both or
+neither needed for a compliance fit)::
+
+    links:                       # six maps: link i is rigid with D-H frame i
+      - {mass_kg: 300, com_mm: [-125.1, 327.2, 0.7]}   # centre of mass in frame i
+      ...
+    tool: {..., mass_kg: 0.5, com_mm: [0, 0, 60]}      # indicator, in the flange frame
+    payload: {mass_kg: 0, com_mm: [0, 0, 0]}           # anything else on the flange
+    gravity_m_per_s2: [0, 0, -9.81]                     # base frame (the default)
+    compliance:                  # six maps, joint i: q_link = q_encoder + c_i tau_i
+      - {urad_per_Nm: 0.1, sigma_urad_per_Nm: 0.1, estimate: true}
+      ...
+
+Compliance is in micro-radians per newton metre: the numbers of an industrial arm are
+0.01-10 (1 / stiffness in MN m/rad, the unit of stiffness datasheets), where rad/(N m)
+would need exponents and deg/(kN m) leading zeros. A calibrated file adds
+``std_urad_per_Nm`` (the posterior standard deviation) to each estimated joint.
+
 Every number must be a plain decimal finite number (not a YAML boolean such as ``yes``,
 not ``.nan``, not YAML 1.1's ``1:30``, ``0x10`` or ``1_000``) within its physical bound
 (:data:`LINK_MAX_MM` and the constants beside it).
@@ -36,6 +54,7 @@ import numpy as np
 import yaml
 from pydantic import BaseModel, ConfigDict, field_validator
 
+from calib.compliance import GRAVITY, Compliance, MassModel
 from calib.errors import ConfigError
 from calib.io import load_yaml_mapping, validate, within
 from calib.kinematics import DH_FIELDS, I_TOOL, N_JOINTS, N_KIN, FloatArray
@@ -99,6 +118,24 @@ GainPpm = Annotated[float, within(-GAIN_ERROR_MAX_PPM, GAIN_ERROR_MAX_PPM, "ppm"
                                   "a dial indicator's span error is below 0.1%")]
 RangeMm = Annotated[float, within(-RANGE_MAX_MM, RANGE_MAX_MM, "mm",
                                   "no dial indicator travels a metre")]
+MASS_MAX_KG = 10_000.0
+"""0 <= mass <= 10 t per link, tool or payload: the heaviest arms weigh a few tonnes."""
+GRAVITY_MAX = 100.0
+"""|gravity component| <= 100 m/s^2: 10 g, no cell stands in more (9.81 on earth)."""
+COMPLIANCE_MAX_URAD_PER_NM = 10_000.0
+"""|c| <= 1e4 urad/(N m): 1 N m turning a joint by 10 mrad is a toy arm (industrial arms:
+0.01-10). A fitted c may come out slightly negative when the touches hardly determine
+it, so the bound is on |c|; a prior sigma must be positive."""
+
+MassKg = Annotated[float, within(0.0, MASS_MAX_KG, "kg", "no arm link weighs 10 t")]
+GravityMs2 = Annotated[float, within(-GRAVITY_MAX, GRAVITY_MAX, "m/s^2",
+                                     "no cell stands in more than 10 g")]
+ComplianceUrad = Annotated[float, within(-COMPLIANCE_MAX_URAD_PER_NM,
+                                         COMPLIANCE_MAX_URAD_PER_NM, "urad/(N m)",
+                                         "industrial joints give 0.01-10 urad per N m")]
+ComplianceSigma = Annotated[float, within(0.0, COMPLIANCE_MAX_URAD_PER_NM, "urad/(N m)",
+                                          "a prior sigma is positive and below 1e4",
+                                          open_lo=True)]
 JointLimitDeg = Annotated[float, within(-JOINT_LIMIT_MAX_DEG, JOINT_LIMIT_MAX_DEG, "deg",
                                         "two turns either way is more than any joint has")]
 
@@ -112,8 +149,24 @@ class _Joint(BaseModel):
     beta_deg: AngleDeg | None = None
 
 
+class _Body(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    mass_kg: MassKg
+    com_mm: tuple[LinkMm, LinkMm, LinkMm] = (0.0, 0.0, 0.0)
+
+
+class _JointCompliance(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    urad_per_Nm: ComplianceUrad
+    estimate: bool = False
+    sigma_urad_per_Nm: ComplianceSigma | None = None
+    std_urad_per_Nm: ComplianceSigma | None = None
+
+
 class _Tool(BaseModel):
     model_config = ConfigDict(extra="forbid")
+    mass_kg: MassKg = 0.0
+    com_mm: tuple[LinkMm, LinkMm, LinkMm] = (0.0, 0.0, 0.0)
     length_mm: ToolLengthMm
     offset_x_mm: ToolOffsetMm = 0.0
     offset_y_mm: ToolOffsetMm = 0.0
@@ -137,7 +190,18 @@ class _RobotFile(BaseModel):
     joints: list[_Joint]
     tool: _Tool
     joint_limits_deg: list[tuple[JointLimitDeg, JointLimitDeg]]
+    links: list[_Body] | None = None
+    payload: _Body | None = None
+    gravity_m_per_s2: tuple[GravityMs2, GravityMs2, GravityMs2] | None = None
+    compliance: list[_JointCompliance] | None = None
     calibration: dict[str, Any] | None = None
+
+    @field_validator("links", "compliance")
+    @classmethod
+    def _six_each(cls, v: list[Any] | None) -> list[Any] | None:
+        if v is not None and len(v) != N_JOINTS:
+            raise ValueError(f"expected {N_JOINTS} entries (one per joint), got {len(v)}")
+        return v
 
     @field_validator("joints")
     @classmethod
@@ -189,6 +253,8 @@ class Robot:
         tool: the indicator.
         joint_limits: (6, 2) rad, [min, max] per joint.
         calibration: the ``calibration:`` block of a calibrated file, else None.
+        mass: the mass model (links, tool, payload, gravity), or None.
+        compliance: the joint compliance (needs ``mass``), or None: a rigid arm.
     """
 
     name: str
@@ -197,6 +263,8 @@ class Robot:
     tool: Tool
     joint_limits: FloatArray
     calibration: dict[str, Any] | None = field(default=None, compare=False)
+    mass: MassModel | None = field(default=None, compare=False)
+    compliance: Compliance | None = field(default=None, compare=False)
 
     def kin_vector(self) -> FloatArray:
         """The kinematic parameter vector of :mod:`calib.kinematics`, shape (N_KIN,)."""
@@ -277,6 +345,7 @@ def load_robot(path: str | Path) -> Robot:
         gain_error=f.tool.gain_error_ppm * 1e-6,
         range=(f.tool.range_mm[0] / 1000.0, f.tool.range_mm[1] / 1000.0),
     )
+    mass, compliance = _mass_and_compliance(f, data)
     return Robot(
         name=f.name,
         dh=dh,
@@ -284,7 +353,73 @@ def load_robot(path: str | Path) -> Robot:
         tool=tool,
         joint_limits=np.radians(np.array(f.joint_limits_deg, dtype=float)),
         calibration=f.calibration,
+        mass=mass,
+        compliance=compliance,
     )
+
+
+def _mass_and_compliance(f: _RobotFile, data: Any) -> tuple[MassModel | None,
+                                                           Compliance | None]:
+    """The mass model and compliance of a validated file (SI), or None each."""
+    if f.links is None:
+        for key in ("compliance", "payload", "gravity_m_per_s2"):
+            if getattr(f, key) is not None:
+                raise ConfigError(f"{data.where((key,))}: '{key}' needs the mass model "
+                                  "'links:' (six maps of mass_kg, com_mm)")
+        return None, None
+    bodies = [*f.links, _Body(mass_kg=f.tool.mass_kg, com_mm=f.tool.com_mm),
+              f.payload or _Body(mass_kg=0.0)]
+    mass = MassModel(
+        mass=np.array([b.mass_kg for b in bodies], dtype=float),
+        frame=np.array([*range(1, N_JOINTS + 1), N_JOINTS, N_JOINTS], dtype=np.intp),
+        com=np.array([b.com_mm for b in bodies], dtype=float) / 1000.0,
+        gravity=GRAVITY.copy() if f.gravity_m_per_s2 is None
+        else np.array(f.gravity_m_per_s2, dtype=float),
+        names=(*(f"link{i + 1}" for i in range(N_JOINTS)), "tool", "payload"))
+    if f.compliance is None:
+        return mass, None
+    for i, jc in enumerate(f.compliance):
+        if jc.estimate and jc.sigma_urad_per_Nm is None:
+            raise ConfigError(f"{data.where(('compliance', i, 'estimate'))}: compliance[{i}]: "
+                              "estimate: true needs sigma_urad_per_Nm (the prior sigma)")
+    comp = f.compliance
+    std = (None if not any(jc.std_urad_per_Nm is not None for jc in comp)
+           else np.array([jc.std_urad_per_Nm or 0.0 for jc in comp]) * 1e-6)
+    return mass, Compliance(
+        c=np.array([jc.urad_per_Nm for jc in comp]) * 1e-6,
+        estimate=tuple(jc.estimate for jc in comp),
+        sigma=np.array([jc.sigma_urad_per_Nm or 0.0 for jc in comp]) * 1e-6,
+        std=std)
+
+
+def mass_compliance_dict(robot: Robot) -> dict[str, Any]:
+    """The ``links``, ``payload``, ``gravity_m_per_s2`` and ``compliance`` entries of a
+    robot file (mm, urad/(N m)); empty for a robot without a mass model. The tool's
+    mass is written in its ``tool:`` map by :func:`robot_to_dict`."""
+    mass = robot.mass
+    if mass is None:
+        return {}
+
+    def body(k: int) -> dict[str, Any]:
+        return {"mass_kg": round(float(mass.mass[k]), 9),
+                "com_mm": [round(float(v) * 1e3, 6) for v in mass.com[k]]}
+
+    out: dict[str, Any] = {"links": [body(k) for k in range(N_JOINTS)],
+                           "payload": body(N_JOINTS + 1),
+                           "gravity_m_per_s2": [round(float(v), 9) for v in mass.gravity]}
+    comp = robot.compliance
+    if comp is not None:
+        entries = []
+        for i in range(N_JOINTS):
+            e: dict[str, Any] = {"urad_per_Nm": round(float(comp.c[i]) * 1e6, 6),
+                                 "estimate": bool(comp.estimate[i])}
+            if comp.sigma[i] > 0:
+                e["sigma_urad_per_Nm"] = round(float(comp.sigma[i]) * 1e6, 6)
+            if comp.std is not None and comp.std[i] > 0:
+                e["std_urad_per_Nm"] = float(f"{comp.std[i] * 1e6:.4g}")
+            entries.append(e)
+        out["compliance"] = entries
+    return out
 
 
 def _angle_deg(rad: float) -> float:
@@ -328,6 +463,10 @@ def robot_to_dict(robot: Robot, calibration: dict[str, Any] | None = None) -> di
             [round(float(v), 9) for v in np.degrees(lim)] for lim in robot.joint_limits
         ],
     }
+    if robot.mass is not None:
+        out["tool"]["mass_kg"] = round(float(robot.mass.mass[N_JOINTS]), 9)
+        out["tool"]["com_mm"] = [round(float(v) * 1e3, 6) for v in robot.mass.com[N_JOINTS]]
+    out.update(mass_compliance_dict(robot))
     if not any(robot.hayati) and any(detect_hayati(robot.dh)):
         out["parallel_axes"] = "standard"
     if calibration is not None:

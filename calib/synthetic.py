@@ -6,7 +6,8 @@ would be (targets from :mod:`calib.targets`, IK by :mod:`calib.ik`), then correc
 along the tool axis to the planned reading on the TRUE model (:func:`plan_touches`, what
 a session's approach to contact does), and readings computed exactly on the TRUE model
 plus noise and joint repeatability (:func:`true_readings`). This is not the twin: there
-is no dynamics, compliance or contact here.
+is no dynamics or contact here; a truth whose robot has a mass model and compliance
+sags at its static equilibrium (:func:`calib.compliance.robot_link_angles`).
 
 Product code uses this module in two places only (``tests/test_layers.py``): the
 ``synth`` command (``rig.cli.cmd_synth``) and the twin's truth draw
@@ -19,6 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from calib.compliance import robot_link_angles
 from calib.gauge import Gauge
 from calib.ik import solve_ik, solve_touch_ik
 from calib.kinematics import (
@@ -143,6 +145,7 @@ def true_readings(
     """
     kin = truth.robot.kin_vector()
     q_act = q if rng is None or repeatability == 0 else q + rng.normal(0, repeatability, q.shape)
+    q_act = robot_link_angles(truth.robot, q_act)
     t = flange(kin, q_act)
     tool0 = np.array([kin[I_TOOL], kin[I_TOOL + 1], kin[I_TOOL + 2]])
     p_free = t[:, :3, 3] + t[:, :3, :3] @ tool0
@@ -173,6 +176,8 @@ def make_truth(nominal: Robot, gauge: Gauge, rng: np.random.Generator,
             continue
         x[N_KIN + 3 * k: N_KIN + 3 * k + 2] = rng.normal(0.0, face_tilt, 2)
         x[N_KIN + 3 * k + 2] = rng.normal(0.0, face_offset)
+    if prob.has_compliance and true_robot.compliance is not None:
+        x[prob.i_comp:] = true_robot.compliance.c
     return Truth(robot=true_robot, x=x, planes=prob.face_planes(x))
 
 

@@ -6,8 +6,10 @@
   Ry(beta)``): body i is the JOINT frame i, frame i-1 turned by ``theta_i + q_i`` about
   its z axis, i.e. ``T_1 ... T_i C_i^-1``; its hinge is that z axis, at its origin.
   Frame i is ``C_i`` in it, and the flange body is frame 6. Links are capsules from the
-  origin of frame i-1 to that of frame i, with ASSUMED masses and inertias of an 80
-  kg-class arm (:data:`sim.profile.LINK_MASS_KG`).
+  origin of frame i-1 to that of frame i, with the TRUE robot's mass model (its
+  ``mass``: masses and centres of mass in frame i, :mod:`calib.compliance`; by default
+  the ASSUMED masses of an 80 kg-class arm, :data:`sim.profile.LINK_MASS_KG`, at each
+  link's middle) and capsule inertias.
 - joints are position servos (MuJoCo position actuators) whose gain is the joint
   stiffness of the profile, so the arm sags under gravity by torque / stiffness. With
   ``compliance: false`` gravity is compensated and the joints are very stiff.
@@ -40,6 +42,7 @@ from calib.gauge import Gauge
 from calib.kinematics import I_TOOL, N_JOINTS, FloatArray, joint_transforms, kin_index
 from calib.robot import INDICATOR_TRAVEL, Robot
 from sim.profile import TwinProfile
+from sim.truth import link_midpoint_mass
 
 PLUNGER_RANGE = INDICATOR_TRAVEL
 SPRING_FORCE_REST = 1.0
@@ -61,10 +64,11 @@ def build_mjcf(robot: Robot, gauge: Gauge, planes: dict[str, tuple[FloatArray, f
     """The MJCF text of the twin for a TRUE robot and TRUE face planes."""
     dt = profile.physics.timestep_s
     eff = profile.effects
-    grav = "0" if not eff.compliance else "-9.81"
+    mass = robot.mass or link_midpoint_mass(robot, profile.physics.link_mass_kg)
+    grav = "0 0 0" if not eff.compliance else _v(mass.gravity)
     # position servos: stiffness = kp; critically damped against the armature + link
     lines = [f'<mujoco model="dialcal_twin_{profile.name}">',
-             f'  <option timestep="{dt}" integrator="implicitfast" gravity="0 0 {grav}"/>',
+             f'  <option timestep="{dt}" integrator="implicitfast" gravity="{grav}"/>',
              '  <default><geom contype="0" conaffinity="0" density="0"/></default>',
              "  <worldbody>"]
     solref = f"{2 * dt:.6g} 1"
@@ -85,7 +89,8 @@ def build_mjcf(robot: Robot, gauge: Gauge, planes: dict[str, tuple[FloatArray, f
         # joint frame i (frame i-1 turned by theta_i + q_i) in joint frame i-1
         place = before @ at_zero[i] @ np.linalg.inv(const[i])
         seg = const[i, :3, 3]  # the link: from joint frame i's origin to frame i's
-        m = profile.physics.link_mass_kg[i]
+        m = float(mass.mass[i])
+        com = const[i] @ np.r_[mass.com[i], 1.0]  # link i's centre of mass in joint frame i
         length = max(float(np.linalg.norm(seg)), 0.15)
         r = LINK_RADIUS_M[i]
         inertia = m * (3 * r * r + length * length) / 12.0
@@ -93,7 +98,7 @@ def build_mjcf(robot: Robot, gauge: Gauge, planes: dict[str, tuple[FloatArray, f
                   f'quat="{_quat(place[:3, :3])}" gravcomp="{gravcomp}">',
                   f'{indent}  <joint name="j{i + 1}" type="hinge" axis="0 0 1" '
                   f'armature="{profile.physics.armature_kgm2[i]}"/>',
-                  f'{indent}  <inertial pos="{_v(seg / 2)}" mass="{m}" '
+                  f'{indent}  <inertial pos="{_v(com[:3])}" mass="{m}" '
                   f'diaginertia="{inertia:.6g} {inertia:.6g} {m * r * r / 2:.6g}"/>']
         if np.linalg.norm(seg) > 1e-6:
             lines.append(f'{indent}  <geom name="link{i + 1}_geom" type="capsule" size="{r}" '

@@ -4,7 +4,8 @@ A profile names the errors the TRUE cell has against the nominal one (``errors``
 drawn by :func:`sim.truth.draw_truth`), the non-geometric effects of the arm and the
 indicator (``effects``: repeatability, compliance, noise, quantisation, outliers,
 drift) and the physics of the model (``physics``: time step, ASSUMED link masses and
-rotor inertias). File units: mm and degrees, unit in the key.
+rotor inertias, and how far the TRUE masses are off the robot file's nominal ones).
+File units: mm and degrees, unit in the key.
 """
 
 from __future__ import annotations
@@ -57,6 +58,9 @@ class Physics(BaseModel):
     timestep_s: float = Field(gt=0, le=0.002)
     link_mass_kg: list[float] = Field(default=list(LINK_MASS_KG), min_length=6, max_length=6)
     armature_kgm2: list[float] = Field(default=list(ARMATURE), min_length=6, max_length=6)
+    mass_error_rel: float = Field(default=0.10, ge=0, le=0.5)
+    """Relative sigma of the TRUE link masses about the robot file's nominal ones (drawn
+    per link with the seed by :func:`sim.truth.draw_truth`): the fit never sees them."""
 
 
 class _Profile(BaseModel):

@@ -34,3 +34,25 @@ joint_limits_deg:   # ASSUMED
   - [-180, 180]
   - [-125, 125]
   - [-360, 360]
+# Mass model (ASSUMED, the twin's: an 80 kg-payload arm's link masses, each link's
+# centre of mass halfway along its D-H link, written in the link's own D-H frame i).
+# The indicator's mass is taken as zero (its 20 g plunger is negligible).
+links:
+  - {mass_kg: 300, com_mm: [-124.925, 326.75, 0.0]}
+  - {mass_kg: 180, com_mm: [-450.161, 0.0, 0.0]}
+  - {mass_kg: 120, com_mm: [103.072, 0.0, 0.0]}
+  - {mass_kg: 45, com_mm: [0.0, 515.188, 0.0]}
+  - {mass_kg: 20, com_mm: [0.0, 0.0, 0.0]}
+  - {mass_kg: 8, com_mm: [0.0, 0.0, -100.3]}
+payload: {mass_kg: 0, com_mm: [0, 0, 0]}
+# Joint compliance, q_link = q_encoder + c * tau_gravity (urad per N m = 1 / stiffness
+# in MN m/rad). ASSUMED datasheet-class guesses, not the twin's values. Joints 2 and 3
+# carry the arm (torques of kN m) and are estimated; joint 1's axis is vertical (no
+# gravity torque) and joints 4-6 see a few N m (under 2 um of sag), so they are held.
+compliance:
+  - {urad_per_Nm: 0.08, estimate: false}
+  - {urad_per_Nm: 0.08, sigma_urad_per_Nm: 0.1, estimate: true}
+  - {urad_per_Nm: 0.08, sigma_urad_per_Nm: 0.1, estimate: true}
+  - {urad_per_Nm: 0.3, estimate: false}
+  - {urad_per_Nm: 0.3, estimate: false}
+  - {urad_per_Nm: 0.3, estimate: false}

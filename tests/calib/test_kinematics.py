@@ -98,12 +98,14 @@ def test_residual_jacobian_matches_central_differences(jr680: Robot) -> None:
     pb = Problem(jr680, g, s)
     x = pb.space.nominal.copy()
     x[: k.N_KIN] = _perturbed(jr680, rng)
-    x[k.N_KIN :] += rng.normal(0, 0.01, x.size - k.N_KIN)
+    x[k.N_KIN : pb.i_comp] += rng.normal(0, 0.01, pb.i_comp - k.N_KIN)
+    # the compliances (rad/(N m)) by a few of their prior sigmas (1e-7)
+    x[pb.i_comp :] += rng.normal(0, 3e-7, x.size - pb.i_comp)
     r, jac = pb.jacobian(x)
     np.testing.assert_array_equal(r, pb.residuals(x))
-    h = 1e-6
     for i in range(x.size):
         e = np.zeros(x.size)
+        h = 1e-6 if pb.space.unit[i] != "rad/Nm" else 1e-8
         e[i] = h
         fd = (pb.residuals(x + e) - pb.residuals(x - e)) / (2 * h)
         scale = max(np.abs(fd).max(), 1e-3)
