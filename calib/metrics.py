@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from calib.compliance import robot_link_angles
 from calib.kinematics import FloatArray, stylus
 from calib.robot import Robot
 
@@ -56,11 +57,15 @@ def position_error(model: Robot, truth: Robot, q: FloatArray,
                    reading: FloatArray | None = None) -> dict[str, float]:
     """True 3-D stylus error of ``model`` against ``truth`` at joint angles q (N, 6) rad.
 
+    A robot with a mass model and compliance is evaluated at its static equilibrium
+    (:func:`calib.compliance.robot_link_angles`): the point it predicts, the point the
+    truth reaches.
+
     Returns RMS and max (mm), raw and after the best rigid alignment of the point sets.
     """
     reading = np.zeros(q.shape[0]) if reading is None else reading
-    pm = stylus(model.kin_vector(), q, reading)
-    pt = stylus(truth.kin_vector(), q, reading)
+    pm = stylus(model.kin_vector(), robot_link_angles(model, q), reading)
+    pt = stylus(truth.kin_vector(), robot_link_angles(truth, q), reading)
     raw = np.linalg.norm(pm - pt, axis=1)
     rot, t = kabsch(pm, pt)
     aligned = np.linalg.norm(pm @ rot.T + t - pt, axis=1)

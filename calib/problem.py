@@ -436,14 +436,18 @@ class Problem:
         rb = np.array([pos[tie.get(c.b, c.b)] for c in self.gauge.perpendicular], dtype=int)
         return np.sum(n[:, ra] * n[:, rb], axis=2) / SIGMA_PERPENDICULAR
 
-    def robot_at(self, x: FloatArray) -> Robot:
-        """The robot with the kinematic part of x."""
+    def robot_at(self, x: FloatArray, cov: FloatArray | None = None) -> Robot:
+        """The robot with the kinematic part of x (and its compliances c1..c6, with their
+        posterior standard deviations from ``cov`` (P, P) SI where given)."""
         robot = self.robot.with_kin_vector(x[:N_KIN])
         comp = robot.compliance
         if self.tau is None or comp is None:
             return robot
-        return replace(robot, compliance=replace(
-            comp, c=np.array(x[self.i_comp: self.i_comp + N_JOINTS], dtype=float)))
+        sl = slice(self.i_comp, self.i_comp + N_JOINTS)
+        std = (None if cov is None else
+               np.where(self.space.free[sl], np.sqrt(np.clip(np.diag(cov)[sl], 0, None)), 0.0))
+        return replace(robot, compliance=replace(comp, c=np.array(x[sl], dtype=float),
+                                                 std=std))
 
     def stylus_points(self, x: FloatArray) -> FloatArray:
         """Stylus-ball centres (N, 3) m of this problem's touches under x."""

@@ -266,7 +266,7 @@ def write_results(out: str | Path, problem: Problem, fit: Fit, report: dict[str,
                 "aligned_rms_mm"),
         },
     }
-    robot = problem.robot_at(fit.x)
+    robot = problem.robot_at(fit.x, fit.cov)
     with replacing(rep_path) as rep_tmp, replacing(yaml_path) as yaml_tmp:
         rep_tmp.write_text(to_json(report))
         save_robot(robot, yaml_tmp, calibration=calibration,

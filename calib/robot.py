@@ -411,7 +411,7 @@ def mass_compliance_dict(robot: Robot) -> dict[str, Any]:
     if comp is not None:
         entries = []
         for i in range(N_JOINTS):
-            e: dict[str, Any] = {"urad_per_Nm": round(float(comp.c[i]) * 1e6, 6),
+            e: dict[str, Any] = {"urad_per_Nm": round(float(comp.c[i]) * 1e6, 9),
                                  "estimate": bool(comp.estimate[i])}
             if comp.sigma[i] > 0:
                 e["sigma_urad_per_Nm"] = round(float(comp.sigma[i]) * 1e6, 6)
