@@ -18,14 +18,14 @@ from calib.compliance import gravity_torque, link_angles, robot_link_angles
 from calib.errors import ConfigError
 from calib.estimators import METHODS, fit
 from calib.fit import out_of_range
-from calib.identifiability import analyse
+from calib.identifiability import Identifiability, analyse
 from calib.kinematics import N_KIN, stylus
 from calib.objective import MapObjective
 from calib.problem import Problem
 from calib.robot import load_robot, save_robot
 from calib.samples import Samples
 from calib.synthetic import Scenario, Truth, make_scenario, make_truth
-from tests.conftest import ROBOT, gauge
+from tests.conftest import ROBOT, gauge, part
 
 #: The default twin's 1 / joint_stiffness_Nm_rad (configs/twins/default.yaml).
 TWIN_C = 1.0 / np.array([2.0e7, 2.0e7, 1.0e7, 2.0e6, 2.0e6, 1.0e6])
@@ -219,7 +219,7 @@ def test_every_estimator_fits_compliance(method: str, tmp_path: Path) -> None:
     c2, c3 and their std_urad_per_Nm (the posterior sigma)."""
     sc = _compliant()
     s = sc.samples
-    train = Problem(sc.nominal, sc.gauge, s.subset(s.split == "train"))
+    train = Problem(sc.nominal, sc.gauge, part(s, "train"))
     f = fit(train, method, seed=0, ident=_ident())
     assert f.cov is not None
     i = train.i_comp
@@ -239,6 +239,6 @@ def test_every_estimator_fits_compliance(method: str, tmp_path: Path) -> None:
 
 
 @cache
-def _ident():  # type: ignore[no-untyped-def]
+def _ident() -> Identifiability:
     sc = _compliant()
-    return analyse(Problem(sc.nominal, sc.gauge, sc.samples.subset(sc.samples.split == "train")))
+    return analyse(Problem(sc.nominal, sc.gauge, part(sc.samples, "train")))
