@@ -3,7 +3,10 @@
 scipy least_squares with a finite-difference Jacobian on the same problem, same process.
 
 Target: <= 15 ms median and >= 3x faster than the finite-difference baseline.
-Prints medians of 20 runs and the ratio. Not a test: machines here are shared and noisy.
+Issue 12: LM with the joint compliance (c2, c3 estimated, the robot file's default)
+next to LM on the rigid model (the same file without ``compliance:``), same touches,
+same process; target ratio <= 2x.
+Prints medians of 20 runs and the ratios. Not a test: machines here are shared and noisy.
 
     .venv/bin/python benchmarks/bench_fit.py [--runs 20]
 """
@@ -13,6 +16,7 @@ from __future__ import annotations
 import argparse
 import statistics
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -37,6 +41,8 @@ def main() -> None:
     sc = make_scenario(robot, gauge, n_train=120, n_test=0, seed=1)
     problem = Problem(robot, gauge, sc.samples, noise=5e-6)
     ident = analyse(problem)
+    rigid = Problem(replace(robot, compliance=None), gauge, sc.samples, noise=5e-6)
+    ident_rigid = analyse(rigid)
     basis, idx = ident.basis, problem.space.free_index
     sig = problem.space.sigma[idx]
 
@@ -48,11 +54,14 @@ def main() -> None:
         return least_squares(fun, np.zeros(basis.shape[1]), method="lm", jac="2-point",
                              xtol=1e-10, ftol=1e-10, gtol=1e-10).x
 
-    lm_t, fd_t, ident_t = [], [], []
+    lm_t, fd_t, ident_t, rigid_t = [], [], [], []
     for _ in range(args.runs):
         t = time.perf_counter()
         fit = fit_lm(problem, ident=ident, noise=problem.noise)
         lm_t.append(time.perf_counter() - t)
+        t = time.perf_counter()
+        fit_rigid = fit_lm(rigid, ident=ident_rigid, noise=rigid.noise)
+        rigid_t.append(time.perf_counter() - t)
         t = time.perf_counter()
         w_fd = fd_fit()
         fd_t.append(time.perf_counter() - t)
@@ -66,6 +75,10 @@ def main() -> None:
           f"({fit.iterations} iterations, {fit.nfev} evaluations)")
     print(f"LM finite differences: median {fd_med * 1e3:7.2f} ms over {args.runs} runs")
     print(f"ratio (FD / analytic): {fd_med / lm_med:.1f}x   target: <= 15 ms and >= 3x")
+    rigid_med = statistics.median(rigid_t)
+    print(f"LM rigid model       : median {rigid_med * 1e3:7.2f} ms over {args.runs} runs "
+          f"({fit_rigid.iterations} iterations, {len(rigid.space.free_index)} parameters)")
+    print(f"ratio (compliance / rigid): {lm_med / rigid_med:.2f}x   target: <= 2x")
     print(f"identifiability analysis: median {statistics.median(ident_t) * 1e3:.2f} ms")
     print(f"max difference of the two solutions: {same.max():.2e} prior sigmas")
 
