@@ -25,7 +25,15 @@ import scipy.linalg
 from numpy.typing import NDArray
 
 from calib.errors import DataError
-from calib.kinematics import I_TOOL, KIN_IS_LENGTH, N_KIN, FloatArray, flange, kin_index
+from calib.kinematics import (
+    I_TOOL,
+    KIN_IS_LENGTH,
+    N_JOINTS,
+    N_KIN,
+    FloatArray,
+    flange,
+    kin_index,
+)
 from calib.objective import MapObjective
 from calib.problem import Problem
 
@@ -343,4 +351,54 @@ def warnings_for(problem: Problem, ident: Identifiability) -> list[str]:
             "theta1 and d1 trade against the co-estimated fixture's pose: the base frame "
             "cannot be pinned (3-D accuracy is judged after a rigid alignment)"
         )
+    out.extend(compliance_warnings(problem, ident))
+    return out
+
+
+COMPLIANCE_WEAK = 0.5
+"""A joint compliance whose posterior sigma (at nominal, the problem's noise) is above
+this share of its prior sigma is named as poorly separated by the touches."""
+
+
+def compliance_warnings(problem: Problem, ident: Identifiability) -> list[str]:
+    """Plain words for each estimated joint compliance c_i the touches cannot separate
+    (issue 12 item 5): a zero gravity torque (a vertical axis), or a torque that varies
+    so little over the touches that c_i trades with the geometry (named: the parameter
+    most correlated with it in the posterior), with what to add."""
+    tau = problem.tau
+    if tau is None or not any(n.startswith("c") and n[1:].isdigit()
+                              for n in problem.space.free_names):
+        return []
+    sp = problem.space
+    x = sp.nominal
+    cons = consistent(problem, x)
+    cov, _ = MapObjective(cons, ident).posterior(x)
+    sd = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+    idx = sp.free_index
+    out: list[str] = []
+    for j in range(N_JOINTS):
+        i = problem.i_comp + j
+        if not sp.free[i]:
+            continue
+        name, t = sp.names[i], tau[:, j]
+        span = float(np.ptp(t)) if t.size else 0.0
+        if not t.size or np.abs(t).max() <= 1e-9 * max(np.abs(tau).max(), 1.0):
+            out.append(f"{name}: the gravity torque about joint {j + 1} is zero at every "
+                       f"touch (a vertical axis), so {name} is not identifiable: hold it "
+                       "(estimate: false in the robot file)")
+            continue
+        share = sd[i] / sp.sigma[i]
+        if share <= COMPLIANCE_WEAK:
+            continue
+        others = [k for k in idx if k != i]
+        corr = cov[i, others] / np.where(sd[others] > 0, sd[others] * sd[i], 1.0)
+        k = others[int(np.argmax(np.abs(corr)))] if others else i
+        trade = (f"; it trades with {sp.names[k]} (correlation {corr[others.index(k)]:+.2f})"
+                 if others else "")
+        out.append(
+            f"{name} is poorly separated by these touches: posterior sigma "
+            f"{share:.0%} of its prior; the torque about joint {j + 1} only varies "
+            f"{span:.0f} N m (from {t.min():.0f} to {t.max():.0f}){trade}. Add poses "
+            "that vary q2 and q3 more (the arm reaching low and high, elbow and wrist "
+            "configurations), or the same point reached in other arm configurations")
     return out

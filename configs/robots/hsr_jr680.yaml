@@ -45,14 +45,17 @@ links:
   - {mass_kg: 20, com_mm: [0.0, 0.0, 0.0]}
   - {mass_kg: 8, com_mm: [0.0, 0.0, -100.3]}
 payload: {mass_kg: 0, com_mm: [0, 0, 0]}
-# Joint compliance, q_link = q_encoder + c * tau_gravity (urad per N m = 1 / stiffness
-# in MN m/rad). ASSUMED datasheet-class guesses, not the twin's values. Joints 2 and 3
-# carry the arm (torques of kN m) and are estimated; joint 1's axis is vertical (no
-# gravity torque) and joints 4-6 see a few N m (under 2 um of sag), so they are held.
+# Joint compliance, q_link = q_encoder + c * tau_gravity, in urad per N m (= 1 / the
+# stiffness in MN m/rad). Held at 0 here: a rigid arm, today's fit. To fit the sag, set
+# estimate: true on joints 2 and 3 (they carry the arm: torques of kN m); the sigma is
+# the prior, about twice an 80 kg-class arm's 0.05-0.1. Joint 1's axis is vertical (no
+# gravity torque) and joints 4-6 see a few N m (under 2 um of sag): leave them held.
+# Not yet the default: on the generated programs c3 is hardly identifiable (posterior
+# about 0.7 of its prior), and on a truth without sag the workspace error grows.
 compliance:
-  - {urad_per_Nm: 0.08, estimate: false}
-  - {urad_per_Nm: 0.08, sigma_urad_per_Nm: 0.1, estimate: true}
-  - {urad_per_Nm: 0.08, sigma_urad_per_Nm: 0.1, estimate: true}
-  - {urad_per_Nm: 0.3, estimate: false}
-  - {urad_per_Nm: 0.3, estimate: false}
-  - {urad_per_Nm: 0.3, estimate: false}
+  - {urad_per_Nm: 0, estimate: false}
+  - {urad_per_Nm: 0, sigma_urad_per_Nm: 0.1, estimate: false}
+  - {urad_per_Nm: 0, sigma_urad_per_Nm: 0.1, estimate: false}
+  - {urad_per_Nm: 0, estimate: false}
+  - {urad_per_Nm: 0, estimate: false}
+  - {urad_per_Nm: 0, estimate: false}

@@ -14,21 +14,35 @@ import numpy as np
 import pytest
 import yaml
 
-from calib.compliance import gravity_torque, link_angles, robot_link_angles
+from calib.compliance import Compliance, gravity_torque, link_angles, robot_link_angles
 from calib.errors import ConfigError
 from calib.estimators import METHODS, fit
 from calib.fit import out_of_range
-from calib.identifiability import Identifiability, analyse
+from calib.identifiability import Identifiability, analyse, warnings_for
 from calib.kinematics import N_KIN, stylus
 from calib.objective import MapObjective
 from calib.problem import Problem
-from calib.robot import load_robot, save_robot
-from calib.samples import Samples
+from calib.robot import Robot, load_robot, save_robot
+from calib.samples import Samples, save_samples
 from calib.synthetic import Scenario, Truth, make_scenario, make_truth
-from tests.conftest import ROBOT, gauge, part
+from rig.cli import main
+from tests.conftest import GAUGES, ROBOT, gauge, part
 
 #: The default twin's 1 / joint_stiffness_Nm_rad (configs/twins/default.yaml).
 TWIN_C = 1.0 / np.array([2.0e7, 2.0e7, 1.0e7, 2.0e6, 2.0e6, 1.0e6])
+
+
+def _enabled() -> Robot:
+    """The JR680 file with its compliance switched on as its comment says: c2, c3
+    estimated, prior 0.08 +- 0.1 urad/(N m) (a datasheet-class guess, not the truth);
+    the others held at 0.08 (joint 1) and 0.3 (the wrist)."""
+    robot = load_robot(ROBOT)
+    assert robot.compliance is not None and robot.mass is not None
+    assert not any(robot.compliance.estimate) and not np.any(robot.compliance.c)
+    comp = Compliance(c=np.array([0.08, 0.08, 0.08, 0.3, 0.3, 0.3]) * 1e-6,
+                      estimate=(False, True, True, False, False, False),
+                      sigma=np.array([0.0, 0.1, 0.1, 0.0, 0.0, 0.0]) * 1e-6)
+    return replace(robot, compliance=comp)
 
 
 def _poses(robot: object, n: int, seed: int) -> np.ndarray:
@@ -59,7 +73,7 @@ def test_compliance_columns_are_exact() -> None:
     """The stylus Jacobian w.r.t. the full vector (kinematics and c1..c6) at workspace
     poses, and the touch residuals' columns of c1..c6, agree with central differences
     (1e-6 of the column scale), away from nominal."""
-    robot, g = load_robot(ROBOT), gauge("plate_block_angles")
+    robot, g = _enabled(), gauge("plate_block_angles")
     rng = np.random.default_rng(2)
     n = 30
     q = _poses(robot, n, 2)
@@ -118,7 +132,7 @@ def test_robot_file_round_trip_with_std(tmp_path: Path) -> None:
     """The mass model and compliance survive save/load (mm, urad/(N m)); a calibrated
     file's std_urad_per_Nm loads back; a file without them is a rigid arm whose problem
     has no c parameters."""
-    robot = load_robot(ROBOT)
+    robot = _enabled()
     assert robot.mass is not None and robot.compliance is not None
     std = np.array([0.0, 2e-9, 7e-9, 0.0, 0.0, 0.0])
     save_robot(replace(robot, compliance=replace(robot.compliance, std=std)),
@@ -145,7 +159,7 @@ def test_robot_file_round_trip_with_std(tmp_path: Path) -> None:
 
 
 @pytest.mark.parametrize("edit, key", [
-    (lambda d: d["compliance"][1].pop("sigma_urad_per_Nm"), "sigma_urad_per_Nm"),
+    (lambda d: d["compliance"][0].update(estimate=True), "sigma_urad_per_Nm"),
     (lambda d: d.pop("links"), "links"),
     (lambda d: d["links"].pop(), "links"),
     (lambda d: d["links"][2].update(mass_kg=-120), "mass_kg"),
@@ -180,15 +194,15 @@ def test_out_of_range_names_a_compliance() -> None:
 
 
 C_TRUE = np.array([0.08, 0.05, 0.13, 0.3, 0.3, 0.3]) * 1e-6
-"""The synthetic truth's compliance: c2, c3 off the file's nominal 0.08 by -0.3 and
-+0.5 prior sigma; the held joints at their nominal (the model's own form)."""
+"""The synthetic truth's compliance: c2, c3 off the prior mean 0.08 by -0.3 and +0.5
+prior sigma; the held joints at their nominal (the model's own form)."""
 
 
 @cache
 def _compliant() -> Scenario:
     """The reference scenario (four faces, 160 + 40 touches, 1 um noise, 1.5 urad
     repeatability) on a truth that sags with C_TRUE and the nominal masses."""
-    nominal, g = load_robot(ROBOT), gauge("plate_block_angles")
+    nominal, g = _enabled(), gauge("plate_block_angles")
     assert nominal.compliance is not None
     tr = make_truth(nominal, g, np.random.default_rng(5))
     robot = replace(tr.robot, compliance=replace(nominal.compliance, c=C_TRUE))
@@ -242,3 +256,38 @@ def test_every_estimator_fits_compliance(method: str, tmp_path: Path) -> None:
 def _ident() -> Identifiability:
     sc = _compliant()
     return analyse(Problem(sc.nominal, sc.gauge, part(sc.samples, "train")))
+
+
+def test_identifiability_names_the_compliance_the_touches_cannot_separate() -> None:
+    """Issue 12 item 5: on the reference fixture program the joint-3 torque varies
+    little, so c3 trades with the geometry: the warnings name c3, its partner and what to
+    add; c2, which the touches determine (posterior sigma ~10% of its prior), is not
+    named. An estimated c1 (vertical axis: zero torque) is named as not identifiable."""
+    sc = _compliant()
+    pb = Problem(sc.nominal, sc.gauge, part(sc.samples, "train"))
+    words = [w for w in warnings_for(pb, analyse(pb)) if w.startswith("c")]
+    assert len(words) == 1 and words[0].startswith("c3 is poorly separated"), words
+    assert "trades with theta3" in words[0] and "vary q2 and q3" in words[0], words
+    comp = sc.nominal.compliance
+    assert comp is not None
+    with_c1 = replace(sc.nominal, compliance=replace(
+        comp, estimate=(True, True, True, False, False, False),
+        sigma=np.array([0.1, 0.1, 0.1, 0.0, 0.0, 0.0]) * 1e-6))
+    pb1 = Problem(with_c1, sc.gauge, part(sc.samples, "train"))
+    words = warnings_for(pb1, analyse(pb1))
+    assert any(w.startswith("c1: the gravity torque about joint 1 is zero") for w in words)
+
+
+def test_check_says_which_compliance_is_poorly_separated(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """``dialcal check`` on a robot file with compliance switched on prints the c3 words
+    (and still passes: a weak c3 keeps its prior, it does not refuse the samples)."""
+    sc = _compliant()
+    save_robot(sc.nominal, tmp_path / "robot.yaml")
+    save_samples(part(sc.samples, "train"), tmp_path / "s.csv")
+    code = main(["check", "--robot", str(tmp_path / "robot.yaml"), "--gauge",
+                 str(GAUGES / "plate_block_angles.yaml"), "--samples",
+                 str(tmp_path / "s.csv")])
+    out = capsys.readouterr().out.replace("\n", " ")
+    assert code == 0, out
+    assert "c3 is poorly separated" in " ".join(out.split()), out
