@@ -22,6 +22,7 @@ from calib.identifiability import Identifiability, analyse, warnings_for
 from calib.kinematics import N_KIN, stylus
 from calib.objective import MapObjective
 from calib.problem import Problem
+from calib.report import parameter_table
 from calib.robot import Robot, load_robot, save_robot
 from calib.samples import Samples, save_samples
 from calib.synthetic import Scenario, Truth, make_scenario, make_truth
@@ -250,6 +251,10 @@ def test_every_estimator_fits_compliance(method: str, tmp_path: Path) -> None:
     np.testing.assert_allclose(comp.c[1:3], f.x[i + 1: i + 3], rtol=1e-5)
     np.testing.assert_allclose(comp.std[1:3], sd[1:3], rtol=1e-3)
     assert comp.std[0] == 0.0 and comp.std[3] == 0.0          # held: no posterior
+    row = parameter_table(train, f)["c3"]                     # the report's table
+    assert row["estimated"] and row["sigma_posterior_urad_per_Nm"] == pytest.approx(
+        sd[2] * 1e6, rel=1e-9) and row["estimate_urad_per_Nm"] == pytest.approx(
+        f.x[i + 2] * 1e6, rel=1e-9)
 
 
 @cache
