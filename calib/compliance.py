@@ -13,8 +13,8 @@ stiffness ``k_i`` at rest satisfies ``k_i (q_link - q_cmd) = tau(q_link)``, so t
 ``c_i = 1 / k_i``.
 
 The torque is evaluated at the ENCODER angles, ``tau(q_encoder)``: first order in the
-sag. The neglected term ``c (dtau/dq) c tau`` is below 1e-3 of the sag at the JR680's
-compliances (``test_first_order_is_enough`` measures it), and the first-order form makes
+sag. The neglected term ``c (dtau/dq) c tau`` is at most 0.04 um, 8e-5 of the sag, at
+the JR680's compliances (``test_first_order_is_enough`` measures it); the first-order form makes
 the residual linear in c through a fixed torque, so the Jacobian columns of the c_i are
 exact: ``dp/dc_i = (dp/dq_i)(q_link) tau_i``.
 

@@ -55,7 +55,7 @@ def test_first_order_is_enough() -> None:
     """tau at the encoder angles (first order) against the static equilibrium
     q_l = q + c tau(q_l): at the twin's compliances over 500 poses within the limits the
     sag reaches 0.2-0.5 mm and the neglected second-order term stays below 1e-3 of it
-    (measured: max 0.06 um, 2e-4 of the sag)."""
+    (measured: max 0.036 um, 8e-5 of the 0.43 mm largest sag)."""
     robot = load_robot(ROBOT)
     assert robot.mass is not None
     kin, q = robot.kin_vector(), _poses(robot, 500, 1)
