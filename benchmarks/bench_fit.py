@@ -38,8 +38,16 @@ def main() -> None:
     args = ap.parse_args()
     robot = load_robot(ROOT / "configs/robots/hsr_jr680.yaml")
     gauge = load_gauge(ROOT / "configs/gauges/plate_block_angles.yaml")
-    sc = make_scenario(robot, gauge, n_train=120, n_test=0, seed=1)
-    problem = Problem(robot, gauge, sc.samples, noise=5e-6)
+    comp = robot.compliance
+    assert comp is not None, "the JR680 file carries compliance entries"
+    # touches of a truth that sags like the default twin (c = 1 / stiffness)
+    sagging = replace(robot, compliance=replace(
+        comp, c=1.0 / np.array([2.0e7, 2.0e7, 1.0e7, 2.0e6, 2.0e6, 1.0e6])))
+    sc = make_scenario(sagging, gauge, n_train=120, n_test=0, seed=1)
+    # the model: the file with c2, c3 switched on as its comment says
+    on = replace(robot, compliance=replace(
+        comp, estimate=(False, True, True, False, False, False)))
+    problem = Problem(on, gauge, sc.samples, noise=5e-6)
     ident = analyse(problem)
     rigid = Problem(replace(robot, compliance=None), gauge, sc.samples, noise=5e-6)
     ident_rigid = analyse(rigid)
