@@ -40,7 +40,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from numpy.typing import NDArray
 
-from calib.compliance import gravity_torque
+from calib.compliance import gravity_torque, stylus_jacobian_c
 from calib.errors import DataError, ProblemError
 from calib.gauge import Gauge
 from calib.kinematics import (
@@ -306,12 +306,15 @@ class Problem:
         """Stylus points (E, 3) m under x at encoder angles q (E, 6) rad, readings (E,) m,
         and their Jacobian (E, 3, P) w.r.t. the full vector (zero on the faces)."""
         tau = self.torques(q)
-        q_link = q if tau is None else q + x[self.i_comp: self.i_comp + N_JOINTS] * tau
-        p, j_kin, j_q = stylus_jacobian(x[:N_KIN], q_link, reading)
+        if tau is None:
+            p, j_kin, _ = stylus_jacobian(x[:N_KIN], q, reading)
+        else:
+            p, j_kin, j_c = stylus_jacobian_c(x[:N_KIN], q, reading, tau,
+                                              x[self.i_comp: self.i_comp + N_JOINTS])
         g = np.zeros((p.shape[0], 3, self.n_params))
         g[:, :, :N_KIN] = j_kin
         if tau is not None:
-            g[:, :, self.i_comp: self.i_comp + N_JOINTS] = j_q * tau[:, None, :]
+            g[:, :, self.i_comp: self.i_comp + N_JOINTS] = j_c
         return p, g
 
     def face_normals(self, x: FloatArray) -> tuple[FloatArray, FloatArray]:
