@@ -33,7 +33,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from calib.kinematics import N_JOINTS, FloatArray, chain, cross, stylus_jacobian
+from calib.kinematics import N_JOINTS, FloatArray, chain, cross
 
 if TYPE_CHECKING:
     from calib.robot import Robot
@@ -124,23 +124,6 @@ def gravity_torque(kin: FloatArray, q: FloatArray, mass: MassModel) -> FloatArra
     arm with kinematic parameters kin (N_KIN,)."""
     q = np.atleast_2d(np.asarray(q, dtype=float))
     return gravity_torque_from_frames(chain(kin, q).frames, mass)
-
-
-def stylus_jacobian_c(kin: FloatArray, q: FloatArray, reading: FloatArray, tau: FloatArray,
-                      c: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """Stylus-ball centre at the link angles ``q + c tau`` and its analytic Jacobians.
-
-    Args:
-        kin: (N_KIN,) kinematic parameters; q: (N, 6) encoder angles rad; reading (N,) m;
-        tau: (N, 6) N m gravity torques (held fixed: the first-order model); c: (6,)
-        rad/(N m).
-
-    Returns:
-        p: (N, 3) m; j_kin: (N, 3, N_KIN) dp/dkin; j_c: (N, 3, 6) dp/dc in m per
-        rad/(N m), ``(dp/dq_i)(q_link) tau_i``.
-    """
-    p, j_kin, j_q = stylus_jacobian(kin, q + np.asarray(c, dtype=float) * tau, reading)
-    return p, j_kin, j_q * tau[:, None, :]
 
 
 def link_angles(kin: FloatArray, q: FloatArray, mass: MassModel, c: FloatArray,

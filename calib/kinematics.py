@@ -228,6 +228,24 @@ def stylus_jacobian(
     return p, j_kin, j_q
 
 
+def stylus_jacobian_c(kin: FloatArray, q: FloatArray, reading: FloatArray, tau: FloatArray,
+                      c: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Stylus-ball centre at the link angles ``q + c tau`` of the joint compliance model
+    (:mod:`calib.compliance`) and its analytic Jacobians.
+
+    Args:
+        kin: (N_KIN,) kinematic parameters; q: (N, 6) encoder angles rad; reading (N,) m;
+        tau: (N, 6) N m gravity torques (held fixed: the first-order model); c: (6,)
+        rad/(N m).
+
+    Returns:
+        p: (N, 3) m; j_kin: (N, 3, N_KIN) dp/dkin; j_c: (N, 3, 6) dp/dc in m per
+        rad/(N m), ``(dp/dq_i)(q_link) tau_i``.
+    """
+    p, j_kin, j_q = stylus_jacobian(kin, q + np.asarray(c, dtype=float) * tau, reading)
+    return p, j_kin, j_q * tau[:, None, :]
+
+
 def geometric_jacobian(kin: FloatArray, q: FloatArray) -> tuple[FloatArray, FloatArray]:
     """Flange frames and the geometric Jacobian of the flange, for IK.
 

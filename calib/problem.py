@@ -40,7 +40,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from numpy.typing import NDArray
 
-from calib.compliance import gravity_torque, stylus_jacobian_c
+from calib.compliance import gravity_torque
 from calib.errors import DataError, ProblemError
 from calib.gauge import Gauge
 from calib.kinematics import (
@@ -54,6 +54,7 @@ from calib.kinematics import (
     FloatArray,
     stylus,
     stylus_jacobian,
+    stylus_jacobian_c,
     stylus_many,
 )
 from calib.robot import Robot
