@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from calib.compliance import robot_link_angles
 from calib.kinematics import FloatArray, stylus
 from calib.robot import Robot
 
@@ -81,8 +82,11 @@ def position_error(model: Robot, truth: Robot, q: FloatArray,
 def physical_error(model: Robot, q: FloatArray, ball: FloatArray) -> dict[str, float]:
     """PHYSICAL true 3-D stylus error of ``model`` at joint angles q (N, 6) rad against
     the measured stylus-ball centres ``ball`` (N, 3) m there (a tracker, plunger free:
-    the model at reading 0), see :func:`point_error`."""
-    return point_error(stylus(model.kin_vector(), q, np.zeros(q.shape[0])), ball)
+    the model at reading 0), see :func:`point_error`. A model with a mass model and
+    compliance predicts the ball at its static equilibrium
+    (:func:`calib.compliance.robot_link_angles`), where the sagging arm puts it."""
+    return point_error(stylus(model.kin_vector(), robot_link_angles(model, q),
+                              np.zeros(q.shape[0])), ball)
 
 
 def rigid_basis(p: FloatArray) -> FloatArray:

@@ -34,3 +34,28 @@ joint_limits_deg:   # ASSUMED
   - [-180, 180]
   - [-125, 125]
   - [-360, 360]
+# Mass model (ASSUMED, the twin's: an 80 kg-payload arm's link masses, each link's
+# centre of mass halfway along its D-H link, written in the link's own D-H frame i).
+# The indicator's mass is taken as zero (its 20 g plunger is negligible).
+links:
+  - {mass_kg: 300, com_mm: [-124.925, 326.75, 0.0]}
+  - {mass_kg: 180, com_mm: [-450.161, 0.0, 0.0]}
+  - {mass_kg: 120, com_mm: [103.072, 0.0, 0.0]}
+  - {mass_kg: 45, com_mm: [0.0, 515.188, 0.0]}
+  - {mass_kg: 20, com_mm: [0.0, 0.0, 0.0]}
+  - {mass_kg: 8, com_mm: [0.0, 0.0, -100.3]}
+payload: {mass_kg: 0, com_mm: [0, 0, 0]}
+# Joint compliance, q_link = q_encoder + c * tau_gravity, in urad per N m (= 1 / the
+# stiffness in MN m/rad). Held at 0 here: a rigid arm, today's fit. To fit the sag, set
+# estimate: true on joints 2 and 3 (they carry the arm: torques of kN m); the sigma is
+# the prior, about twice an 80 kg-class arm's 0.05-0.1. Joint 1's axis is vertical (no
+# gravity torque) and joints 4-6 see a few N m (under 2 um of sag): leave them held.
+# Not yet the default: on the generated programs c3 is hardly identifiable (posterior
+# about 0.7 of its prior), and on a truth without sag the workspace error grows.
+compliance:
+  - {urad_per_Nm: 0, estimate: false}
+  - {urad_per_Nm: 0, sigma_urad_per_Nm: 0.1, estimate: false}
+  - {urad_per_Nm: 0, sigma_urad_per_Nm: 0.1, estimate: false}
+  - {urad_per_Nm: 0, estimate: false}
+  - {urad_per_Nm: 0, estimate: false}
+  - {urad_per_Nm: 0, estimate: false}
