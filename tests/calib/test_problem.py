@@ -37,12 +37,17 @@ def test_parameter_space_names_units_sigmas_and_mask(jr680: Robot) -> None:
     sp = pb.space
     # kinematics, then three per root face (block_top is tied to the plate: no own ones)
     faces = ("plate", "angle_a", "angle_b")
+    # then the joint compliances c1..c6: the JR680 file has a compliance block, held at 0
+    # with a 0.1 urad/(N m) prior
+    comp = tuple(f"c{i}" for i in range(1, 7))
     assert sp.names == KIN_NAMES + tuple(f"{f}.{x}" for f in faces
-                                         for x in ("tilt_u", "tilt_v", "offset"))
-    assert pb.n_params == N_KIN + 9
+                                         for x in ("tilt_u", "tilt_v", "offset")) + comp
+    assert pb.n_params == N_KIN + 9 + 6
     for i, name in enumerate(sp.names):
         field = name.rstrip("0123456789")
-        if field in ("d", "a", "tool_x", "tool_y", "tool_length"):
+        if field == "c":
+            assert (sp.unit[i], sp.sigma[i]) == ("rad/Nm", pytest.approx(1e-7)), name
+        elif field in ("d", "a", "tool_x", "tool_y", "tool_length"):
             assert (sp.unit[i], sp.sigma[i]) == ("m", 2e-3), name
         elif field in ("theta", "alpha", "beta"):
             assert (sp.unit[i], sp.sigma[i]) == ("rad", 1e-3), name
@@ -55,7 +60,7 @@ def test_parameter_space_names_units_sigmas_and_mask(jr680: Robot) -> None:
     np.testing.assert_array_equal(sp.nominal[:N_KIN], jr680.kin_vector())
     np.testing.assert_array_equal(sp.nominal[N_KIN:], 0.0)
     held = {n for n, f in zip(sp.names, sp.free, strict=True) if not f}
-    assert held == {"d2", "beta1", "beta3", "beta4", "beta5", "beta6"}
+    assert held == {"d2", "beta1", "beta3", "beta4", "beta5", "beta6", *comp}
     assert sp.free_names == tuple(n for n in sp.names if n not in held)
 
 
@@ -136,7 +141,8 @@ def test_residual_is_signed_distance_to_the_face_plane_less_the_ball(jr680: Robo
     rng = np.random.default_rng(5)
     x = pb.space.nominal.copy()
     x[:N_KIN] += rng.normal(0, 1e-3, N_KIN)
-    x[N_KIN:] += rng.normal(0, 1e-3, x.size - N_KIN)
+    n_face = 9                                      # the compliances stay 0: rigid
+    x[N_KIN:N_KIN + n_face] += rng.normal(0, 1e-3, n_face)
     planes = pb.face_planes(x)
     p = pb.stylus_points(x)
     np.testing.assert_array_equal(p, stylus(x[:N_KIN], pb.samples.q, pb.samples.reading))
