@@ -68,6 +68,7 @@ FAST_UNIT = [
     "tests/calib/test_metrics.py",
     "tests/calib/test_metrics_by_hand.py",
     "tests/calib/test_objective.py",
+    "tests/calib/test_objective_contract.py",
     "tests/calib/test_problem.py",
     "tests/calib/test_constraints.py",
     "tests/calib/test_fit.py",
