@@ -215,11 +215,11 @@ def test_predicted_error_by_hand(tmp_path: Path) -> None:
 
 
 # ----------------------------------------------------------------- gradient, posterior
-def _prior_dominated(loss: str) -> tuple[MapObjective, np.ndarray]:
+def _prior_dominated(loss: str) -> tuple[MapObjective, np.ndarray, np.ndarray, np.ndarray]:
     """An objective without constraint rows (their 1-urad scale dominates any gradient)
     and with a noise (10 mm) large enough that the prior term of the gradient is of the
     data term's size (at 3 um the data term is ~1e7 times larger); a non-trivial prior
-    N(w0, L L^T) and a w away from w0."""
+    N(w0, L L^T) and a w away from w0: (objective, w, w0, L)."""
     sc = scenario("plate_block_angles", 1)
     train = part(sc.samples, "train")
     pb = Problem(sc.nominal, gauge("plate_block_angles"),
@@ -228,27 +228,26 @@ def _prior_dominated(loss: str) -> tuple[MapObjective, np.ndarray]:
     rng = np.random.default_rng(3)
     r = ident.rank
     lower = np.tril(rng.normal(0.0, 0.1, (r, r))) + np.eye(r)
+    w0 = rng.normal(0.0, 0.3, r)
     obj = MapObjective(pb, ident, 1e-2, loss=loss, weights=rng.uniform(0.2, 1.0, 40),
-                       prior_w=(rng.normal(0.0, 0.3, r), lower))
-    return obj, rng.normal(0.0, 0.5, r)
+                       prior_w=(w0, lower))
+    return obj, rng.normal(0.0, 0.5, r), w0, lower
 
 
 @pytest.mark.parametrize("loss", ["linear", "cauchy"])
-def test_gradient_with_the_prior_at_nonzero_w(tmp_path: Path, loss: str) -> None:
+def test_gradient_with_the_prior_at_nonzero_w(loss: str) -> None:
     """cost_and_grad is the gradient of cost at a w away from the prior mean, where the
     prior term s_inv^T s_inv (w - w0) is large; the prior rows of F are s_inv (w - w0)
     with s_inv the inverse of the given lower-triangular root (solved by hand)."""
-    obj, w = _prior_dominated(loss)
-    assert obj.s_inv is not None
-    lower = np.linalg.inv(obj.s_inv)
-    prior_rows = np.linalg.solve(np.tril(lower), w - obj.w0)
+    obj, w, w0, lower = _prior_dominated(loss)
+    prior_rows = np.linalg.solve(lower, w - w0)
     np.testing.assert_allclose(obj.fun(w)[-obj.rank:], prior_rows, rtol=1e-10, atol=1e-12)
     value, grad = obj.cost_and_grad(w)
     assert value == pytest.approx(obj.cost(w), rel=1e-12)
     h = 1e-5
     fd = np.array([(obj.cost(w + h * e) - obj.cost(w - h * e)) / (2 * h)
                    for e in np.eye(w.size)])
-    prior_grad = obj.s_inv.T @ prior_rows
+    prior_grad = np.linalg.solve(lower.T, prior_rows)
     assert np.linalg.norm(prior_grad) > 0.1 * np.linalg.norm(grad)
     np.testing.assert_allclose(grad, fd, atol=1e-4 * float(np.linalg.norm(prior_grad)))
 
@@ -347,3 +346,21 @@ def test_non_finite_residuals_stop_the_fit(tmp_path: Path) -> None:
     obj, w = _objective(tmp_path)
     with pytest.raises(FitError, match=r"^LM: residuals became non-finite \(NaN/inf\)"):
         obj.fun(np.full_like(w, np.nan))
+
+
+def test_coordinates_and_the_evaluation_count(tmp_path: Path) -> None:
+    """xs(ws) is the (K, P) stack of x(w) (x = nominal + S B w on the free parameters,
+    written out here), and nfev counts the evaluations of F (the fit reports it)."""
+    obj, _ = _objective(tmp_path)
+    sp = obj.problem.space
+    ws = np.random.default_rng(6).normal(0.0, 1.0, (3, obj.rank))
+    expect = np.tile(sp.nominal, (3, 1))
+    expect[:, sp.free_index] += (ws @ obj.basis.T) * sp.sigma[sp.free_index]
+    xs = obj.xs(ws)
+    assert xs.shape == (3, obj.problem.n_params)
+    np.testing.assert_allclose(xs, expect, rtol=1e-14, atol=1e-15)
+    np.testing.assert_allclose(obj.x(ws[1]), expect[1], rtol=1e-12, atol=1e-15)
+    assert obj.nfev == 0
+    for v in ws:
+        obj.fun(v)
+    assert obj.nfev == 3
