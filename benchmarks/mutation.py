@@ -100,6 +100,12 @@ TESTS: dict[str, list[str]] = {
         "tests/calib/test_constraints.py",
         "tests/calib/test_identifiability.py",
     ],
+    # the shared ending, gate, at-bound report and dispatch, by hand (test_estimators.py
+    # runs every method: add it with --tests to score base.py through the estimators)
+    "calib/estimators/base.py": [
+        "tests/calib/test_estimators_base.py",
+        "tests/calib/test_sckf.py",
+    ],
 }
 FALLBACK_TESTS = [*FAST_UNIT, "tests/calib/test_estimators.py"]
 
