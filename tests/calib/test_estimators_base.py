@@ -8,6 +8,7 @@ dispatch (which loss and noise each method gets, and its error messages)."""
 from __future__ import annotations
 
 import dataclasses
+import time
 from typing import Any
 
 import numpy as np
@@ -155,7 +156,7 @@ def test_finish_without_improvement_and_with_the_end_cost_recorded() -> None:
     obj = ctx.objective
     zero = np.zeros(ctx.rank)
     fit = finish(ctx, "pso", zero, [], [], 1, 1, 0.0, True, "max iterations")
-    assert not fit.converged
+    assert fit.converged is False
     assert fit.message == "no improvement over the start point (max iterations)"
     assert fit.cost_history == [obj.cost(zero)]
     w = _gauss_newton_step(ctx)
@@ -163,6 +164,11 @@ def test_finish_without_improvement_and_with_the_end_cost_recorded() -> None:
     fit = finish(ctx, "de", w, [2 * end, end], [2.0, 1.0], 2, 5, 0.0, True, "ok")
     assert fit.converged and fit.message == "ok"
     assert fit.cost_history == [2 * end, end] and fit.rms_history_mm == [2.0, 1.0]
+    # the start is the history's first cost when there is one (here below the end)
+    t0 = time.perf_counter()
+    fit = finish(ctx, "de", w, [0.5 * end], [1.0], 2, 5, t0, True, "ok")
+    assert fit.converged is False and fit.message.startswith("no improvement")
+    assert 0.0 <= fit.wall_time_s < time.perf_counter() - t0 + 1e-9
     with pytest.raises(FitError, match=r"^ekf: produced non-finite parameters$"):
         finish(ctx, "ekf", np.full(ctx.rank, np.nan), [], [], 0, 0, 0.0, True, "")
 
@@ -204,18 +210,23 @@ def test_at_bound_names_coordinates_on_the_box_or_pushing_out_of_it() -> None:
 
 def test_at_bound_near_band_follows_the_gradient_sign(monkeypatch: pytest.MonkeyPatch
                                                       ) -> None:
-    """With the gradient forced outward (or inward) every near coordinate is (is not)
-    named, whatever its sign."""
+    """With the gradient forced outward every near coordinate is named, whatever its
+    sign; inward (even slightly, 0.5) or flat (0), none is, while one on the box still
+    is. Both bands are closed: a gap of exactly AT_BOUND_TOL (box = TOL, w = 0) is on
+    the box, one of exactly AT_BOUND_NEAR x box (box 20, |w| 19) is near."""
     ctx = _context()
-    box = 4.0
-    w = np.zeros(ctx.rank)
-    w[0], w[1] = box * (1 - 0.5 * AT_BOUND_NEAR), -box * (1 - 0.5 * AT_BOUND_NEAR)
     names = ctx.ident.basis_axes
-    for direction, expect in ((-1.0, [f"w0~{names[0]}", f"w1~{names[1]}"]), (1.0, [])):
-        grad = direction * np.sign(w) + 0.0 * w
+    assert AT_BOUND_NEAR * 20.0 == 1.0
+    box = 20.0
+    w = np.zeros(ctx.rank)
+    w[0], w[1], w[2] = 19.0, -19.0, box
+    for slope, expect in ((-1.0, [0, 1, 2]), (0.5, [2]), (0.0, [2])):
+        grad = slope * np.sign(w)
         monkeypatch.setattr(ctx.objective, "cost_and_grad",
                             lambda v, g=grad: (0.0, g))
-        assert at_bound(ctx, w, box) == expect
+        assert at_bound(ctx, w, box) == [f"w{i}~{names[i]}" for i in expect], slope
+    assert at_bound(ctx, np.zeros(ctx.rank), AT_BOUND_TOL) == [
+        f"w{i}~{names[i]}" for i in range(ctx.rank)]
 
 
 # ----------------------------------------------------------------- dispatch
@@ -256,8 +267,15 @@ def test_fit_dispatch_gives_each_method_its_loss_noise_and_basis(
     estimators.fit(pb, "pso", ident=ident, loss="cauchy")
     ctx, seed, obs = got[-1]
     assert (ctx.loss, ctx.noise, seed, obs) == ("linear", pb.noise, 0, None)
-    with pytest.raises(FitError, match=r"^unknown method 'ga' \(known: .*sckf\+lm"):
+    with pytest.raises(FitError, match=r"^unknown method 'ga' \(known: ") as err:
         estimators.fit(pb, "ga", ident=ident)
+    known = str(err.value).removeprefix("unknown method 'ga' (known: ").removesuffix(")")
+    assert sorted(known.split(", ")) == sorted(METHODS)
+    # without an analysis, fit() makes one of the problem
+    estimators.fit(pb, "pso")
+    assert got[-1][0].ident.rank == ident.rank
+    np.testing.assert_allclose(np.abs(got[-1][0].ident.basis), np.abs(ident.basis),
+                               atol=1e-9)
     with pytest.raises(FitError, match=r"^unknown loss 'l2' \(known: linear, soft_l1, "
                                        r"huber, cauchy\)$"):
         estimators.fit(pb, "lm", ident=ident, loss="l2")
@@ -266,7 +284,7 @@ def test_fit_dispatch_gives_each_method_its_loss_noise_and_basis(
     with pytest.raises(FitError, match=r"^cannot register 'ga': not one of sa, pso, ekf, "
                                        r"de, sckf, lm, sckf\+lm$"):
         register("ga")
-    assert len(got) == 2
+    assert len(got) == 3
 
 
 def test_register_enters_the_estimator_under_its_name(monkeypatch: pytest.MonkeyPatch
