@@ -221,10 +221,14 @@ def test_at_bound_near_band_follows_the_gradient_sign(monkeypatch: pytest.Monkey
     w = np.zeros(ctx.rank)
     w[0], w[1], w[2] = 19.0, -19.0, box
     for slope, expect in ((-1.0, [0, 1, 2]), (0.5, [2]), (0.0, [2])):
-        grad = slope * np.sign(w)
+        grad = np.zeros(ctx.rank) + slope * np.sign(w)   # +0.0 where flat
         monkeypatch.setattr(ctx.objective, "cost_and_grad",
                             lambda v, g=grad: (0.0, g))
         assert at_bound(ctx, w, box) == [f"w{i}~{names[i]}" for i in expect], slope
+    # near only, none on the box: still named when the cost falls outward
+    w[2] = 0.0
+    monkeypatch.setattr(ctx.objective, "cost_and_grad", lambda v: (0.0, -np.sign(v)))
+    assert at_bound(ctx, w, box) == [f"w0~{names[0]}", f"w1~{names[1]}"]
     assert at_bound(ctx, np.zeros(ctx.rank), AT_BOUND_TOL) == [
         f"w{i}~{names[i]}" for i in range(ctx.rank)]
 
