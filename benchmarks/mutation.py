@@ -102,10 +102,7 @@ TESTS: dict[str, list[str]] = {
     ],
     # the shared ending, gate, at-bound report and dispatch, by hand (test_estimators.py
     # runs every method: add it with --tests to score base.py through the estimators)
-    "calib/estimators/base.py": [
-        "tests/calib/test_estimators_base.py",
-        "tests/calib/test_sckf.py",
-    ],
+    "calib/estimators/base.py": ["tests/calib/test_estimators_base.py"],
 }
 FALLBACK_TESTS = [*FAST_UNIT, "tests/calib/test_estimators.py"]
 
