@@ -68,6 +68,7 @@ FAST_UNIT = [
     "tests/calib/test_metrics.py",
     "tests/calib/test_metrics_by_hand.py",
     "tests/calib/test_objective.py",
+    "tests/calib/test_objective_contract.py",
     "tests/calib/test_problem.py",
     "tests/calib/test_constraints.py",
     "tests/calib/test_fit.py",
@@ -99,6 +100,9 @@ TESTS: dict[str, list[str]] = {
         "tests/calib/test_constraints.py",
         "tests/calib/test_identifiability.py",
     ],
+    # the shared ending, gate, at-bound report and dispatch, by hand (test_estimators.py
+    # runs every method: add it with --tests to score base.py through the estimators)
+    "calib/estimators/base.py": ["tests/calib/test_estimators_base.py"],
 }
 FALLBACK_TESTS = [*FAST_UNIT, "tests/calib/test_estimators.py"]
 
