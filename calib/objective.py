@@ -116,14 +116,13 @@ def spd_inverse(h: FloatArray, what: str) -> FloatArray:
 class _Point:
     """The model at one full vector x: touch residuals r (N,) m and their Jacobian
     (N, n_free) over the free parameters (SI), constraint rows c (K,) and theirs
-    (K, n_free); dr/dw (N, rank) m and dc/dw (K, rank)."""
+    (K, n_free); dc/dw (K, rank)."""
 
     x: FloatArray
     r: FloatArray
     jf: FloatArray
     c: FloatArray
     cf: FloatArray
-    a: FloatArray
     cj: FloatArray
 
 
@@ -203,8 +202,7 @@ class MapObjective:
         c, jc = self.problem.constraint_residuals(x)
         b = self.basis
         jf, cf = jac[:, self.idx], jc[:, self.idx]
-        pt = _Point(x=x.copy(), r=r, jf=jf, c=c, cf=cf, a=(jf * self.sig) @ b,
-                    cj=(cf * self.sig) @ b)
+        pt = _Point(x=x.copy(), r=r, jf=jf, c=c, cf=cf, cj=(cf * self.sig) @ b)
         self._point = pt
         return pt
 
