@@ -29,7 +29,7 @@ import numpy as np
 from calib.errors import ProblemError
 from calib.gauge import Gauge
 from calib.identifiability import Identifiability, analyse, consistent
-from calib.ik import solve_touch_ik
+from calib.ik import solve_touch_ik, touch_configurations
 from calib.kinematics import FloatArray
 from calib.objective import MapObjective, spd_inverse
 from calib.problem import Problem
@@ -66,9 +66,14 @@ def candidate_touches(nominal: Robot, gauge: Gauge, per_face: int, rng: np.rando
                       *, tilt_max: float = float(np.radians(40)), margin: float = 0.01,
                       small_face_margin: float = 0.003,
                       preload: tuple[float, float] = (0.0, 0.0),
-                      faces: list[str] | None = None) -> Candidates:
-    """Up to ``per_face`` reachable touches per face (fewer where IK fails); a face
-    smaller than 4 margins uses ``small_face_margin`` (a gauge block's top)."""
+                      faces: list[str] | None = None, configurations: int = 1
+                      ) -> Candidates:
+    """Up to ``per_face`` reachable touch targets per face (fewer where IK fails); a face
+    smaller than 4 margins uses ``small_face_margin`` (a gauge block's top). With
+    ``configurations`` k > 1 each target is a candidate in each of up to k different
+    arm configurations (elbow and wrist variants, :func:`calib.ik.touch_configurations`):
+    the same point, touched with other joint angles, hence other lever arms for every
+    parameter."""
     faces = faces or list(gauge.ids)
     drawn = []
     for fid in faces:
@@ -78,12 +83,18 @@ def candidate_touches(nominal: Robot, gauge: Gauge, per_face: int, rng: np.rando
                                         preload=preload,
                                         margin=small_face_margin if small else margin))
     # one IK batch over every face; then per face the first ``per_face`` reached
-    q_all, reach = solve_touch_ik(nominal, np.concatenate([d[0] for d in drawn]),
-                                  np.concatenate([d[2] for d in drawn], axis=1))
+    target = np.concatenate([d[0] for d in drawn])
+    seeds = np.concatenate([d[2] for d in drawn], axis=1)
+    if configurations > 1:
+        q_k, have = touch_configurations(nominal, target, seeds, configurations)
+    else:
+        q_all, reach = solve_touch_ik(nominal, target, seeds)
+        q_k, have = q_all[:, None], reach[:, None]
     fs, qs = [], []
     for k, fid in enumerate(faces):
         rows = slice(3 * per_face * k, 3 * per_face * (k + 1))
-        q = q_all[rows][reach[rows]][:per_face]
+        first = np.flatnonzero(have[rows, 0])[:per_face]
+        q = q_k[rows][first][have[rows][first]]                    # target-major order
         fs.append(np.full(q.shape[0], fid))
         qs.append(q)
     face_ids = np.concatenate(fs)

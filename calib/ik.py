@@ -99,4 +99,67 @@ def solve_touch_ik(nominal: Robot, target: FloatArray, seeds: FloatArray
     return q, found
 
 
-__all__ = ["IKError", "pose_error", "solve_ik", "solve_touch_ik"]
+def _wrap(q: FloatArray) -> FloatArray:
+    return np.asarray((q + np.pi) % (2 * np.pi) - np.pi)
+
+
+def wrist_flip(q: FloatArray) -> FloatArray:
+    """The other wrist of joint angles (..., 6) rad: q4 + pi, -q5, q6 + pi (the same
+    flange pose on a spherical wrist; an IK seed for it on any other)."""
+    out = np.array(q, dtype=float, copy=True)
+    out[..., 3] = _wrap(out[..., 3] + np.pi)
+    out[..., 4] = -out[..., 4]
+    out[..., 5] = _wrap(out[..., 5] + np.pi)
+    return out
+
+
+def touch_configurations(nominal: Robot, target: FloatArray, seeds: FloatArray,
+                         k: int, distinct: float = float(np.radians(20))
+                         ) -> tuple[FloatArray, np.ndarray]:
+    """Up to ``k`` different arm configurations (M, k, 6) rad per flange pose (M, 4, 4)
+    from K seed sets (K, M, 6), and which exist (M, k) bool: the solution of every seed
+    set and the wrist flip (:func:`wrist_flip`) of each, each within the joint limits
+    and off the wrist singularity, kept in that order when it differs from every kept
+    one of its pose by more than ``distinct`` rad in some joint (elbow and wrist
+    variants of one touch). Slot 0 is :func:`solve_touch_ik`'s answer where it has one.
+    q1 of every seed is the azimuth of the target, as there."""
+    m = target.shape[0]
+    seeds = np.array(seeds, dtype=float, copy=True)
+    seeds[..., 0] = np.arctan2(target[:, 1, 3], target[:, 0, 3])
+    kin = nominal.kin_vector()
+    out = np.zeros((m, k, 6))
+    have = np.zeros((m, k), dtype=bool)
+    count = np.zeros(m, dtype=int)
+
+    def offer(q: FloatArray, ok: np.ndarray, rows: np.ndarray) -> None:
+        q = _wrap(q)
+        ok = ok & nominal.within_limits(q) & (np.abs(np.sin(q[:, 4])) > WRIST_SINGULAR)
+        for i in np.flatnonzero(ok):
+            r = rows[i]
+            c = count[r]
+            if c >= k:
+                continue
+            d = np.abs(_wrap(out[r, :c] - q[i])).max(axis=1) if c else np.array([np.inf])
+            if np.all(d > distinct):
+                out[r, c], have[r, c] = q[i], True
+                count[r] += 1
+
+    rows = np.arange(m)
+    solved = []
+    for s in range(seeds.shape[0]):
+        todo = rows[count < k]
+        if todo.size == 0:
+            break
+        q, ok = solve_ik(kin, target[todo], seeds[s, todo])
+        offer(q, ok, todo)
+        solved.append((todo, q, ok))
+    for todo, q, ok in solved:
+        more = ok & (count[todo] < k)
+        if np.any(more):
+            qf, okf = solve_ik(kin, target[todo[more]], wrist_flip(q[more]))
+            offer(qf, okf, todo[more])
+    return out, have
+
+
+__all__ = ["IKError", "pose_error", "solve_ik", "solve_touch_ik", "touch_configurations",
+           "wrist_flip"]

@@ -43,10 +43,10 @@ from calib.errors import ConfigError, ProblemError
 from calib.fit import require_touches, screening_budget, training_share
 from calib.gauge import Gauge, unknown_face
 from calib.identifiability import analyse
-from calib.ik import solve_touch_ik
+from calib.ik import solve_ik, solve_touch_ik
 from calib.io import load_yaml_mapping, read_text, validate
 from calib.kinematics import FloatArray, flange, stylus
-from calib.poses import lift, standoff
+from calib.poses import AccuracyWorkspace, lift, standoff
 from calib.problem import Problem
 from calib.robot import PRELOAD_WINDOW, Robot
 from calib.samples import Samples
@@ -59,6 +59,9 @@ LIFT = 0.12
 TRAVEL_CLEARANCE = 0.015
 APPROACH_CLEARANCE = 0.005
 DESIGNS = ("aligned", "D", "random")
+#: where the 'aligned' design predicts the error it minimises: over the rig's accuracy
+#: workspace (default) or at the candidate touch poses themselves
+DESIGN_AT = ("workspace", "touches")
 
 
 @dataclass(frozen=True)
@@ -118,6 +121,21 @@ def _poses(nominal: Robot, gauge: Gauge, face: np.ndarray, q: FloatArray) -> _Po
         m = face == fid
         li[m] = lift(nominal, q[m], gauge.faces[gauge.index(str(fid))].normal, LIFT)
     return _Poses(q, so, end, li)
+
+
+def _reachable(nominal: Robot, gauge: Gauge, face: np.ndarray, q: FloatArray) -> np.ndarray:
+    """Which touches (N,) have their stand-off, end and lift poses by IK (what
+    :func:`_poses` raises for otherwise), as :func:`calib.poses.standoff` and
+    :func:`calib.poses.lift` solve them."""
+    kin = nominal.kin_vector()
+    t = flange(kin, q)
+    normal = np.array([gauge.faces[gauge.index(str(f))].normal for f in face]).reshape(-1, 3)
+    ok = np.ones(q.shape[0], dtype=bool)
+    for shift in (-STANDOFF * t[:, :3, 2], OVERTRAVEL * t[:, :3, 2], LIFT * normal):
+        target = t.copy()
+        target[:, :3, 3] += shift
+        ok &= solve_ik(kin, target, q)[1]
+    return ok
 
 
 def feasible(nominal: Robot, gauge: Gauge, face: np.ndarray, q: FloatArray,
@@ -218,24 +236,39 @@ def generate_program(nominal: Robot, gauge: Gauge, n_touches: int, seed: int = 0
                      tilt_max_deg: float = 40.0, per_face: int = 150, noise: float = 2e-6,
                      window: tuple[float, float] = PRELOAD_WINDOW,
                      progress: Callable[[str], None] | None = None,
-                     workspace: Workspace | None = None) -> Program:
-    """A program of up to ``n_touches`` feasible touches (see the module docstring)."""
+                     workspace: Workspace | None = None,
+                     accuracy: AccuracyWorkspace | None = None,
+                     design_at: str = "workspace", configurations: int = 3) -> Program:
+    """A program of up to ``n_touches`` feasible touches (see the module docstring).
+
+    The 'aligned' design minimises the predicted aligned 3-D error after calibration
+    over ``accuracy`` (the rig's ``accuracy_workspace:``; default
+    :class:`calib.poses.AccuracyWorkspace`) with ``design_at="workspace"``, or at the
+    feasible candidate touch poses with ``design_at="touches"``."""
     if design not in DESIGNS:
         raise ConfigError(f"program design must be one of {', '.join(DESIGNS)}, got "
                           f"'{design}'")
+    if design_at not in DESIGN_AT:
+        raise ConfigError(f"program design_at must be one of {', '.join(DESIGN_AT)}, got "
+                          f"'{design_at}'")
     say = progress or (lambda _msg: None)
     rng = np.random.default_rng(seed)
     say(f"planning candidates on the nominal model ({per_face} per face)")
     # touch poses where the nominal ball just meets the face (reading 0); the approach
     # line runs from the stand-off through them
     cand = candidate_touches(nominal, gauge, per_face, rng, tilt_max=np.radians(tilt_max_deg),
-                             faces=faces)
+                             faces=faces, configurations=configurations)
     boxes = fixture_boxes(gauge)
-    ok, poses, reasons = feasible(nominal, gauge, cand.face, cand.q, boxes, workspace)
-    idx = np.flatnonzero(ok)
+    # a wide candidate set reaches poses whose stand-off or lift IK does not converge
+    # (near a joint limit or the wrist singularity): those are no candidates
+    reach = np.flatnonzero(_reachable(nominal, gauge, cand.face, cand.q))
+    ok, poses, reasons = feasible(nominal, gauge, cand.face[reach], cand.q[reach], boxes,
+                                  workspace)
+    reasons = {"stand-off or lift pose unreachable": len(cand) - reach.size, **reasons}
+    idx = reach[ok]
     say(f"{idx.size} of {len(cand)} candidates feasible")
     feas = cand.subset(idx)
-    pz = _Poses(poses.q[idx], poses.so[idx], poses.end[idx], poses.li[idx])
+    pz = _Poses(poses.q[ok], poses.so[ok], poses.end[ok], poses.li[ok])
     preload = rng.uniform(window[0] + 0.0005, window[1] - 0.0005, idx.size)
     # the design sees the touches as they will be measured: at the preload
     feas = Candidates(feas.face, standoff(nominal, feas.q, -preload), preload)
@@ -244,12 +277,27 @@ def generate_program(nominal: Robot, gauge: Gauge, n_touches: int, seed: int = 0
     else:
         say(f"choosing {n_touches} touches ({design}-optimal design)")
         prob = Problem(nominal, gauge, _empty(), noise=noise)
-        picks = np.array(greedy_design(prob, feas, n_touches, criterion=design).picks, dtype=int)
+        eval_q = None
+        if design == "aligned" and design_at == "workspace":
+            eval_q = design_poses(nominal, gauge, accuracy, boxes)
+        picks = np.array(greedy_design(prob, feas, n_touches, criterion=design,
+                                       eval_q=eval_q).picks, dtype=int)
     sub = _Poses(pz.q[picks], pz.so[picks], pz.end[picks], pz.li[picks])
     touches, blocked = assemble(nominal, gauge, feas.face[picks], sub, preload[picks],
                                 boxes=boxes)
     reasons["transit blocked"] = blocked
     return Program(touches, f"generated ({design}, seed {seed})", reasons, len(cand))
+
+
+def design_poses(nominal: Robot, gauge: Gauge, accuracy: AccuracyWorkspace | None,
+                 boxes: list[Box] | None = None) -> FloatArray:
+    """The accuracy workspace's poses (E, 6) rad on the nominal model (default
+    :class:`calib.poses.AccuracyWorkspace`); a ConfigError when the box yields too few."""
+    accuracy = accuracy if accuracy is not None else AccuracyWorkspace()
+    try:
+        return accuracy.poses(nominal, boxes if boxes is not None else fixture_boxes(gauge))
+    except ValueError as err:
+        raise ConfigError(f"accuracy_workspace ({accuracy.describe()}): {err}") from err
 
 
 def _empty() -> Samples:

@@ -47,6 +47,7 @@ from calib.errors import ConfigError, DataError
 from calib.fit import held_out_count
 from calib.gauge import Gauge
 from calib.io import read_text
+from calib.poses import AccuracyWorkspace
 from calib.robot import Robot
 from calib.samples import Samples
 from rig.config import RigConfig
@@ -290,7 +291,8 @@ class Plan:
 def plan(nominal: Robot, gauge: Gauge, *, program_path: str | Path | None = None,
          stored: str | None = None, touches: int = 80, design: str = "aligned",
          seed: int = 1, force: bool = False, console: Console | None = None,
-         workspace: Workspace | None = None) -> Plan:
+         workspace: Workspace | None = None, accuracy: AccuracyWorkspace | None = None,
+         design_at: str = "workspace") -> Plan:
     """Load, generate or restore a program and check it (see the module docstring)."""
     console = console or Console(highlight=False)
     if stored is not None:
@@ -300,7 +302,8 @@ def plan(nominal: Robot, gauge: Gauge, *, program_path: str | Path | None = None
     else:
         with console.status("planning the program on the nominal model") as status:
             gen = generate_program(nominal, gauge, touches, seed=seed, design=design,
-                                   progress=status.update, workspace=workspace)
+                                   progress=status.update, workspace=workspace,
+                                   accuracy=accuracy, design_at=design_at)
         rejected = ", ".join(f"{k} {v}" for k, v in gen.dropped.items() if v) or "none"
         console.print(f"program: {gen.source}: {len(gen)} touches from "
                       f"{gen.n_candidates} candidates (rejected: {rejected})")

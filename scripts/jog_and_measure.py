@@ -88,6 +88,9 @@ def main(argv: list[str]) -> int:
     ap.add_argument("--design", default="aligned", choices=["aligned", "D", "random"],
                     help="how a generated program chooses its touches (default aligned: "
                     "the predicted 3-D error)")
+    ap.add_argument("--design-at", default="workspace", choices=["workspace", "touches"],
+                    help="where the 'aligned' design predicts the error it minimises: over "
+                    "the rig's accuracy_workspace (default) or at the touch poses")
     ap.add_argument("--seed", type=seed_type, default=1,
                     help="seed of a generated program and the split (a whole number >= 0)")
     ap.add_argument("--manual", action="store_true", help="keyboard jog mode")
@@ -130,7 +133,8 @@ def main(argv: list[str]) -> int:
                     return _manual(args, rig, nominal, gauge, held, stored)
                 p = plan(nominal, gauge, program_path=args.program, stored=stored,
                          touches=args.touches, design=args.design, seed=seed,
-                         force=args.force, workspace=rig.workspace, console=console)
+                         force=args.force, workspace=rig.workspace, console=console,
+                         accuracy=rig.accuracy, design_at=args.design_at)
                 if p.refused:
                     return 2
                 held.make_room()   # --overwrite: the old files go aside only now

@@ -65,6 +65,9 @@ def main(argv: list[str]) -> int:
                     "to identify the model)")
     ap.add_argument("--design", default="aligned", choices=["aligned", "D", "random"],
                     help="how touches are chosen from the feasible candidates")
+    ap.add_argument("--design-at", default="workspace", choices=["workspace", "touches"],
+                    help="where the 'aligned' design predicts the error it minimises: over "
+                    "the rig's accuracy_workspace (default) or at the touch poses")
     ap.add_argument("--seed", type=seed_type, default=1,
                     help="seed of the program and the split (a whole number >= 0)")
     ap.add_argument("--rig", default=DEFAULT_RIG)
@@ -107,7 +110,8 @@ def _job(args: argparse.Namespace, out: Path, held: Held, again: str) -> int:
     console.print("[bold]dialcal main job[/bold]: a session on the twin, then the "
                   "calibration")
     p = plan(nominal, gauge, stored=stored, touches=args.touches, design=args.design,
-             seed=seed, force=args.force, workspace=rig.workspace, console=console)
+             seed=seed, force=args.force, workspace=rig.workspace, console=console,
+             accuracy=rig.accuracy, design_at=args.design_at)
     if p.refused:
         return 2
     held.make_room()   # --overwrite: the old files go aside only now
