@@ -35,7 +35,7 @@ from calib.objective import MapObjective, spd_inverse
 from calib.problem import Problem
 from calib.robot import Robot
 from calib.samples import Samples
-from calib.targets import draw_touch_targets
+from calib.targets import TargetError, draw_touch_targets
 
 CRITERIA = ("aligned", "D")
 
@@ -74,6 +74,9 @@ def candidate_touches(nominal: Robot, gauge: Gauge, per_face: int, rng: np.rando
     arm configurations (elbow and wrist variants, :func:`calib.ik.touch_configurations`):
     the same point, touched with other joint angles, hence other lever arms for every
     parameter."""
+    if configurations < 1:
+        raise TargetError(f"candidate touches: expected configurations >= 1, got "
+                          f"{configurations}")
     faces = faces or list(gauge.ids)
     drawn = []
     for fid in faces:
@@ -224,6 +227,9 @@ class ProgramCheck:
     noise_mm: float
     n_touches: int
     missing: tuple[str, ...]
+    #: predicted aligned RMS error (mm) over the evaluation poses given (the accuracy
+    #: workspace), None without them
+    predicted_workspace_mm: float | None = None
 
     def lines(self) -> list[str]:
         """Human-readable summary (units in the text)."""
@@ -236,16 +242,22 @@ class ProgramCheck:
         out.append(f"predicted 3-D error at the touch poses after calibration: "
                    f"{self.predicted_aligned_mm:.4f} mm RMS after the best rigid alignment "
                    f"(noise {self.noise_mm * 1e3:.1f} um per touch; geometric errors only)")
+        if self.predicted_workspace_mm is not None:
+            out.append(f"predicted 3-D error over the accuracy workspace after calibration: "
+                       f"{self.predicted_workspace_mm:.4f} mm RMS after the best rigid "
+                       "alignment (geometric errors only)")
         if self.missing:
             out.append("LOST compared with the whole candidate set: " + "; ".join(self.missing))
         return out
 
 
-def check_program(problem: Problem, samples: Samples, reference: Identifiability | None = None
-                  ) -> ProgramCheck:
+def check_program(problem: Problem, samples: Samples, reference: Identifiability | None = None,
+                  eval_q: FloatArray | None = None) -> ProgramCheck:
     """Identifiability of ``samples`` (planned touches) in ``problem``'s space and the
-    predicted error of the fit at those poses. ``reference`` (e.g. the analysis of the
-    whole candidate set) names what the program loses against it."""
+    predicted error of the fit at those poses, and with ``eval_q`` (E, 6) rad at those
+    poses (reading 0: the accuracy workspace, what the 'aligned' design minimises).
+    ``reference`` (e.g. the analysis of the whole candidate set) names what the program
+    loses against it."""
     prob = problem.with_samples(samples)
     x0 = prob.space.nominal
     ident = analyse(prob, x0)
@@ -254,6 +266,7 @@ def check_program(problem: Problem, samples: Samples, reference: Identifiability
     e = samples.q.shape[0]
     pred = obj.predicted_error(cov, samples.q, samples.reading)
     aligned, raw = pred["aligned_rms_mm"], pred["raw_rms_mm"]
+    ws = None if eval_q is None else obj.predicted_error(cov, eval_q)["aligned_rms_mm"]
     missing: tuple[str, ...] = ()
     if reference is not None and e < reference.rank:
         missing = (f"{e} touches cannot identify the {reference.rank} parameters the gauge "
@@ -262,4 +275,4 @@ def check_program(problem: Problem, samples: Samples, reference: Identifiability
         ref = set(reference.combinations)
         missing = tuple(c for c in ident.combinations if c not in ref) or (
             f"rank {ident.rank} < {reference.rank}",)
-    return ProgramCheck(ident, aligned, raw, problem.noise * 1e3, e, missing)
+    return ProgramCheck(ident, aligned, raw, problem.noise * 1e3, e, missing, ws)

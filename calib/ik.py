@@ -103,12 +103,13 @@ def _wrap(q: FloatArray) -> FloatArray:
     return np.asarray((q + np.pi) % (2 * np.pi) - np.pi)
 
 
-def wrist_flip(q: FloatArray) -> FloatArray:
-    """The other wrist of joint angles (..., 6) rad: q4 + pi, -q5, q6 + pi (the same
-    flange pose on a spherical wrist; an IK seed for it on any other)."""
+def wrist_flip(q: FloatArray, theta5: float = 0.0) -> FloatArray:
+    """The other wrist of joint angles (..., 6) rad: q4 + pi, -q5 - 2 theta5 (the joint
+    angle theta5 + q5 of D-H offset ``theta5`` rad negated), q6 + pi; the same flange
+    pose on a spherical wrist, an IK seed for it on any other."""
     out = np.array(q, dtype=float, copy=True)
     out[..., 3] = _wrap(out[..., 3] + np.pi)
-    out[..., 4] = -out[..., 4]
+    out[..., 4] = _wrap(-out[..., 4] - 2.0 * theta5)
     out[..., 5] = _wrap(out[..., 5] + np.pi)
     return out
 
@@ -121,12 +122,14 @@ def touch_configurations(nominal: Robot, target: FloatArray, seeds: FloatArray,
     set and the wrist flip (:func:`wrist_flip`) of each, each within the joint limits
     and off the wrist singularity, kept in that order when it differs from every kept
     one of its pose by more than ``distinct`` rad in some joint (elbow and wrist
-    variants of one touch). Slot 0 is :func:`solve_touch_ik`'s answer where it has one.
+    variants of one touch). Slot 0 is :func:`solve_touch_ik`'s answer where it has one
+    (elsewhere a wrist flip may still find one: of a seed's solution outside the limits).
     q1 of every seed is the azimuth of the target, as there."""
     m = target.shape[0]
     seeds = np.array(seeds, dtype=float, copy=True)
     seeds[..., 0] = np.arctan2(target[:, 1, 3], target[:, 0, 3])
     kin = nominal.kin_vector()
+    theta5 = float(nominal.dh[4, 0])
     out = np.zeros((m, k, 6))
     have = np.zeros((m, k), dtype=bool)
     count = np.zeros(m, dtype=int)
@@ -156,7 +159,7 @@ def touch_configurations(nominal: Robot, target: FloatArray, seeds: FloatArray,
     for todo, q, ok in solved:
         more = ok & (count[todo] < k)
         if np.any(more):
-            qf, okf = solve_ik(kin, target[todo[more]], wrist_flip(q[more]))
+            qf, okf = solve_ik(kin, target[todo[more]], wrist_flip(q[more], theta5))
             offer(qf, okf, todo[more])
     return out, have
 

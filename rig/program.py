@@ -315,8 +315,10 @@ def reference_candidates(nominal: Robot, gauge: Gauge, seed: int = 0, per_face: 
 
 
 def program_check(nominal: Robot, gauge: Gauge, program: Program, *, noise: float = 2e-6,
-                  reference: Candidates | None = None, seed: int = 1) -> ProgramCheck:
-    """Identifiability and predicted accuracy of a program; with ``reference``, what it
+                  reference: Candidates | None = None, seed: int = 1,
+                  workspace_q: FloatArray | None = None) -> ProgramCheck:
+    """Identifiability and predicted accuracy of a program (with ``workspace_q`` (E, 6)
+    rad also over those poses: the accuracy workspace); with ``reference``, what it
     cannot identify that the reference set can.
 
     Also what the fit will do with it: the session export holds out
@@ -330,7 +332,7 @@ def program_check(nominal: Robot, gauge: Gauge, program: Program, *, noise: floa
     if reference is not None and len(reference):
         ref = analyse(prob.with_samples(reference.samples()))
     samples = program.samples()
-    check = check_program(prob, samples, ref)
+    check = check_program(prob, samples, ref, eval_q=workspace_q)
     n = len(samples)
     train = samples.subset(training_share(n, seed))
     # gross-error screening may then reject up to its budget of the training touches:

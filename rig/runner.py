@@ -54,6 +54,7 @@ from rig.config import RigConfig
 from rig.devices import rig_devices
 from rig.program import (
     Program,
+    design_poses,
     generate_program,
     load_program,
     program_check,
@@ -313,7 +314,8 @@ def plan(nominal: Robot, gauge: Gauge, *, program_path: str | Path | None = None
                            workspace=workspace, what=what)
     program.source = source
     check = program_check(nominal, gauge, program,
-                          reference=reference_candidates(nominal, gauge, seed), seed=seed)
+                          reference=reference_candidates(nominal, gauge, seed), seed=seed,
+                          workspace_q=design_poses(nominal, gauge, accuracy))
     lines = check.lines()
     for line in lines:
         console.print("  " + line)

@@ -1,0 +1,161 @@
+"""Issue 12 item 7: the touch program is designed for the accuracy WORKSPACE (the rig's
+``accuracy_workspace:``), not only for the touch poses, from candidates that vary the
+arm configuration (the same point reached with other elbow and wrist angles).
+
+Measured on the main job's set-up (twin rig, 80 touches, program seeds 1-3; the
+numbers are the predicted aligned RMS error over the rig's 200 workspace poses, noise
+2 um, geometric errors only), designed at the touch poses -> over the workspace from the
+same candidates: see :func:`test_workspace_design_predicts_a_lower_workspace_error`.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+import yaml
+from rich.console import Console
+
+from calib.clearance import fixture_boxes
+from calib.errors import ConfigError
+from calib.gauge import load_gauge
+from calib.ik import solve_touch_ik, touch_configurations
+from calib.kinematics import flange
+from calib.poses import AccuracyWorkspace, poses_in_box
+from calib.robot import Robot, load_robot
+from calib.targets import TargetError, draw_touch_targets
+from rig.config import load_rig
+from rig.program import Program, design_poses, generate_program, program_check
+from rig.runner import plan
+from tests.conftest import GAUGES, ROBOT, ROOT
+
+TWIN_RIG = ROOT / "configs" / "rigs" / "twin.yaml"
+
+
+def _setup() -> tuple[Robot, Any]:
+    return load_robot(ROBOT), load_gauge(GAUGES / "plate_block_angles.yaml")
+
+
+def _predicted_ws(nominal: Robot, gauge: Any, program: Program, ws: np.ndarray) -> float:
+    """The predicted aligned RMS error (mm) over ``ws`` of the fit of ``program``: what
+    :meth:`calib.objective.MapObjective.predicted_error` gives at those poses."""
+    check = program_check(nominal, gauge, program, workspace_q=ws)
+    assert check.predicted_workspace_mm is not None
+    return check.predicted_workspace_mm
+
+
+def _rig(tmp: Path, edit: Any) -> Path:
+    data = yaml.safe_load(TWIN_RIG.read_text())
+    for key in ("robot", "gauge", "profile"):
+        data["twin"][key] = str(ROOT / data["twin"][key])
+    edit(data)
+    path = tmp / "rig.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+def test_touch_configurations_reach_one_pose_with_different_arms(jr680: Robot) -> None:
+    """Every configuration of a target puts the flange on that target (FK to 1e-9), the
+    configurations of one target differ by more than 20 deg in some joint, slot 0 is
+    :func:`calib.ik.solve_touch_ik`'s answer where it has one, and on the plate a
+    third of the targets have a second arm (measured 21 of 60: the wrist flip, where
+    -q5 - 180 deg stays within q5's +-125 deg; the elbow-down arm lies beyond q3's
+    -90 deg limit for every touch of this gauge)."""
+    g = load_gauge(GAUGES / "plate_block_angles.yaml")
+    target, _, seeds = draw_touch_targets(jr680, g, "plate", 60, np.random.default_rng(3))
+    q, have = touch_configurations(jr680, target, seeds, 3)
+    q1, ok1 = solve_touch_ik(jr680, target, seeds)
+    assert np.all(have[ok1, 0])      # (a flip may also rescue a seed outside the limits)
+    np.testing.assert_allclose(q[ok1, 0], q1[ok1], atol=1e-12)
+    t = flange(jr680.kin_vector(), q[have])
+    rows = np.nonzero(have)[0]
+    np.testing.assert_allclose(t[:, :3, 3], target[rows, :3, 3], atol=1e-9)
+    np.testing.assert_allclose(t[:, :3, :3], target[rows, :3, :3], atol=1e-9)
+    assert np.all(jr680.within_limits(q[have]))
+    for r in range(len(target)):
+        qs = q[r, have[r]]
+        for a in range(len(qs)):
+            for b in range(a):
+                d = np.abs((qs[a] - qs[b] + np.pi) % (2 * np.pi) - np.pi).max()
+                assert d > np.radians(20)
+    assert np.sum(have.sum(axis=1) >= 2) >= 15, have.sum(axis=1)
+
+
+def test_workspace_design_predicts_a_lower_workspace_error() -> None:
+    """On the same candidates (the same seed draws them identically), the design for
+    the rig's workspace predicts a lower workspace error than the design at the touch
+    poses. Measured (configurations 3) 0.1008 / 0.0999 / 0.0957 mm against 0.14-0.15
+    mm for seeds 1-3 (printed); asserted <= 0.85x on seed 1. It gives up some of the
+    error at the touch poses for it (not asserted)."""
+    nominal, gauge = _setup()
+    rig = load_rig(TWIN_RIG)
+    ws = design_poses(nominal, gauge, rig.accuracy)
+    assert ws.shape == (200, 6)
+    at_ws = generate_program(nominal, gauge, 80, seed=1, accuracy=rig.accuracy)
+    at_touch = generate_program(nominal, gauge, 80, seed=1, accuracy=rig.accuracy,
+                                design_at="touches")
+    assert at_ws.n_candidates == at_touch.n_candidates
+    e_ws, e_touch = (_predicted_ws(nominal, gauge, p, ws) for p in (at_ws, at_touch))
+    print(f"predicted workspace error: designed for the workspace {e_ws:.4f} mm, at the "
+          f"touch poses {e_touch:.4f} mm")
+    assert e_ws <= 0.85 * e_touch
+
+
+def test_the_design_evaluates_the_rigs_own_workspace(tmp_path: Path) -> None:
+    """A rig whose ``accuracy_workspace:`` is a list of joint configurations (here 40
+    poses with the stylus far out and low, x 1.8-2.2 m, z 0.7-1.0 m) gets another
+    program than the default workspace, one that predicts a lower error at those poses
+    than the program designed for the default box (measured 0.0123 against 0.0161 mm,
+    0.77x; seed 1: 0.0130 / 0.0164; asserted <= 0.9x); the plan prints that figure."""
+    nominal, gauge = _setup()
+    q = poses_in_box(nominal, np.array([1.8, -0.3, 0.7]), np.array([2.2, 0.3, 1.0]), 40,
+                     fixture_boxes(gauge), seed=4)
+    path = _rig(tmp_path, lambda d: d.update(accuracy_workspace={
+        "joints_deg": [[float(v) for v in row] for row in np.degrees(q)]}))
+    rig = load_rig(path)
+    assert rig.accuracy.joints is not None
+    np.testing.assert_allclose(design_poses(nominal, gauge, rig.accuracy), q, atol=1e-12)
+    own = generate_program(nominal, gauge, 80, seed=2, accuracy=rig.accuracy)
+    default = generate_program(nominal, gauge, 80, seed=2)
+    picked = [{tuple(np.round(t.q_touch, 9)) for t in p} for p in (own, default)]
+    assert picked[0] != picked[1]
+    e_own, e_default = (_predicted_ws(nominal, gauge, p, q) for p in (own, default))
+    print(f"predicted error at the rig's 40 poses: {e_own:.4f} mm (designed for them), "
+          f"{e_default:.4f} mm (designed for the default box)")
+    assert e_own <= 0.9 * e_default
+    log = tmp_path / "plan.txt"
+    with open(log, "w") as fh:
+        p = plan(nominal, gauge, touches=80, seed=2, accuracy=rig.accuracy,
+                 console=Console(file=fh, width=200))
+    assert not p.refused
+    text = log.read_text()
+    assert "over the accuracy workspace after calibration: " in text
+    assert f"{_predicted_ws(nominal, gauge, p.program, q):.4f} mm" in text
+
+
+def test_planning_errors_stay_clear(tmp_path: Path) -> None:
+    """A bad design_at, a configuration count below 1 and a workspace box the arm
+    cannot reach are one-line errors naming what was expected; the main job refuses a
+    bad --design-at with exit status 2 and one line on stderr."""
+    nominal, gauge = _setup()
+    with pytest.raises(ConfigError, match="design_at must be one of workspace, touches, "
+                                          "got 'fixture'"):
+        generate_program(nominal, gauge, 10, design_at="fixture")
+    with pytest.raises(TargetError, match="expected configurations >= 1, got 0"):
+        generate_program(nominal, gauge, 10, configurations=0)
+    far = AccuracyWorkspace(lo=np.array([5.0, 5.0, 5.0]), hi=np.array([6.0, 6.0, 6.0]), n=5)
+    with pytest.raises(ConfigError, match=r"^accuracy_workspace \(5 random poses .*\): only "
+                                          r"0 of 5 workspace poses found") as err:
+        generate_program(nominal, gauge, 10, per_face=10, accuracy=far)
+    assert "\n" not in str(err.value)
+    out = subprocess.run([sys.executable, str(ROOT / "scripts" / "simulate_session.py"),
+                          "--design-at", "fixture", "--out", str(tmp_path / "o")],
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 2
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1 and "--design-at" in lines[0] and "workspace" in lines[0], lines
+    assert not (tmp_path / "o").exists()
