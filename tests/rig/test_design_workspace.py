@@ -10,6 +10,8 @@ same candidates: see :func:`test_workspace_design_predicts_a_lower_workspace_err
 
 from __future__ import annotations
 
+import importlib.util
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -17,7 +19,6 @@ from typing import Any
 
 import numpy as np
 import pytest
-import yaml
 from rich.console import Console
 
 from calib.clearance import fixture_boxes
@@ -32,6 +33,7 @@ from rig.config import load_rig
 from rig.program import Program, design_poses, generate_program, program_check
 from rig.runner import plan
 from tests.conftest import GAUGES, ROBOT, ROOT
+from tests.rig.test_bad_config import _rig
 
 TWIN_RIG = ROOT / "configs" / "rigs" / "twin.yaml"
 
@@ -46,16 +48,6 @@ def _predicted_ws(nominal: Robot, gauge: Any, program: Program, ws: np.ndarray) 
     check = program_check(nominal, gauge, program, workspace_q=ws)
     assert check.predicted_workspace_mm is not None
     return check.predicted_workspace_mm
-
-
-def _rig(tmp: Path, edit: Any) -> Path:
-    data = yaml.safe_load(TWIN_RIG.read_text())
-    for key in ("robot", "gauge", "profile"):
-        data["twin"][key] = str(ROOT / data["twin"][key])
-    edit(data)
-    path = tmp / "rig.yaml"
-    path.write_text(yaml.safe_dump(data))
-    return path
 
 
 def test_touch_configurations_reach_one_pose_with_different_arms(jr680: Robot) -> None:
@@ -159,3 +151,34 @@ def test_planning_errors_stay_clear(tmp_path: Path) -> None:
     lines = out.stderr.strip().splitlines()
     assert len(lines) == 1 and "--design-at" in lines[0] and "workspace" in lines[0], lines
     assert not (tmp_path / "o").exists()
+
+
+_spec = importlib.util.spec_from_file_location("simulate_session",
+                                               ROOT / "scripts" / "simulate_session.py")
+assert _spec is not None and _spec.loader is not None
+_job = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(_job)
+
+
+def test_the_twin_agrees_in_direction_on_the_main_job(tmp_path: Path) -> None:
+    """The main job itself (twin rig, default profile, 80 touches, seed 1), once designed
+    over the workspace and once at the touch poses from the same candidates: the twin's
+    PHYSICAL workspace error (tracker, aligned RMS) of the main job's method (SCKF+LM)
+    agrees in direction with the prediction. Measured 0.213 mm against 0.286 mm
+    (0.745x; max 0.461 against 0.754 mm); asserted <= 0.9x. The direction is not a
+    law: the geometric model cannot represent the twin's joint compliance, which
+    dominates the physical error, and the plain LM fit of the same sessions measured
+    0.225 against 0.153 mm (the other way round); over seeds 1-5 see the report of
+    benchmarks/design_study.py."""
+    ws: dict[str, float] = {}
+    for at in ("workspace", "touches"):
+        out = tmp_path / at
+        assert _job.main(["--touches", "80", "--seed", "1", "--design-at", at,
+                          "--out", str(out)]) == 0
+        report = json.loads((out / "report.json").read_text())
+        m = report["methods"]["sckf+lm"]
+        assert str(m["true_error_against"]).startswith("physical")
+        ws[at] = m["true_error"]["workspace"]["after"]["aligned_rms_mm"]
+    print(f"physical workspace error (SCKF+LM): designed for the workspace "
+          f"{ws['workspace']:.4f} mm, at the touch poses {ws['touches']:.4f} mm")
+    assert ws["workspace"] <= 0.9 * ws["touches"]
