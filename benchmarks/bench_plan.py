@@ -90,7 +90,8 @@ def _old_candidates(nominal: Robot, gauge: Gauge, per_face: int, rng: np.random.
                     *, tilt_max: float = float(np.radians(40)), margin: float = 0.01,
                     small_face_margin: float = 0.003,
                     preload: tuple[float, float] = (0.0, 0.0),
-                    faces: list[str] | None = None) -> Candidates:
+                    faces: list[str] | None = None, configurations: int = 1
+                    ) -> Candidates:
     """Candidates one face (one IK batch) at a time, the same draws."""
     fs, qs = [], []
     for fid in faces or list(gauge.ids):
@@ -183,12 +184,19 @@ def main(argv: list[str] | None = None) -> int:
 
     def run() -> program.Program:
         return program.generate_program(nominal, gauge, args.touches, seed=args.seed,
-                                        workspace=rig.workspace)
+                                        workspace=rig.workspace, accuracy=rig.accuracy)
+
+    def at_touches() -> program.Program:
+        """The design before issue 12 item 7: at the touch poses, one arm per target."""
+        return program.generate_program(nominal, gauge, args.touches, seed=args.seed,
+                                        workspace=rig.workspace, design_at="touches",
+                                        configurations=1)
 
     def whole() -> program.Program:
         """What the main job does before the session: generate, reload, check."""
         runner.plan(nominal, gauge, touches=args.touches, seed=args.seed,
-                    workspace=rig.workspace, console=Console(file=io.StringIO()))
+                    workspace=rig.workspace, accuracy=rig.accuracy,
+                    console=Console(file=io.StringIO()))
         return program.Program([], "")
 
     def old(fn: Callable[[], program.Program]) -> Callable[[], program.Program]:
@@ -203,6 +211,7 @@ def main(argv: list[str] | None = None) -> int:
     run()  # warm up imports and caches
     old_w, old_c, old_p = _timed(old(run), args.runs)
     new_w, new_c, new_p = _timed(run, args.runs)
+    t_w, t_c, t_p = _timed(at_touches, args.runs)
     all_old_w, all_old_c, _ = _timed(old(whole), args.runs)
     all_new_w, all_new_c, _ = _timed(whole, args.runs)
     print(f"generate_program, {args.touches} touches from {new_p.n_candidates} candidates, "
@@ -212,6 +221,9 @@ def main(argv: list[str] | None = None) -> int:
     print(f"  batched (now):          {new_w:6.2f} s wall {new_c:6.2f} s CPU "
           f"({len(new_p)} touches, rejected {new_p.dropped})")
     print(f"  ratio: {old_w / new_w:.1f}x wall, {old_c / new_c:.1f}x CPU")
+    print(f"  designed at the touch poses, one arm per target (before issue 12 item 7): "
+          f"{t_w:6.2f} s wall {t_c:6.2f} s CPU ({len(t_p)} touches from {t_p.n_candidates} "
+          "candidates)")
     print("the main job's planning (rig.runner.plan: generate, reload, check against the "
           "reference candidates):")
     print(f"  before: {all_old_w:6.2f} s wall {all_old_c:6.2f} s CPU")
