@@ -265,6 +265,14 @@ def generate_program(nominal: Robot, gauge: Gauge, n_touches: int, seed: int = 0
     ok, poses, reasons = feasible(nominal, gauge, cand.face[reach], cand.q[reach], boxes,
                                   workspace)
     reasons = {"stand-off or lift pose unreachable": len(cand) - reach.size, **reasons}
+    # a touch whose lift pose home reaches in a straight joint move can always be
+    # travelled to via home (and left the same way back), so assemble drops none of
+    # the picks; the few others are no candidates
+    k = np.flatnonzero(ok)
+    home_ok = path_clearance(nominal, np.zeros((k.size, 6)), poses.li[k], boxes
+                             ) >= TRAVEL_CLEARANCE
+    ok[k[~home_ok]] = False
+    reasons["transit from home near the fixture"] = int(np.sum(~home_ok))
     idx = reach[ok]
     say(f"{idx.size} of {len(cand)} candidates feasible")
     feas = cand.subset(idx)

@@ -182,3 +182,13 @@ def test_the_twin_agrees_in_direction_on_the_main_job(tmp_path: Path) -> None:
     print(f"physical workspace error (SCKF+LM): designed for the workspace "
           f"{ws['workspace']:.4f} mm, at the touch poses {ws['touches']:.4f} mm")
     assert ws["workspace"] <= 0.9 * ws["touches"]
+
+
+def test_a_generated_program_has_the_touches_asked_for() -> None:
+    """A picked touch whose transit was blocked even via home was dropped after the
+    design, leaving fewer touches than asked (4 touches, per_face 20, seed 1 gave 3 with
+    the wider candidates); such candidates are now left out before the design."""
+    nominal, gauge = _setup()
+    p = generate_program(nominal, gauge, 4, seed=1, per_face=20)
+    assert len(p) == 4 and p.dropped["transit blocked"] == 0, p.dropped
+    assert p.dropped["transit from home near the fixture"] >= 1
