@@ -1,11 +1,12 @@
 """Issue 12 item 7: the touch program is designed for the accuracy WORKSPACE (the rig's
 ``accuracy_workspace:``), not only for the touch poses, from candidates that vary the
-arm configuration (the same point reached with other elbow and wrist angles).
+arm configuration (the same point reached with other wrist angles; on the JR680 the
+elbow-down arm is beyond q3's limit for every touch of the shipped gauge).
 
-Measured on the main job's set-up (twin rig, 80 touches, program seeds 1-3; the
-numbers are the predicted aligned RMS error over the rig's 200 workspace poses, noise
-2 um, geometric errors only), designed at the touch poses -> over the workspace from the
-same candidates: see :func:`test_workspace_design_predicts_a_lower_workspace_error`.
+The predicted figures are the aligned RMS error over the rig's workspace poses (noise
+2 um, geometric errors only); the physical ones the twin's tracker. The geometric
+prediction falls by about 30 %; the physical error does not follow it reliably (see
+:func:`test_the_twin_agrees_in_direction_on_the_main_job`).
 """
 
 from __future__ import annotations
@@ -80,8 +81,9 @@ def test_touch_configurations_reach_one_pose_with_different_arms(jr680: Robot) -
 def test_workspace_design_predicts_a_lower_workspace_error() -> None:
     """On the same candidates (the same seed draws them identically), the design for
     the rig's workspace predicts a lower workspace error than the design at the touch
-    poses. Measured (configurations 3) 0.1008 / 0.0999 / 0.0957 mm against 0.14-0.15
-    mm for seeds 1-3 (printed); asserted <= 0.85x on seed 1. It gives up some of the
+    poses. Measured (configurations 3) 0.1003 against 0.1418 mm on seed 1 (printed;
+    seeds 1-5 of benchmarks/design_study.py: median 0.099 against 0.141 mm); asserted
+    <= 0.85x on seed 1. It gives up some of the
     error at the touch poses for it (not asserted)."""
     nominal, gauge = _setup()
     rig = load_rig(TWIN_RIG)
@@ -164,12 +166,15 @@ def test_the_twin_agrees_in_direction_on_the_main_job(tmp_path: Path) -> None:
     """The main job itself (twin rig, default profile, 80 touches, seed 1), once designed
     over the workspace and once at the touch poses from the same candidates: the twin's
     PHYSICAL workspace error (tracker, aligned RMS) of the main job's method (SCKF+LM)
-    agrees in direction with the prediction. Measured 0.213 mm against 0.286 mm
-    (0.745x; max 0.461 against 0.754 mm); asserted <= 0.9x. The direction is not a
-    law: the geometric model cannot represent the twin's joint compliance, which
-    dominates the physical error, and the plain LM fit of the same sessions measured
-    0.225 against 0.153 mm (the other way round); over seeds 1-5 see the report of
-    benchmarks/design_study.py."""
+    agrees in direction with the prediction. Measured 0.190 mm against 0.500 mm
+    (0.38x); asserted <= 0.9x.
+
+    This is one draw, not a law: the geometric model cannot represent the twin's joint
+    compliance, which dominates the physical error, and which part of the sag the fit
+    absorbs changes with every program. Over seeds 1-5 (benchmarks/design_study.py,
+    all touches trained, a common held-out set) the medians went the other way:
+    0.211 mm designed for the workspace against 0.184 mm at the touch poses (SCKF+LM),
+    while the predicted workspace error fell from 0.141 to 0.099 mm."""
     ws: dict[str, float] = {}
     for at in ("workspace", "touches"):
         out = tmp_path / at
