@@ -238,13 +238,18 @@ def generate_program(nominal: Robot, gauge: Gauge, n_touches: int, seed: int = 0
                      progress: Callable[[str], None] | None = None,
                      workspace: Workspace | None = None,
                      accuracy: AccuracyWorkspace | None = None,
-                     design_at: str = "workspace", configurations: int = 3) -> Program:
+                     design_at: str = "workspace", configurations: int = 1) -> Program:
     """A program of up to ``n_touches`` feasible touches (see the module docstring).
 
     The 'aligned' design minimises the predicted aligned 3-D error after calibration
     over ``accuracy`` (the rig's ``accuracy_workspace:``; default
     :class:`calib.poses.AccuracyWorkspace`) with ``design_at="workspace"``, or at the
-    feasible candidate touch poses with ``design_at="touches"``."""
+    feasible candidate touch poses with ``design_at="touches"``. ``configurations`` > 1
+    offers each touch target in up to that many arm configurations
+    (:func:`calib.design.candidate_touches`); the default is 1: on the geometric model
+    the wrist-flip variants made the twin's physical workspace error worse (main job,
+    seeds 1-5: median 0.31 against 0.21 mm), since they vary the gravity sag the model
+    cannot represent."""
     if design not in DESIGNS:
         raise ConfigError(f"program design must be one of {', '.join(DESIGNS)}, got "
                           f"'{design}'")

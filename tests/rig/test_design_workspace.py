@@ -81,9 +81,8 @@ def test_touch_configurations_reach_one_pose_with_different_arms(jr680: Robot) -
 def test_workspace_design_predicts_a_lower_workspace_error() -> None:
     """On the same candidates (the same seed draws them identically), the design for
     the rig's workspace predicts a lower workspace error than the design at the touch
-    poses. Measured (configurations 3) 0.1003 against 0.1418 mm on seed 1 (printed;
-    seeds 1-5 of benchmarks/design_study.py: median 0.099 against 0.141 mm); asserted
-    <= 0.85x on seed 1. It gives up some of the
+    poses. Measured 0.1031 against 0.1445 mm on seed 1 (0.71x, printed); asserted
+    <= 0.85x. It gives up some of the
     error at the touch poses for it (not asserted)."""
     nominal, gauge = _setup()
     rig = load_rig(TWIN_RIG)
@@ -103,8 +102,8 @@ def test_the_design_evaluates_the_rigs_own_workspace(tmp_path: Path) -> None:
     """A rig whose ``accuracy_workspace:`` is a list of joint configurations (here 40
     poses with the stylus far out and low, x 1.8-2.2 m, z 0.7-1.0 m) gets another
     program than the default workspace, one that predicts a lower error at those poses
-    than the program designed for the default box (measured 0.0123 against 0.0161 mm,
-    0.77x; seed 1: 0.0130 / 0.0164; asserted <= 0.9x); the plan prints that figure."""
+    than the program designed for the default box (measured 0.0130 against 0.0161 mm,
+    0.81x; asserted <= 0.9x); the plan prints that figure."""
     nominal, gauge = _setup()
     q = poses_in_box(nominal, np.array([1.8, -0.3, 0.7]), np.array([2.2, 0.3, 1.0]), 40,
                      fixture_boxes(gauge), seed=4)
@@ -166,15 +165,15 @@ def test_the_twin_agrees_in_direction_on_the_main_job(tmp_path: Path) -> None:
     """The main job itself (twin rig, default profile, 80 touches, seed 1), once designed
     over the workspace and once at the touch poses from the same candidates: the twin's
     PHYSICAL workspace error (tracker, aligned RMS) of the main job's method (SCKF+LM)
-    agrees in direction with the prediction. Measured 0.190 mm against 0.500 mm
-    (0.38x); asserted <= 0.9x.
+    agrees in direction with the prediction. Measured 0.120 mm against 0.396 mm
+    (0.30x); asserted <= 0.9x.
 
     This is one draw, not a law: the geometric model cannot represent the twin's joint
     compliance, which dominates the physical error, and which part of the sag the fit
-    absorbs changes with every program. Over seeds 1-5 (benchmarks/design_study.py,
-    all touches trained, a common held-out set) the medians went the other way:
-    0.211 mm designed for the workspace against 0.184 mm at the touch poses (SCKF+LM),
-    while the predicted workspace error fell from 0.141 to 0.099 mm."""
+    absorbs changes with every program (removing 2 of 600 candidates moved seed 2
+    from 0.158 to 0.487 mm). Over the main job's seeds 1-5 the medians were 0.208 mm
+    designed for the workspace and 0.208 mm at the touch poses (before this change),
+    the worst seed 0.418 against 0.271 mm; benchmarks/design_study.py prints both."""
     ws: dict[str, float] = {}
     for at in ("workspace", "touches"):
         out = tmp_path / at
@@ -194,6 +193,6 @@ def test_a_generated_program_has_the_touches_asked_for() -> None:
     design, leaving fewer touches than asked (4 touches, per_face 20, seed 1 gave 3 with
     the wider candidates); such candidates are now left out before the design."""
     nominal, gauge = _setup()
-    p = generate_program(nominal, gauge, 4, seed=1, per_face=20)
+    p = generate_program(nominal, gauge, 4, seed=1, per_face=20, configurations=3)
     assert len(p) == 4 and p.dropped["transit blocked"] == 0, p.dropped
     assert p.dropped["transit from home near the fixture"] >= 1
