@@ -2,9 +2,9 @@
 """Study (issue 6, target 2; issue 12 item 7): DESIGNED programs of 80 touches, designed
 for the rig's accuracy workspace (the default) and at the touch poses (the design before
 issue 12), against 160 and 80 random touches from the same feasible candidate set (each
-target in up to 3 arm configurations), each run as a session on the twin (default
-profile: sag, scatter, noise, outliers) and calibrated with LM and with SCKF+LM (M7, the
-main job's method, weighting 5 um per touch as ``compare`` does).
+target in ``--configurations`` arm configurations, default 1), each run as a session
+on the twin (default profile: sag, scatter, noise, outliers) and calibrated with LM and
+with SCKF+LM (M7, the main job's method, weighting 5 um per touch as ``compare`` does).
 
 The figures are the true 3-D stylus error (mm RMS, after the best rigid alignment)
 against the twin's PHYSICAL stylus (its tracker, :mod:`rig.track`: the arm at rest under
@@ -14,7 +14,7 @@ poses beside them, and the predicted workspace error of the program (geometric e
 only, 2 um per touch); medians over program seeds, the worst seed named. The baseline
 (random 160) runs in the same process on the same twin truth.
 
-    .venv/bin/python benchmarks/design_study.py [--seeds 3] [--n 80]
+    .venv/bin/python benchmarks/design_study.py [--seeds 5] [--n 80] [--configurations 1]
 """
 
 from __future__ import annotations
@@ -47,13 +47,14 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def run(design: str, n: int, seed: int, rig_path: Path, eval_q: np.ndarray,
         eval_r: np.ndarray, physical: dict[str, tuple[np.ndarray, np.ndarray]],
-        design_at: str = "workspace") -> dict[str, float]:
+        design_at: str = "workspace", configurations: int = 1) -> dict[str, float]:
     rig = load_rig(rig_path)
     assert rig.twin is not None
     nominal = load_robot(ROOT / rig.twin["robot"])
     gauge = load_gauge(ROOT / rig.twin["gauge"])
     program = generate_program(nominal, gauge, n, seed=seed, design=design,
-                               accuracy=rig.accuracy, design_at=design_at)
+                               accuracy=rig.accuracy, design_at=design_at,
+                               configurations=configurations)
     check = program_check(nominal, gauge, program, workspace_q=physical["workspace"][0])
     predicted, predicted_ws = check.predicted_aligned_mm, check.predicted_workspace_mm
     with tempfile.TemporaryDirectory() as tmp, rig_devices(rig) as dev:
@@ -90,6 +91,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=5)
     ap.add_argument("--n", type=int, default=80)
+    ap.add_argument("--configurations", type=int, default=1,
+                    help="arm configurations per candidate touch target")
     ap.add_argument("--rig", default=str(ROOT / "configs/rigs/twin.yaml"))
     args = ap.parse_args()
     rig = load_rig(args.rig)
@@ -110,7 +113,7 @@ def main() -> None:
         key = f"{design} {n}" + (f" @{at}" if design == "aligned" else "")
         for seed in range(args.seeds):
             r = run(design, n, seed + 1, Path(args.rig), held.q, held.reading + 0.0055,
-                    physical, design_at=at)
+                    physical, design_at=at, configurations=args.configurations)
             results.setdefault(key, []).append(r)
             print(f"{key:20s} seed {seed + 1}: ok {r['ok']:3.0f}, faults {r['faults']:2.0f}, "
                   f"rejected {r['rejected']:.0f}, "
