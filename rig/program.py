@@ -238,13 +238,17 @@ def generate_program(nominal: Robot, gauge: Gauge, n_touches: int, seed: int = 0
                      progress: Callable[[str], None] | None = None,
                      workspace: Workspace | None = None,
                      accuracy: AccuracyWorkspace | None = None,
-                     design_at: str = "workspace", configurations: int = 1) -> Program:
+                     design_at: str = "touches", configurations: int = 1) -> Program:
     """A program of up to ``n_touches`` feasible touches (see the module docstring).
 
     The 'aligned' design minimises the predicted aligned 3-D error after calibration
     over ``accuracy`` (the rig's ``accuracy_workspace:``; default
     :class:`calib.poses.AccuracyWorkspace`) with ``design_at="workspace"``, or at the
-    feasible candidate touch poses with ``design_at="touches"``. ``configurations`` > 1
+    feasible candidate touch poses with ``design_at="touches"`` (the default: on the
+    geometric model the workspace design predicts 30 % less workspace error, but the
+    twin's physical workspace error did not follow (main job, seeds 1-5: median 0.208
+    mm either way, worst seed 0.418 against 0.271 mm) and it puts about twice as many
+    touches on the 35 x 9 mm block top, where more of them miss). ``configurations`` > 1
     offers each touch target in up to that many arm configurations
     (:func:`calib.design.candidate_touches`); the default is 1: on the geometric model
     the wrist-flip variants made the twin's physical workspace error worse (main job,

@@ -293,7 +293,7 @@ def plan(nominal: Robot, gauge: Gauge, *, program_path: str | Path | None = None
          stored: str | None = None, touches: int = 80, design: str = "aligned",
          seed: int = 1, force: bool = False, console: Console | None = None,
          workspace: Workspace | None = None, accuracy: AccuracyWorkspace | None = None,
-         design_at: str = "workspace") -> Plan:
+         design_at: str = "touches") -> Plan:
     """Load, generate or restore a program and check it (see the module docstring)."""
     console = console or Console(highlight=False)
     if stored is not None:

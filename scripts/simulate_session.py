@@ -65,9 +65,9 @@ def main(argv: list[str]) -> int:
                     "to identify the model)")
     ap.add_argument("--design", default="aligned", choices=["aligned", "D", "random"],
                     help="how touches are chosen from the feasible candidates")
-    ap.add_argument("--design-at", default="workspace", choices=["workspace", "touches"],
-                    help="where the 'aligned' design predicts the error it minimises: over "
-                    "the rig's accuracy_workspace (default) or at the touch poses")
+    ap.add_argument("--design-at", default="touches", choices=["workspace", "touches"],
+                    help="where the 'aligned' design predicts the error it minimises: at "
+                    "the touch poses (default) or over the rig's accuracy_workspace")
     ap.add_argument("--seed", type=seed_type, default=1,
                     help="seed of the program and the split (a whole number >= 0)")
     ap.add_argument("--rig", default=DEFAULT_RIG)

@@ -88,7 +88,8 @@ def test_workspace_design_predicts_a_lower_workspace_error() -> None:
     rig = load_rig(TWIN_RIG)
     ws = design_poses(nominal, gauge, rig.accuracy)
     assert ws.shape == (200, 6)
-    at_ws = generate_program(nominal, gauge, 80, seed=1, accuracy=rig.accuracy)
+    at_ws = generate_program(nominal, gauge, 80, seed=1, accuracy=rig.accuracy,
+                             design_at="workspace")
     at_touch = generate_program(nominal, gauge, 80, seed=1, accuracy=rig.accuracy,
                                 design_at="touches")
     assert at_ws.n_candidates == at_touch.n_candidates
@@ -112,8 +113,9 @@ def test_the_design_evaluates_the_rigs_own_workspace(tmp_path: Path) -> None:
     rig = load_rig(path)
     assert rig.accuracy.joints is not None
     np.testing.assert_allclose(design_poses(nominal, gauge, rig.accuracy), q, atol=1e-12)
-    own = generate_program(nominal, gauge, 80, seed=2, accuracy=rig.accuracy)
-    default = generate_program(nominal, gauge, 80, seed=2)
+    own = generate_program(nominal, gauge, 80, seed=2, accuracy=rig.accuracy,
+                           design_at="workspace")
+    default = generate_program(nominal, gauge, 80, seed=2, design_at="workspace")
     picked = [{tuple(np.round(t.q_touch, 9)) for t in p} for p in (own, default)]
     assert picked[0] != picked[1]
     e_own, e_default = (_predicted_ws(nominal, gauge, p, q) for p in (own, default))
@@ -123,7 +125,7 @@ def test_the_design_evaluates_the_rigs_own_workspace(tmp_path: Path) -> None:
     log = tmp_path / "plan.txt"
     with open(log, "w") as fh:
         p = plan(nominal, gauge, touches=80, seed=2, accuracy=rig.accuracy,
-                 console=Console(file=fh, width=200))
+                 design_at="workspace", console=Console(file=fh, width=200))
     assert not p.refused
     text = log.read_text()
     assert "over the accuracy workspace after calibration: " in text
@@ -143,7 +145,7 @@ def test_planning_errors_stay_clear(tmp_path: Path) -> None:
     far = AccuracyWorkspace(lo=np.array([5.0, 5.0, 5.0]), hi=np.array([6.0, 6.0, 6.0]), n=5)
     with pytest.raises(ConfigError, match=r"^accuracy_workspace \(5 random poses .*\): only "
                                           r"0 of 5 workspace poses found") as err:
-        generate_program(nominal, gauge, 10, per_face=10, accuracy=far)
+        generate_program(nominal, gauge, 10, per_face=10, accuracy=far, design_at="workspace")
     assert "\n" not in str(err.value)
     out = subprocess.run([sys.executable, str(ROOT / "scripts" / "simulate_session.py"),
                           "--design-at", "fixture", "--out", str(tmp_path / "o")],
