@@ -274,14 +274,6 @@ def generate_program(nominal: Robot, gauge: Gauge, n_touches: int, seed: int = 0
     ok, poses, reasons = feasible(nominal, gauge, cand.face[reach], cand.q[reach], boxes,
                                   workspace)
     reasons = {"stand-off or lift pose unreachable": len(cand) - reach.size, **reasons}
-    # a touch whose lift pose home reaches in a straight joint move can always be
-    # travelled to via home (and left the same way back), so assemble drops none of
-    # the picks; the few others are no candidates
-    k = np.flatnonzero(ok)
-    home_ok = path_clearance(nominal, np.zeros((k.size, 6)), poses.li[k], boxes
-                             ) >= TRAVEL_CLEARANCE
-    ok[k[~home_ok]] = False
-    reasons["transit from home near the fixture"] = int(np.sum(~home_ok))
     idx = reach[ok]
     say(f"{idx.size} of {len(cand)} candidates feasible")
     feas = cand.subset(idx)
@@ -289,19 +281,33 @@ def generate_program(nominal: Robot, gauge: Gauge, n_touches: int, seed: int = 0
     preload = rng.uniform(window[0] + 0.0005, window[1] - 0.0005, idx.size)
     # the design sees the touches as they will be measured: at the preload
     feas = Candidates(feas.face, standoff(nominal, feas.q, -preload), preload)
-    if design == "random":
-        picks = rng.permutation(idx.size)[:n_touches]
-    else:
-        say(f"choosing {n_touches} touches ({design}-optimal design)")
-        prob = Problem(nominal, gauge, _empty(), noise=noise)
-        eval_q = None
-        if design == "aligned" and design_at == "workspace":
-            eval_q = design_poses(nominal, gauge, accuracy, boxes)
-        picks = np.array(greedy_design(prob, feas, n_touches, criterion=design,
-                                       eval_q=eval_q).picks, dtype=int)
-    sub = _Poses(pz.q[picks], pz.so[picks], pz.end[picks], pz.li[picks])
-    touches, blocked = assemble(nominal, gauge, feas.face[picks], sub, preload[picks],
-                                boxes=boxes)
+    eval_q = None
+    if design == "aligned" and design_at == "workspace":
+        eval_q = design_poses(nominal, gauge, accuracy, boxes)
+    order = rng.permutation(idx.size)
+    # a pick whose transit is blocked even via home is dropped by assemble: then it is
+    # no candidate, and the design is made again, so the program has the touches asked
+    # for (a program with none blocked is the design's first answer)
+    usable = np.ones(idx.size, dtype=bool)
+    blocked = 0
+    for _ in range(4):
+        if design == "random":
+            picks = order[usable[order]][:n_touches]
+        else:
+            say(f"choosing {n_touches} touches ({design}-optimal design)")
+            prob = Problem(nominal, gauge, _empty(), noise=noise)
+            keep = np.flatnonzero(usable)
+            picks = keep[np.array(greedy_design(prob, feas.subset(keep), n_touches,
+                                                criterion=design, eval_q=eval_q).picks,
+                                  dtype=int)]
+        sub = _Poses(pz.q[picks], pz.so[picks], pz.end[picks], pz.li[picks])
+        touches, n_blocked = assemble(nominal, gauge, feas.face[picks], sub, preload[picks],
+                                      boxes=boxes)
+        blocked += n_blocked
+        if n_blocked == 0:
+            break
+        made = {t.q_touch.tobytes() for t in touches}
+        usable[[k for k in picks if pz.q[k].tobytes() not in made]] = False
     reasons["transit blocked"] = blocked
     return Program(touches, f"generated ({design}, seed {seed})", reasons, len(cand))
 

@@ -192,9 +192,10 @@ def test_the_twin_agrees_in_direction_on_the_main_job(tmp_path: Path) -> None:
 
 def test_a_generated_program_has_the_touches_asked_for() -> None:
     """A picked touch whose transit was blocked even via home was dropped after the
-    design, leaving fewer touches than asked (4 touches, per_face 20, seed 1 gave 3 with
-    the wider candidates); such candidates are now left out before the design."""
+    design, leaving fewer touches than asked (4 touches, per_face 20, seed 1 gave 3
+    designed for the workspace with three arm configurations per target); now it is no
+    candidate and the design is made again."""
     nominal, gauge = _setup()
-    p = generate_program(nominal, gauge, 4, seed=1, per_face=20, configurations=3)
-    assert len(p) == 4 and p.dropped["transit blocked"] == 0, p.dropped
-    assert p.dropped["transit from home near the fixture"] >= 1
+    p = generate_program(nominal, gauge, 4, seed=1, per_face=20, configurations=3,
+                         design_at="workspace")
+    assert len(p) == 4 and p.dropped["transit blocked"] >= 1, p.dropped
