@@ -246,14 +246,15 @@ def generate_program(nominal: Robot, gauge: Gauge, n_touches: int, seed: int = 0
     :class:`calib.poses.AccuracyWorkspace`) with ``design_at="workspace"``, or at the
     feasible candidate touch poses with ``design_at="touches"`` (the default: on the
     geometric model the workspace design predicts 30 % less workspace error, but the
-    twin's physical workspace error did not follow (main job, seeds 1-5: median 0.208
-    mm either way, worst seed 0.418 against 0.271 mm) and it puts about twice as many
-    touches on the 35 x 9 mm block top, where more of them miss). ``configurations`` > 1
-    offers each touch target in up to that many arm configurations
+    twin's physical workspace error did not follow (main job, seeds 1-5, SCKF+LM:
+    median 0.209 against 0.200 mm, held-out 0.035 against 0.020 mm) and it puts about
+    twice as many touches on the 35 x 9 mm block top, where more of them miss).
+    ``configurations`` > 1 offers each touch target in up to that many arm configurations
     (:func:`calib.design.candidate_touches`); the default is 1: on the geometric model
-    the wrist-flip variants made the twin's physical workspace error worse (main job,
-    seeds 1-5: median 0.31 against 0.21 mm), since they vary the gravity sag the model
-    cannot represent."""
+    the wrist-flip variants did not lower the twin's physical workspace error (main
+    job, seeds 1-5: medians of 0.18 to 0.31 mm over development versions of the
+    candidate set, against 0.20 mm), since they vary the gravity sag the model cannot
+    represent."""
     if design not in DESIGNS:
         raise ConfigError(f"program design must be one of {', '.join(DESIGNS)}, got "
                           f"'{design}'")
