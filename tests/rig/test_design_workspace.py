@@ -81,7 +81,7 @@ def test_touch_configurations_reach_one_pose_with_different_arms(jr680: Robot) -
 def test_workspace_design_predicts_a_lower_workspace_error() -> None:
     """On the same candidates (the same seed draws them identically), the design for
     the rig's workspace predicts a lower workspace error than the design at the touch
-    poses. Measured 0.1031 against 0.1445 mm on seed 1 (0.71x, printed); asserted
+    poses. Measured 0.1038 against 0.1526 mm on seed 1 (0.68x, printed); asserted
     <= 0.85x. It gives up some of the
     error at the touch poses for it (not asserted)."""
     nominal, gauge = _setup()
