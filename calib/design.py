@@ -29,13 +29,13 @@ import numpy as np
 from calib.errors import ProblemError
 from calib.gauge import Gauge
 from calib.identifiability import Identifiability, analyse, consistent
-from calib.ik import solve_touch_ik
+from calib.ik import solve_touch_ik, touch_configurations
 from calib.kinematics import FloatArray
 from calib.objective import MapObjective, spd_inverse
 from calib.problem import Problem
 from calib.robot import Robot
 from calib.samples import Samples
-from calib.targets import draw_touch_targets
+from calib.targets import TargetError, draw_touch_targets
 
 CRITERIA = ("aligned", "D")
 
@@ -66,9 +66,17 @@ def candidate_touches(nominal: Robot, gauge: Gauge, per_face: int, rng: np.rando
                       *, tilt_max: float = float(np.radians(40)), margin: float = 0.01,
                       small_face_margin: float = 0.003,
                       preload: tuple[float, float] = (0.0, 0.0),
-                      faces: list[str] | None = None) -> Candidates:
-    """Up to ``per_face`` reachable touches per face (fewer where IK fails); a face
-    smaller than 4 margins uses ``small_face_margin`` (a gauge block's top)."""
+                      faces: list[str] | None = None, configurations: int = 1
+                      ) -> Candidates:
+    """Up to ``per_face`` reachable touch targets per face (fewer where IK fails); a face
+    smaller than 4 margins uses ``small_face_margin`` (a gauge block's top). With
+    ``configurations`` k > 1 each target is a candidate in each of up to k different
+    arm configurations (elbow and wrist variants, :func:`calib.ik.touch_configurations`):
+    the same point, touched with other joint angles, hence other lever arms for every
+    parameter."""
+    if configurations < 1:
+        raise TargetError(f"candidate touches: expected configurations >= 1, got "
+                          f"{configurations}")
     faces = faces or list(gauge.ids)
     drawn = []
     for fid in faces:
@@ -78,12 +86,18 @@ def candidate_touches(nominal: Robot, gauge: Gauge, per_face: int, rng: np.rando
                                         preload=preload,
                                         margin=small_face_margin if small else margin))
     # one IK batch over every face; then per face the first ``per_face`` reached
-    q_all, reach = solve_touch_ik(nominal, np.concatenate([d[0] for d in drawn]),
-                                  np.concatenate([d[2] for d in drawn], axis=1))
+    target = np.concatenate([d[0] for d in drawn])
+    seeds = np.concatenate([d[2] for d in drawn], axis=1)
+    if configurations > 1:
+        q_k, have = touch_configurations(nominal, target, seeds, configurations)
+    else:
+        q_all, reach = solve_touch_ik(nominal, target, seeds)
+        q_k, have = q_all[:, None], reach[:, None]
     fs, qs = [], []
     for k, fid in enumerate(faces):
         rows = slice(3 * per_face * k, 3 * per_face * (k + 1))
-        q = q_all[rows][reach[rows]][:per_face]
+        first = np.flatnonzero(have[rows, 0])[:per_face]
+        q = q_k[rows][first][have[rows][first]]                    # target-major order
         fs.append(np.full(q.shape[0], fid))
         qs.append(q)
     face_ids = np.concatenate(fs)
@@ -213,6 +227,9 @@ class ProgramCheck:
     noise_mm: float
     n_touches: int
     missing: tuple[str, ...]
+    #: predicted aligned RMS error (mm) over the evaluation poses given (the accuracy
+    #: workspace), None without them
+    predicted_workspace_mm: float | None = None
 
     def lines(self) -> list[str]:
         """Human-readable summary (units in the text)."""
@@ -225,16 +242,22 @@ class ProgramCheck:
         out.append(f"predicted 3-D error at the touch poses after calibration: "
                    f"{self.predicted_aligned_mm:.4f} mm RMS after the best rigid alignment "
                    f"(noise {self.noise_mm * 1e3:.1f} um per touch; geometric errors only)")
+        if self.predicted_workspace_mm is not None:
+            out.append(f"predicted 3-D error over the accuracy workspace after calibration: "
+                       f"{self.predicted_workspace_mm:.4f} mm RMS after the best rigid "
+                       "alignment (geometric errors only)")
         if self.missing:
             out.append("LOST compared with the whole candidate set: " + "; ".join(self.missing))
         return out
 
 
-def check_program(problem: Problem, samples: Samples, reference: Identifiability | None = None
-                  ) -> ProgramCheck:
+def check_program(problem: Problem, samples: Samples, reference: Identifiability | None = None,
+                  eval_q: FloatArray | None = None) -> ProgramCheck:
     """Identifiability of ``samples`` (planned touches) in ``problem``'s space and the
-    predicted error of the fit at those poses. ``reference`` (e.g. the analysis of the
-    whole candidate set) names what the program loses against it."""
+    predicted error of the fit at those poses, and with ``eval_q`` (E, 6) rad at those
+    poses (reading 0: the accuracy workspace, what the 'aligned' design minimises).
+    ``reference`` (e.g. the analysis of the whole candidate set) names what the program
+    loses against it."""
     prob = problem.with_samples(samples)
     x0 = prob.space.nominal
     ident = analyse(prob, x0)
@@ -243,6 +266,7 @@ def check_program(problem: Problem, samples: Samples, reference: Identifiability
     e = samples.q.shape[0]
     pred = obj.predicted_error(cov, samples.q, samples.reading)
     aligned, raw = pred["aligned_rms_mm"], pred["raw_rms_mm"]
+    ws = None if eval_q is None else obj.predicted_error(cov, eval_q)["aligned_rms_mm"]
     missing: tuple[str, ...] = ()
     if reference is not None and e < reference.rank:
         missing = (f"{e} touches cannot identify the {reference.rank} parameters the gauge "
@@ -251,4 +275,4 @@ def check_program(problem: Problem, samples: Samples, reference: Identifiability
         ref = set(reference.combinations)
         missing = tuple(c for c in ident.combinations if c not in ref) or (
             f"rank {ident.rank} < {reference.rank}",)
-    return ProgramCheck(ident, aligned, raw, problem.noise * 1e3, e, missing)
+    return ProgramCheck(ident, aligned, raw, problem.noise * 1e3, e, missing, ws)

@@ -43,10 +43,10 @@ from calib.errors import ConfigError, ProblemError
 from calib.fit import require_touches, screening_budget, training_share
 from calib.gauge import Gauge, unknown_face
 from calib.identifiability import analyse
-from calib.ik import solve_touch_ik
+from calib.ik import solve_ik, solve_touch_ik
 from calib.io import load_yaml_mapping, read_text, validate
 from calib.kinematics import FloatArray, flange, stylus
-from calib.poses import lift, standoff
+from calib.poses import AccuracyWorkspace, lift, standoff
 from calib.problem import Problem
 from calib.robot import PRELOAD_WINDOW, Robot
 from calib.samples import Samples
@@ -59,6 +59,9 @@ LIFT = 0.12
 TRAVEL_CLEARANCE = 0.015
 APPROACH_CLEARANCE = 0.005
 DESIGNS = ("aligned", "D", "random")
+#: where the 'aligned' design predicts the error it minimises: over the rig's accuracy
+#: workspace (default) or at the candidate touch poses themselves
+DESIGN_AT = ("workspace", "touches")
 
 
 @dataclass(frozen=True)
@@ -118,6 +121,21 @@ def _poses(nominal: Robot, gauge: Gauge, face: np.ndarray, q: FloatArray) -> _Po
         m = face == fid
         li[m] = lift(nominal, q[m], gauge.faces[gauge.index(str(fid))].normal, LIFT)
     return _Poses(q, so, end, li)
+
+
+def _reachable(nominal: Robot, gauge: Gauge, face: np.ndarray, q: FloatArray) -> np.ndarray:
+    """Which touches (N,) have their stand-off, end and lift poses by IK (what
+    :func:`_poses` raises for otherwise), as :func:`calib.poses.standoff` and
+    :func:`calib.poses.lift` solve them."""
+    kin = nominal.kin_vector()
+    t = flange(kin, q)
+    normal = np.array([gauge.faces[gauge.index(str(f))].normal for f in face]).reshape(-1, 3)
+    ok = np.ones(q.shape[0], dtype=bool)
+    for shift in (-STANDOFF * t[:, :3, 2], OVERTRAVEL * t[:, :3, 2], LIFT * normal):
+        target = t.copy()
+        target[:, :3, 3] += shift
+        ok &= solve_ik(kin, target, q)[1]
+    return ok
 
 
 def feasible(nominal: Robot, gauge: Gauge, face: np.ndarray, q: FloatArray,
@@ -218,38 +236,92 @@ def generate_program(nominal: Robot, gauge: Gauge, n_touches: int, seed: int = 0
                      tilt_max_deg: float = 40.0, per_face: int = 150, noise: float = 2e-6,
                      window: tuple[float, float] = PRELOAD_WINDOW,
                      progress: Callable[[str], None] | None = None,
-                     workspace: Workspace | None = None) -> Program:
-    """A program of up to ``n_touches`` feasible touches (see the module docstring)."""
+                     workspace: Workspace | None = None,
+                     accuracy: AccuracyWorkspace | None = None,
+                     design_at: str = "touches", configurations: int = 1) -> Program:
+    """A program of up to ``n_touches`` feasible touches (see the module docstring).
+
+    The 'aligned' design minimises the predicted aligned 3-D error after calibration
+    over ``accuracy`` (the rig's ``accuracy_workspace:``; default
+    :class:`calib.poses.AccuracyWorkspace`) with ``design_at="workspace"``, or at the
+    feasible candidate touch poses with ``design_at="touches"`` (the default: on the
+    geometric model the workspace design predicts 30 % less workspace error, but the
+    twin's physical workspace error did not follow (main job, seeds 1-5, SCKF+LM:
+    median 0.209 against 0.200 mm, held-out 0.035 against 0.020 mm) and it puts about
+    twice as many touches on the 35 x 9 mm block top, where more of them miss).
+    ``configurations`` > 1 offers each touch target in up to that many arm configurations
+    (:func:`calib.design.candidate_touches`); the default is 1: on the geometric model
+    the wrist-flip variants did not lower the twin's physical workspace error (main
+    job, seeds 1-5: medians of 0.18 to 0.31 mm over development versions of the
+    candidate set, against 0.20 mm), since they vary the gravity sag the model cannot
+    represent."""
     if design not in DESIGNS:
         raise ConfigError(f"program design must be one of {', '.join(DESIGNS)}, got "
                           f"'{design}'")
+    if design_at not in DESIGN_AT:
+        raise ConfigError(f"program design_at must be one of {', '.join(DESIGN_AT)}, got "
+                          f"'{design_at}'")
     say = progress or (lambda _msg: None)
     rng = np.random.default_rng(seed)
     say(f"planning candidates on the nominal model ({per_face} per face)")
     # touch poses where the nominal ball just meets the face (reading 0); the approach
     # line runs from the stand-off through them
     cand = candidate_touches(nominal, gauge, per_face, rng, tilt_max=np.radians(tilt_max_deg),
-                             faces=faces)
+                             faces=faces, configurations=configurations)
     boxes = fixture_boxes(gauge)
-    ok, poses, reasons = feasible(nominal, gauge, cand.face, cand.q, boxes, workspace)
-    idx = np.flatnonzero(ok)
+    # a wide candidate set reaches poses whose stand-off or lift IK does not converge
+    # (near a joint limit or the wrist singularity): those are no candidates
+    reach = np.flatnonzero(_reachable(nominal, gauge, cand.face, cand.q))
+    ok, poses, reasons = feasible(nominal, gauge, cand.face[reach], cand.q[reach], boxes,
+                                  workspace)
+    reasons = {"stand-off or lift pose unreachable": len(cand) - reach.size, **reasons}
+    idx = reach[ok]
     say(f"{idx.size} of {len(cand)} candidates feasible")
     feas = cand.subset(idx)
-    pz = _Poses(poses.q[idx], poses.so[idx], poses.end[idx], poses.li[idx])
+    pz = _Poses(poses.q[ok], poses.so[ok], poses.end[ok], poses.li[ok])
     preload = rng.uniform(window[0] + 0.0005, window[1] - 0.0005, idx.size)
     # the design sees the touches as they will be measured: at the preload
     feas = Candidates(feas.face, standoff(nominal, feas.q, -preload), preload)
-    if design == "random":
-        picks = rng.permutation(idx.size)[:n_touches]
-    else:
-        say(f"choosing {n_touches} touches ({design}-optimal design)")
-        prob = Problem(nominal, gauge, _empty(), noise=noise)
-        picks = np.array(greedy_design(prob, feas, n_touches, criterion=design).picks, dtype=int)
-    sub = _Poses(pz.q[picks], pz.so[picks], pz.end[picks], pz.li[picks])
-    touches, blocked = assemble(nominal, gauge, feas.face[picks], sub, preload[picks],
-                                boxes=boxes)
+    eval_q = None
+    if design == "aligned" and design_at == "workspace":
+        eval_q = design_poses(nominal, gauge, accuracy, boxes)
+    order = rng.permutation(idx.size)
+    # a pick whose transit is blocked even via home is dropped by assemble: then it is
+    # no candidate, and the design is made again, so the program has the touches asked
+    # for (a program with none blocked is the design's first answer)
+    usable = np.ones(idx.size, dtype=bool)
+    blocked = 0
+    for _ in range(4):
+        if design == "random":
+            picks = order[usable[order]][:n_touches]
+        else:
+            say(f"choosing {n_touches} touches ({design}-optimal design)")
+            prob = Problem(nominal, gauge, _empty(), noise=noise)
+            keep = np.flatnonzero(usable)
+            picks = keep[np.array(greedy_design(prob, feas.subset(keep), n_touches,
+                                                criterion=design, eval_q=eval_q).picks,
+                                  dtype=int)]
+        sub = _Poses(pz.q[picks], pz.so[picks], pz.end[picks], pz.li[picks])
+        touches, n_blocked = assemble(nominal, gauge, feas.face[picks], sub, preload[picks],
+                                      boxes=boxes)
+        blocked += n_blocked
+        if n_blocked == 0:
+            break
+        made = {t.q_touch.tobytes() for t in touches}
+        usable[[k for k in picks if pz.q[k].tobytes() not in made]] = False
     reasons["transit blocked"] = blocked
     return Program(touches, f"generated ({design}, seed {seed})", reasons, len(cand))
+
+
+def design_poses(nominal: Robot, gauge: Gauge, accuracy: AccuracyWorkspace | None,
+                 boxes: list[Box] | None = None) -> FloatArray:
+    """The accuracy workspace's poses (E, 6) rad on the nominal model (default
+    :class:`calib.poses.AccuracyWorkspace`); a ConfigError when the box yields too few."""
+    accuracy = accuracy if accuracy is not None else AccuracyWorkspace()
+    try:
+        return accuracy.poses(nominal, boxes if boxes is not None else fixture_boxes(gauge))
+    except ValueError as err:
+        raise ConfigError(f"accuracy_workspace ({accuracy.describe()}): {err}") from err
 
 
 def _empty() -> Samples:
@@ -267,8 +339,10 @@ def reference_candidates(nominal: Robot, gauge: Gauge, seed: int = 0, per_face: 
 
 
 def program_check(nominal: Robot, gauge: Gauge, program: Program, *, noise: float = 2e-6,
-                  reference: Candidates | None = None, seed: int = 1) -> ProgramCheck:
-    """Identifiability and predicted accuracy of a program; with ``reference``, what it
+                  reference: Candidates | None = None, seed: int = 1,
+                  workspace_q: FloatArray | None = None) -> ProgramCheck:
+    """Identifiability and predicted accuracy of a program (with ``workspace_q`` (E, 6)
+    rad also over those poses: the accuracy workspace); with ``reference``, what it
     cannot identify that the reference set can.
 
     Also what the fit will do with it: the session export holds out
@@ -282,7 +356,7 @@ def program_check(nominal: Robot, gauge: Gauge, program: Program, *, noise: floa
     if reference is not None and len(reference):
         ref = analyse(prob.with_samples(reference.samples()))
     samples = program.samples()
-    check = check_program(prob, samples, ref)
+    check = check_program(prob, samples, ref, eval_q=workspace_q)
     n = len(samples)
     train = samples.subset(training_share(n, seed))
     # gross-error screening may then reject up to its budget of the training touches:
