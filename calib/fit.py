@@ -243,16 +243,23 @@ def fit_lm(
                 done.message += f" (IRLS {loss}: settled after {k + 1} rounds)"
             break
         if k == rounds - 1:
-            done.noise_settled = False
-            change = float(np.max(np.abs(weights - obj.weights), initial=0.0))
-            done.message += (f" (noise did not settle in {rounds} rounds: weighted with "
-                             f"{obj.noise * 1e3:.4g} mm, the residuals show "
-                             f"{sigma * 1e3:.4g} mm)")
-            if loss != "linear":
-                done.converged = False
-                done.message = (f"IRLS ({loss}) did not settle in {rounds} rounds "
-                                f"(weights still changing by {change:.2g})")
+            _unsettled(done, obj, weights, sigma, rounds)
     return _fit_record(obj, ident, w, done, time.perf_counter() - t0)
+
+
+def _unsettled(done: _Rounds, obj: MapObjective, weights: FloatArray, sigma: float,
+               rounds: int) -> None:
+    """Record that the last round still moved the noise (or the IRLS weights): the
+    fit keeps the sigma it used and says which one the residuals show."""
+    done.noise_settled = False
+    change = float(np.max(np.abs(weights - obj.weights), initial=0.0))
+    done.message += (f" (noise did not settle in {rounds} rounds: weighted with "
+                     f"{obj.noise * 1e3:.4g} mm, the residuals show "
+                     f"{sigma * 1e3:.4g} mm)")
+    if obj.loss != "linear":
+        done.converged = False
+        done.message = (f"IRLS ({obj.loss}) did not settle in {rounds} rounds "
+                        f"(weights still changing by {change:.2g})")
 
 
 def _fit_record(obj: MapObjective, ident: Identifiability, w: FloatArray, done: _Rounds,

@@ -163,3 +163,16 @@ def test_each_consumer_uses_the_objective(module: str) -> None:
     """Each consumer names MapObjective or takes it from the estimators' Context."""
     text = (ROOT / module).read_text()
     assert "MapObjective" in text or ".objective" in text, module
+
+
+def test_fit_lm_and_analyse_stay_short() -> None:
+    """Issue 11 item 9: with the objective owning the model, the LM driver and the
+    identifiability analysis are each under 60 lines (they were 96 and 84 when each
+    built its own weighted Jacobian); a copy of the objective pasted back in fails this."""
+    import ast
+
+    for path, name in (("calib/fit.py", "fit_lm"), ("calib/identifiability.py", "analyse")):
+        tree = ast.parse((ROOT / path).read_text())
+        fn = next(n for n in ast.walk(tree) if isinstance(n, ast.FunctionDef) and n.name == name)
+        assert fn.end_lineno is not None
+        assert fn.end_lineno - fn.lineno + 1 < 60, (path, name)
