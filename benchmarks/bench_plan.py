@@ -148,14 +148,8 @@ def _old_feasible(nominal: Robot, gauge: Gauge, face: np.ndarray, q: FloatArray,
                                for a, b in ((p.li, p.so), (p.so, p.end)))
                            for k in range(q.shape[0])], dtype=bool)
         lim_ws = lim & inside
-    reasons = {"joint limits": int(np.sum(~lim)),
-               "outside the workspace": int(np.sum(lim & ~lim_ws)),
-               "touch pose near the fixture": int(np.sum(lim_ws & ~c_touch)),
-               "lift -> stand-off near the fixture": int(np.sum(lim_ws & c_touch
-                                                                & ~c_travel)),
-               "approach line near the fixture": int(np.sum(lim_ws & c_touch & c_travel
-                                                            & ~c_approach))}
-    return lim_ws & c_touch & c_travel & c_approach, p, reasons
+    return (lim_ws & c_touch & c_travel & c_approach, p,
+            program.rejections(lim, lim_ws, c_touch, c_travel, c_approach))
 
 
 def _timed(fn: Callable[[], program.Program], runs: int

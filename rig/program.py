@@ -166,14 +166,20 @@ def feasible(nominal: Robot, gauge: Gauge, face: np.ndarray, q: FloatArray,
     k = np.flatnonzero(lim_ws & c_touch & c_travel)
     c_approach[k] = path_clearance(nominal, p.so[k], p.end[k], boxes, tool_skip=own[k],
                                    tool_min=near) >= APPROACH_CLEARANCE
-    reasons = {"joint limits": int(np.sum(~lim)),
-               "outside the workspace": int(np.sum(lim & ~lim_ws)),
-               "touch pose near the fixture": int(np.sum(lim_ws & ~c_touch)),
-               "lift -> stand-off near the fixture": int(np.sum(lim_ws & c_touch
-                                                                & ~c_travel)),
-               "approach line near the fixture": int(np.sum(lim_ws & c_touch & c_travel
-                                                            & ~c_approach))}
-    return lim_ws & c_touch & c_travel & c_approach, p, reasons
+    return (lim_ws & c_touch & c_travel & c_approach, p,
+            rejections(lim, lim_ws, c_touch, c_travel, c_approach))
+
+
+def rejections(lim: np.ndarray, lim_ws: np.ndarray, c_touch: np.ndarray,
+               c_travel: np.ndarray, c_approach: np.ndarray) -> dict[str, int]:
+    """The count of touches (N,) rejected per reason, each by the first check it fails
+    in the order joint limits, workspace, touch pose, lift -> stand-off, approach."""
+    return {"joint limits": int(np.sum(~lim)),
+            "outside the workspace": int(np.sum(lim & ~lim_ws)),
+            "touch pose near the fixture": int(np.sum(lim_ws & ~c_touch)),
+            "lift -> stand-off near the fixture": int(np.sum(lim_ws & c_touch & ~c_travel)),
+            "approach line near the fixture": int(np.sum(lim_ws & c_touch & c_travel
+                                                         & ~c_approach))}
 
 
 def _inside(workspace: Workspace, nominal: Robot, q0: FloatArray, q1: FloatArray,
