@@ -25,6 +25,7 @@ from numpy.typing import NDArray
 from calib.clearance import fixture_boxes
 from calib.errors import ConfigError, DataError
 from calib.gauge import Gauge
+from calib.io import config_path
 from calib.kinematics import FloatArray
 from calib.report import replacing
 from calib.robot import Robot, load_robot
@@ -69,10 +70,17 @@ def track(rig: RigConfig, sample_id: NDArray[np.str_], q: FloatArray, out: str |
 def tracker(rig: RigConfig) -> Any:
     """The rig's twin as a tracker (``sim.services.TrackerService``: ``measure(q)`` ->
     ball, flange origin, flange quaternion); a ConfigError for a rig without a twin."""
+    _require_twin(rig)
+    return start_services("sim-tracker", twin=rig.twin, base=rig.path.parent)
+
+
+def _require_twin(rig: RigConfig) -> dict[str, Any]:
+    """The rig's ``twin:`` block; a ConfigError (before any file is read or device
+    opened) for a rig without one."""
     if rig.twin is None:
         raise ConfigError(f"{rig.path}: twin: the tracker needs a rig with a twin: key "
                           "(a hardware cell has none; measure it with a real tracker)")
-    return start_services("sim-tracker", twin=rig.twin, base=rig.path.parent)
+    return rig.twin
 
 
 def save_tracked(t: Tracked, path: str | Path) -> None:
@@ -94,13 +102,10 @@ def run_track(rig_path: str | Path, joints_path: str | Path, out: str | Path) ->
     measured, written to ``out``. Bad input is a DataError / ConfigError naming the
     file, line and column."""
     rig = load_rig(rig_path)
-    if rig.twin is None:
-        raise ConfigError(f"{rig_path}: twin: the tracker needs a rig with a twin: key")
+    twin = _require_twin(rig)
     if Path(out).resolve() == Path(joints_path).resolve():
         raise DataError(f"--out {out}: is the --joints file; choose another output")
-    from calib.io import config_path
-
-    nominal = load_robot(config_path(rig.path.parent, rig.twin["robot"]))
+    nominal = load_robot(config_path(rig.path.parent, twin["robot"]))
     poses = load_poses(joints_path, nominal)
     return track(rig, poses.sample_id, poses.q, out)
 
