@@ -170,9 +170,10 @@ def test_the_twin_agrees_in_direction_on_the_main_job(tmp_path: Path) -> None:
     agrees in direction with the prediction, here. Measured 0.249 mm against 0.271 mm
     (0.92x; programs and twin are deterministic for a seed); asserted lower.
 
-    This is one draw, not a law: the geometric model cannot represent the twin's joint
-    compliance, which dominates the physical error, and which part of the sag the fit
-    absorbs changes with every program (a development version that left out 2 of 600
+    This is one draw, not a law (figures measured before the twin's true masses were
+    drawn off the nominal; the physical and the geometric workspace errors agree to
+    ~10 % there, so what varies from program to program is how the fitted geometry
+    extrapolates away from the fixture; a development version that left out 2 of 600
     candidates measured 0.120 against 0.396 mm on this seed). Over the main job's
     seeds 1-5 the medians were 0.209 mm designed for the workspace against 0.200 mm at
     the touch poses (worst seed 0.325 against 0.279 mm): no gain from the design alone;
