@@ -789,7 +789,7 @@ def cmd_track(args: argparse.Namespace) -> int:
     """The twin as a tracker: physical stylus positions at the joints of a CSV."""
     from rig.track import run_track
 
-    t = run_track(args.rig, args.joints, args.out)
+    t = run_track(args.rig, args.joints, args.out, overwrite=args.overwrite)
     console.print(f"tracked {len(t.sample_id)} poses on the twin of {args.rig}: "
                   f"{args.out} (+ true_robot.yaml, true_faces.yaml beside it; evaluation "
                   "only)")
@@ -884,6 +884,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="CSV with sample_id,q1_deg..q6_deg (other columns ignored)")
     tr.add_argument("--out", required=True,
                     help="T.csv to write (true_robot.yaml, true_faces.yaml beside it)")
+    tr.add_argument("--overwrite", action="store_true",
+                    help="replace an existing T.csv (atomically)")
     tr.set_defaults(func=cmd_track)
 
     r = sub.add_parser("review", help="list what an .rrd recording holds, and how to open it")

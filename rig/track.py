@@ -96,15 +96,36 @@ def save_tracked(t: Tracked, path: str | Path) -> None:
                         *(f"{v:.12f}" for v in t.quat[k])])
 
 
-def run_track(rig_path: str | Path, joints_path: str | Path, out: str | Path) -> Tracked:
+TRUTH_FILES = ("true_robot.yaml", "true_faces.yaml")
+
+
+def check_out(out: str | Path, inputs: tuple[str | Path, ...], overwrite: bool) -> None:
+    """Refuse an ``--out`` that is a directory, an input, one of the truth files written
+    beside it, or (without ``overwrite``) any existing file: a DataError naming it,
+    before anything is measured or written."""
+    path = Path(out)
+    if path.is_dir():
+        raise DataError(f"--out {out}: is a directory; give the T.csv file to write")
+    if path.name in TRUTH_FILES:
+        raise DataError(f"--out {out}: {path.name} is written beside T.csv; choose another "
+                        "name")
+    for given in inputs:
+        if path.resolve() == Path(given).resolve():
+            raise DataError(f"--out {out}: is an input ({given}); choose another output")
+    if path.exists() and not overwrite:
+        raise DataError(f"--out {out}: exists; choose another name or add --overwrite to "
+                        "replace it")
+
+
+def run_track(rig_path: str | Path, joints_path: str | Path, out: str | Path, *,
+              overwrite: bool = False) -> Tracked:
     """``dialcal track``: the joints CSV ``sample_id,q1_deg..q6_deg`` (other columns
     ignored: a samples.csv will do) checked against the twin's nominal joint limits,
     measured, written to ``out``. Bad input is a DataError / ConfigError naming the
-    file, line and column."""
+    file, line and column; so is an ``--out`` that :func:`check_out` refuses."""
     rig = load_rig(rig_path)
     twin = _require_twin(rig)
-    if Path(out).resolve() == Path(joints_path).resolve():
-        raise DataError(f"--out {out}: is the --joints file; choose another output")
+    check_out(out, (rig_path, joints_path), overwrite)
     nominal = load_robot(config_path(rig.path.parent, twin["robot"]))
     poses = load_poses(joints_path, nominal)
     return track(rig, poses.sample_id, poses.q, out)

@@ -105,3 +105,35 @@ def test_a_rig_without_a_twin_is_refused(tmp_path: Path,
     assert main(["track", "--rig", str(ROOT / "configs/rigs/emulated.yaml"), "--joints",
                  str(joints), "--out", str(tmp_path / "T.csv")]) == 2
     assert "twin: the tracker needs a rig with a twin: key" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("case", ["directory", "rig", "joints", "truth-file", "existing"])
+def test_an_out_that_would_destroy_a_file_is_refused(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], case: str) -> None:
+    """Hostile-test defects: --out naming the rig file or a recorded samples file was
+    replaced by T.csv (exit 0), a directory was a traceback, true_robot.yaml as --out was
+    overwritten by the side file. Each is refused in one line, exit 2, before anything
+    is written; the file it named keeps its bytes."""
+    rig = _rig(tmp_path, "default")
+    joints = _joints(tmp_path / "J.csv", np.zeros((2, 6)))
+    kept = tmp_path / "kept.csv"
+    kept.write_text("sample_id,face\nt0,plate\n")
+    out = {"directory": tmp_path, "rig": rig, "joints": joints,
+           "truth-file": tmp_path / "true_robot.yaml", "existing": kept}[case]
+    before = None if out.is_dir() or not out.exists() else out.read_bytes()
+    assert main(["track", "--rig", str(rig), "--joints", str(joints), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"--out {out}" in err, err
+    if before is not None:
+        assert out.read_bytes() == before
+    assert not (tmp_path / "true_faces.yaml").exists()
+
+
+def test_overwrite_replaces_an_existing_track(tmp_path: Path) -> None:
+    rig = _rig(tmp_path, "default")
+    joints = _joints(tmp_path / "J.csv", np.zeros((2, 6)))
+    out = tmp_path / "T.csv"
+    out.write_text("old\n")
+    assert main(["track", "--rig", str(rig), "--joints", str(joints), "--out", str(out),
+                 "--overwrite"]) == 0
+    assert out.read_text().startswith("sample_id,")
