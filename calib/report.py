@@ -249,10 +249,10 @@ def replacing(path: str | Path) -> Iterator[Path]:
     tmp = path.with_name(f".{path.name}.{os.getpid()}.part")
     try:
         yield tmp
-    except BaseException:
+        os.replace(tmp, path)
+    except BaseException:       # a signal between the write and the rename included
         tmp.unlink(missing_ok=True)
         raise
-    os.replace(tmp, path)
 
 
 def write_text(path: str | Path, text: str) -> None:

@@ -910,17 +910,22 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``dialcal`` console command."""
+    from rig.runner import exit_status, stop_signals
+
     args = build_parser().parse_args(argv)
     try:
-        return int(args.func(args))
+        # SIGTERM / SIGHUP unwind like Ctrl-C in every command, so atomic writes remove
+        # their temporary files and the exit status says which signal (128 + n)
+        with stop_signals():
+            return int(args.func(args))
     except DialcalError as err:
         if os.environ.get("DIALCAL_DEBUG"):
             raise
         print(f"dialcal: error: {err}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as err:
         print("dialcal: interrupted", file=sys.stderr)
-        return 130
+        return exit_status(err)
 
 
 if __name__ == "__main__":

@@ -137,3 +137,33 @@ def test_overwrite_replaces_an_existing_track(tmp_path: Path) -> None:
     assert main(["track", "--rig", str(rig), "--joints", str(joints), "--out", str(out),
                  "--overwrite"]) == 0
     assert out.read_text().startswith("sample_id,")
+
+
+def test_sigterm_mid_write_leaves_the_old_file_and_no_temporary(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Hostile-test defect: a SIGTERM while T.csv was being written killed the process
+    with its 1.5 MB `.T.csv.<pid>.part` left behind (the old T.csv was whole: the rename
+    is atomic). Every dialcal command now unwinds on SIGTERM like on Ctrl-C: exit 143,
+    the previous file byte for byte, no temporary. The signal arrives after the new
+    T.csv is written to its temporary, just before the rename."""
+    import os
+    import signal
+
+    import calib.report
+
+    rig_file = _rig(tmp_path, "default")
+    joints = _joints(tmp_path / "J.csv", np.zeros((3, 6)))
+    out = tmp_path / "T.csv"
+    out.write_text("previous\n")
+    real_replace = os.replace
+
+    def signalled_replace(src: str | os.PathLike[str], dst: str | os.PathLike[str]) -> None:
+        if Path(dst) == out:
+            os.kill(os.getpid(), signal.SIGTERM)
+        real_replace(src, dst)
+
+    monkeypatch.setattr(calib.report.os, "replace", signalled_replace)
+    assert main(["track", "--rig", str(rig_file), "--joints", str(joints), "--out", str(out),
+                 "--overwrite"]) == 143
+    assert out.read_text() == "previous\n"
+    assert not list(tmp_path.glob(".T.csv.*.part"))
