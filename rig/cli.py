@@ -344,13 +344,18 @@ def physical_truth(path: str | Path, samples: Samples, test: Samples) -> Physica
         raise DataError(f"{path}: no row for held-out touch(es) {', '.join(missing[:5])}"
                         f"{' ...' if len(missing) > 5 else ''} (track the joints of the "
                         "whole samples CSV: dialcal track --joints samples.csv)")
-    idx = np.array([row[str(s)] for s in test.sample_id], dtype=int)
-    off = np.abs(np.degrees(t.q[idx] - test.q))
+    # every touch row present must be at its touch's joints (held-out or not: a
+    # mismatch anywhere means positions of another session)
+    mine = np.array([str(s) in row for s in samples.sample_id], dtype=bool)
+    at = np.array([row[str(s)] for s in samples.sample_id[mine]], dtype=int)
+    off = np.abs(np.degrees(t.q[at] - samples.q[mine]))
     if off.size and off.max() > 1e-6:
         k, j = np.unravel_index(int(np.argmax(off)), off.shape)
-        raise DataError(f"{path} line {t.lines[idx[k]]}, column q{j + 1}_deg: touch "
-                        f"{test.sample_id[k]} is at {np.degrees(test.q[k, j]):.9g} deg in the "
+        raise DataError(f"{path} line {t.lines[at[k]]}, column q{j + 1}_deg: touch "
+                        f"{samples.sample_id[mine][k]} is at "
+                        f"{np.degrees(samples.q[mine][k, j]):.9g} deg in the "
                         "samples, not here: positions of other joints")
+    idx = np.array([row[str(s)] for s in test.sample_id], dtype=int)
     ball = t.values / 1e3
     out: PhysicalTruth = {"test_touches": (test.q, ball[idx])} if len(idx) else {}
     touches = {str(s) for s in samples.sample_id}

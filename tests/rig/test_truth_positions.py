@@ -98,7 +98,15 @@ def test_truth_positions_without_a_held_out_touch_or_at_other_joints_are_refused
     first = next(k for k, r in enumerate(lines) if r.split(",")[0] in test_ids)
     cells = lines[first].split(",")
     cells[1] = f"{float(cells[1]) + 0.01:.9f}"  # q1 0.01 deg off the touch's
+    # a TRAINING touch moved too (hostile test: that passed, exit 0, though the file
+    # holds positions of another session)
+    train = next(k for k, r in enumerate(lines[1:], 1)
+                 if r.split(",")[0] in set(s.sample_id) - test_ids)
+    tcells = lines[train].split(",")
+    tcells[2] = f"{float(tcells[2]) + 0.01:.9f}"
     cases = {
+        "moved-training": ([*lines[:train], ",".join(tcells), *lines[train + 1:]],
+                           f"line {train + 1}, column q2_deg: touch"),
         "missing": ([*lines[:first], *lines[first + 1:]],
                     f"no row for held-out touch(es) {lines[first].split(',')[0]}"),
         "moved": ([*lines[:first], ",".join(cells), *lines[first + 1:]],
