@@ -52,7 +52,7 @@ from calib.clearance import fixture_boxes, link_segments
 from calib.errors import DataError
 from calib.gauge import Gauge
 from calib.kinematics import FloatArray, chain, stylus
-from calib.model import predict
+from calib.model import predict, quaternions
 from calib.robot import Robot
 
 if TYPE_CHECKING:
@@ -145,10 +145,9 @@ def log_readings(rec: Any, readings_m: FloatArray) -> None:
 
 
 def quat_xyzw(rot: FloatArray) -> FloatArray:
-    """Quaternion (x, y, z, w) of a rotation matrix (3, 3) (Rerun's order)."""
-    from scipy.spatial.transform import Rotation
-
-    return np.asarray(Rotation.from_matrix(rot).as_quat())
+    """Quaternion (x, y, z, w) of a rotation matrix (3, 3) (Rerun's order): that of
+    :func:`calib.model.quaternions` with the scalar moved last."""
+    return np.roll(quaternions(rot)[0], -1)
 
 
 def log_fixture(rec: Any, prefix: str, gauge: Gauge,

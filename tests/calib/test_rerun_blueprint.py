@@ -22,6 +22,7 @@ from calib.rerun_log import (
     BlueprintView,
     log_error_field,
     open_recording,
+    quat_xyzw,
     read_blueprint,
     residual_colours,
     send_blueprint,
@@ -251,3 +252,14 @@ def test_no_held_out_touches_no_series_views_and_the_drawn_workspace(
     ents = rrd_entities(rrd)
     assert len(ents["/error_field/before/calibrated"]["Arrows3D:vectors"]) == 500
     assert "/error_field/before/truth" not in ents and "/cell/touches/held_out" not in ents
+
+
+def test_quat_xyzw_is_rerun_order_of_the_hamilton_quaternion() -> None:
+    """Rerun takes (x, y, z, w): a 90 deg turn about base z is (0, 0, s, s), s = 1/sqrt 2,
+    and a half turn about x is (1, 0, 0, 0) (a scalar-first or a transposed matrix would
+    give another vector)."""
+    c = np.cos(np.pi / 2)
+    rz = np.array([[c, -1.0, 0.0], [1.0, c, 0.0], [0.0, 0.0, 1.0]])
+    assert np.allclose(quat_xyzw(rz), [0.0, 0.0, np.sqrt(0.5), np.sqrt(0.5)], atol=1e-15)
+    rx = np.diag([1.0, -1.0, -1.0])
+    assert np.allclose(np.abs(quat_xyzw(rx)), [1.0, 0.0, 0.0, 0.0], atol=1e-15)
