@@ -77,13 +77,13 @@ import json
 import math
 import xml.etree.ElementTree as ET
 from collections.abc import Callable
-from datetime import date, datetime
 from typing import Any
 
 import numpy as np
 
 from calib import __version__
 from calib.errors import DataError
+from calib.io import json_safe
 from calib.kinematics import N_JOINTS, FloatArray, joint_transforms
 from calib.robot import Robot
 
@@ -375,23 +375,6 @@ def dh_text(robot: Robot) -> str:
     return _table(_header(robot, "standard D-H table", formula), DH_COLUMNS, rows)
 
 
-def _jsonable(value: Any) -> Any:
-    """A calibration block as strict JSON: dates as ISO text, non-finite numbers null."""
-    if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, datetime | date):
-        return value.isoformat()
-    if isinstance(value, float | np.floating):
-        return float(value) if math.isfinite(value) else None
-    if isinstance(value, np.integer):
-        return int(value)
-    if value is None or isinstance(value, bool | int | str):
-        return value
-    return str(value)
-
-
 def json_dict(robot: Robot) -> dict[str, Any]:
     """The JSON export (see the module) as a mapping of plain numbers."""
     t = robot.tool
@@ -437,7 +420,7 @@ def json_dict(robot: Robot) -> dict[str, Any]:
         out["compliance"] = {"model": "q_link = q_encoder + c tau_gravity", "joints": entries}
     if robot.calibration is not None:
         out["calibration"] = robot.calibration
-    return dict(_jsonable(out))
+    return dict(json_safe(out))
 
 
 def json_text(robot: Robot) -> str:

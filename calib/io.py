@@ -1,4 +1,6 @@
-"""Shared helpers for reading the files a person writes (YAML) with one-line errors.
+"""Shared helpers for reading the files a person writes (YAML) with one-line errors,
+and the one conversion of values to strict JSON (:func:`json_safe`: report.json, the
+JSON export, validation.json).
 
 Files use millimetres and degrees with the unit in the key; conversion to SI
 happens once, in the loaders that call these helpers.
@@ -6,6 +8,7 @@ happens once, in the loaders that call these helpers.
 
 from __future__ import annotations
 
+import datetime as _dt
 import hashlib
 import math
 import re
@@ -14,6 +17,7 @@ from pathlib import Path
 from types import UnionType
 from typing import Annotated, Any, Union, get_args, get_origin
 
+import numpy as np
 import yaml
 from pydantic import AfterValidator, BaseModel, ValidationError
 
@@ -46,6 +50,28 @@ UNIT_SUFFIXES = {
 def sha256_file(path: str | Path) -> str:
     """Hex SHA-256 of a file's bytes."""
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def json_safe(value: Any) -> Any:
+    """``value`` as plain JSON values, for strict JSON (RFC 8259): mappings (keys as
+    text), lists and tuples as lists, numpy arrays and scalars as Python ones, dates and
+    times as ISO text, every non-finite float (NaN, infinities) as None, None, booleans,
+    integers and text as they are, anything else (a path) as its text."""
+    if isinstance(value, Mapping):
+        return {str(k): json_safe(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [json_safe(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return json_safe(value.tolist())
+    if isinstance(value, np.generic):
+        return json_safe(value.item())
+    if isinstance(value, _dt.date | _dt.time):
+        return value.isoformat()
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if value is None or isinstance(value, bool | int | str):
+        return value
+    return str(value)
 
 
 def read_text(path: str | Path, what: str) -> str:

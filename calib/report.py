@@ -49,7 +49,7 @@ import numpy as np
 from calib import __version__
 from calib.fit import DOWNWEIGHT_REPORT, ROBUST_TUNING, Fit
 from calib.identifiability import Identifiability, warnings_for
-from calib.io import sha256_file
+from calib.io import json_safe, sha256_file
 from calib.kinematics import FloatArray
 from calib.metrics import physical_error, position_error, residual_metrics
 from calib.objective import MapObjective
@@ -316,22 +316,8 @@ RESULT_FILES = ("report.json", "robot_calibrated.yaml", "robot_calibrated.yaml.s
 """The files :func:`write_results` writes (or renames) in its output folder."""
 
 
-def _plain(obj: Any) -> Any:
-    """``obj`` with numpy values as Python ones and every non-finite float as None."""
-    if isinstance(obj, dict):
-        return {str(k): _plain(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_plain(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return _plain(obj.tolist())
-    if isinstance(obj, np.generic):
-        return _plain(obj.item())
-    if isinstance(obj, float) and not np.isfinite(obj):
-        return None
-    return obj
-
-
 def to_json(obj: Any) -> str:
-    """Strict JSON text of ``obj`` (indented, newline-terminated): numpy values converted,
-    NaN and infinities written as null; anything else not serialisable is a TypeError."""
-    return json.dumps(_plain(obj), indent=2, allow_nan=False) + "\n"
+    """Strict JSON text of ``obj`` (indented, newline-terminated), converted by
+    :func:`calib.io.json_safe`: numpy values as numbers, dates as ISO text, NaN and
+    infinities as null, any other object as its text."""
+    return json.dumps(json_safe(obj), indent=2, allow_nan=False) + "\n"

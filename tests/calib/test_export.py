@@ -479,6 +479,26 @@ def test_the_calibration_block_in_the_files(jr680: Robot) -> None:
                      "extra": [3, None, "a/b", None, True]}
 
 
+
+def test_the_report_and_the_export_make_the_same_values_json_safe(jr680: Robot) -> None:
+    """One conversion (calib.io.json_safe) under report.json and the JSON export: a
+    calibration block's dates and numpy arrays became text in one and a TypeError (a
+    date) in the other, an array as '[1 2]' text in the export."""
+    import datetime as dt
+    from pathlib import Path
+
+    from calib.report import to_json
+
+    block = {"date": dt.date(2026, 12, 15), "at": dt.datetime(2026, 12, 15, 8, 30),
+             "array": np.array([[1.5, np.nan], [2.0, np.inf]]), "f32": np.float32(0.5),
+             "i64": np.int64(3), "flag": np.bool_(True), "tuple": (1, -math.inf),
+             "path": Path("a/b"), "none": None}
+    want = {"date": "2026-12-15", "at": "2026-12-15T08:30:00",
+            "array": [[1.5, None], [2.0, None]], "f32": 0.5, "i64": 3, "flag": True,
+            "tuple": [1, None], "path": "a/b", "none": None}
+    assert json.loads(to_json(block)) == want
+    assert json.loads(json_text(replace(jr680, calibration=block)))["calibration"] == want
+
 def _with_uncertainty(robot: Robot) -> Robot:
     """``robot`` with a prior sigma on joints 2, 3 and a fitted std on joints 3, 5 only
     (rad per N m)."""
