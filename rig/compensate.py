@@ -70,7 +70,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from calib.errors import ConfigError, DataError, DialcalError
+from calib.errors import DataError, DialcalError
 from calib.frame import UserFrame
 from calib.kinematics import N_JOINTS, FloatArray
 from calib.model import (
@@ -81,8 +81,9 @@ from calib.model import (
     compensate_poses,
     rotations,
 )
-from calib.robot import Robot, load_robot
+from calib.robot import Robot
 from calib.samples import POSE_COLUMNS, load_table
+from rig.calibrated import load_calibrated_pair
 from rig.frame import load_frame
 from rig.predict import READING, deg, load_joints, write_csv, write_out
 from rig.track import check_out
@@ -135,61 +136,6 @@ def result_cells(comp: Compensation, k: int, status: str) -> list[str]:
     """The ``residual_mm,residual_deg,status`` cells of row k."""
     return [f"{comp.position_residual[k] * 1e3:.3e}",
             f"{math.degrees(comp.rotation_residual[k]):.3e}", status]
-
-
-def load_calibrated(robot_path: str | Path, nominal_path: str | Path) -> tuple[Robot, Robot]:
-    """The calibrated and the nominal robot; a ConfigError when ``--robot`` has no
-    ``calibration:`` block (it is not a calibrated file)."""
-    cal = load_robot(robot_path)
-    nominal = load_robot(nominal_path)
-    if cal.calibration is None:
-        swapped = (" (--nominal has one: are --robot and --nominal swapped?)"
-                   if nominal.calibration is not None else "")
-        raise ConfigError(f"--robot {robot_path}: no calibration: block, so not a calibrated "
-                          "robot (compensate needs the robot_calibrated.yaml a fit writes as "
-                          f"--robot, the nominal model as --nominal){swapped}")
-    check_same_robot(cal, robot_path, nominal, nominal_path)
-    return cal, nominal
-
-
-def check_same_robot(cal: Robot, robot_path: str | Path, nominal: Robot,
-                     nominal_path: str | Path) -> None:
-    """Refuse a calibrated robot that is not of the nominal's robot: another name, or a
-    D-H or tool parameter further from the nominal's than a calibration may move it
-    (:data:`calib.fit.PHYSICAL_RANGE`: 20 mm, 2 deg); a ConfigError naming both files.
-    A nominal file that is not the one the fit started from (the calibration block's
-    ``nominal_robot_sha256``) but of the same robot is one warning line on stderr (the
-    targets are compensated as given). Joint limits may differ: the calibrated file's
-    are the ones a corrected target must keep (a user may tighten them)."""
-    from calib.fit import PHYSICAL_RANGE
-    from calib.kinematics import KIN_IS_ANGLE, KIN_IS_LENGTH, KIN_NAMES
-
-    if cal.name != nominal.name:
-        raise ConfigError(f"--robot {robot_path} is robot '{cal.name}', --nominal "
-                          f"{nominal_path} robot '{nominal.name}': a calibration corrects "
-                          "the targets of its own robot's nominal model only")
-    change = cal.kin_vector() - nominal.kin_vector()
-    change[KIN_IS_ANGLE] = (change[KIN_IS_ANGLE] + np.pi) % (2 * np.pi) - np.pi
-    bound = np.where(KIN_IS_LENGTH, PHYSICAL_RANGE["length_change_m"],
-                     np.where(KIN_IS_ANGLE, PHYSICAL_RANGE["angle_change_rad"], np.inf))
-    far = np.flatnonzero(np.abs(change) > bound)
-    if far.size:
-        i = int(far[0])
-        unit, scale = ("mm", 1e3) if KIN_IS_LENGTH[i] else ("deg", math.degrees(1.0))
-        raise ConfigError(f"--robot {robot_path}: {KIN_NAMES[i]} is {change[i] * scale:+.6g} "
-                          f"{unit} from --nominal {nominal_path}'s, beyond the "
-                          f"{bound[i] * scale:g} {unit} a calibration may move it: not a "
-                          "calibration of this nominal model")
-    recorded = (cal.calibration or {}).get("nominal_robot_sha256")
-    if recorded:
-        from calib.io import sha256_file
-
-        given = sha256_file(nominal_path)
-        if given != recorded:
-            print(f"dialcal: warning: --nominal {nominal_path} (sha256 "
-                  f"{given[:12]}...) is not the nominal file the fit of --robot started "
-                  f"from (sha256 {str(recorded)[:12]}...); its targets are compensated as "
-                  "given", file=sys.stderr)
 
 
 def load_tool_poses(path: str | Path) -> tuple[Any, FloatArray]:
@@ -355,7 +301,7 @@ def run_compensate(args: argparse.Namespace) -> Outcome:
     if args.program is not None and args.tcp_mm is not None:
         raise DataError("--tcp-mm does not apply to --program (its touches are made with "
                         "the stylus ball, each model's own)")
-    cal, nominal = load_calibrated(args.robot, args.nominal)
+    cal, nominal = load_calibrated_pair(args.robot, args.nominal, "compensate")
     what = "program YAML" if args.program is not None else "CSV"
     check_out(args.out, tuple(inputs), args.overwrite, what=what, beside=())
     tcp = None if args.tcp_mm is None else np.asarray(args.tcp_mm, dtype=float) / 1e3

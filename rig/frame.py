@@ -44,8 +44,8 @@ from calib.frame import UserFrame, user_frame
 from calib.io import load_yaml_mapping, sha256_file, validate
 from calib.kinematics import FloatArray
 from calib.model import quaternions, rotations
-from calib.robot import Robot, load_robot
 from calib.samples import load_poses
+from rig.calibrated import load_calibrated
 from rig.predict import write_out
 from rig.track import check_out
 
@@ -62,21 +62,11 @@ RPY_TOL_DEG = 1e-6
 """The largest rotation (deg) between ``rpy_deg`` and the quaternion of one FRAME.yaml."""
 
 
-def load_calibrated_robot(path: str | Path, flag: str = "--robot") -> Robot:
-    """A robot YAML with the ``calibration:`` block a fit writes; else a ConfigError."""
-    robot = load_robot(path)
-    if robot.calibration is None:
-        raise ConfigError(f"{flag} {path}: no calibration: block, so not a calibrated robot "
-                          "(teach the frame with the robot_calibrated.yaml a fit writes, the "
-                          "one compensate uses)")
-    return robot
-
-
 def run_frame(robot_path: str | Path, points_path: str | Path, out: str | Path, *,
               tcp: FloatArray | None = None, overwrite: bool = False) -> UserFrame:
     """Read and check everything, fit the frame, write FRAME.yaml atomically (see the
     module); bad input is one DialcalError before anything is written."""
-    robot = load_calibrated_robot(robot_path)
+    robot = load_calibrated(robot_path, "frame")
     check_out(out, (robot_path, points_path), overwrite, what="FRAME.yaml", beside=())
     poses = load_poses(points_path, robot, values=POINT_COLUMNS, what="points",
                        strict=True)
@@ -231,4 +221,4 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 __all__ = ["CONVENTION", "FORMAT", "POINT_COLUMNS", "VERSION", "add_parser", "frame_text",
-           "load_calibrated_robot", "load_frame", "run_frame"]
+           "load_frame", "run_frame"]

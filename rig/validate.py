@@ -60,10 +60,11 @@ from calib.kinematics import N_KIN
 from calib.problem import FACE_FIELDS, Problem
 from calib.report import replacing, to_json, write_text
 from calib.rerun_log import write_validation_rrd
-from calib.robot import Robot, load_robot
+from calib.robot import Robot
 from calib.samples import POSE_COLUMNS, Samples, load_samples
 from calib.validation import Program, judge, place_cube, validation_program
-from rig.compensate import RESULT_COLUMNS, check_same_robot, result_cells, statuses
+from rig.calibrated import load_calibrated_pair
+from rig.compensate import RESULT_COLUMNS, result_cells, statuses
 from rig.config import RigConfig, load_rig
 
 VALIDATION_FILES = ("validation.json", "validation.md", "validation_program_nominal.csv",
@@ -86,12 +87,6 @@ RP_NOTE = ("On the twin every cycle commands the same joint angles and the track
            "the static equilibrium there, so RP and RD are zero up to floating-point "
            "rounding (~1e-12 mm): they measure the tracker's determinism, not the robot's "
            "repeatability, which needs a real tracker on a real robot.")
-
-
-def _require_calibrated(robot: Robot, path: str | Path) -> None:
-    if robot.calibration is None:
-        raise ConfigError(f"{path}: no calibration: block; --robot takes a "
-                          "robot_calibrated.yaml written by dialcal calibrate or compare")
 
 
 def _rig_gauge(rig: RigConfig, gauge_path: str | Path | None) -> Gauge:
@@ -334,10 +329,7 @@ def run_validate(args: argparse.Namespace) -> int:
     from rig.cli import console
 
     rig = load_rig(args.rig)
-    calibrated = load_robot(args.robot)
-    _require_calibrated(calibrated, args.robot)
-    nominal = load_robot(args.nominal)
-    check_same_robot(calibrated, args.robot, nominal, args.nominal)
+    calibrated, nominal = load_calibrated_pair(args.robot, args.nominal, "validate")
     out = Path(args.out)
     keep_results(out, VERIFICATION_FILES if args.verify_samples is not None else TWIN_FILES,
                  args.overwrite)

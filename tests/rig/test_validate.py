@@ -461,7 +461,7 @@ def test_validate_keeps_the_results_already_in_its_folder(geometric: Path, tmp_p
 def test_a_calibration_of_another_robot_is_refused_before_any_work(
         geometric: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     """validate compensates too: a --robot of another robot than --nominal is one line
-    naming both (rig.compensate.check_same_robot), not 'place a smaller cube'."""
+    naming both (rig.calibrated.check_same_robot), not 'place a smaller cube'."""
     cal = load_robot(geometric / "cal" / "robot_calibrated.yaml")
     other = tmp_path / "other.yaml"
     save_robot(replace(cal, name="other_arm"), other, calibration=cal.calibration)
