@@ -85,8 +85,8 @@ from calib.robot import Robot
 from calib.samples import POSE_COLUMNS, load_table
 from rig.calibrated import load_calibrated_pair
 from rig.frame import load_frame
-from rig.predict import READING, deg, load_joints, write_csv, write_out
-from rig.track import check_out
+from rig.output import check_out, write_csv, write_out
+from rig.predict import READING, deg, load_joints
 
 EXIT_NOT_OK = 3
 """Exit status when OUT is written but some rows are not ok (2 is bad input)."""
@@ -290,8 +290,9 @@ def program_header(robot_path: str | Path, nominal_path: str | Path,
 def run_compensate(args: argparse.Namespace) -> Outcome:
     """Check everything, then compensate and write OUT (atomically); bad input is one
     DialcalError before anything is written."""
-    inputs = [p for p in (args.robot, args.nominal, args.joints, args.poses, args.program,
-                          args.gauge, args.frame) if p is not None]
+    inputs = {"--robot": args.robot, "--nominal": args.nominal, "--joints": args.joints,
+              "--poses": args.poses, "--program": args.program, "--gauge": args.gauge,
+              "--frame": args.frame}
     if args.program is not None and args.gauge is None:
         raise DataError("--program needs --gauge G.yaml (the gauge the program touches)")
     if args.program is None and args.gauge is not None:
@@ -303,7 +304,7 @@ def run_compensate(args: argparse.Namespace) -> Outcome:
                         "the stylus ball, each model's own)")
     cal, nominal = load_calibrated_pair(args.robot, args.nominal, "compensate")
     what = "program YAML" if args.program is not None else "CSV"
-    check_out(args.out, tuple(inputs), args.overwrite, what=what, beside=())
+    check_out(args.out, inputs, args.overwrite, what=what)
     tcp = None if args.tcp_mm is None else np.asarray(args.tcp_mm, dtype=float) / 1e3
     if args.joints is not None:
         return compensate_joint_file(cal, nominal, args.joints, args.out, tcp)

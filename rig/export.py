@@ -14,30 +14,11 @@ import argparse
 from pathlib import Path
 
 from calib.errors import DataError
+from rig.output import check_out, write_out
 
 #: the formats of ``--format`` (the keys of :data:`calib.export.FORMATS`; listed here so
 #: that building the parser imports no export code)
 FORMAT_NAMES = ("urdf", "mdh", "dh", "json")
-
-
-def check_out(out: str | Path, robot_path: str | Path, overwrite: bool) -> None:
-    """Refuse an ``--out`` that is empty, a directory, the robot file, under a missing
-    folder, or (without ``overwrite``) an existing file: a DataError naming it."""
-    path = Path(out)
-    if not str(out).strip():
-        raise DataError("--out: expected a file name, got an empty path")
-    if path.is_dir():
-        raise DataError(f"--out {out}: is a directory; give the file to write")
-    robot = Path(robot_path)
-    if path.resolve() == robot.resolve() or (path.exists() and robot.exists()
-                                             and path.samefile(robot)):
-        raise DataError(f"--out {out}: is the input --robot {robot_path}; choose another "
-                        "output")
-    if not path.parent.is_dir():
-        raise DataError(f"--out {out}: folder {path.parent} does not exist")
-    if path.exists() and not overwrite:
-        raise DataError(f"--out {out}: exists; choose another name or add --overwrite to "
-                        "replace it")
 
 
 def run_export(robot_path: str | Path, fmt: str, out: str | Path, *,
@@ -45,18 +26,13 @@ def run_export(robot_path: str | Path, fmt: str, out: str | Path, *,
     """``dialcal export``: load the robot YAML, write it to ``out`` in format ``fmt``;
     return the path written. Bad input is a DialcalError (see the module)."""
     from calib.export import export_text
-    from calib.report import write_text
     from calib.robot import load_robot
 
     if fmt not in FORMAT_NAMES:
         raise DataError(f"--format {fmt!r}: expected one of {', '.join(FORMAT_NAMES)}")
-    check_out(out, robot_path, overwrite)
+    check_out(out, {"--robot": robot_path}, overwrite, what=fmt.upper(), new_folder=False)
     robot = load_robot(robot_path)
-    text = export_text(robot, fmt)
-    try:
-        write_text(out, text)
-    except OSError as err:
-        raise DataError(f"--out {out}: cannot write it ({err.strerror or err})") from err
+    write_out(out, export_text(robot, fmt))
     return Path(out)
 
 

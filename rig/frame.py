@@ -46,8 +46,7 @@ from calib.kinematics import FloatArray
 from calib.model import quaternions, rotations
 from calib.samples import load_poses
 from rig.calibrated import load_calibrated
-from rig.predict import write_out
-from rig.track import check_out
+from rig.output import check_out, write_out
 
 FORMAT = "dialcal-user-frame"
 VERSION = 1
@@ -67,7 +66,8 @@ def run_frame(robot_path: str | Path, points_path: str | Path, out: str | Path, 
     """Read and check everything, fit the frame, write FRAME.yaml atomically (see the
     module); bad input is one DialcalError before anything is written."""
     robot = load_calibrated(robot_path, "frame")
-    check_out(out, (robot_path, points_path), overwrite, what="FRAME.yaml", beside=())
+    check_out(out, {"--robot": robot_path, "--points": points_path}, overwrite,
+              what="FRAME.yaml")
     poses = load_poses(points_path, robot, values=POINT_COLUMNS, what="points",
                        strict=True)
     names = [f"{points_path} line {n} (sample {s})"

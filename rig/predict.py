@@ -19,10 +19,7 @@ frame in the base frame as a unit quaternion, Hamilton convention, scalar first,
 from __future__ import annotations
 
 import argparse
-import csv
-import io
 import sys
-from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -30,41 +27,14 @@ import numpy as np
 from calib.errors import DataError
 from calib.kinematics import FloatArray
 from calib.model import Prediction, predict, quaternions
-from calib.report import replacing
 from calib.robot import Robot, load_robot
 from calib.samples import POSE_COLUMNS, Poses, load_poses
-from rig.track import TRACK_COLUMNS, check_out
+from rig.output import check_out, write_csv
+from rig.track import TRACK_COLUMNS
 
 READING = "reading_mm"
 PREDICT_COLUMNS = (*POSE_COLUMNS, READING, *TRACK_COLUMNS)
 """The header of P.csv."""
-
-
-def write_out(path: str | Path, text: str) -> None:
-    """Write ``text`` to an ``--out`` atomically (:func:`calib.report.replacing`),
-    making its folder; a DataError naming it when that cannot be done (a parent that is
-    a file, no write access)."""
-    path = Path(path)
-    parent = path.parent
-    while not parent.exists():
-        parent = parent.parent
-    if not parent.is_dir():
-        raise DataError(f"--out {path}: {parent} is a file, so no folder can be made under it")
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        with replacing(path) as tmp:
-            tmp.write_text(text, newline="")
-    except OSError as err:
-        raise DataError(f"--out {path}: cannot write it ({err.strerror or err})") from err
-
-
-def write_csv(path: str | Path, header: Sequence[str], rows: Sequence[Sequence[str]]) -> None:
-    """Write a CSV of text cells with :func:`write_out`."""
-    buf = io.StringIO(newline="")
-    w = csv.writer(buf)
-    w.writerow(header)
-    w.writerows(rows)
-    write_out(path, buf.getvalue())
 
 
 def mm(values: FloatArray) -> list[str]:
@@ -120,10 +90,10 @@ def radians_hint(path: str | Path, q: FloatArray) -> str | None:
 def run_predict(robot_path: str | Path, joints_path: str | Path, out: str | Path, *,
                 overwrite: bool = False) -> Prediction:
     """``dialcal predict``: read, check, predict, write P.csv atomically. Bad input (and
-    an ``--out`` that :func:`rig.track.check_out` refuses) is one DataError before
+    an ``--out`` that :func:`rig.output.check_out` refuses) is one DataError before
     anything is written."""
     robot = load_robot(robot_path)
-    check_out(out, (robot_path, joints_path), overwrite, what="P.csv", beside=())
+    check_out(out, {"--robot": robot_path, "--joints": joints_path}, overwrite, what="P.csv")
     poses, reading = load_joints(joints_path, robot)
     p = predict(robot, poses.q, reading)
     write_csv(out, PREDICT_COLUMNS, prediction_rows(poses, reading, p))
@@ -159,5 +129,4 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     sp.set_defaults(func=cmd_predict)
 
 
-__all__ = ["PREDICT_COLUMNS", "add_parser", "load_joints", "radians_hint", "run_predict",
-           "write_csv"]
+__all__ = ["PREDICT_COLUMNS", "add_parser", "load_joints", "radians_hint", "run_predict"]

@@ -14,7 +14,6 @@ orientation), base frame. :func:`calib.samples.load_poses` reads it back.
 
 from __future__ import annotations
 
-import csv
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -27,11 +26,11 @@ from calib.errors import ConfigError, DataError
 from calib.gauge import Gauge
 from calib.io import config_path
 from calib.kinematics import FloatArray
-from calib.report import replacing
 from calib.robot import Robot, load_robot
 from calib.samples import POSE_COLUMNS, Samples, load_poses
 from drivers.registry import start_services
 from rig.config import RigConfig, load_rig
+from rig.output import check_out, write_csv
 
 #: the tracker columns after the pose ones (mm; the quaternion is w, x, y, z)
 BALL_COLUMNS = ("x_mm", "y_mm", "z_mm")
@@ -61,8 +60,7 @@ def track(rig: RigConfig, sample_id: NDArray[np.str_], q: FloatArray, out: str |
     result = Tracked(np.asarray(sample_id, dtype=str), np.asarray(q, dtype=float),
                      np.asarray(ball), np.asarray(flange), np.asarray(quat))
     out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    save_tracked(result, out)
+    save_tracked(result, out)      # makes the folder
     service.write_truth(out.parent)
     return result
 
@@ -86,39 +84,14 @@ def _require_twin(rig: RigConfig) -> dict[str, Any]:
 def save_tracked(t: Tracked, path: str | Path) -> None:
     """Write T.csv (see the module), atomically."""
     q_deg = np.degrees(t.q)
-    with replacing(path) as tmp, tmp.open("w", newline="") as handle:
-        w = csv.writer(handle)
-        w.writerow([*POSE_COLUMNS, *TRACK_COLUMNS])
-        for k in range(len(t.sample_id)):
-            w.writerow([str(t.sample_id[k]), *(f"{v:.9f}" for v in q_deg[k]),
-                        *(f"{v * 1e3:.9f}" for v in t.ball[k]),
-                        *(f"{v * 1e3:.9f}" for v in t.flange[k]),
-                        *(f"{v:.12f}" for v in t.quat[k])])
+    write_csv(path, [*POSE_COLUMNS, *TRACK_COLUMNS],
+              ([str(t.sample_id[k]), *(f"{v:.9f}" for v in q_deg[k]),
+                *(f"{v * 1e3:.9f}" for v in t.ball[k]),
+                *(f"{v * 1e3:.9f}" for v in t.flange[k]),
+                *(f"{v:.12f}" for v in t.quat[k])] for k in range(len(t.sample_id))))
 
 
 TRUTH_FILES = ("true_robot.yaml", "true_faces.yaml")
-
-
-def check_out(out: str | Path, inputs: tuple[str | Path, ...], overwrite: bool, *,
-              what: str = "T.csv", beside: tuple[str, ...] = TRUTH_FILES) -> None:
-    """Refuse an ``--out`` that is a directory, an input, one of the files written
-    ``beside`` it (track: the truth files), or (without ``overwrite``) any existing
-    file: a DataError naming it, before anything is measured or written. ``what`` names
-    the file in the message."""
-    path = Path(out)
-    if not str(out).strip():
-        raise DataError(f"--out: expected the {what} file to write, got an empty path")
-    if path.is_dir():
-        raise DataError(f"--out {out}: is a directory; give the {what} file to write")
-    if path.name in beside:
-        raise DataError(f"--out {out}: {path.name} is written beside {what}; choose another "
-                        "name")
-    for given in inputs:
-        if path.resolve() == Path(given).resolve():
-            raise DataError(f"--out {out}: is an input ({given}); choose another output")
-    if path.exists() and not overwrite:
-        raise DataError(f"--out {out}: exists; choose another name or add --overwrite to "
-                        "replace it")
 
 
 def run_track(rig_path: str | Path, joints_path: str | Path, out: str | Path, *,
@@ -126,10 +99,13 @@ def run_track(rig_path: str | Path, joints_path: str | Path, out: str | Path, *,
     """``dialcal track``: the joints CSV ``sample_id,q1_deg..q6_deg`` (other columns
     ignored: a samples.csv will do) checked against the twin's nominal joint limits,
     measured, written to ``out``. Bad input is a DataError / ConfigError naming the
-    file, line and column; so is an ``--out`` that :func:`check_out` refuses."""
+    file, line and column; so is an ``--out`` that :func:`rig.output.check_out` refuses
+    (a directory, an input, a truth file's name, an existing file without
+    ``overwrite``)."""
     rig = load_rig(rig_path)
     twin = _require_twin(rig)
-    check_out(out, (rig_path, joints_path), overwrite)
+    check_out(out, {"--rig": rig_path, "--joints": joints_path}, overwrite, what="T.csv",
+              beside=TRUTH_FILES)
     nominal = load_robot(config_path(rig.path.parent, twin["robot"]))
     poses = load_poses(joints_path, nominal)
     return track(rig, poses.sample_id, poses.q, out)
@@ -155,3 +131,4 @@ def track_for_evaluation(rig: RigConfig, nominal: Robot, gauge: Gauge, samples: 
                         "the workspace poses")
     track(rig, np.array(ids, dtype=str), np.vstack([samples.q, ws]), out)
     return Path(out)
+

@@ -44,7 +44,6 @@ fails.
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -58,7 +57,7 @@ from calib.gauge import Gauge, load_gauge
 from calib.io import config_path, read_text
 from calib.kinematics import N_KIN
 from calib.problem import FACE_FIELDS, Problem
-from calib.report import replacing, to_json, write_text
+from calib.report import to_json, write_text
 from calib.rerun_log import write_validation_rrd
 from calib.robot import Robot
 from calib.samples import POSE_COLUMNS, Samples, load_samples
@@ -66,6 +65,7 @@ from calib.validation import Program, judge, place_cube, validation_program
 from rig.calibrated import load_calibrated_pair
 from rig.compensate import RESULT_COLUMNS, result_cells, statuses
 from rig.config import RigConfig, load_rig
+from rig.output import write_csv
 
 VALIDATION_FILES = ("validation.json", "validation.md", "validation_program_nominal.csv",
                     "validation_program_compensated.csv", "validation.rrd",
@@ -139,14 +139,10 @@ def save_program(program: Program, path: str | Path, *, compensated: bool) -> No
     comp = program.compensation
     q = np.degrees(comp.q if compensated else program.q_nominal)
     status = statuses(comp)
-    with replacing(path) as tmp, tmp.open("w", newline="") as handle:
-        w = csv.writer(handle)
-        w.writerow([*POSE_COLUMNS, *(RESULT_COLUMNS if compensated else ())])
-        for k, sid in enumerate(program.sample_id):
-            row = [str(sid), *(f"{v:.9f}" for v in q[k])]
-            if compensated:
-                row += result_cells(comp, k, str(status[k]))
-            w.writerow(row)
+    write_csv(path, [*POSE_COLUMNS, *(RESULT_COLUMNS if compensated else ())],
+              ([str(sid), *(f"{v:.9f}" for v in q[k]),
+                *(result_cells(comp, k, str(status[k])) if compensated else ())]
+               for k, sid in enumerate(program.sample_id)))
 
 
 def summary_line(result: dict[str, Any]) -> str:
@@ -289,15 +285,13 @@ def save_verification(v: Verification, path: str | Path) -> None:
     """Write verification.csv, atomically."""
     s = v.samples
     q = np.degrees(s.q)
-    with replacing(path) as tmp, tmp.open("w", newline="") as handle:
-        w = csv.writer(handle)
-        w.writerow(["sample_id", "face", *POSE_COLUMNS[1:], "reading_mm",
-                    "predicted_reading_mm", "error_mm", "tolerance_mm", "pass"])
-        for k in range(len(s)):
-            w.writerow([str(s.sample_id[k]), str(s.face[k]), *(f"{a:.9f}" for a in q[k]),
-                        f"{s.reading[k] * 1e3:.6f}", f"{v.predicted[k]:.6f}",
-                        f"{v.error[k]:.6f}", f"{v.tolerance[k]:.6f}",
-                        "pass" if v.passed[k] else "FAIL"])
+    passed = v.passed
+    write_csv(path, ["sample_id", "face", *POSE_COLUMNS[1:], "reading_mm",
+                     "predicted_reading_mm", "error_mm", "tolerance_mm", "pass"],
+              ([str(s.sample_id[k]), str(s.face[k]), *(f"{a:.9f}" for a in q[k]),
+                f"{s.reading[k] * 1e3:.6f}", f"{v.predicted[k]:.6f}", f"{v.error[k]:.6f}",
+                f"{v.tolerance[k]:.6f}", "pass" if passed[k] else "FAIL"]
+               for k in range(len(s))))
 
 
 def verification_result(v: Verification) -> dict[str, Any]:

@@ -170,7 +170,7 @@ def test_out_that_is_a_directory_or_the_input_is_refused(
     copy.write_text(ROBOT.read_text())
     line = _refused(capsys, "--robot", str(copy), "--format", "json", "--out", str(copy),
                     "--overwrite")
-    assert "is the input --robot" in line
+    assert "is an input (--robot" in line          # the one form of rig.output.check_out
     assert copy.read_text() == ROBOT.read_text()
     line = _refused(capsys, "--robot", str(ROBOT), "--format", "dh", "--out",
                     str(tmp_path / "missing" / "x.csv"))

@@ -1,6 +1,12 @@
 """What the rig's commands share, checked through every command that uses it (issue 13
 review: near-copies folded into one function each, so that a fix reaches all of them):
 
+- the ``--out`` check (:func:`rig.output.check_out`): an input as ``--out`` is refused in
+  one message form by track, predict, compensate, frame and export, a hard link to it
+  too;
+- the atomic CSV writer (:func:`rig.output.write_csv`): every CSV saver leaves the
+  previous file whole and no temporary when the write fails part-way, and says so in
+  one DataError naming the file (a full disk was a traceback);
 - the calibration check (:func:`rig.calibrated.require_calibrated`): a nominal robot as
   ``--robot`` is refused the same way by compensate, frame and validate, and with the
   calibrated file as ``--nominal`` the message asks whether the two were swapped.
@@ -8,13 +14,24 @@ review: near-copies folded into one function each, so that a fix reaches all of 
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import csv
+import errno
+import os
+from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
+from typing import Any
 
+import numpy as np
 import pytest
 
+from calib.errors import DataError
+from calib.model import Compensation
 from calib.robot import load_robot, save_robot
+from calib.samples import Samples
+from calib.validation import Cube, Program
 from rig.cli import main
+from rig.track import Tracked, save_tracked
+from rig.validate import Verification, save_program, save_verification
 from tests.conftest import ROBOT
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -42,6 +59,114 @@ def _one_line_exit_2(capsys: pytest.CaptureFixture[str], argv: list[str]) -> str
     lines = err.strip().splitlines()
     assert len(lines) == 1, err
     return lines[0]
+
+
+# command -> (argv without --out, given the files; the flag and file used as --out)
+OUT_CASES: dict[str, Callable[[dict[str, Path]], tuple[list[str], str, Path]]] = {
+    "track": lambda f: (["track", "--rig", str(RIG), "--joints", str(f["joints"])],
+                        "--joints", f["joints"]),
+    "predict": lambda f: (["predict", "--robot", str(f["nominal"]), "--joints",
+                           str(f["joints"])], "--joints", f["joints"]),
+    "compensate": lambda f: (["compensate", "--robot", str(f["cal"]), "--nominal",
+                              str(f["nominal"]), "--joints", str(f["joints"])],
+                             "--joints", f["joints"]),
+    "frame": lambda f: (["frame", "--robot", str(f["cal"]), "--points", str(f["points"])],
+                        "--points", f["points"]),
+    "export": lambda f: (["export", "--robot", str(f["cal"]), "--format", "json"],
+                         "--robot", f["cal"]),
+}
+
+
+@pytest.mark.parametrize("link", [False, True], ids=["same-path", "hard-link"])
+@pytest.mark.parametrize("command", sorted(OUT_CASES))
+def test_an_input_as_out_is_refused_the_same_way_by_every_command(
+        command: str, link: bool, tmp_path: Path,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    """One message form, the input named by its flag; a hard link to the input is the
+    input too (track, predict, compensate and frame compared resolved paths only, and
+    each command worded it its own way). With --overwrite, so that 'exists' does not
+    answer first; the input is left as it was."""
+    argv, flag, given = OUT_CASES[command](_files(tmp_path))
+    before = given.read_bytes()
+    out = given
+    if link:
+        out = tmp_path / "link"
+        os.link(given, out)
+    line = _one_line_exit_2(capsys, [*argv, "--out", str(out), "--overwrite"])
+    assert line == (f"dialcal: error: --out {out}: is an input ({flag} {given}); choose "
+                    "another output")
+    assert given.read_bytes() == before
+
+
+class _FullDisk:
+    """A csv.writer whose third row fails as on a full disk."""
+
+    def __init__(self, handle: Any, *args: Any, **kwargs: Any) -> None:
+        self.inner = _REAL_WRITER(handle, *args, **kwargs)
+        self.rows = 0
+
+    def writerow(self, row: Sequence[Any]) -> Any:
+        self.rows += 1
+        if self.rows == 3:
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return self.inner.writerow(row)
+
+    def writerows(self, rows: Iterable[Sequence[Any]]) -> None:
+        for row in rows:
+            self.writerow(row)
+
+
+_REAL_WRITER = csv.writer
+
+
+def _program(m: int = 4) -> Program:
+    comp = Compensation(q=np.full((m, 6), 0.1), position_residual=np.full(m, 1e-9),
+                        rotation_residual=np.full(m, 1e-9), reached=np.ones(m, dtype=bool),
+                        within_limits=np.ones(m, dtype=bool))
+    cube = Cube(centre=np.zeros(3), side=0.1, rotation=np.eye(3), positions=np.zeros((5, 3)),
+                q=np.zeros((5, 6)))
+    return Program(sample_id=np.array([f"p{k}" for k in range(m)]),
+                   q_nominal=np.zeros((m, 6)), target=np.tile(np.eye(4), (m, 1, 1)),
+                   compensation=comp, cube=cube, cycles=0)
+
+
+def _verification(n: int = 4) -> Verification:
+    s = Samples(sample_id=np.array([f"v{k}" for k in range(n)]),
+                face=np.array(["plate"] * n), q=np.zeros((n, 6)), reading=np.full(n, 1e-3))
+    return Verification(samples=s, predicted=np.ones(n), error=np.zeros(n),
+                        tolerance=np.ones(n))
+
+
+def _tracked(n: int = 4) -> Tracked:
+    return Tracked(np.array([f"t{k}" for k in range(n)]), np.zeros((n, 6)),
+                   np.zeros((n, 3)), np.zeros((n, 3)), np.tile([1.0, 0, 0, 0], (n, 1)))
+
+
+SAVERS: dict[str, Callable[[Path], None]] = {
+    "track T.csv": lambda p: save_tracked(_tracked(), p),
+    "validate nominal program": lambda p: save_program(_program(), p, compensated=False),
+    "validate compensated program": lambda p: save_program(_program(), p, compensated=True),
+    "validate verification.csv": lambda p: save_verification(_verification(), p),
+}
+
+
+@pytest.mark.parametrize("saver", sorted(SAVERS))
+def test_a_csv_saver_that_fails_part_way_keeps_the_old_file_and_says_so(
+        saver: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The disk fills up at the third row: a DataError naming the file (it was a bare
+    OSError, a traceback out of ``dialcal validate``), the previous file byte for byte,
+    no temporary left; and written whole when the disk has room."""
+    path = tmp_path / "out.csv"
+    path.write_text("previous\n")
+    monkeypatch.setattr(csv, "writer", _FullDisk)
+    with pytest.raises(DataError, match=f"{path}: cannot write it \\(No space left"):
+        SAVERS[saver](path)
+    assert path.read_text() == "previous\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out.csv"]
+    monkeypatch.setattr(csv, "writer", _REAL_WRITER)
+    SAVERS[saver](path)
+    rows = list(csv.reader(path.open(newline="")))
+    assert rows[0][0] == "sample_id" and len(rows) == 5, rows
 
 
 CALIBRATED_CASES: dict[str, Callable[[dict[str, Path], Path, Path], list[str]]] = {

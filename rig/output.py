@@ -1,0 +1,98 @@
+"""The commands' output files: one check of an ``--out`` before any work, one atomic
+writer for text and one for CSV.
+
+Every command that writes a file named by ``--out`` (track, predict, compensate, frame,
+export) refuses it with :func:`check_out` before anything is read, measured or written;
+every file a command writes (its ``--out``, and the CSV files ``validate`` writes into
+its folder) goes through :func:`write_out` or :func:`write_csv`: written to a temporary
+file beside it and renamed (:func:`calib.report.replacing`), so a failure or a signal
+part-way leaves the previous file whole and no temporary behind; a file that cannot be
+written is one DataError naming it.
+"""
+
+from __future__ import annotations
+
+import csv
+from collections.abc import Iterable, Iterator, Mapping, Sequence
+from contextlib import contextmanager
+from pathlib import Path
+
+from calib.errors import DataError
+from calib.report import replacing
+
+
+def _same_file(a: Path, b: Path) -> bool:
+    """Whether ``a`` and ``b`` name one file (the same path, a link to it, a hard link)."""
+    if a.resolve() == b.resolve():
+        return True
+    try:
+        return a.exists() and b.exists() and a.samefile(b)
+    except OSError:
+        return False
+
+
+def check_out(out: str | Path, inputs: Mapping[str, str | Path | None], overwrite: bool, *,
+              what: str, beside: tuple[str, ...] = (), new_folder: bool = True) -> None:
+    """Refuse an ``--out`` before any work: a DataError naming it when it is empty, a
+    directory, one of the ``inputs`` (by flag, e.g. ``{"--robot": path}``; None entries
+    are skipped; a link to an input counts), one of the files written ``beside`` it
+    (track: the truth files), under a file (no folder can be made there), under a
+    missing folder (only when not ``new_folder``), or (without ``overwrite``) an
+    existing file. ``what`` names the file in the message (``"T.csv"``)."""
+    path = Path(out)
+    if not str(out).strip():
+        raise DataError(f"--out: expected the {what} file to write, got an empty path")
+    if path.is_dir():
+        raise DataError(f"--out {out}: is a directory; give the {what} file to write")
+    if path.name in beside:
+        raise DataError(f"--out {out}: {path.name} is written beside {what}; choose another "
+                        "name")
+    for flag, given in inputs.items():
+        if given is not None and _same_file(path, Path(given)):
+            raise DataError(f"--out {out}: is an input ({flag} {given}); choose another "
+                            "output")
+    parent = path.parent
+    while not parent.exists():
+        parent = parent.parent
+    if not parent.is_dir():
+        raise DataError(f"--out {out}: {parent} is a file, so no folder can be made under it")
+    if not new_folder and parent != path.parent:
+        raise DataError(f"--out {out}: folder {path.parent} does not exist")
+    if path.exists() and not overwrite:
+        raise DataError(f"--out {out}: exists; choose another name or add --overwrite to "
+                        "replace it")
+
+
+@contextmanager
+def _writing(path: str | Path) -> Iterator[Path]:
+    """A temporary path beside ``path`` (its folder made) to write into, renamed onto
+    ``path`` when the block ends normally, removed when it raises
+    (:func:`calib.report.replacing`); an OSError is a DataError naming ``path``."""
+    path = Path(path)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with replacing(path) as tmp:
+            yield tmp
+    except OSError as err:
+        raise DataError(f"--out {path}: cannot write it ({err.strerror or err})") from err
+
+
+def write_out(path: str | Path, text: str) -> None:
+    """Write ``text`` to ``path`` atomically, making its folder; a DataError naming it
+    when that cannot be done (a parent that is a file, no write access, a full disk)."""
+    with _writing(path) as tmp:
+        tmp.write_text(text, newline="")
+
+
+def write_csv(path: str | Path, header: Sequence[str],
+              rows: Iterable[Sequence[object]]) -> None:
+    """Write a CSV (``header``, then ``rows`` of cells, streamed) to ``path`` atomically,
+    making its folder; the errors of :func:`write_out`. A row that raises part-way
+    (a signal, a bad cell) leaves the previous file whole and no temporary."""
+    with _writing(path) as tmp, tmp.open("w", newline="") as handle:
+        w = csv.writer(handle)
+        w.writerow(header)
+        w.writerows(rows)
+
+
+__all__ = ["check_out", "write_csv", "write_out"]
