@@ -854,22 +854,11 @@ def cmd_synth(args: argparse.Namespace) -> int:
     return 0
 
 
-def cmd_track(args: argparse.Namespace) -> int:
-    """The twin as a tracker: physical stylus positions at the joints of a CSV."""
-    from rig.track import run_track
-
-    t = run_track(args.rig, args.joints, args.out, overwrite=args.overwrite)
-    console.print(f"tracked {len(t.sample_id)} poses on the twin of {args.rig}: "
-                  f"{args.out} (+ true_robot.yaml, true_faces.yaml beside it; evaluation "
-                  "only)")
-    return 0
-
-
 #: Modules that add their own subcommand: each has ``add_parser(sub)`` (sub: the
 #: subparsers action), which registers the command and sets ``func``. Keep their
 #: top-level imports light (the parser is built for every command).
-COMMAND_MODULES: tuple[str, ...] = ("rig.predict", "rig.compensate", "rig.validate",
-                                   "rig.export", "rig.frame")
+COMMAND_MODULES: tuple[str, ...] = ("rig.track", "rig.predict", "rig.compensate",
+                                   "rig.validate", "rig.export", "rig.frame")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -952,17 +941,6 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--rig", required=True, help="rig YAML (configs/rigs/)")
     d.add_argument("--timeout", type=positive, default=2.0, help="reading timeout, s")
     d.set_defaults(func=cmd_devices)
-
-    tr = sub.add_parser("track", help="the twin as a tracker: its physical stylus-ball "
-                        "centre at the joints of a CSV (evaluation only)")
-    tr.add_argument("--rig", required=True, help="rig YAML with a twin: key")
-    tr.add_argument("--joints", required=True,
-                    help="CSV with sample_id,q1_deg..q6_deg (other columns ignored)")
-    tr.add_argument("--out", required=True,
-                    help="T.csv to write (true_robot.yaml, true_faces.yaml beside it)")
-    tr.add_argument("--overwrite", action="store_true",
-                    help="replace an existing T.csv (atomically)")
-    tr.set_defaults(func=cmd_track)
 
     r = sub.add_parser("review", help="list what an .rrd recording holds, and how to open it")
     r.add_argument("rrd", help="session.rrd or calibration.rrd")

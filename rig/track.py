@@ -14,6 +14,7 @@ orientation), base frame. :func:`calib.samples.load_poses` reads it back.
 
 from __future__ import annotations
 
+import argparse
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -132,3 +133,27 @@ def track_for_evaluation(rig: RigConfig, nominal: Robot, gauge: Gauge, samples: 
     track(rig, np.array(ids, dtype=str), np.vstack([samples.q, ws]), out)
     return Path(out)
 
+
+def cmd_track(args: argparse.Namespace) -> int:
+    """The twin as a tracker: physical stylus positions at the joints of a CSV."""
+    from rig.cli import console
+
+    t = run_track(args.rig, args.joints, args.out, overwrite=args.overwrite)
+    console.print(f"tracked {len(t.sample_id)} poses on the twin of {args.rig}: "
+                  f"{args.out} (+ true_robot.yaml, true_faces.yaml beside it; evaluation "
+                  "only)")
+    return 0
+
+
+def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """Register ``dialcal track``."""
+    tr = sub.add_parser("track", help="the twin as a tracker: its physical stylus-ball "
+                        "centre at the joints of a CSV (evaluation only)")
+    tr.add_argument("--rig", required=True, help="rig YAML with a twin: key")
+    tr.add_argument("--joints", required=True,
+                    help="CSV with sample_id,q1_deg..q6_deg (other columns ignored)")
+    tr.add_argument("--out", required=True,
+                    help="T.csv to write (true_robot.yaml, true_faces.yaml beside it)")
+    tr.add_argument("--overwrite", action="store_true",
+                    help="replace an existing T.csv (atomically)")
+    tr.set_defaults(func=cmd_track)

@@ -9,11 +9,14 @@ review: near-copies folded into one function each, so that a fix reaches all of 
   one DataError naming the file (a full disk was a traceback);
 - the calibration check (:func:`rig.calibrated.require_calibrated`): a nominal robot as
   ``--robot`` is refused the same way by compensate, frame and validate, and with the
-  calibrated file as ``--nominal`` the message asks whether the two were swapped.
+  calibrated file as ``--nominal`` the message asks whether the two were swapped;
+- ``dialcal track`` registered by :func:`rig.track.add_parser` like every other module's
+  command, its help unchanged.
 """
 
 from __future__ import annotations
 
+import argparse
 import csv
 import errno
 import os
@@ -29,7 +32,7 @@ from calib.model import Compensation
 from calib.robot import load_robot, save_robot
 from calib.samples import Samples
 from calib.validation import Cube, Program
-from rig.cli import main
+from rig.cli import COMMAND_MODULES, build_parser, main
 from rig.track import Tracked, save_tracked
 from rig.validate import Verification, save_program, save_verification
 from tests.conftest import ROBOT
@@ -198,3 +201,31 @@ def test_a_nominal_robot_is_refused_the_same_way_by_every_command_that_takes_a_c
         swapped = _one_line_exit_2(capsys, argv(f, ROBOT, f["cal"]))
         assert swapped == f"{want} (--nominal has one: are --robot and --nominal swapped?)"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["cal.yaml", "f.csv", "j.csv"]
+
+
+def _subcommand_help(parser: argparse.ArgumentParser, name: str) -> str:
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    return str(sub.choices[name].format_help())
+
+
+def test_track_is_registered_by_its_own_module_with_the_same_help(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """``dialcal track`` is added by :func:`rig.track.add_parser` (listed in
+    COMMAND_MODULES) like predict, compensate, validate, export and frame, no longer by
+    rig/cli.py itself; its options and help lines are those of before."""
+    import rig.track
+
+    monkeypatch.setenv("COLUMNS", "100")
+    assert "rig.track" in COMMAND_MODULES
+    alone = argparse.ArgumentParser(prog="dialcal")
+    rig.track.add_parser(alone.add_subparsers(dest="command"))
+    text = _subcommand_help(alone, "track")
+    assert text == _subcommand_help(build_parser(), "track")
+    for line in ("usage: dialcal track [-h] --rig RIG --joints JOINTS --out OUT [--overwrite]",
+                 "--rig RIG        rig YAML with a twin: key",
+                 "--joints JOINTS  CSV with sample_id,q1_deg..q6_deg (other columns ignored)",
+                 "--out OUT        T.csv to write (true_robot.yaml, true_faces.yaml beside it)",
+                 "--overwrite      replace an existing T.csv (atomically)"):
+        assert line in text, (line, text)
+    args = build_parser().parse_args(["track", "--rig", "r", "--joints", "j", "--out", "o"])
+    assert args.func is rig.track.cmd_track
