@@ -63,6 +63,19 @@ def check_out(out: str | Path, inputs: Mapping[str, str | Path | None], overwrit
                         "replace it")
 
 
+def make_folder(out: str | Path) -> Path:
+    """Make the output folder ``out`` (and its parents) before any work; one DataError
+    naming it when that is impossible (under a file, a read-only or virtual file system
+    such as /proc)."""
+    path = Path(out)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise DataError(f"--out {out}: cannot make this folder "
+                        f"({err.strerror or type(err).__name__})") from err
+    return path
+
+
 @contextmanager
 def _writing(path: str | Path) -> Iterator[Path]:
     """A temporary path beside ``path`` (its folder made) to write into, renamed onto

@@ -65,7 +65,7 @@ from calib.validation import Program, judge, place_cube, validation_program
 from rig.calibrated import load_calibrated_pair
 from rig.compensate import RESULT_COLUMNS, result_cells, statuses
 from rig.config import RigConfig, load_rig
-from rig.output import write_csv
+from rig.output import make_folder, write_csv
 
 VALIDATION_FILES = ("validation.json", "validation.md", "validation_program_nominal.csv",
                     "validation_program_compensated.csv", "validation.rrd",
@@ -327,6 +327,7 @@ def run_validate(args: argparse.Namespace) -> int:
     out = Path(args.out)
     keep_results(out, VERIFICATION_FILES if args.verify_samples is not None else TWIN_FILES,
                  args.overwrite)
+    make_folder(out)   # an --out that cannot exist is refused before the validation runs
     if args.verify_samples is None:
         if rig.twin is None:
             raise ConfigError(f"{args.rig}: twin: missing: a rig without a twin has no "
