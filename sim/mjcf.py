@@ -19,7 +19,10 @@
   ``q_plunger / (1 + g)``).
 - the fixture: one slab per gauge face (:func:`calib.clearance.fixture_boxes`), its top
   surface on the TRUE plane.
-- contact (docs/design.md): solimp d = 0.9999, solref time constant 2 dt.
+- contact (docs/design.md): solref time constant 2 dt; the arm and the indicator body
+  on the fixture near-hard (solimp d = 0.9999); the stylus ball on a face through
+  explicit frictionless pairs, softer (:data:`BALL_SOLIMP`, d = 0.99: on the near-hard
+  contact the 20 g plunger chattered at 30-50 deg of tilt and never settled).
 
 No rotation or D-H formula here (``tests/sim/test_one_dh_definition.py``): the
 frames come from :mod:`calib.kinematics` (``C_i`` is ``T_i`` at ``theta_i + q_i = 0``),
@@ -48,6 +51,8 @@ from sim.truth import link_midpoint_mass
 PLUNGER_RANGE = INDICATOR_TRAVEL
 SPRING_FORCE_REST = 1.0
 SPRING_FORCE_FULL = 1.5
+#: the stylus ball / face contact impedance (MuJoCo solimp d0 d_width width mid power)
+BALL_SOLIMP = "0.99 0.99 0.001 0.5 2"
 
 
 def _quat(rot: FloatArray) -> str:
@@ -74,7 +79,8 @@ def build_mjcf(robot: Robot, gauge: Gauge, planes: dict[str, tuple[FloatArray, f
              "  <worldbody>"]
     solref = f"{2 * dt:.6g} 1"
     solimp = "0.9999 0.9999 0.001 0.5 2"
-    for box in fixture_boxes(gauge, planes):
+    boxes = fixture_boxes(gauge, planes)
+    for box in boxes:
         lines.append(f'    <geom name="face_{box.face}" type="box" size="{_v(box.half)}" '
                      f'pos="{_v(box.centre)}" quat="{_quat(box.rot)}" '
                      f'contype="0" conaffinity="3" solref="{solref}" solimp="{solimp}" '
@@ -123,7 +129,6 @@ def build_mjcf(robot: Robot, gauge: Gauge, planes: dict[str, tuple[FloatArray, f
               f'{indent}    <inertial pos="0 0 {length * 0.5:.9g}" mass="0.02" '
               'diaginertia="1e-6 1e-6 1e-7"/>',
               f'{indent}    <geom name="ball" type="sphere" size="{rb}" pos="0 0 {length:.12g}" '
-              f'contype="1" condim="1" solref="{solref}" solimp="{solimp}" '
               'rgba="0.8 0.1 0.1 1"/>',
               f'{indent}    <site name="ball_centre" pos="0 0 {length:.12g}"/>',
               f"{indent}  </body>",
@@ -132,6 +137,13 @@ def build_mjcf(robot: Robot, gauge: Gauge, planes: dict[str, tuple[FloatArray, f
         indent = indent[:-2]
         lines.append(f"{indent}</body>")
     lines.append("  </worldbody>")
+    # the stylus meets the faces through explicit pairs only (the ball collides with
+    # nothing else): frictionless, and softer than the arm/fixture contact, since the
+    # 20 g plunger chatters on a near-hard contact at tilts of 30-50 deg
+    lines.append("  <contact>")
+    lines += [f'    <pair geom1="ball" geom2="face_{box.face}" condim="1" solref="{solref}" '
+              f'solimp="{BALL_SOLIMP}"/>' for box in boxes]
+    lines.append("  </contact>")
     lines.append("  <actuator>")
     for i in range(N_JOINTS):
         kp = eff.joint_stiffness_Nm_rad[i]

@@ -1,9 +1,12 @@
 """What the twin's indicator senses and shows.
 
 :class:`Probe` classifies the contacts of a compiled twin model: the stylus ball on a
-face (the geometric plunger displacement is ``q_plunger - contact.dist``, the
-penetration of the soft contact added back), and an arm link or the indicator body on
-the fixture (a collision). :func:`display` turns a window of those displacements into
+face, and an arm link or the indicator body on the fixture (a collision). The
+geometric plunger displacement is ``q_plunger - contact.dist / |n . a|``: the
+penetration of the soft contact added back, converted from the contact normal n
+(along which MuJoCo measures ``dist``) to the plunger's axis a (along which the plunger
+moves); at a tilted touch ``q_plunger - dist`` would count only ``cos(tilt)`` of it.
+:func:`display` turns a window of those displacements into
 the value the indicator displays: the mean, divided by the span factor ``(1 + g)``,
 then drift, Gaussian noise, rare outliers and quantisation (``effects`` of the
 profile), and over-range when saturated.
@@ -41,8 +44,9 @@ class Probe:
             return int(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, name))
 
         self.model = model
-        self.plunger_q = int(model.jnt_qposadr[mujoco.mj_name2id(
-            model, mujoco.mjtObj.mjOBJ_JOINT, "plunger")])
+        self.plunger_joint = int(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT,
+                                                   "plunger"))
+        self.plunger_q = int(model.jnt_qposadr[self.plunger_joint])
         self.ball = geom("ball")
         self.faces = {geom(f"face_{f}"): f for f in faces}
         self.links = {geom(f"link{i + 1}_geom") for i in range(N_JOINTS)} - {-1}
@@ -51,6 +55,7 @@ class Probe:
     def contact(self, data: mujoco.MjData) -> Contact:
         """The stylus contact of ``data`` as it is (contacts of its last forward pass)."""
         qp = float(data.qpos[self.plunger_q])
+        axis = data.xaxis[self.plunger_joint]  # the plunger's direction of travel, world
         hits = []
         for i in range(data.ncon):
             con = data.contact[i]
@@ -58,12 +63,16 @@ class Probe:
             if self.ball in (g1, g2):
                 other = g2 if g1 == self.ball else g1
                 if other in self.faces:
-                    hits.append((self.faces[other], float(con.dist)))
+                    # dist is the penetration along the contact normal; the plunger
+                    # moves along its axis: the same penetration is dist / |n . a| of
+                    # plunger travel
+                    cos = abs(float(np.dot(con.frame[:3], axis)))
+                    hits.append((self.faces[other], float(con.dist) / max(cos, 1e-6)))
         if not hits:
             return Contact("no contact", None, max(qp, 0.0))
-        if len({h[0] for h in hits}) > 1:
-            return Contact("multiple", None, qp - min(h[1] for h in hits))
         disp = qp - min(h[1] for h in hits)
+        if len({h[0] for h in hits}) > 1:
+            return Contact("multiple", None, disp)
         if qp >= PLUNGER_RANGE - 5e-5:
             return Contact("saturated", hits[0][0], disp)
         return Contact("contact", hits[0][0], disp)

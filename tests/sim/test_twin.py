@@ -14,10 +14,11 @@ import pytest
 import yaml
 
 from calib.gauge import Gauge, load_gauge
-from calib.ik import solve_ik
-from calib.kinematics import FloatArray, flange
+from calib.ik import solve_ik, solve_touch_ik
+from calib.kinematics import FloatArray, flange, stylus
 from calib.robot import PRELOAD_WINDOW
 from calib.synthetic import plan_touches, true_readings
+from calib.targets import ik_seeds, touch_targets
 from drivers.errors import RangeError
 from rig.config import load_rig
 from rig.program import Program, TouchTarget, assemble, feasible, generate_program
@@ -268,3 +269,144 @@ def test_the_truth_is_written_for_evaluation(tmp_path: Path) -> None:
     np.testing.assert_allclose(truth.kin_vector(), twin.truth.robot.kin_vector(), atol=1e-9)
     assert "plate" in faces.read_text()
     assert "truth" not in str(twin.describe()).lower()
+
+
+# ---- high tilts (docs/design.md §13 "High tilts on the twin")
+
+def _geometric_displacement(twin: Twin, face: str, q: FloatArray) -> float:
+    """The plunger displacement (m) that puts the stylus ball on ``face``'s TRUE plane at
+    the TRUE link angles ``q`` (6,): the free ball centre (plunger out) to the plane,
+    along the plunger's axis, from the twin's true geometry (not from MuJoCo)."""
+    kin = twin.truth.robot.kin_vector()
+    t = flange(kin, q[None])[0]
+    free = stylus(kin, q[None], np.zeros(1))[0]  # reading 0: the plunger fully out
+    n, c = twin.truth.planes[face]
+    axis = -t[:3, 2]  # the plunger slides towards the flange, along -z6
+    return float((twin.truth.robot.tool.ball_radius - (n @ free - c)) / (n @ axis))
+
+
+def _tilted_touch(twin: Twin, face: str, tilt_deg: float, preload: float,
+                  seed: int = 0) -> tuple[FloatArray, FloatArray]:
+    """Joint angles (6,) rad of a touch on the middle of ``face`` with the tool axis
+    ``tilt_deg`` from the face's inward normal, pressed ``preload`` m on the TRUE model
+    (corrected along the tool axis as :func:`calib.synthetic.plan_touches` does), and a
+    stand-off 10 mm back along the axis (6,)."""
+    nom, g = twin.nominal, twin.gauge
+    f = g.faces[g.index(face)]
+    rng = np.random.default_rng(seed)
+    m = 16
+    tilt = np.full(m, np.radians(tilt_deg))
+    az, spin = rng.uniform(-np.pi, np.pi, m), rng.uniform(-np.pi, np.pi, m)
+    target = touch_targets(nom, f, np.zeros(m), np.zeros(m), tilt, az, spin,
+                           np.full(m, preload))
+    q, ok = solve_touch_ik(nom, target, ik_seeds(nom, rng, (6, m)))
+    k = int(np.argmax(ok))
+    assert ok[k], f"no IK solution at {tilt_deg} deg"
+    t, qk = target[k:k + 1].copy(), q[k:k + 1]
+    for _ in range(3):
+        err = true_readings(twin.truth, np.array([face]), qk) - preload
+        t[:, :3, 3] -= err[:, None] * t[:, :3, 2]
+        qk, ok = solve_ik(nom.kin_vector(), t, qk)
+        assert ok.all()
+    back = t.copy()
+    back[:, :3, 3] -= (preload + 0.010) * back[:, :3, 2]
+    q_so, ok = solve_ik(nom.kin_vector(), back, qk)
+    assert ok.all()
+    return qk[0], q_so[0]
+
+
+@pytest.mark.parametrize(("tilt_deg", "preload", "status"),
+                         [(20.0, 0.005, "contact"), (40.0, 0.005, "contact"),
+                          (55.0, 0.005, "contact"),
+                          (40.0, PLUNGER_RANGE - 1e-5, "saturated")])
+def test_the_readout_is_the_displacement_along_the_plunger_axis(
+        tilt_deg: float, preload: float, status: str) -> None:
+    """The probe's geometric displacement equals the plunger travel that puts the ball
+    on the TRUE plane (:func:`_geometric_displacement`, from the twin's true geometry)
+    whatever the ball's penetration, at a tilted touch: the penetration ``dist`` is
+    along the contact normal n, the plunger moves along its axis a, so ``q_plunger -
+    dist / |n . a|``. Static states (joints and plunger set, one forward pass), so the
+    contact's dynamics play no part: the plunger 0.5, 2 and 20 um deeper than the
+    geometric position (a settled ball sits about 0.2-0.5 um in; a bouncing one
+    deeper). Taking ``dist`` as plunger travel was off by ``e (1 - cos tilt)`` for a
+    penetration e along the axis: 1.2 / 4.7 / 8.5 um at 20 / 40 / 55 deg for 20 um.
+    The identity is exact but for MuJoCo's frames against ``calib.kinematics`` (1e-9,
+    ``tests/sim/test_one_dh_definition.py``), so 10 nm bounds it; the 'saturated' row
+    (the plunger within 50 um of its travel) takes the same branch."""
+    twin = _twin(open_fixture=True)
+    q, _ = _tilted_touch(twin, "plate", tilt_deg, preload)
+    geo = _geometric_displacement(twin, "plate", q)
+    for deeper in (0.5e-6, 2e-6, 20e-6):
+        d = mujoco.MjData(twin.model)
+        d.qpos[:6] = q
+        d.qpos[twin.probe.plunger_q] = geo - deeper
+        mujoco.mj_forward(twin.model, d)
+        c = twin.probe.contact(d)
+        assert (c.status, c.face) == (status, "plate"), (deeper, c)
+        assert abs(c.displacement - geo) <= 1e-8, (deeper, (c.displacement - geo) * 1e6)
+
+
+@pytest.mark.parametrize("tilt_deg", [30.0, 45.0, 50.0, 55.0])
+def test_the_plunger_settles_at_high_tilt(tilt_deg: float) -> None:
+    """At 30-55 deg of tilt the plunger comes to rest: six touches on the plate (one
+    azimuth and wrist spin each), approached from a stand-off 10 mm back like a touch;
+    1 s after the move, over 100 ms (ten of the indicator's 10 ms read windows) the ball
+    stays in contact, the displacement's spread is below 0.05 um (a twentieth of the
+    display's 1 um step, so a settled reading is one number: the arm is stopped and the
+    contact frictionless, nothing should move it; measured below 1 nm) and its mean is
+    the geometric one (:func:`_geometric_displacement`) within 0.3 um (measured below 1
+    nm). On the near-hard contact (solimp d = 0.9999) the 20 g plunger chattered at all
+    six poses at 45 deg and three of six at 50 (3-100 um of spread, the contact lost
+    within the window, the mean 0.2-10 um off)."""
+    twin = _twin(open_fixture=True)
+    for seed in range(6):
+        q, q_so = _tilted_touch(twin, "plate", tilt_deg, 0.005, seed=seed)
+        twin.motor = q_so.copy()
+        twin.rest(seed)
+        twin.command(q, SPEED, ACCEL)
+        assert twin.traj is not None
+        twin.step(twin.traj.duration + 1.0)
+        samples = []
+        for _ in range(200):
+            twin.step(twin.dt)
+            samples.append(twin.contact())
+        status = {c.status for c in samples}
+        disp = np.array([c.displacement for c in samples])
+        geo = _geometric_displacement(twin, "plate", twin.link_angles())
+        print(f"{tilt_deg} deg, pose {seed}: {status}, spread {np.ptp(disp) * 1e6:.4f} um, "
+              f"mean - geometric {(disp.mean() - geo) * 1e6:+.4f} um")
+        assert status == {"contact"} and not twin.events, (seed, status, twin.events)
+        assert np.ptp(disp) <= 0.05e-6, (seed, np.ptp(disp))
+        assert abs(disp.mean() - geo) <= 0.3e-6, (seed, disp.mean() - geo)
+
+
+def test_touches_up_to_55_deg_fit_the_true_model(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A session of 24 random touches at tilts up to 55 deg
+    (:func:`rig.program.generate_program`'s ``tilt_max_deg``) on the geometric-only
+    twin: every clean reading equals the true model's prediction at the recorded joints
+    (:func:`calib.synthetic.true_readings`) within 0.2 um, at least 6 of them above 45
+    deg. The data frame's 1 um step is taken out (``display_value`` the identity; the
+    profile has no noise or quantisation), so what is left is the contact's physics:
+    the readout adds the penetration back exactly and the arm's deflection under the
+    1-1.5 N of the plunger is below 0.1 um (joints of 1e7-1e8 N m/rad); measured 0.08 um
+    at most (seed 4, 23 clean touches, 7 above 45 deg). With the readout taking the
+    penetration as plunger travel and the near-hard contact, the same session read up
+    to 1.8 um short at 40-52 deg and 11.5 um at 54.5 deg."""
+    monkeypatch.setattr("sim.backends.display_value",
+                        lambda value, family="mitutoyo": value)
+    twin = _twin()
+    program = generate_program(twin.nominal, twin.gauge, 24, seed=4, design="random",
+                               tilt_max_deg=55.0)
+    records = _run(twin, program)[0]
+    clean = [r for r in records if r.status == "ok" and not r.flags]
+    q = np.array([r.q for r in clean])
+    faces = np.array([r.face for r in clean])
+    got = np.array([r.reading for r in clean], dtype=float)
+    err = (got - true_readings(twin.truth, faces, q)) * 1e6
+    kin = twin.truth.robot.kin_vector()
+    normal = np.array([twin.truth.planes[str(f)][0] for f in faces])
+    tilt = np.degrees(np.arccos(np.einsum("ni,ni->n", -normal, flange(kin, q)[:, :3, 2])))
+    for t, e in sorted(zip(tilt, err, strict=True)):
+        print(f"tilt {t:5.1f} deg: {e:+.3f} um")
+    assert len(clean) >= 18 and np.sum(tilt > 45.0) >= 6, (len(clean), np.sort(tilt))
+    assert np.max(np.abs(err)) <= 0.2, err
