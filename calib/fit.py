@@ -37,6 +37,9 @@ re-descending Cauchy loss, which is not convex, starts from the least-squares fi
 scale ``sigma`` comes from a robust estimate (1.4826 MAD of the residuals,
 dof-corrected) when ``noise='auto'``: an RMS would be inflated by the very outliers the
 loss is meant to ignore (to 0.1 mm with 10% of 0.2-0.5 mm errors, against ~2 um).
+The scale is re-estimated for the first ``NOISE_ROUNDS`` rounds only, then held: a
+median can jump between two neighbouring residuals and back from round to round, and
+the weights would follow that 2-cycle to the round cap.
 Cauchy (the default) re-descends: a touch 100 sigma off (a 0.2 mm slip against ~2 um
 of noise) gets a weight of 1 / (1 + 20^2); Huber and soft-L1 keep a constant pull past
 their scale (on the hardest of the measured corruptions 0.015 mm against Cauchy's 0.011).
@@ -183,7 +186,7 @@ def _reweigh(obj: MapObjective, x: FloatArray, auto: bool, done: _Rounds
     if obj.loss != "linear":
         s_new = obj.noise_estimate(x, dof) if auto else obj.noise
         w_new = loss_rho(obj.residuals(x) / (s_new * obj.tuning), obj.loss)[1]
-        done.sigma_hat = s_new
+        done.sigma_hat = s_new if auto or done.sigma_hat is None else done.sigma_hat
         settled = (np.max(np.abs(w_new - obj.weights), initial=0.0) < IRLS_WEIGHT_TOL
                    and abs(s_new / obj.noise - 1.0) < NOISE_RTOL)
         return s_new, w_new, bool(settled)
@@ -237,7 +240,12 @@ def fit_lm(
         w = done.run(obj, w, max_nfev, observer)
         if not done.converged:
             break
-        sigma, weights, settled = _reweigh(obj, obj.x(w), noise == "auto", done)
+        # the robust scale is re-estimated for NOISE_ROUNDS rounds, then held: a
+        # median's estimate can jump between two neighbouring residuals from one round
+        # to the next (a 2-cycle; seen at 0.16 %), and with the scale fixed the rounds
+        # are a majorise-minimise descent that settles
+        scale = noise == "auto" and (loss == "linear" or k < NOISE_ROUNDS)
+        sigma, weights, settled = _reweigh(obj, obj.x(w), scale, done)
         if settled:
             if loss != "linear":
                 done.message += f" (IRLS {loss}: settled after {k + 1} rounds)"

@@ -179,3 +179,28 @@ def test_cli_is_robust_by_default_and_reports_it(tmp_path: Path, command: str) -
     assert plain["loss"] == {"name": "linear", "scale_mm": None, "scale_sigmas": None,
                              "downweighted": []}
     assert plain["true_error"]["test_touches"]["after"]["aligned_rms_mm"] > 2 * err
+
+
+def test_a_robust_scale_that_jumps_between_two_values_still_settles(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """The robust scale is a median (1.4826 MAD): between two rounds it can jump between
+    two neighbouring residuals and back, a 2-cycle the weights follow (seen on the
+    rigid-joint twin session of tests/rig/test_end_to_end.py, seed 3: 1.3798 / 1.3820
+    um, the weights changing by 4.3e-4 for 800 rounds). Here the estimate is made to
+    alternate by +-0.2 % on every call: the fit re-estimates the scale for its first
+    rounds only, then holds it, and the weights settle (a majorise-minimise descent at a
+    fixed scale) and the fit is converged."""
+    from calib.objective import MapObjective
+
+    estimate = MapObjective.noise_estimate
+    calls = [0]
+
+    def jumping(self: MapObjective, x: np.ndarray, dof: float) -> float:
+        calls[0] += 1
+        return float(estimate(self, x, dof)) * (1.0 + 0.002 * (-1) ** calls[0])
+
+    monkeypatch.setattr(MapObjective, "noise_estimate", jumping)
+    train, _, _ = _example()
+    bad, _ = corrupt(train.samples, 0)
+    f = fit_lm(train.with_samples(bad), loss="cauchy")
+    assert f.converged and "settled after" in f.message, f.message
