@@ -196,9 +196,10 @@ class Twin:
         """What the indicator displays (m): physics, then the device's own effects.
 
         Like a real digital indicator, the display integrates: the geometric
-        displacement is averaged over ``window`` physics steps (10 ms at 0.5 ms), which
-        also removes the sub-micrometre chatter of a light plunger on a stiff contact.
-        The status is the one seen most often in the window (:func:`sim.readout.display`)."""
+        displacement is averaged over ``window`` physics steps (10 ms at 0.5 ms); a
+        settled plunger reads one number over it (below 1 nm of spread at 30-55 deg of
+        tilt, ``tests/sim/test_twin.py``). The status is the one seen most often in the
+        window (:func:`sim.readout.display`)."""
         samples: list[Contact] = []
         for _ in range(window):
             self.step(self.dt)
