@@ -274,8 +274,9 @@ def generate_program(nominal: Robot, gauge: Gauge, n_touches: int, seed: int = 0
     represent; with c2, c3 estimated on the two-station gauge they did not either
     (0.068 against 0.067 mm): the wrist flip hardly changes the joint-3 torque
     (docs/design.md §10 "Varying the gravity torques"). ``tilt_max_deg`` above 40
-    made it worse (0.091 mm at 45 deg, 0.31 mm at 55: those touches do not fit the
-    measurement model on the twin)."""
+    made it worse (main job, default twin, seeds 1-5: median 0.087 mm at 50 deg, 0.080
+    at 55, against 0.067 at 40; 0.31 mm at 55 before the twin's high-tilt touches were
+    fixed, docs/design.md §13)."""
     if design not in DESIGNS:
         raise ConfigError(f"program design must be one of {', '.join(DESIGNS)}, got "
                           f"'{design}'")

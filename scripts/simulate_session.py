@@ -90,8 +90,9 @@ def main(argv: list[str]) -> int:
                     "the rig's accuracy_workspace (default) or at the touch poses")
     ap.add_argument("--tilt-max-deg", type=tilt_type, default=40.0,
                     help="largest tilt of the stylus from a face's normal among the "
-                    "candidate touches, degrees (0-80; above 40 the twin's touches fit "
-                    "worse, docs/design.md section 10)")
+                    "candidate touches, degrees (0-80; on the default twin 50 and 55 "
+                    "gave a larger median workspace error than 40, docs/design.md "
+                    "section 10)")
     ap.add_argument("--candidates-per-face", type=count, default=150,
                     help="candidate touches drawn per gauge face for the design")
     ap.add_argument("--configurations", type=count, default=1,

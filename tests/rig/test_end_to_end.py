@@ -13,23 +13,31 @@ the test's set-up run with session seeds 3, 4, 5 (the test runs 3; /tmp script c
 :func:`session` with seed 3/4/5) on the twin rig as it is now: the two-station gauge
 (configs/gauges/two_stations.yaml) and the robot file with c2, c3 estimated
 (configs/robots/hsr_jr680_compliant.yaml); the main job designs for the workspace,
-the runner path at the touch poses:
+the runner path at the touch poses. Re-measured after the twin's high-tilt fix (the
+readout's penetration along the plunger axis, the softer ball/face contact; /tmp
+script calling :func:`session`, seeds 3/4/5): the touches here stay at <= 40 deg, so
+the figures moved by the noise's draw only, and the bounds stand (the rigid seed-3 fit
+needed the held robust scale of :func:`calib.fit.fit_lm`: its median-based scale had
+fallen into a 2-cycle):
 
 - The physical error at the held-out touch poses, after the best rigid alignment:
-  measured 0.0260 / 0.0279 / 0.0194 mm default, 0.0117 / 0.0180 / 0.0203 mm rigid;
-  asserted <= 0.036 mm (1.29x the worst draw) and a 40x gain over the nominal model
-  (worst 65x).
-- Over the workspace (aligned): measured 0.126 / 0.190 / 0.178 mm RMS, 0.301 / 0.448 /
-  0.390 mm max default; 0.238 / 0.088 / 0.262 RMS, 0.558 / 0.220 / 0.705 max rigid
-  (nominal 3.68 mm). Asserted RMS <= 0.36 mm (1.37x the worst), max <= 0.97 mm
-  (1.38x), a 10x gain (worst 14x). (One station, rigid fit, before: 0.29-0.44 mm RMS,
+  measured 0.0256 / 0.0264 / 0.0199 mm default, 0.0138 / 0.0170 / 0.0168 mm rigid
+  (before the fix 0.0260 / 0.0279 / 0.0194 and 0.0117 / 0.0180 / 0.0203); asserted
+  <= 0.036 mm (1.29x the worst draw, 1.36x now) and a 40x gain over the nominal model (worst 65x).
+- Over the workspace (aligned): measured 0.129 / 0.193 / 0.202 mm RMS, 0.304 / 0.447 /
+  0.443 mm max default; 0.249 / 0.077 / 0.218 RMS, 0.599 / 0.217 / 0.591 max rigid
+  (before the fix 0.126 / 0.190 / 0.178, 0.301 / 0.448 / 0.390 default; 0.238 / 0.088
+  / 0.262, 0.558 / 0.220 / 0.705 rigid; nominal 3.68 mm). Asserted RMS <= 0.36 mm
+  (1.37x the worst before the fix, 1.45x now), max <= 0.97 mm (1.38x, 1.62x now), a
+  10x gain (worst 14x, 14.8x now). (One station, rigid fit, before: 0.29-0.44 mm RMS,
   0.73-1.02 max.) The physics: 64 touches at two stations still leave the far-reach
   and wrist-orientation directions to the prior beyond the stations (the predicted
   workspace error, 0.05-0.28 mm, says so too); the physical and geometric figures
   agree to about 10 %. On the rigid twin the tracker's stylus IS the true D-H model,
   so physical = geometric there to 1e-6 mm (asserted).
-- The held-out residual RMSE: measured 3.08 / 10.70 / 8.05 um default, 4.22 / 4.79 /
-  5.89 um rigid; asserted <= 13.5 um absolute (1.26x the worst), and within 1.5x of the
+- The held-out residual RMSE: measured 3.14 / 10.47 / 8.58 um default, 5.73 / 4.69 /
+  5.86 um rigid (before the fix 3.08 / 10.70 / 8.05 and 4.22 / 4.79 / 5.89); asserted
+  <= 13.5 um absolute (1.26x the worst, 1.29x now), and within 1.5x of the
   twin's noise floor AT THE HELD-OUT TOUCHES: sigma * sqrt(1 + mean h). sigma is the
   indicator noise, display resolution and joint scatter propagated through the joint
   Jacobian (2.2-2.6 um); h is a held-out touch's leverage under the training posterior,
@@ -39,8 +47,8 @@ the runner path at the touch poses:
   held-out touches are the informative ones the others do not repeat. The workspace
   design (the main job's) makes them more so: mean h 2.6 / 9.8 / 5.2 against 2-4 for
   the touch-pose design, so the floor at the held-out touches is 5-8.3 um and the
-  absolute figure reaches 10.7 um on seed 4 (1.28x its floor; worst 1.30x). The test
-  prints every ratio.
+  absolute figure reaches 10.5 um on seed 4 (1.26x its floor; worst 1.38x, seed 5
+  default; before the fix 1.30x). The test prints every ratio.
 
 Gravity sag is not a D-H error; the fit absorbs most of it (the true D-H parameters
 leave about 0.1 mm at the touches).
@@ -225,7 +233,8 @@ def test_session_then_calibration(tmp_path: Path, compliance: bool) -> None:
         # a rigid cell's physical stylus is its D-H model; the two figures then differ
         # only by the fitted model's own sag (its c2, c3 fitted on a rigid truth; zero
         # for a rigid fit): the aligned RMS moves by at most the RMS of what moves the
-        # model's points, as a rigid motion keeps distances (measured 0.94 um apart,
-        # model sag 38 um on seed 3: its c2, c3 absorb some geometry)
+        # model's points, as a rigid motion keeps distances (measured 4.2 um apart,
+        # model sag 59 um on seed 3: its c2, c3 absorb some geometry; 0.94 and 38 um
+        # before the twin's high-tilt fix)
         gap = abs(f["ws"] - f["ws_geometric"])
         assert gap <= f["ws_model_sag"] + 1e-6, (f["ws"], f["ws_geometric"], f["ws_model_sag"])

@@ -14,15 +14,23 @@ physics that justifies them:
   the 5 cube points more).
 - Geometric-only profile, 64 touches, ``dialcal calibrate`` (LM): the issue's
   acceptance figures are asserted as written: workspace <= 0.03 mm aligned RMS
-  (measured 0.0244, from 3.71: 152x), ISO |AD| <= 0.05 mm (0.029, from 5.25) and
-  aligned AP <= 0.05 mm (0.035, from 4.44). The twin and the session are seeded, so
-  the figures are deterministic; the margin (1.2-1.7x) guards later code changes.
+  (measured 0.0294, from 3.68: 125x), ISO |AD| <= 0.05 mm (0.015, from 5.25) and
+  aligned AP <= 0.05 mm (0.024, from 4.37). The twin and the session are seeded, so
+  the figures are deterministic. Before the twin's high-tilt fix (docs/design.md §13)
+  they were 0.0244, 0.029 and 0.035: the readings moved by under 1 um (and the 1 um
+  data frame's rounding with them), and a 64-touch fit on a noiseless twin leaves the
+  directions its touches do not reach to the prior, where sub-um changes move the
+  figure (the main job's geometric-only seed 1 went 0.019 -> 0.028 mm the same way,
+  predicted 0.032-0.035). The workspace margin is now 2 %.
 - RP = RD = 0 to rounding (every cycle commands the same angles on a static tracker;
   asserted < 1e-9 mm, measured ~1e-12 mm).
-- Default profile (the 64-touch main job, seed 1): the geometric model on a sagging
-  twin leaves its own prediction error, 0.373 mm aligned RMS after compensation
-  (3.71 before, 10x); asserted <= 0.45 mm and >= 8x.
-- Verification (held-out touches of the geometric-only session): reading error 0.7 um
+- Default profile (the 64-touch main job, seed 1, the twin rig's compliant model and
+  two-station gauge): the model leaves its own prediction error, 0.072 mm aligned RMS
+  after compensation (3.68 before, 51x). The same job's physical workspace error on
+  seeds 3 / 4 / 5 is 0.129 / 0.193 / 0.202 mm (tests/rig/test_end_to_end.py), so
+  asserted <= 0.28 mm (1.37x the worst, as there) and >= 12x (the former 0.45 mm and
+  8x were set for the rigid model and one station, 0.373 mm).
+- Verification (held-out touches of the geometric-only session): reading error 0.6 um
   RMS against a 10-13 um tolerance; a reading shifted by 0.2 mm fails alone.
 """
 
@@ -390,7 +398,7 @@ def test_the_main_job_ends_with_the_validation(tmp_path: Path,
           f"{v['after']['aligned']['cube']['ap_max_mm']:.4f}, |AD| after "
           f"{v['after']['aligned']['cube']['ad_max_abs_mm']:.4f} mm")
     assert a["rms_mm"] == pytest.approx(model, rel=0.10)
-    assert a["rms_mm"] <= 0.45 and a["rms_mm"] < b["rms_mm"] / 8
+    assert a["rms_mm"] <= 0.28 and a["rms_mm"] < b["rms_mm"] / 12
     assert "robot_calibrated.urdf" in text and "validation.rrd" in text
     # a second run in the folder is refused: the validation files are the job's outputs
     assert _main_job().main(["--touches", "64", "--seed", "1", "--out", str(out)]) == 2

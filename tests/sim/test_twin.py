@@ -136,8 +136,8 @@ def _oracle_run() -> tuple[list[TouchRecord], Twin]:
 def test_readings_match_the_analytic_oracle() -> None:
     """Acceptance 1: geometric-only, noise off, touches on three faces: the reading a
     session records equals the analytic one (true model, true face, at the recorded
-    joints) within 1 um RMS, 3 um max, over at least 60 clean readings, at least 15 on
-    each face.
+    joints) within 0.35 um RMS, 0.6 um max, over at least 60 clean readings, at least 15
+    on each face.
 
     The program is the product's (:func:`rig.program.generate_program`, planned on
     the nominal model, clear of the fixture), run by :class:`rig.session.Session` on
@@ -145,12 +145,16 @@ def test_readings_match_the_analytic_oracle() -> None:
     indicator's 1 um data frame. A touch that ends in a protective stop is not a
     reading and must not be counted 'ok' (nothing silently wrong).
 
-    With noise off the difference is the display's 1 um step (the mean of three frames)
-    plus the contact's physics, and it does not depend on the pose (measured over 216
-    clean readings of the former stand-alone cycle: 0.47 um RMS, 1.23 um max, without
-    the frame's step). A broken contact or readout is off by far more than 3 um on
-    every reading, and the RMS of 60 readings is known to about 0.05 um, well inside
-    the 0.5 um to the bound."""
+    With noise off the difference is the data frame's 1 um step (the mean of three
+    frames) plus the contact's physics. The physics is below 0.1 um at any tilt up to
+    55 deg (:func:`test_touches_up_to_55_deg_fit_the_true_model`), so what is left is the
+    rounding: uniform in +-0.5 um, 0.289 um RMS, 0.5 um at most. Measured (this
+    program, 90 clean): 0.270 um RMS, 0.509 um max. Asserted: RMS <= 0.35 um (the RMS
+    of 60 or more such roundings is 0.289 um to about 0.015 um, so 0.35 is 4 of those
+    above it) and max <= 0.6 um (the step's half plus 0.1 um of physics). Before the
+    high-tilt fix (the readout took the normal penetration as plunger travel, and the
+    plunger chattered at 30-40 deg) this program read 0.446 um RMS, 1.380 um max; a
+    broken contact or readout is off by far more on every reading."""
     records, twin = _oracle_run()
     print(f"oracle: {len(records)} attempted, {sum(r.status == 'ok' for r in records)} ok")
     for r in records:
@@ -170,8 +174,8 @@ def test_readings_match_the_analytic_oracle() -> None:
     err = (got - ana) * 1e6
     print(f"oracle: {len(clean)} clean, {per_face}: {np.sqrt(np.mean(err**2)):.3f} um RMS, "
           f"{np.max(np.abs(err)):.3f} um max")
-    assert np.sqrt(np.mean(err**2)) <= 1.0, err
-    assert np.max(np.abs(err)) <= 3.0, err
+    assert np.sqrt(np.mean(err**2)) <= 0.35, err
+    assert np.max(np.abs(err)) <= 0.6, err
 
 
 def test_over_travel_is_saturation_not_a_number(monkeypatch: pytest.MonkeyPatch) -> None:
