@@ -327,14 +327,14 @@ def run_validate(args: argparse.Namespace) -> int:
     out = Path(args.out)
     keep_results(out, VERIFICATION_FILES if args.verify_samples is not None else TWIN_FILES,
                  args.overwrite)
-    make_folder(out)   # an --out that cannot exist is refused before the validation runs
     if args.verify_samples is None:
         if rig.twin is None:
             raise ConfigError(f"{args.rig}: twin: missing: a rig without a twin has no "
                               "tracker; give --verify-samples S.csv --gauge G.yaml (touches "
                               "not used in the fit)")
-        result = validate_on_twin(rig, calibrated, nominal, _rig_gauge(rig, args.gauge), out,
-                                  cycles=args.cycles)
+        gauge = _rig_gauge(rig, args.gauge)
+        make_folder(out)   # an --out that cannot exist is refused before the validation runs
+        result = validate_on_twin(rig, calibrated, nominal, gauge, out, cycles=args.cycles)
         console.print(summary_line(result), soft_wrap=True)
         console.print(f"wrote {out / 'validation.json'}, validation.md, validation.rrd and "
                       "the programs validation_program_nominal.csv, "

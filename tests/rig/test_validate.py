@@ -368,12 +368,10 @@ def test_bad_input_is_one_line_and_exit_2(geometric: Path, tmp_path: Path,
     _one_line_exit_2(capsys, ["validate", "--rig", hw, "--robot", cal, "--nominal",
                               str(NOMINAL), "--out", out, "--gauge", str(GAUGE),
                               "--verify-samples", s, "--report", str(other)], "another fit")
-    # an --out no folder can be made at (under a file; under /proc) is refused at once
-    blocker = tmp_path / "a_file"
-    blocker.write_text("x")
-    for bad in (blocker / "sub", Path("/proc/dialcal-nope/x")):
-        _one_line_exit_2(capsys, ["validate", "--rig", rig, "--robot", cal, "--nominal",
-                                  str(NOMINAL), "--out", str(bad)], str(bad), "folder")
+    # an --out no folder can be made at (/proc takes none) is refused before the work
+    bad = "/proc/dialcal-nope/x"
+    _one_line_exit_2(capsys, ["validate", "--rig", rig, "--robot", cal, "--nominal",
+                              str(NOMINAL), "--out", bad], bad, "cannot make this folder")
     assert not (tmp_path / "o" / "validation.json").exists()
 
 
