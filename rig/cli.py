@@ -206,11 +206,15 @@ def out_dir(text: str) -> Path:
         raise argparse.ArgumentTypeError("expected a folder, got an empty path (use . for "
                                          "the current folder)")
     path = Path(text)
-    if path.exists() and not path.is_dir():
-        raise argparse.ArgumentTypeError(f"{path} is an existing file, expected a folder")
-    parent = path
-    while not parent.exists():
-        parent = parent.parent
+    try:
+        if path.exists() and not path.is_dir():
+            raise argparse.ArgumentTypeError(f"{path} is an existing file, expected a folder")
+        parent = path
+        while not parent.exists():
+            parent = parent.parent
+    except OSError as err:    # e.g. a name longer than the file system takes
+        raise argparse.ArgumentTypeError(f"{path}: cannot be a folder ({err.strerror})"
+                                         ) from None
     if not parent.is_dir():
         raise argparse.ArgumentTypeError(f"{path}: {parent} is a file, so no folder can be "
                                          "made under it")

@@ -77,6 +77,22 @@ def make_folder(out: str | Path) -> Path:
 
 
 @contextmanager
+def output_folder(out: str | Path) -> Iterator[Path]:
+    """:func:`make_folder` for the block; when the block raises (a refusal, Ctrl-C) and
+    the folder was made here and is still empty, it is removed again, so a refused
+    command leaves nothing behind."""
+    path = Path(out)
+    made = not path.exists()
+    make_folder(path)
+    try:
+        yield path
+    except BaseException:
+        if made and path.is_dir() and not any(path.iterdir()):
+            path.rmdir()
+        raise
+
+
+@contextmanager
 def _writing(path: str | Path) -> Iterator[Path]:
     """A temporary path beside ``path`` (its folder made) to write into, renamed onto
     ``path`` when the block ends normally, removed when it raises
@@ -108,4 +124,4 @@ def write_csv(path: str | Path, header: Sequence[str],
         w.writerows(rows)
 
 
-__all__ = ["check_out", "write_csv", "write_out"]
+__all__ = ["check_out", "make_folder", "output_folder", "write_csv", "write_out"]

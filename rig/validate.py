@@ -55,17 +55,18 @@ from calib.clearance import fixture_boxes
 from calib.errors import ConfigError, DataError
 from calib.gauge import Gauge, load_gauge
 from calib.io import config_path, read_text
-from calib.kinematics import N_KIN
+from calib.kinematics import N_KIN, FloatArray
+from calib.poses import AccuracyWorkspace
 from calib.problem import FACE_FIELDS, Problem
-from calib.report import to_json, write_text
+from calib.report import to_json
 from calib.rerun_log import write_validation_rrd
 from calib.robot import Robot
 from calib.samples import POSE_COLUMNS, Samples, load_samples
-from calib.validation import Program, judge, place_cube, validation_program
+from calib.validation import Cube, Program, judge, place_cube, validation_program
 from rig.calibrated import load_calibrated_pair
 from rig.compensate import RESULT_COLUMNS, result_cells, statuses
 from rig.config import RigConfig, load_rig
-from rig.output import make_folder, write_csv
+from rig.output import output_folder, write_csv, write_out
 
 VALIDATION_FILES = ("validation.json", "validation.md", "validation_program_nominal.csv",
                     "validation_program_compensated.csv", "validation.rrd",
@@ -110,7 +111,15 @@ def validate_on_twin(rig: RigConfig, calibrated: Robot, nominal: Robot, gauge: G
     program = validation_program(calibrated, nominal, cube, acc.poses(nominal, boxes),
                                  cycles=cycles)
     service = tracker(rig)      # the ConfigError for a rig without a twin comes first
-    ball, _, _ = service.measure(np.vstack([program.q_nominal, program.compensation.q]))
+    with output_folder(out) as out:   # an --out that cannot exist: refused before tracking
+        ball, _, _ = service.measure(np.vstack([program.q_nominal, program.compensation.q]))
+        return _write_twin(program, cube, cycles, acc, ball, gauge, out)
+
+
+def _write_twin(program: Program, cube: Cube, cycles: int, acc: AccuracyWorkspace,
+                ball: FloatArray,
+                gauge: Gauge, out: Path) -> dict[str, Any]:
+    """The twin validation's figures from the tracked balls, written into ``out``."""
     m = len(program.sample_id)
     result = {
         "format": "dialcal-validation", "version": 1, "mode": "twin",
@@ -122,12 +131,10 @@ def validate_on_twin(rig: RigConfig, calibrated: Robot, nominal: Robot, gauge: G
         "workspace": acc.describe(),
         **judge(program, ball[:m], ball[m:]),
     }
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     save_program(program, out / "validation_program_nominal.csv", compensated=False)
     save_program(program, out / "validation_program_compensated.csv", compensated=True)
-    write_text(out / "validation.json", to_json(result))
-    write_text(out / "validation.md", twin_markdown(result))
+    write_out(out / "validation.json", to_json(result))
+    write_out(out / "validation.md", twin_markdown(result))
     write_validation_rrd(out / "validation.rrd", program, ball[:m], ball[m:], result, gauge)
     return result
 
@@ -332,9 +339,8 @@ def run_validate(args: argparse.Namespace) -> int:
             raise ConfigError(f"{args.rig}: twin: missing: a rig without a twin has no "
                               "tracker; give --verify-samples S.csv --gauge G.yaml (touches "
                               "not used in the fit)")
-        gauge = _rig_gauge(rig, args.gauge)
-        make_folder(out)   # an --out that cannot exist is refused before the validation runs
-        result = validate_on_twin(rig, calibrated, nominal, gauge, out, cycles=args.cycles)
+        result = validate_on_twin(rig, calibrated, nominal, _rig_gauge(rig, args.gauge), out,
+                                  cycles=args.cycles)
         console.print(summary_line(result), soft_wrap=True)
         console.print(f"wrote {out / 'validation.json'}, validation.md, validation.rrd and "
                       "the programs validation_program_nominal.csv, "
@@ -347,12 +353,12 @@ def run_validate(args: argparse.Namespace) -> int:
     entry = load_fit(report_path, calibrated, args.robot)
     require_unseen(args.verify_samples, calibrated, args.robot)
     samples = load_samples(args.verify_samples, nominal, gauge)
-    v = verify(calibrated, gauge, samples, entry, report_path)
-    result = verification_result(v)
-    out.mkdir(parents=True, exist_ok=True)
-    save_verification(v, out / "verification.csv")
-    write_text(out / "validation.json", to_json(result))
-    write_text(out / "validation.md", "\n".join([
+    with output_folder(out):
+        v = verify(calibrated, gauge, samples, entry, report_path)
+        result = verification_result(v)
+        save_verification(v, out / "verification.csv")
+    write_out(out / "validation.json", to_json(result))
+    write_out(out / "validation.md", "\n".join([
         "# Verification session", "",
         f"{result['n_pass']} of {result['n']} touches within tolerance "
         f"({result['tolerance']}, {result['tolerance_mm']['min']:.4f}.."

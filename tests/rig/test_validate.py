@@ -338,7 +338,8 @@ def _one_line_exit_2(capsys: pytest.CaptureFixture[str], argv: list[str], *words
 
 
 def test_bad_input_is_one_line_and_exit_2(geometric: Path, tmp_path: Path,
-                                          capsys: pytest.CaptureFixture[str]) -> None:
+                                          capsys: pytest.CaptureFixture[str],
+                                          monkeypatch: pytest.MonkeyPatch) -> None:
     rig = str(geometric / "rig.yaml")
     cal = str(geometric / "cal" / "robot_calibrated.yaml")
     out = str(tmp_path / "o")
@@ -368,10 +369,33 @@ def test_bad_input_is_one_line_and_exit_2(geometric: Path, tmp_path: Path,
     _one_line_exit_2(capsys, ["validate", "--rig", hw, "--robot", cal, "--nominal",
                               str(NOMINAL), "--out", out, "--gauge", str(GAUGE),
                               "--verify-samples", s, "--report", str(other)], "another fit")
-    # an --out no folder can be made at (/proc takes none) is refused before the work
-    bad = "/proc/dialcal-nope/x"
+    # a name longer than the file system takes: argparse's one line, not a traceback
+    with pytest.raises(SystemExit) as exc:
+        dialcal(["validate", "--rig", rig, "--robot", cal, "--nominal", str(NOMINAL),
+                 "--out", str(tmp_path / ("x" * 300) / "o")])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "cannot be a folder" in err[0], err
+    # a folder the system will not make (as /proc does to root) is refused before the 8 s
+    # of tracking, in one line naming it
+    bad = tmp_path / "ro" / "o"
+    real_mkdir = Path.mkdir
+
+    def refuse(self: Path, *a: Any, **k: Any) -> None:
+        if self == bad:
+            raise PermissionError(13, "Permission denied", str(self))
+        real_mkdir(self, *a, **k)
+
+    monkeypatch.setattr(Path, "mkdir", refuse)
     _one_line_exit_2(capsys, ["validate", "--rig", rig, "--robot", cal, "--nominal",
-                              str(NOMINAL), "--out", bad], bad, "cannot make this folder")
+                              str(NOMINAL), "--out", str(bad)], str(bad),
+                     "cannot make this folder")
+    monkeypatch.undo()
+    # a validation the program refuses (too few cycles) leaves no --out folder behind
+    _one_line_exit_2(capsys, ["validate", "--rig", rig, "--robot", cal, "--nominal",
+                              str(NOMINAL), "--out", str(tmp_path / "new" / "o"),
+                              "--cycles", "1"], "cycles")
+    assert not (tmp_path / "new" / "o").exists()
     assert not (tmp_path / "o" / "validation.json").exists()
 
 
