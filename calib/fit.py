@@ -88,7 +88,8 @@ measured, each round shrinks the mismatch 100x or more (plate_block_angles, star
 NOISE_ROUNDS = 10
 """At most this many least-squares rounds with ``noise='auto'`` (measured: 2-5 from
 starts 1 nm to 3 mm, against 1.76 um); a fit that reaches it reports
-``noise_settled=False``."""
+``noise_settled=False``. With a robust loss it is also the round after which the robust
+scale is held (see the module docstring)."""
 
 Observer = Callable[[str, int, float, FloatArray], None]
 """observer(method, iteration, cost, x): called once per iteration (cost = 0.5 |F|^2)."""

@@ -2,7 +2,8 @@
 writer for text and one for CSV.
 
 Every command that writes a file named by ``--out`` (track, predict, compensate, frame,
-export) refuses it with :func:`check_out` before anything is read, measured or written;
+export) refuses it with :func:`check_out` before anything is measured or written (after
+the inputs it names are loaded);
 every file a command writes (its ``--out``, and the CSV files ``validate`` writes into
 its folder) goes through :func:`write_out` or :func:`write_csv`: written to a temporary
 file beside it and renamed (:func:`calib.report.replacing`), so a failure or a signal

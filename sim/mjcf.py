@@ -21,8 +21,10 @@
   surface on the TRUE plane.
 - contact (docs/design.md): solref time constant 2 dt; the arm and the indicator body
   on the fixture near-hard (solimp d = 0.9999); the stylus ball on a face through
-  explicit frictionless pairs, softer (:data:`BALL_SOLIMP`, d = 0.99: on the near-hard
-  contact the 20 g plunger chattered at 30-50 deg of tilt and never settled).
+  explicit frictionless pairs (condim 1; the faces' own geoms have MuJoCo's default
+  condim 3, which gave the ball friction 1), softer (:data:`BALL_SOLIMP`, d = 0.99): on
+  the near-hard contact with friction the 20 g plunger chattered at 30-50 deg of tilt
+  and never settled.
 
 No rotation or D-H formula here (``tests/sim/test_one_dh_definition.py``): the
 frames come from :mod:`calib.kinematics` (``C_i`` is ``T_i`` at ``theta_i + q_i = 0``),
@@ -138,8 +140,9 @@ def build_mjcf(robot: Robot, gauge: Gauge, planes: dict[str, tuple[FloatArray, f
         lines.append(f"{indent}</body>")
     lines.append("  </worldbody>")
     # the stylus meets the faces through explicit pairs only (the ball collides with
-    # nothing else): frictionless, and softer than the arm/fixture contact, since the
-    # 20 g plunger chatters on a near-hard contact at tilts of 30-50 deg
+    # nothing else): frictionless (the face geoms' default condim 3 gave it friction 1),
+    # and softer than the arm/fixture contact: with both friction and a near-hard
+    # contact the 20 g plunger chatters at tilts of 30-50 deg
     lines.append("  <contact>")
     lines += [f'    <pair geom1="ball" geom2="face_{box.face}" condim="1" solref="{solref}" '
               f'solimp="{BALL_SOLIMP}"/>' for box in boxes]

@@ -25,7 +25,7 @@ from rig.program import Program, TouchTarget, assemble, feasible, generate_progr
 from rig.session import Session
 from rig.store import SessionStore, TouchRecord
 from sim.backends import SimIndicator, SimRobotLink
-from sim.mjcf import PLUNGER_RANGE
+from sim.mjcf import BALL_SOLIMP, PLUNGER_RANGE
 from sim.profile import load_profile
 from sim.twin import Twin
 from tests.conftest import GAUGES, ROOT, gauge
@@ -348,6 +348,28 @@ def test_the_readout_is_the_displacement_along_the_plunger_axis(
         c = twin.probe.contact(d)
         assert (c.status, c.face) == (status, "plate"), (deeper, c)
         assert abs(c.displacement - geo) <= 1e-8, (deeper, (c.displacement - geo) * 1e6)
+
+
+def test_the_ball_meets_the_faces_without_friction() -> None:
+    """Every ball/face contact of the compiled twin is frictionless (condim 1, one
+    constraint row) and has the softer impedance :data:`sim.mjcf.BALL_SOLIMP`. The face
+    geoms have MuJoCo's default condim 3 and a contact takes the larger of its geoms'
+    condims, so without the explicit pairs the ball had friction 1; with friction on the
+    near-hard contact the plunger chattered at 45-50 deg
+    (:func:`test_the_plunger_settles_at_high_tilt` fails then)."""
+    twin = _twin(open_fixture=True)
+    q, _ = _tilted_touch(twin, "plate", 45.0, 0.005)
+    d = mujoco.MjData(twin.model)
+    d.qpos[:6] = q
+    d.qpos[twin.probe.plunger_q] = _geometric_displacement(twin, "plate", q) - 1e-6
+    mujoco.mj_forward(twin.model, d)
+    ball = [d.contact[i] for i in range(d.ncon)
+            if twin.probe.ball in (int(d.contact[i].geom1), int(d.contact[i].geom2))]
+    assert ball, "the ball touches nothing"
+    want = np.array([float(v) for v in BALL_SOLIMP.split()])
+    for con in ball:
+        assert con.dim == 1, con.dim
+        assert np.allclose(con.solimp, want), con.solimp
 
 
 @pytest.mark.parametrize("tilt_deg", [30.0, 45.0, 50.0, 55.0])
