@@ -15,13 +15,29 @@ from calib.kinematics import FloatArray, flange, stylus
 from calib.robot import Robot
 
 
-def standoff(nominal: Robot, q: FloatArray, distance: float | FloatArray) -> FloatArray:
-    """Joint angles (N, 6) with the flange moved back ``distance`` m (scalar or (N,))
-    along its axis."""
+def moved(nominal: Robot, q: FloatArray, shift: FloatArray) -> tuple[FloatArray, np.ndarray]:
+    """Joint angles (N, 6) rad with the flange moved by ``shift`` (N, 3) or (3,) m at the
+    same orientation, by IK seeded at ``q`` (N, 6) rad, and which rows converged (N,)
+    bool (:func:`calib.ik.solve_ik`'s tolerance). Never raises: a row that did not
+    converge holds the last iterate; :func:`standoff` and :func:`lift` raise for it."""
     q = np.atleast_2d(q)
     t = flange(nominal.kin_vector(), q).copy()
-    t[:, :3, 3] -= np.reshape(np.asarray(distance, dtype=float), (-1, 1)) * t[:, :3, 2]
-    out, ok = solve_ik(nominal.kin_vector(), t, q)
+    t[:, :3, 3] += np.asarray(shift, dtype=float)
+    return solve_ik(nominal.kin_vector(), t, q)
+
+
+def standoff_shift(nominal: Robot, q: FloatArray, distance: float | FloatArray) -> FloatArray:
+    """The flange shift (N, 3) m that moves it back ``distance`` m (scalar or (N,))
+    along its own axis at joint angles ``q`` (N, 6) rad: :func:`standoff`'s move."""
+    q = np.atleast_2d(q)
+    axis = flange(nominal.kin_vector(), q)[:, :3, 2]
+    return -np.reshape(np.asarray(distance, dtype=float), (-1, 1)) * axis
+
+
+def standoff(nominal: Robot, q: FloatArray, distance: float | FloatArray) -> FloatArray:
+    """Joint angles (N, 6) with the flange moved back ``distance`` m (scalar or (N,))
+    along its axis; an IKError when a row has none (:func:`moved` says which)."""
+    out, ok = moved(nominal, q, standoff_shift(nominal, q, distance))
     if not np.all(ok):
         raise IKError("stand-off pose not reachable")
     return out
@@ -29,11 +45,9 @@ def standoff(nominal: Robot, q: FloatArray, distance: float | FloatArray) -> Flo
 
 def lift(nominal: Robot, q: FloatArray, normal: FloatArray, distance: float) -> FloatArray:
     """Joint angles (N, 6) with the flange moved ``distance`` m along a face normal
-    (same orientation): the travel pose between touches, clear of the face."""
-    q = np.atleast_2d(q)
-    t = flange(nominal.kin_vector(), q).copy()
-    t[:, :3, 3] += distance * np.asarray(normal)
-    out, ok = solve_ik(nominal.kin_vector(), t, q)
+    (same orientation): the travel pose between touches, clear of the face; an IKError
+    when a row has none (:func:`moved` says which)."""
+    out, ok = moved(nominal, q, distance * np.asarray(normal, dtype=float))
     if not np.all(ok):
         raise IKError("lift pose not reachable")
     return out

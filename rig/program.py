@@ -19,7 +19,8 @@ Programs come from:
   ``tilt_deg`` of the tool from the inward normal towards ``azimuth_deg`` (from u),
   ``spin_deg`` of the wrist; solved by IK on the nominal model), with an optional
   ``preload_mm``. Written by :func:`save_program` or by hand; every entry is checked the
-  same way and an unreachable one is a one-line error naming it, before any motion.
+  same way (:func:`feasible`, which the generator and the check's reference set ask
+  too) and an unreachable one is a one-line error naming it, before any motion.
 
 Clearance (m) is the surface distance of the arm's capsules (and the indicator body)
 to the fixture boxes of :mod:`calib.clearance` on the nominal model; travel asks for
@@ -43,10 +44,10 @@ from calib.errors import ConfigError, ProblemError
 from calib.fit import require_touches, screening_budget, training_share
 from calib.gauge import Gauge, unknown_face
 from calib.identifiability import analyse
-from calib.ik import solve_ik, solve_touch_ik
+from calib.ik import IKError, solve_touch_ik
 from calib.io import load_yaml_mapping, read_text, validate
 from calib.kinematics import FloatArray, flange, stylus
-from calib.poses import AccuracyWorkspace, lift, standoff
+from calib.poses import AccuracyWorkspace, moved, standoff_shift
 from calib.problem import Problem
 from calib.robot import PRELOAD_WINDOW, Robot
 from calib.samples import Samples
@@ -58,6 +59,8 @@ OVERTRAVEL = 0.012
 LIFT = 0.12
 TRAVEL_CLEARANCE = 0.015
 APPROACH_CLEARANCE = 0.005
+#: the rejection of a touch whose stand-off, end or lift pose has no IK solution
+UNREACHED = "stand-off or lift pose unreachable"
 DESIGNS = ("aligned", "D", "random")
 #: where the 'aligned' design predicts the error it minimises: over the rig's accuracy
 #: workspace (default) or at the candidate touch poses themselves
@@ -107,35 +110,76 @@ class Program:
 
 @dataclass(frozen=True)
 class _Poses:
+    """Touch poses (N, 6) rad and their stand-off, end and lift poses (N, 6) rad by IK;
+    ``reached`` (N, 3) bool: which of those three converged (a row that did not holds
+    the last iterate, no pose)."""
+
     q: FloatArray
     so: FloatArray
     end: FloatArray
     li: FloatArray
+    reached: np.ndarray
+
+    def subset(self, idx: np.ndarray) -> _Poses:
+        return _Poses(self.q[idx], self.so[idx], self.end[idx], self.li[idx],
+                      self.reached[idx])
+
+    def unreached(self, k: int) -> str:
+        """Which of touch ``k``'s stand-off, end and lift poses have no IK solution."""
+        return " and ".join(n for n, r in zip(POSE_NAMES, self.reached[k], strict=True)
+                            if not r)
+
+
+#: the poses of :class:`_Poses` that are solved by IK, in the column order of ``reached``
+POSE_NAMES = ("stand-off", "end", "lift")
 
 
 def _poses(nominal: Robot, gauge: Gauge, face: np.ndarray, q: FloatArray) -> _Poses:
-    so = standoff(nominal, q, STANDOFF)
-    end = standoff(nominal, q, -OVERTRAVEL)
+    """The stand-off, end and lift poses of touches ``q`` (N, 6) rad on faces ``face``
+    (N,), as :func:`calib.poses.standoff` and :func:`calib.poses.lift` solve them, but a
+    pose without an IK solution is marked in ``reached`` instead of raising."""
+    so, so_ok = moved(nominal, q, standoff_shift(nominal, q, STANDOFF))
+    end, end_ok = moved(nominal, q, standoff_shift(nominal, q, -OVERTRAVEL))
     li = np.zeros_like(q)
+    li_ok = np.zeros(q.shape[0], dtype=bool)
     for fid in np.unique(face):
         m = face == fid
-        li[m] = lift(nominal, q[m], gauge.faces[gauge.index(str(fid))].normal, LIFT)
-    return _Poses(q, so, end, li)
+        li[m], li_ok[m] = moved(nominal, q[m], LIFT * gauge.faces[gauge.index(str(fid))].normal)
+    return _Poses(q, so, end, li, np.stack([so_ok, end_ok, li_ok], axis=1))
 
 
-def _reachable(nominal: Robot, gauge: Gauge, face: np.ndarray, q: FloatArray) -> np.ndarray:
-    """Which touches (N,) have their stand-off, end and lift poses by IK (what
-    :func:`_poses` raises for otherwise), as :func:`calib.poses.standoff` and
-    :func:`calib.poses.lift` solve them."""
-    kin = nominal.kin_vector()
-    t = flange(kin, q)
-    normal = np.array([gauge.faces[gauge.index(str(f))].normal for f in face]).reshape(-1, 3)
-    ok = np.ones(q.shape[0], dtype=bool)
-    for shift in (-STANDOFF * t[:, :3, 2], OVERTRAVEL * t[:, :3, 2], LIFT * normal):
-        target = t.copy()
-        target[:, :3, 3] += shift
-        ok &= solve_ik(kin, target, q)[1]
-    return ok
+def measure_poses(nominal: Robot, q: FloatArray, preload: FloatArray
+                  ) -> tuple[FloatArray, np.ndarray]:
+    """The poses (N, 6) rad where the nominal robot reads ``preload`` (N,) m (the touch
+    poses ``q`` (N, 6) rad moved on along the tool axis), and which have one (N,)."""
+    return moved(nominal, q, standoff_shift(nominal, q, -np.asarray(preload, dtype=float)))
+
+
+def file_exact(q: FloatArray) -> FloatArray:
+    """Joint angles (..., 6) rad moved by at most a few ulps to values a program file
+    keeps exactly: ``radians(degrees(q)) == q``, so a program saved by
+    :func:`program_yaml` (degrees in full precision) and loaded again holds the very
+    angles it was planned and checked at, and its stand-off, end and lift poses (by IK
+    from them) come out the same to the bit. One conversion alone moves about 1 angle
+    in 7 by an ulp; two or three passes reach a fixed point."""
+    return _fixed_point(q, np.degrees, np.radians)
+
+
+def file_exact_mm(x: FloatArray) -> FloatArray:
+    """Lengths (...) m moved by at most an ulp to values a program file's mm keep
+    exactly (``x * 1e3 / 1e3 == x``): the preloads, as :func:`file_exact` the angles."""
+    return _fixed_point(x, lambda v: v * 1e3, lambda v: v / 1e3)
+
+
+def _fixed_point(x: FloatArray, out: Callable[[FloatArray], FloatArray],
+                 back: Callable[[FloatArray], FloatArray]) -> FloatArray:
+    x = np.asarray(x, dtype=float)
+    for _ in range(8):
+        y = np.asarray(back(out(x)))
+        if np.array_equal(y, x):
+            break
+        x = y
+    return x
 
 
 def feasible(nominal: Robot, gauge: Gauge, face: np.ndarray, q: FloatArray,
@@ -143,10 +187,14 @@ def feasible(nominal: Robot, gauge: Gauge, face: np.ndarray, q: FloatArray,
              ) -> tuple[np.ndarray, _Poses, dict[str, int]]:
     """Which touches (N,) can be made: every pose within the joint limits (and the
     workspace box, if any), the touch pose, lift -> stand-off and the approach line
-    clear of the fixture. Also the poses and the count of rejections per reason."""
+    clear of the fixture. Also the poses and the count of rejections per reason. A
+    stand-off, end or lift pose without an IK solution is a rejection (the first
+    reason), never an error: the generator, the program check's reference set and the
+    loader all ask this one function."""
     boxes = boxes if boxes is not None else fixture_boxes(gauge)
     p = _poses(nominal, gauge, face, q)
-    lim = (nominal.within_limits(p.so) & nominal.within_limits(p.end)
+    reached = np.asarray(p.reached.all(axis=1))
+    lim = (reached & nominal.within_limits(p.so) & nominal.within_limits(p.end)
            & nominal.within_limits(p.li))
     # the indicator comes close to the face it touches by design: there it only has to
     # stay APPROACH_CLEARANCE off; everything else keeps TRAVEL_CLEARANCE
@@ -167,14 +215,18 @@ def feasible(nominal: Robot, gauge: Gauge, face: np.ndarray, q: FloatArray,
     c_approach[k] = path_clearance(nominal, p.so[k], p.end[k], boxes, tool_skip=own[k],
                                    tool_min=near) >= APPROACH_CLEARANCE
     return (lim_ws & c_touch & c_travel & c_approach, p,
-            rejections(lim, lim_ws, c_touch, c_travel, c_approach))
+            rejections(lim, lim_ws, c_touch, c_travel, c_approach, reached))
 
 
 def rejections(lim: np.ndarray, lim_ws: np.ndarray, c_touch: np.ndarray,
-               c_travel: np.ndarray, c_approach: np.ndarray) -> dict[str, int]:
+               c_travel: np.ndarray, c_approach: np.ndarray,
+               reached: np.ndarray | None = None) -> dict[str, int]:
     """The count of touches (N,) rejected per reason, each by the first check it fails
-    in the order joint limits, workspace, touch pose, lift -> stand-off, approach."""
-    return {"joint limits": int(np.sum(~lim)),
+    in the order IK (``reached``, (N,) bool, which ``lim`` already includes), joint
+    limits, workspace, touch pose, lift -> stand-off, approach."""
+    reached = np.ones_like(lim) if reached is None else reached
+    return {UNREACHED: int(np.sum(~reached)),
+            "joint limits": int(np.sum(reached & ~lim)),
             "outside the workspace": int(np.sum(lim & ~lim_ws)),
             "touch pose near the fixture": int(np.sum(lim_ws & ~c_touch)),
             "lift -> stand-off near the fixture": int(np.sum(lim_ws & c_touch & ~c_travel)),
@@ -221,7 +273,11 @@ def assemble(nominal: Robot, gauge: Gauge, face: np.ndarray, p: _Poses, preload:
     boxes = boxes if boxes is not None else fixture_boxes(gauge)
     home = np.zeros(6) if home is None else np.asarray(home, dtype=float)
     seq = _order(home, p.li) if order else list(range(p.q.shape[0]))
-    measured = standoff(nominal, p.q, -np.asarray(preload, dtype=float))
+    measured, reads = measure_poses(nominal, p.q, preload)
+    if not np.all(reads):
+        k = int(np.argmin(reads))
+        raise IKError(f"touch {k} (face {face[k]}): no pose reads the preload "
+                      f"{float(preload[k]) * 1e3:g} mm (its IK does not converge)")
     out: list[TouchTarget] = []
     prev = home
     dropped = 0
@@ -289,20 +345,23 @@ def generate_program(nominal: Robot, gauge: Gauge, n_touches: int, seed: int = 0
     # line runs from the stand-off through them
     cand = candidate_touches(nominal, gauge, per_face, rng, tilt_max=np.radians(tilt_max_deg),
                              faces=faces, configurations=configurations)
+    # planned and checked at the angles the program file will hold, so that loading
+    # it again (what the session runs) checks the very same poses
+    cand = Candidates(cand.face, file_exact(cand.q), cand.reading)
     boxes = fixture_boxes(gauge)
     # a wide candidate set reaches poses whose stand-off or lift IK does not converge
-    # (near a joint limit or the wrist singularity): those are no candidates
-    reach = np.flatnonzero(_reachable(nominal, gauge, cand.face, cand.q))
-    ok, poses, reasons = feasible(nominal, gauge, cand.face[reach], cand.q[reach], boxes,
-                                  workspace)
-    reasons = {"stand-off or lift pose unreachable": len(cand) - reach.size, **reasons}
-    idx = reach[ok]
+    # (near a joint limit or the wrist singularity): feasible counts them as rejected
+    ok, poses, reasons = feasible(nominal, gauge, cand.face, cand.q, boxes, workspace)
+    idx = np.flatnonzero(ok)
+    preload = file_exact_mm(rng.uniform(window[0] + 0.0005, window[1] - 0.0005, idx.size))
+    # the design sees the touches as they will be measured: at the preload (a touch
+    # with no pose that reads it is no candidate either: the loader would refuse it)
+    measured, reads = measure_poses(nominal, cand.q[idx], preload)
+    reasons[UNREACHED] += int(np.sum(~reads))
+    idx, preload, measured = idx[reads], preload[reads], measured[reads]
     say(f"{idx.size} of {len(cand)} candidates feasible")
-    feas = cand.subset(idx)
-    pz = _Poses(poses.q[ok], poses.so[ok], poses.end[ok], poses.li[ok])
-    preload = rng.uniform(window[0] + 0.0005, window[1] - 0.0005, idx.size)
-    # the design sees the touches as they will be measured: at the preload
-    feas = Candidates(feas.face, standoff(nominal, feas.q, -preload), preload)
+    pz = poses.subset(idx)
+    feas = Candidates(cand.face[idx], measured, preload)
     eval_q = None
     if design == "aligned" and design_at == "workspace":
         eval_q = design_poses(nominal, gauge, accuracy, boxes)
@@ -322,7 +381,7 @@ def generate_program(nominal: Robot, gauge: Gauge, n_touches: int, seed: int = 0
             picks = keep[np.array(greedy_design(prob, feas.subset(keep), n_touches,
                                                 criterion=design, eval_q=eval_q).picks,
                                   dtype=int)]
-        sub = _Poses(pz.q[picks], pz.so[picks], pz.end[picks], pz.li[picks])
+        sub = pz.subset(picks)
         touches, n_blocked = assemble(nominal, gauge, feas.face[picks], sub, preload[picks],
                                       boxes=boxes, workspace=workspace)
         blocked += n_blocked
@@ -355,8 +414,9 @@ def reference_candidates(nominal: Robot, gauge: Gauge, seed: int = 0, per_face: 
     """A feasible spread of touches: what the gauge can identify at best."""
     cand = candidate_touches(nominal, gauge, per_face, np.random.default_rng(seed + 7),
                              preload=PRELOAD_WINDOW)
-    ok, _, _ = feasible(nominal, gauge, cand.face, standoff(nominal, cand.q, cand.reading))
-    return cand.subset(np.flatnonzero(ok))
+    q, reads = moved(nominal, cand.q, standoff_shift(nominal, cand.q, cand.reading))
+    ok, _, _ = feasible(nominal, gauge, cand.face, q)
+    return cand.subset(np.flatnonzero(ok & reads))
 
 
 def program_check(nominal: Robot, gauge: Gauge, program: Program, *, noise: float = 2e-6,
@@ -447,6 +507,10 @@ def load_program(path: str | Path, nominal: Robot, gauge: Gauge,
     if not np.all(lim):
         k = int(np.argmin(lim))
         raise ConfigError(f"{path}: touches[{k}]: q_deg outside the robot's joint limits")
+    # planned at the values the file's units keep exactly (a file this tool wrote holds
+    # them already), so that saving the program again and loading that plans the same
+    # poses
+    q = file_exact(q)
     # a touch pose puts the nominal stylus ball on the nominal face, inside its edges
     ball = stylus(nominal.kin_vector(), q, np.zeros(q.shape[0]))
     for k, f in enumerate(face):
@@ -460,13 +524,15 @@ def load_program(path: str | Path, nominal: Robot, gauge: Gauge,
                               f"stylus is {off * 1e3:.1f} mm from its plane"
                               + ("" if inside else " and outside its edges")
                               + " (expected on the face, within 2 mm)")
-    try:
-        ok, poses, reasons = feasible(nominal, gauge, face, q, workspace=workspace)
-    except RuntimeError as err:
-        raise ConfigError(f"{path}: a stand-off or lift pose is unreachable: {err}") from None
+    ok, poses, _ = feasible(nominal, gauge, face, q, workspace=workspace)
     if not np.all(ok):
         k = int(np.argmin(ok))
-        why = next(r for r, n in reasons.items() if n)
+        # the reason of touch k itself (the counts name the first reason of any touch)
+        _, _, mine = feasible(nominal, gauge, face[k:k + 1], q[k:k + 1], workspace=workspace)
+        why = next(r for r, n in mine.items() if n)
+        if why == UNREACHED:
+            why = (f"its {poses.unreached(k)} pose has no IK solution on the nominal model"
+                   " (out of reach, or across the wrist singularity)")
         raise ConfigError(f"{path}: touches[{k}] (face {face[k]}): unreachable: {why}")
     mid = 0.5 * (window[0] + window[1])
     preload = np.array([mid if t.preload_mm is None else t.preload_mm / 1e3
@@ -476,6 +542,13 @@ def load_program(path: str | Path, nominal: Robot, gauge: Gauge,
         k = int(np.argmax(bad))
         raise ConfigError(f"{path}: touches[{k}]: preload_mm {preload[k] * 1e3:g} outside "
                           f"the window {window[0] * 1e3:g}-{window[1] * 1e3:g} mm")
+    preload = file_exact_mm(preload)
+    _, reads = measure_poses(nominal, q, preload)
+    if not np.all(reads):
+        k = int(np.argmin(reads))
+        raise ConfigError(f"{path}: touches[{k}] (face {face[k]}): unreachable: no pose "
+                          f"reads its preload_mm {preload[k] * 1e3:g} (the IK along the tool "
+                          "axis does not converge)")
     touches, blocked = assemble(nominal, gauge, face, poses, preload, order=False,
                                 workspace=workspace)
     if blocked:
@@ -510,8 +583,9 @@ def _touch_pose(nominal: Robot, gauge: Gauge, t: _Touch, k: int, path: Path) -> 
 
 def program_yaml(program: Program) -> str:
     """A program as YAML text (degrees, mm), loadable by :func:`load_program`. The
-    joint angles are written in full (repr) precision, so a loaded program plans the
-    very same poses."""
+    joint angles and preloads are written in full (repr) precision and were planned at
+    values those convert back to exactly (:func:`file_exact`), so a loaded program
+    plans the very same poses, to the bit."""
     doc: dict[str, Any] = {"name": program.source, "touches": [
         {"face": t.face, "q_deg": [float(v) for v in np.degrees(t.q_touch)],
          "preload_mm": float(t.preload * 1e3)} for t in program.touches]}
