@@ -1,8 +1,9 @@
 """A program the planner made must load again and plan the very same poses.
 
 The defect seen (issue 12, a study variant of the two-station gauge with its angle
-plates 700 mm aside and 1.2 m up, seed 3): the main job's planning stopped with "lift
-pose not reachable". Not the reload: the program check's reference set
+plates 700 mm aside and 1.2 m up, seed 3; on the shipped gauges too, 6 of seeds 0-199,
+e.g. ``./run demo --seed 96``): the main job's planning stopped with "lift pose not
+reachable". Not the reload: the program check's reference set
 (:func:`rig.program.reference_candidates`) fed every candidate to
 :func:`rig.program.feasible`, and one of them, 1 deg off the wrist singularity
 (theta5 + q5 = 0; joint 5's D-H offset is 90 deg), had a lift pose whose damped
@@ -119,6 +120,22 @@ def test_planning_on_the_raised_angle_plates_variant_seed_3(jr680: Robot,
     gauge = load_gauge(path)
     rig = load_rig(TWIN_RIG)
     p = plan(jr680, gauge, touches=12, design="random", seed=3, per_face=20,
+             workspace=rig.workspace, accuracy=rig.accuracy, force=True,
+             console=Console(quiet=True))
+    assert len(p.program) == 12
+    assert p.lines[0].startswith("program: 12 touches; "), p.lines
+
+
+@pytest.mark.parametrize("seed", [96, 118])
+def test_the_main_jobs_planning_on_the_shipped_gauge(jr680: Robot, seed: int) -> None:
+    """The same on the twin rig's own gauge (``configs/gauges/two_stations.yaml``):
+    ``./run demo --seed 96`` stopped with "lift pose not reachable" and ``--seed 118``
+    with "stand-off pose not reachable" (6 of seeds 0-199 did, and as many on
+    ``plate_block_angles.yaml``), each from one reference candidate next to the wrist
+    singularity."""
+    gauge = load_gauge(GAUGES / "two_stations.yaml")
+    rig = load_rig(TWIN_RIG)
+    p = plan(jr680, gauge, touches=12, design="random", seed=seed, per_face=20,
              workspace=rig.workspace, accuracy=rig.accuracy, force=True,
              console=Console(quiet=True))
     assert len(p.program) == 12
