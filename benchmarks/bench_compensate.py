@@ -4,7 +4,7 @@
 
 Issue 13's acceptance: compensating a whole 1,000-pose program takes <= 2 s. The poses
 are a program-like spread on the JR680: uniform within the joint limits less 10 deg,
-kept off the singularities (|sin q5| > 0.2, the smallest singular value of the flange
+kept off the singularities (|sin(theta5 + q5)| > 0.2, the smallest singular value of the flange
 Jacobian above 0.05). The calibrated model is the nominal perturbed as the synthetic
 truth is (:func:`calib.synthetic.perturb_robot`, 2-4 mm at the tool) with a joint
 compliance of 0.05-1 urad/(N m), so the sag is undone too.
@@ -85,8 +85,8 @@ def program_poses(robot: Robot, n: int, seed: int) -> FloatArray:
     while count < n:
         q = rng.uniform(lo, hi, (4 * n, 6))
         _, jac = geometric_jacobian(robot.kin_vector(), q)
-        ok = (np.abs(np.sin(q[:, 4])) > 0.2) & (np.linalg.svd(jac, compute_uv=False)[:, -1]
-                                                 > 0.05)
+        ok = ((np.abs(np.sin(q[:, 4] + robot.dh[4, 0])) > 0.2)
+              & (np.linalg.svd(jac, compute_uv=False)[:, -1] > 0.05))
         kept.append(q[ok])
         count += int(ok.sum())
     return np.vstack(kept)[:n]

@@ -22,12 +22,22 @@ from calib.robot import Robot
 DAMPING = 1e-4
 #: largest joint step per iteration (rad, Euclidean over the six joints)
 MAX_STEP = 0.5
-#: |sin q5| below this is the wrist singularity a touch pose must keep off
+#: |sin(theta5 + q5)| (joint 5's D-H angle, offset included) below this is the wrist
+#: singularity a touch pose must keep off (axes 4 and 6 in line: within 2.9 deg of it the
+#: stand-off and lift poses swing q4 and q6 by tens of degrees, and their IK stalls)
 WRIST_SINGULAR = 0.05
 
 
 class IKError(DialcalError, RuntimeError):
     """A pose the model cannot reach (within the joint limits, to tolerance)."""
+
+
+def off_wrist_singularity(nominal: Robot, q: FloatArray) -> np.ndarray:
+    """Which joint configurations (N, 6) rad keep off the wrist singularity (N,) bool:
+    ``|sin(theta5 + q5)| > WRIST_SINGULAR`` with joint 5's D-H offset ``theta5`` (on
+    the JR680 90 deg, so the singularity is at q5 = -90 and +90 deg, not at 0)."""
+    theta5 = float(nominal.dh[4, 0])
+    return np.asarray(np.abs(np.sin(np.asarray(q)[..., 4] + theta5)) > WRIST_SINGULAR)
 
 
 def pose_error(target: FloatArray, t: FloatArray) -> FloatArray:
@@ -90,7 +100,7 @@ def solve_touch_ik(nominal: Robot, target: FloatArray, seeds: FloatArray
         qk, ok = solve_ik(kin, target[todo], seeds[k, todo])
         qk = (qk + np.pi) % (2 * np.pi) - np.pi
         ok &= nominal.within_limits(qk)
-        ok &= np.abs(np.sin(qk[:, 4])) > WRIST_SINGULAR
+        ok &= off_wrist_singularity(nominal, qk)
         if k == 0:
             q[todo] = qk
         q[todo[ok]] = qk[ok]
@@ -136,7 +146,7 @@ def touch_configurations(nominal: Robot, target: FloatArray, seeds: FloatArray,
 
     def offer(q: FloatArray, ok: np.ndarray, rows: np.ndarray) -> None:
         q = _wrap(q)
-        ok = ok & nominal.within_limits(q) & (np.abs(np.sin(q[:, 4])) > WRIST_SINGULAR)
+        ok = ok & nominal.within_limits(q) & off_wrist_singularity(nominal, q)
         for i in np.flatnonzero(ok):
             r = rows[i]
             c = count[r]
@@ -164,5 +174,5 @@ def touch_configurations(nominal: Robot, target: FloatArray, seeds: FloatArray,
     return out, have
 
 
-__all__ = ["IKError", "pose_error", "solve_ik", "solve_touch_ik", "touch_configurations",
-           "wrist_flip"]
+__all__ = ["IKError", "off_wrist_singularity", "pose_error", "solve_ik", "solve_touch_ik",
+           "touch_configurations", "wrist_flip"]

@@ -210,8 +210,9 @@ def compensate_poses(calibrated: Robot, nominal: Robot, target: FloatArray,
     rows not yet ok, the nominal model's IK of the same tool frames, moved into the
     joint limits by whole turns (:func:`into_limits`), refined on the calibrated model
     by :func:`compensate`. Per row the first ok answer, else the first reached one,
-    else the one of least position residual. A straight wrist (the wrist singularity,
-    a common program pose) is solved too: the touch planner's IK refuses it."""
+    else the one of least position residual. Poses at or near the wrist singularity
+    (theta5 + q5 = 0, axes 4 and 6 in line; q5 = +-90 deg on the JR680), which the touch
+    planner's IK refuses, are solved too."""
     target = np.asarray(target, dtype=float).reshape(-1, 4, 4)
     n = target.shape[0]
     want = target.copy()

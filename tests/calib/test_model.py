@@ -10,7 +10,7 @@ from scipy.spatial.transform import Rotation
 
 from calib.compliance import gravity_torque, robot_link_angles
 from calib.ik import pose_error
-from calib.kinematics import flange, stylus, tool_vector
+from calib.kinematics import flange, geometric_jacobian, stylus, tool_vector
 from calib.model import (
     compensate,
     compensate_joints,
@@ -158,11 +158,15 @@ def test_solve_pose_converges_in_a_few_steps_and_stops() -> None:
 
 
 def test_solve_pose_near_the_wrist_singularity() -> None:
-    """q5 = 1e-4 rad (a nearly straight wrist): the damped solve still converges to the
-    target pose from a seed 0.01 rad off, not stalls."""
+    """theta5 + q5 = 1e-4 rad (axes 4 and 6 within 0.006 deg of each other: joint 5's
+    D-H offset is 90 deg, so that is q5 = -90 deg + 1e-4 rad): the damped solve still
+    converges to the target pose from a seed 0.01 rad off, not stalls."""
     robot = replace(load_robot(ROBOT), compliance=None)
     kin = robot.kin_vector()
-    q = np.array([[0.1, -0.4, 0.6, 0.3, 1e-4, -0.2]])
+    q5 = 1e-4 - float(robot.dh[4, 0])
+    q = np.array([[0.1, -0.4, 0.6, 0.3, q5, -0.2]])
+    _, jac = geometric_jacobian(kin, q)
+    assert np.linalg.svd(jac, compute_uv=False)[0, -1] < 1e-3   # singular indeed
     target = flange(kin, q)
     got = solve_pose(kin, target, q + 0.01)
     assert np.max(np.abs(pose_error(target, flange(kin, got)))) < 1e-10

@@ -53,13 +53,15 @@ def robots(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, Robot,
 
 def _poses(robot: Robot, n: int, seed: int, share: float = 0.6) -> np.ndarray:
     """Joint angles (n, 6) rad within ``share`` of the joint limits, off the
-    singularities (|sin q5| > 0.2, the flange Jacobian's smallest singular value above
+    singularities (the wrist's: |sin(theta5 + q5)| > 0.2, joint 5's D-H offset
+    included; the flange Jacobian's smallest singular value above
     0.05: near the elbow's, at q3 ~ 100 deg, a 3 mm correction needs more than the
     solve's iterations and is flagged unreachable, which a later test checks)."""
     lim = robot.joint_limits
     q = np.random.default_rng(seed).uniform(share * lim[:, 0], share * lim[:, 1], (8 * n, 6))
     _, jac = geometric_jacobian(robot.kin_vector(), q)
-    ok = (np.abs(np.sin(q[:, 4])) > 0.2) & (np.linalg.svd(jac, compute_uv=False)[:, -1] > 0.05)
+    ok = ((np.abs(np.sin(q[:, 4] + robot.dh[4, 0])) > 0.2)
+          & (np.linalg.svd(jac, compute_uv=False)[:, -1] > 0.05))
     assert ok.sum() >= n
     return q[ok][:n]
 
@@ -245,8 +247,9 @@ def _nice_frames(robot: Robot, n: int, seed: int) -> tuple[np.ndarray, np.ndarra
     return q[keep], t[keep]
 
 
-#: program poses the touch planner's IK seeding (q1 at the target's azimuth, off the
-#: wrist singularity) missed: a straight wrist, and arms reaching over their back
+#: program poses the touch planner's IK seeding (q1 at the target's azimuth, and q5 kept
+#: off 0, which it took for the wrist singularity) missed: q5 = 0, and arms reaching
+#: over their back
 #: (elbow past the vertical, the tool behind the base's azimuth)
 HARD_POSES_DEG = np.array([[30.0, 10.0, 40.0, 0.0, 0.0, 20.0],
                            [-60.0, -20.0, 60.0, 30.0, 0.0, -40.0],
