@@ -42,7 +42,7 @@ sys.path.insert(0, str(ROOT))
 from calib.clearance import Box, clearance, fixture_boxes  # noqa: E402
 from calib.design import Candidates  # noqa: E402
 from calib.gauge import Gauge, load_gauge  # noqa: E402
-from calib.ik import off_wrist_singularity, pose_error  # noqa: E402
+from calib.ik import pose_error  # noqa: E402
 from calib.kinematics import FloatArray, geometric_jacobian  # noqa: E402
 from calib.robot import Robot, load_robot  # noqa: E402
 from calib.targets import draw_touch_targets  # noqa: E402
@@ -79,7 +79,7 @@ def _old_solve_touch_ik(nominal: Robot, target: FloatArray, seeds: FloatArray
                               seeds.reshape(-1, 6))
     q_all = (q_all + np.pi) % (2 * np.pi) - np.pi
     ok &= nominal.within_limits(q_all)
-    ok &= off_wrist_singularity(nominal, q_all)
+    ok &= np.abs(np.sin(q_all[:, 4])) > 0.05
     ok = ok.reshape(n_seeds, m)
     q_all = q_all.reshape(n_seeds, m, 6)
     first = np.argmax(ok, axis=0)

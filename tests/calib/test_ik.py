@@ -105,24 +105,3 @@ def test_path_clearance_samples_each_move_for_its_own_length(jr680: Robot) -> No
     s = np.linspace(0.0, 1.0, 5)[:, None]
     coarse = real(jr680, q0[0] + s * (q1[0] - q0[0]), boxes).min()
     assert c[0] <= coarse + 1e-12
-
-
-def test_the_wrist_singularity_is_where_the_jacobian_loses_rank(jr680: Robot) -> None:
-    """The planner keeps touches off the wrist singularity (axes 4 and 6 in line), which
-    on the JR680 is at q5 = -90 and +90 deg (joint 5's D-H offset is 90 deg), not at q5 =
-    0. Sweeping q5 over -120..120 deg at an otherwise well-conditioned arm: the flange
-    Jacobian's smallest singular value vanishes at q5 = +-90 deg (< 1e-9) and is largest
-    near 0 (0.59); :func:`calib.ik.off_wrist_singularity` refuses exactly the q5 within
-    2.87 deg of +-90 (|sin(theta5 + q5)| <= 0.05) and keeps q5 = 0. Reading ``|sin q5|``
-    (the old rule) refused q5 = 0 and kept q5 = -90 deg."""
-    q5 = np.radians(np.linspace(-120.0, 120.0, 241))          # 1 deg steps
-    q = np.tile([0.1, -0.4, 0.6, 0.3, 0.0, -0.2], (q5.size, 1))
-    q[:, 4] = q5
-    _, jac = geometric_jacobian(jr680.kin_vector(), q)
-    smallest = np.linalg.svd(jac, compute_uv=False)[:, -1]
-    deg = np.round(np.degrees(q5)).astype(int)
-    assert np.all(smallest[np.abs(deg) == 90] < 1e-9), smallest[np.abs(deg) == 90]
-    assert smallest[deg == 0][0] > 0.5 and deg[np.argmax(smallest)] in range(-10, 11)
-    keep = ik.off_wrist_singularity(jr680, q)
-    near = np.abs(np.abs(deg) - 90) <= 2        # within 2.87 deg, on the 1 deg grid
-    assert np.array_equal(keep, ~near), deg[keep != ~near]
