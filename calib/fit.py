@@ -39,7 +39,9 @@ dof-corrected) when ``noise='auto'``: an RMS would be inflated by the very outli
 loss is meant to ignore (to 0.1 mm with 10% of 0.2-0.5 mm errors, against ~2 um).
 The scale is re-estimated for the first ``NOISE_ROUNDS`` rounds only, then held: a
 median can jump between two neighbouring residuals and back from round to round, and
-the weights would follow that 2-cycle to the round cap.
+the weights would follow that 2-cycle to the round cap. A fit whose scale was held says
+so in its message, and its ``noise_settled`` is whether the final residuals agree with
+the held scale to ``NOISE_RTOL``.
 Cauchy (the default) re-descends: a touch 100 sigma off (a 0.2 mm slip against ~2 um
 of noise) gets a weight of 1 / (1 + 20^2); Huber and soft-L1 keep a constant pull past
 their scale (on the hardest of the measured corruptions 0.015 mm against Cauchy's 0.011).
@@ -161,6 +163,9 @@ class _Rounds:
     sigma_hat: float | None = None
     """The sigma the last settled round's residuals show (None before one)."""
     noise_settled: bool = True
+    scale_held: bool = False
+    """The robust scale was held after NOISE_ROUNDS rounds (then noise_settled says
+    whether the final residuals agree with it)."""
 
     def run(self, obj: MapObjective, w: FloatArray, max_nfev: int,
             observer: Observer | None) -> FloatArray:
@@ -250,6 +255,11 @@ def fit_lm(
         if settled:
             if loss != "linear":
                 done.message += f" (IRLS {loss}: settled after {k + 1} rounds)"
+            if noise == "auto" and not scale:
+                # held, not settled: say so, and whether the residuals still agree
+                done.message += (f" (robust scale held at {obj.noise * 1e3:.4g} mm after "
+                                 f"{NOISE_ROUNDS} rounds)")
+                done.scale_held = True
             break
         if k == rounds - 1:
             _unsettled(done, obj, weights, sigma, rounds)
@@ -283,6 +293,8 @@ def _fit_record(obj: MapObjective, ident: Identifiability, w: FloatArray, done: 
     sigma_cov = obj.noise if done.sigma_hat is None else done.sigma_hat
     cov, dof = obj.posterior(x, noise=sigma_cov)
     sigma_hat = obj.noise_estimate(x, dof)
+    if done.scale_held:
+        done.noise_settled = abs(sigma_hat / obj.noise - 1.0) < NOISE_RTOL
     if not done.rms or abs(done.rms[-1] - obj.rms_mm(w)) > 1e-12:
         done.rms.append(obj.rms_mm(w))
         done.cost.append(obj.cost(w))

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from calib.estimators import Context, fit
-from calib.fit import DEFAULT_LOSS, Fit, fit_lm, loss_rho
+from calib.fit import DEFAULT_LOSS, NOISE_RTOL, Fit, fit_lm, loss_rho
 from calib.gauge import load_gauge
 from calib.identifiability import analyse
 from calib.problem import Problem
@@ -204,3 +204,7 @@ def test_a_robust_scale_that_jumps_between_two_values_still_settles(
     bad, _ = corrupt(train.samples, 0)
     f = fit_lm(train.with_samples(bad), loss="cauchy")
     assert f.converged and "settled after" in f.message, f.message
+    # held, not settled: the message says so, and noise_settled follows the residuals
+    assert "robust scale held" in f.message, f.message
+    agree = abs(f.noise_estimated_m / f.noise_m - 1.0) < NOISE_RTOL
+    assert f.noise_settled == agree, (f.noise_settled, f.noise_estimated_m, f.noise_m)
