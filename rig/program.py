@@ -507,7 +507,12 @@ def load_program(path: str | Path, nominal: Robot, gauge: Gauge,
     lim = nominal.within_limits(q)
     if not np.all(lim):
         k = int(np.argmin(lim))
-        raise ConfigError(f"{path}: touches[{k}]: q_deg outside the robot's joint limits")
+        lo, hi = np.degrees(nominal.joint_limits).T
+        deg = np.degrees(q[k])
+        j = int(np.argmax((deg < lo) | (deg > hi)))
+        raise ConfigError(f"{path}: touches[{k}] (face {face[k]}): q{j + 1} {deg[j]:.4g} deg "
+                          f"is outside the joint limits [{lo[j]:g}, {hi[j]:g}] deg (the robot "
+                          "file's, narrowed to the rig's limits.joint_limits_deg)")
     # planned at the values the file's units keep exactly (a file this tool wrote holds
     # them already), so that saving the program again and loading that plans the same
     # poses

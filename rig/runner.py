@@ -33,11 +33,12 @@ import signal
 import sqlite3
 import time
 from collections.abc import Callable, Iterator, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from types import FrameType
 from typing import Any
 
+import numpy as np
 import yaml
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
@@ -50,6 +51,7 @@ from calib.io import read_text
 from calib.poses import AccuracyWorkspace
 from calib.robot import Robot
 from calib.samples import Samples
+from drivers.base import Limits
 from rig.config import RigConfig
 from rig.devices import rig_devices
 from rig.program import (
@@ -289,16 +291,32 @@ class Plan:
     refused: bool = False
 
 
+def within_rig_limits(nominal: Robot, limits: Limits | None) -> Robot:
+    """The nominal robot with its joint limits narrowed to the rig's
+    (``limits.joint_limits_deg``): what the link will accept, so a program is planned and
+    checked within it, and a touch the link would refuse (its stand-off or lift pose too)
+    is refused before any motion instead of stopping the session part-way."""
+    if limits is None:
+        return nominal
+    lim = nominal.joint_limits.copy()
+    lim[:, 0] = np.maximum(lim[:, 0], limits.q_min)
+    lim[:, 1] = np.minimum(lim[:, 1], limits.q_max)
+    return replace(nominal, joint_limits=lim)
+
+
 def plan(nominal: Robot, gauge: Gauge, *, program_path: str | Path | None = None,
          stored: str | None = None, touches: int = 80, design: str = "aligned",
          seed: int = 1, force: bool = False, console: Console | None = None,
          workspace: Workspace | None = None, accuracy: AccuracyWorkspace | None = None,
          design_at: str = "touches", tilt_max_deg: float = 40.0, per_face: int = 150,
-         configurations: int = 1) -> Plan:
+         configurations: int = 1, limits: Limits | None = None) -> Plan:
     """Load, generate or restore a program and check it (see the module docstring);
     ``tilt_max_deg``, ``per_face`` and ``configurations`` are the candidate set of a
-    generated program (:func:`rig.program.generate_program`)."""
+    generated program (:func:`rig.program.generate_program`); ``limits`` (the rig's)
+    narrow the robot file's joint limits for the planning and the checks
+    (:func:`within_rig_limits`)."""
     console = console or Console(highlight=False)
+    nominal = within_rig_limits(nominal, limits)
     if stored is not None:
         text, source, what = stored, "the session file", "stored program"
     elif program_path is not None:

@@ -134,7 +134,8 @@ def main(argv: list[str]) -> int:
                 p = plan(nominal, gauge, program_path=args.program, stored=stored,
                          touches=args.touches, design=args.design, seed=seed,
                          force=args.force, workspace=rig.workspace, console=console,
-                         accuracy=rig.accuracy, design_at=args.design_at)
+                         accuracy=rig.accuracy, design_at=args.design_at,
+                         limits=rig.limits)
                 if p.refused:
                     return 2
                 held.make_room()   # --overwrite: the old files go aside only now

@@ -143,7 +143,8 @@ def _job(args: argparse.Namespace, out: Path, held: Held, again: str) -> int:
              seed=seed, force=args.force, workspace=rig.workspace, console=console,
              accuracy=rig.accuracy, design_at=args.design_at,
              tilt_max_deg=args.tilt_max_deg, per_face=args.candidates_per_face,
-             configurations=args.configurations)
+             configurations=args.configurations,
+             limits=rig.limits)
     if p.refused:
         return 2
     held.make_room()   # --overwrite: the old files go aside only now

@@ -77,7 +77,7 @@ def _program(tmp: Path, edit: Any) -> Path:
 
 @pytest.mark.parametrize("edit, match", [
     (lambda t: t[2].update(q_deg=[0, 0, 0, 0, 0, 0]), "touches[2]: not a touch of face"),
-    (lambda t: t[1]["q_deg"].__setitem__(4, 170.0), "touches[1]: q_deg outside"),
+    (lambda t: t[1]["q_deg"].__setitem__(4, 170.0), "q5 170 deg is outside the joint limits"),
     (lambda t: t[0].update(face="side"), "unknown face 'side'"),
     (lambda t: t[1].update(face="Plate"), "did you mean 'plate'? face ids are case-sensitive"),
     (lambda t: t[3].update(preload_mm=11.0), "touches[3]: preload_mm 11"),
