@@ -289,6 +289,8 @@ class Plan:
     text: str
     lines: list[str] = field(default_factory=list)
     refused: bool = False
+    why: str = ""
+    """What the program cannot identify (when refused), for the one line on stderr."""
 
 
 def within_rig_limits(nominal: Robot, limits: Limits | None) -> Robot:
@@ -346,7 +348,7 @@ def plan(nominal: Robot, gauge: Gauge, *, program_path: str | Path | None = None
     if refused:
         console.print("[red]refused[/red]: this program cannot identify what the gauge can "
                       "(see above); add touches, or --force to run it anyway")
-    return Plan(program, text, lines, refused)
+    return Plan(program, text, lines, refused, "; ".join(check.missing))
 
 
 @dataclass

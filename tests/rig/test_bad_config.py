@@ -100,8 +100,11 @@ def test_too_small_a_program_is_refused_before_motion(
     opened = _no_devices(monkeypatch)
     rc = jam.main(["--rig", str(ROOT / "configs" / "rigs" / "twin.yaml"), "--program",
                    str(_program(tmp_path, lambda t: None)), "--out", str(tmp_path / "o")])
-    out = capsys.readouterr().out
-    assert rc == 2 and "refused" in out and "--force" in out and not opened
+    cap = capsys.readouterr()
+    assert rc == 2 and "refused" in cap.out and "--force" in cap.out and not opened
+    err = cap.err.strip().splitlines()   # and one line on stderr saying why
+    assert len(err) == 1 and err[0].startswith("jog_and_measure: error: program refused"), err
+    assert "--force" in err[0]
 
 
 @pytest.mark.parametrize("gauge_name, program_name", [
