@@ -546,8 +546,9 @@ def load_program(path: str | Path, nominal: Robot, gauge: Gauge,
     bad = (preload < window[0]) | (preload > window[1])
     if np.any(bad):
         k = int(np.argmax(bad))
-        raise ConfigError(f"{path}: touches[{k}]: preload_mm {preload[k] * 1e3:g} outside "
-                          f"the window {window[0] * 1e3:g}-{window[1] * 1e3:g} mm")
+        given = data.touches[k].preload_mm
+        raise ConfigError(f"{path}: touches[{k}] (face {face[k]}): preload_mm {given!r} is "
+                          f"outside the window {window[0] * 1e3:g}-{window[1] * 1e3:g} mm")
     preload = file_exact_mm(preload)
     _, reads = measure_poses(nominal, q, preload)
     if not np.all(reads):

@@ -80,7 +80,9 @@ def _program(tmp: Path, edit: Any) -> Path:
     (lambda t: t[1]["q_deg"].__setitem__(4, 170.0), "q5 170 deg is outside the joint limits"),
     (lambda t: t[0].update(face="side"), "unknown face 'side'"),
     (lambda t: t[1].update(face="Plate"), "did you mean 'plate'? face ids are case-sensitive"),
-    (lambda t: t[3].update(preload_mm=11.0), "touches[3]: preload_mm 11"),
+    (lambda t: t[3].update(preload_mm=11.0), "preload_mm 11.0 is outside the window 3-8 mm"),
+    # the value as given, not rounded into the window by the message's format
+    (lambda t: t[3].update(preload_mm=2.9999999), "preload_mm 2.9999999 is outside"),
     (lambda t: t[0].update(q_rad=[0] * 6), "q_rad"),
 ])
 def test_unreachable_or_wrong_program_is_one_line(
