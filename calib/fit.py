@@ -253,17 +253,22 @@ def fit_lm(
         scale = noise == "auto" and (loss == "linear" or k < NOISE_ROUNDS)
         sigma, weights, settled = _reweigh(obj, obj.x(w), scale, done)
         if settled:
-            if loss != "linear":
-                done.message += f" (IRLS {loss}: settled after {k + 1} rounds)"
-            if noise == "auto" and not scale:
-                # held, not settled: say so, and whether the residuals still agree
-                done.message += (f" (robust scale held at {obj.noise * 1e3:.4g} mm after "
-                                 f"{NOISE_ROUNDS} rounds)")
-                done.scale_held = True
+            _settled(done, obj, k, held=noise == "auto" and not scale)
             break
         if k == rounds - 1:
             _unsettled(done, obj, weights, sigma, rounds)
     return _fit_record(obj, ident, w, done, time.perf_counter() - t0)
+
+
+def _settled(done: _Rounds, obj: MapObjective, k: int, held: bool) -> None:
+    """Record that round k settled; with ``held`` the robust scale was held, not settled
+    (the message says so; :func:`_fit_record` then checks the residuals against it)."""
+    if obj.loss != "linear":
+        done.message += f" (IRLS {obj.loss}: settled after {k + 1} rounds)"
+    if held:
+        done.message += (f" (robust scale held at {obj.noise * 1e3:.4g} mm after "
+                         f"{NOISE_ROUNDS} rounds)")
+        done.scale_held = True
 
 
 def _unsettled(done: _Rounds, obj: MapObjective, weights: FloatArray, sigma: float,

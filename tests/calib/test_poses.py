@@ -115,9 +115,13 @@ def test_an_accuracy_workspace_is_its_joints_or_its_box(jr680: Robot) -> None:
     given = AccuracyWorkspace(joints=Q)
     assert np.array_equal(given.poses(jr680, boxes), Q)
     assert given.describe() == "2 joint configurations (accuracy_workspace.joints_deg)"
-    box = AccuracyWorkspace(lo=np.array([0.8, -0.6, 0.8]), hi=np.array([1.8, 0.6, 1.6]),
+    # a box down at the plate, so that the fixture and the clearance decide which poses
+    box = AccuracyWorkspace(lo=np.array([1.0, -0.4, 0.45]), hi=np.array([1.8, 0.4, 0.9]),
                             n=12, seed=5, fixture_clearance=0.15)
     want = poses_in_box(jr680, box.lo, box.hi, 12, boxes, seed=5, fixture_clearance=0.15)
-    assert np.array_equal(box.poses(jr680, boxes), want)
-    assert box.describe() == ("12 random poses with the stylus in the box [800, -600, 800]"
-                              "..[1800, 600, 1600] mm, >= 150 mm from the fixture (seed 5)")
+    got = box.poses(jr680, boxes)
+    assert np.array_equal(got, want)
+    assert not np.array_equal(got, poses_in_box(jr680, box.lo, box.hi, 12, [], seed=5))
+    assert not np.array_equal(got, poses_in_box(jr680, box.lo, box.hi, 12, boxes, seed=5))
+    assert box.describe() == ("12 random poses with the stylus in the box [1000, -400, 450]"
+                              "..[1800, 400, 900] mm, >= 150 mm from the fixture (seed 5)")
