@@ -378,14 +378,17 @@ def check_samples(samples: Samples, robot: Robot | None = None, gauge: Gauge | N
 
 
 def save_samples(samples: Samples, path: str | Path) -> None:
-    """Write samples to the CSV format (mm, deg)."""
+    """Write samples to the CSV format (mm, deg), atomically: a failure or a signal
+    part-way leaves the previous file whole (:func:`calib.report.replacing`)."""
+    from calib.report import replacing  # calib.report imports this module
+
     header = list(REQUIRED)
     if samples.timestamp is not None:
         header.append("timestamp_s")
     if samples.split is not None:
         header.append("split")
     q_deg = np.degrees(samples.q)
-    with Path(path).open("w", newline="") as handle:
+    with replacing(path) as tmp, tmp.open("w", newline="") as handle:
         w = csv.writer(handle)
         w.writerow(header)
         for k in range(len(samples)):

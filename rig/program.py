@@ -49,6 +49,7 @@ from calib.io import load_yaml_mapping, read_text, validate
 from calib.kinematics import FloatArray, flange, stylus
 from calib.poses import AccuracyWorkspace, moved, standoff_shift
 from calib.problem import Problem
+from calib.report import write_text
 from calib.robot import PRELOAD_WINDOW, Robot
 from calib.samples import Samples
 from calib.targets import ik_seeds, touch_targets
@@ -600,7 +601,8 @@ def program_yaml(program: Program) -> str:
 
 
 def save_program(program: Program, path: str | Path) -> Path:
-    """Write :func:`program_yaml` to ``path``."""
+    """Write :func:`program_yaml` to ``path``, atomically (the previous file stays whole
+    if it fails: :func:`calib.report.write_text`)."""
     path = Path(path)
-    path.write_text(program_yaml(program))
+    write_text(path, program_yaml(program))
     return path

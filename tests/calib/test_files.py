@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -41,6 +42,47 @@ def test_samples_csv_round_trip(tmp_path: Path) -> None:
     np.testing.assert_allclose(back.reading, s.reading, atol=1e-9)
     assert back.split is not None and s.split is not None
     assert list(back.face) == list(s.face) and list(back.split) == list(s.split)
+
+
+def test_a_samples_or_program_file_that_fails_part_way_keeps_the_old_one(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A save that fails part-way (a full disk, Ctrl-C) leaves the previous samples CSV
+    and program YAML whole, and no temporary beside them: both are written to a
+    temporary file and renamed."""
+    import csv
+
+    from rig.program import Program, save_program
+
+    s = scenario("plate_block_angles", 1).samples
+    path = tmp_path / "s.csv"
+    save_samples(s, path)
+    before = path.read_bytes()
+    real = csv.writer
+
+    class Full:
+        def __init__(self, handle: Any) -> None:
+            self.w, self.rows = real(handle), 0
+
+        def writerow(self, row: list[object]) -> None:
+            self.rows += 1
+            if self.rows == 3:
+                raise OSError(28, "No space left on device")
+            self.w.writerow(row)
+
+    monkeypatch.setattr(csv, "writer", Full)
+    with pytest.raises(OSError):
+        save_samples(s.subset(np.arange(5)), path)
+    assert path.read_bytes() == before and sorted(tmp_path.iterdir()) == [path]
+    monkeypatch.undo()
+    prog = tmp_path / "p.yaml"
+    prog.write_text("touches: [old]\n")
+    monkeypatch.setattr(Path, "write_text", lambda self, *a, **k: (_ for _ in ()).throw(
+        OSError(28, "No space left on device")))
+    with pytest.raises(OSError):
+        save_program(Program([], "empty"), prog)
+    monkeypatch.undo()
+    assert prog.read_text() == "touches: [old]\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["p.yaml", "s.csv"]
 
 
 def test_calibrate_writes_report_and_a_reusable_robot(jr680: Robot, tmp_path: Path,
