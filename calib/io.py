@@ -12,6 +12,7 @@ import datetime as _dt
 import hashlib
 import math
 import re
+import unicodedata
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from types import UnionType
@@ -248,7 +249,12 @@ def parse_yaml(text: str, name: str | Path) -> tuple[Any, dict[Loc, int]]:
     """Parse YAML text with :class:`StrictLoader`; return the data and the line of every
     value. A syntax error or a duplicate key is one DataError naming ``name`` and line."""
     text = text.removeprefix("\ufeff")
-    loader = StrictLoader(text)
+    try:
+        # the reader checks every character as the loader is built: inside the try
+        loader = StrictLoader(text)
+    except yaml.reader.ReaderError as err:
+        raise DataError(f"{name} line {text.count(chr(10), 0, err.position) + 1}: not "
+                        f"valid YAML ({_unacceptable(err.character)})") from err
     try:
         node = loader.get_single_node()
         lines: dict[Loc, int] = {}
@@ -265,6 +271,16 @@ def parse_yaml(text: str, name: str | Path) -> tuple[Any, dict[Loc, int]]:
     finally:
         loader.dispose()
     return data, lines
+
+
+def _unacceptable(character: str | int) -> str:
+    """A character YAML does not allow in a file, for a message: ``control character
+    0x00`` (C0, DEL, C1), else its code point (``character U+FFFE``: a surrogate or a
+    non-character)."""
+    code = character if isinstance(character, int) else ord(character)
+    if unicodedata.category(chr(code)) == "Cc":
+        return f"control character 0x{code:02x}"
+    return f"character U+{code:04X}"
 
 
 def load_yaml_mapping(path: str | Path, what: str, text: str | None = None) -> YamlMapping:

@@ -154,6 +154,37 @@ def test_every_yaml_loader_refuses_duplicate_keys(tmp_path: Path, src: Path,
         loader(dst)
 
 
+@pytest.mark.parametrize("loader", [load_robot, load_gauge, load_rig, load_profile])
+@pytest.mark.parametrize(("text", "line", "char"), [
+    ("\x00\x01", 1, "control character 0x00"),
+    ("name: a\nlinks:\n  - \x07\n", 3, "control character 0x07"),
+    ("name: a\n\ufffe: 1\n", 2, "character U+FFFE"),
+], ids=["nul-first", "bell-line-3", "non-character"])
+def test_a_control_character_in_yaml_is_one_error_naming_file_and_line(
+        tmp_path: Path, loader: Callable[[Path], object], text: str, line: int,
+        char: str) -> None:
+    """Hostile-test D6: PyYAML refuses a control character while the loader is being
+    built, which was outside the error handling: a ReaderError traceback out of every
+    YAML loader. Now the DataError every other YAML slip is."""
+    path = tmp_path / "bin.yaml"
+    path.write_text(text)
+    with pytest.raises(DataError) as err:
+        loader(path)
+    assert str(err.value) == f"{path} line {line}: not valid YAML ({char})"
+
+
+def test_a_control_character_in_a_robot_yaml_is_one_line_from_export(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """D6 as reported: ``export --robot bin.yaml`` printed a traceback; nothing written."""
+    path = tmp_path / "bin.yaml"
+    path.write_bytes(b"\x00\x01")
+    out = tmp_path / "x.json"
+    msg = _one_line_exit_2(capsys, ["export", "--robot", str(path), "--format", "json",
+                                    "--out", str(out)])
+    assert msg == f"dialcal: error: {path} line 1: not valid YAML (control character 0x00)"
+    assert not out.exists()
+
+
 @pytest.mark.parametrize(("value", "got"), [
     ("yes", "True (YAML reads yes/no/on/off/true/false as booleans)"),
     ("'5'", "the text '5'"),
