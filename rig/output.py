@@ -14,6 +14,9 @@ written is one DataError naming it.
 from __future__ import annotations
 
 import csv
+import errno
+import os
+import stat
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from pathlib import Path
@@ -32,10 +35,36 @@ def _same_file(a: Path, b: Path) -> bool:
         return False
 
 
+#: the longest file or folder name (bytes) when the file system does not say (Linux, macOS)
+NAME_MAX = 255
+
+
+def _stat(path: Path, flag: str, given: str | Path) -> os.stat_result | None:
+    """``path``'s status (links followed), None when nothing is there; any other failure
+    is one DataError naming ``flag`` and the path as ``given`` (a name too long for the
+    file system)."""
+    try:
+        return path.stat()
+    except (FileNotFoundError, NotADirectoryError):
+        return None
+    except OSError as err:
+        raise DataError(f"{flag} {given}: {_unusable(path, err)}") from err
+
+
+def _unusable(path: Path, err: OSError) -> str:
+    """Why ``path`` cannot be used, for a message after its flag and name."""
+    if err.errno == errno.ENAMETOOLONG:
+        longest = max(len(os.fsencode(part)) for part in path.parts)
+        if longest > NAME_MAX:
+            return f"expected names of at most {NAME_MAX} bytes, got one of {longest}"
+        return f"the path is too long ({len(os.fsencode(path))} bytes)"
+    return f"cannot use it ({err.strerror or type(err).__name__})"
+
+
 def check_out(out: str | Path, inputs: Mapping[str, str | Path | None], overwrite: bool, *,
               what: str, beside: tuple[str, ...] = (), new_folder: bool = True) -> None:
-    """Refuse an ``--out`` before any work: a DataError naming it when it is empty, a
-    directory, one of the ``inputs`` (by flag, e.g. ``{"--robot": path}``; None entries
+    """Refuse an ``--out`` before any work: a DataError naming it when it is empty, holds
+    a name longer than the file system allows, is a directory, one of the ``inputs`` (by flag, e.g. ``{"--robot": path}``; None entries
     are skipped; a link to an input counts), one of the files written ``beside`` it
     (track: the truth files), under a file (no folder can be made there), under a
     missing folder (only when not ``new_folder``), or (without ``overwrite``) an
@@ -43,7 +72,8 @@ def check_out(out: str | Path, inputs: Mapping[str, str | Path | None], overwrit
     path = Path(out)
     if not str(out).strip():
         raise DataError(f"--out: expected the {what} file to write, got an empty path")
-    if path.is_dir():
+    st = _stat(path, "--out", out)
+    if st is not None and stat.S_ISDIR(st.st_mode):
         raise DataError(f"--out {out}: is a directory; give the {what} file to write")
     if path.name in beside:
         raise DataError(f"--out {out}: {path.name} is written beside {what}; choose another "
@@ -59,7 +89,7 @@ def check_out(out: str | Path, inputs: Mapping[str, str | Path | None], overwrit
         raise DataError(f"--out {out}: {parent} is a file, so no folder can be made under it")
     if not new_folder and parent != path.parent:
         raise DataError(f"--out {out}: folder {path.parent} does not exist")
-    if path.exists() and not overwrite:
+    if st is not None and not overwrite:
         raise DataError(f"--out {out}: exists; choose another name or add --overwrite to "
                         "replace it")
 

@@ -101,6 +101,27 @@ def test_an_input_as_out_is_refused_the_same_way_by_every_command(
     assert given.read_bytes() == before
 
 
+def _refused_and_nothing_written(capsys: pytest.CaptureFixture[str], command: str,
+                                 tmp_path: Path, out: str, *extra: str) -> str:
+    """The one line ``command`` prints for ``--out out``; the folder as it was before."""
+    argv, _, _ = OUT_CASES[command](_files(tmp_path))
+    before = sorted(p.name for p in tmp_path.iterdir())
+    line = _one_line_exit_2(capsys, [*argv, "--out", out, *extra])
+    assert sorted(p.name for p in tmp_path.iterdir()) == before
+    return line
+
+
+@pytest.mark.parametrize("command", sorted(OUT_CASES))
+def test_an_out_name_longer_than_the_file_system_allows_is_refused_by_every_command(
+        command: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Hostile-test D7: a 304-byte file name was an OSError (ENAMETOOLONG) traceback out
+    of check_out's ``is_dir``; now one line naming --out and the limit, before any work."""
+    out = str(tmp_path / ("a" * 300 + ".csv"))
+    line = _refused_and_nothing_written(capsys, command, tmp_path, out)
+    assert line == (f"dialcal: error: --out {out}: expected names of at most 255 bytes, "
+                    "got one of 304")
+
+
 class _FullDisk:
     """A csv.writer whose third row fails as on a full disk."""
 
