@@ -26,11 +26,11 @@ from calib.report import replacing
 
 
 def _same_file(a: Path, b: Path) -> bool:
-    """Whether ``a`` and ``b`` name one file (the same path, a link to it, a hard link)."""
-    if a.resolve() == b.resolve():
-        return True
+    """Whether ``a`` and ``b`` name one file (the same path, a link to it, a hard link);
+    False when either is missing. By device and inode: ``Path.resolve`` raised
+    RuntimeError on a loop of links (Python 3.11)."""
     try:
-        return a.exists() and b.exists() and a.samefile(b)
+        return os.path.samefile(a, b)
     except OSError:
         return False
 
@@ -53,6 +53,8 @@ def _stat(path: Path, flag: str, given: str | Path) -> os.stat_result | None:
 
 def _unusable(path: Path, err: OSError) -> str:
     """Why ``path`` cannot be used, for a message after its flag and name."""
+    if err.errno == errno.ELOOP:
+        return "is a loop of symbolic links (it never reaches a file)"
     if err.errno == errno.ENAMETOOLONG:
         longest = max(len(os.fsencode(part)) for part in path.parts)
         if longest > NAME_MAX:
@@ -64,8 +66,10 @@ def _unusable(path: Path, err: OSError) -> str:
 def check_out(out: str | Path, inputs: Mapping[str, str | Path | None], overwrite: bool, *,
               what: str, beside: tuple[str, ...] = (), new_folder: bool = True) -> None:
     """Refuse an ``--out`` before any work: a DataError naming it when it is empty, holds
-    a name longer than the file system allows, is a directory, one of the ``inputs`` (by flag, e.g. ``{"--robot": path}``; None entries
-    are skipped; a link to an input counts), one of the files written ``beside`` it
+    a name longer than the file system allows, is a loop of symbolic links (an input
+    that is one, or too long a name, is refused by its flag), is a directory, one of the
+    ``inputs`` (by flag, e.g. ``{"--robot": path}``; None entries are skipped; a link to
+    an input counts), one of the files written ``beside`` it
     (track: the truth files), under a file (no folder can be made there), under a
     missing folder (only when not ``new_folder``), or (without ``overwrite``) an
     existing file. ``what`` names the file in the message (``"T.csv"``)."""
@@ -79,7 +83,8 @@ def check_out(out: str | Path, inputs: Mapping[str, str | Path | None], overwrit
         raise DataError(f"--out {out}: {path.name} is written beside {what}; choose another "
                         "name")
     for flag, given in inputs.items():
-        if given is not None and _same_file(path, Path(given)):
+        if given is not None and _stat(Path(given), flag, given) is not None \
+                and _same_file(path, Path(given)):
             raise DataError(f"--out {out}: is an input ({flag} {given}); choose another "
                             "output")
     parent = path.parent

@@ -122,6 +122,28 @@ def test_an_out_name_longer_than_the_file_system_allows_is_refused_by_every_comm
                     "got one of 304")
 
 
+@pytest.mark.parametrize("as_input", [False, True], ids=["out", "input"])
+@pytest.mark.parametrize("command", sorted(OUT_CASES))
+def test_a_symlink_loop_as_out_or_input_is_refused_by_every_command(
+        command: str, as_input: bool, tmp_path: Path,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    """Hostile-test D8: ``ln -s loop.csv loop.csv`` as --out, or as an input, was a
+    RuntimeError ('Symlink loop') traceback out of the input comparison (``resolve``);
+    now one line naming the flag."""
+    argv, flag, given = OUT_CASES[command](_files(tmp_path))
+    loop = tmp_path / "loop.csv"
+    loop.symlink_to(loop.name)
+    out = str(tmp_path / "o.csv")
+    if as_input:
+        argv = [str(loop) if a == str(given) else a for a in argv]
+    else:
+        flag, out = "--out", str(loop)
+    rc_line = _one_line_exit_2(capsys, [*argv, "--out", out, "--overwrite"])
+    assert rc_line == (f"dialcal: error: {flag} {loop}: is a loop of symbolic links (it "
+                       "never reaches a file)")
+    assert loop.is_symlink() and not (tmp_path / "o.csv").exists()
+
+
 class _FullDisk:
     """A csv.writer whose third row fails as on a full disk."""
 
