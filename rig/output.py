@@ -63,22 +63,41 @@ def _unusable(path: Path, err: OSError) -> str:
     return f"cannot use it ({err.strerror or type(err).__name__})"
 
 
+def _not_regular(st: os.stat_result | None) -> str | None:
+    """What a path with status ``st`` is when it is there and is neither a regular file
+    nor a folder (``"a named pipe (FIFO)"``), for a refusal; else None. Replacing such a
+    node by a regular file (as root, ``--out /dev/null --overwrite``) is never meant."""
+    if st is None or stat.S_ISREG(st.st_mode) or stat.S_ISDIR(st.st_mode):
+        return None
+    for test, kind in ((stat.S_ISFIFO, "a named pipe (FIFO)"),
+                       (stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"),
+                       (stat.S_ISSOCK, "a socket")):
+        if test(st.st_mode):
+            return kind
+    return "a special file"
+
+
 def check_out(out: str | Path, inputs: Mapping[str, str | Path | None], overwrite: bool, *,
               what: str, beside: tuple[str, ...] = (), new_folder: bool = True) -> None:
     """Refuse an ``--out`` before any work: a DataError naming it when it is empty, holds
     a name longer than the file system allows, is a loop of symbolic links (an input
-    that is one, or too long a name, is refused by its flag), is a directory, one of the
-    ``inputs`` (by flag, e.g. ``{"--robot": path}``; None entries are skipped; a link to
-    an input counts), one of the files written ``beside`` it
-    (track: the truth files), under a file (no folder can be made there), under a
-    missing folder (only when not ``new_folder``), or (without ``overwrite``) an
-    existing file. ``what`` names the file in the message (``"T.csv"``)."""
+    that is one, or too long a name, is refused by its flag), is a directory or anything
+    else there that is not a regular file (a FIFO, a device: even with ``overwrite``),
+    is one of the ``inputs`` (by flag, e.g. ``{"--robot": path}``; None entries are
+    skipped; a link to an input counts), one of the files written ``beside`` it (track:
+    the truth files), under a file (no folder can be made there), under a missing folder
+    (only when not ``new_folder``), or (without ``overwrite``) an existing file. ``what``
+    names the file in the message (``"T.csv"``)."""
     path = Path(out)
     if not str(out).strip():
         raise DataError(f"--out: expected the {what} file to write, got an empty path")
     st = _stat(path, "--out", out)
     if st is not None and stat.S_ISDIR(st.st_mode):
         raise DataError(f"--out {out}: is a directory; give the {what} file to write")
+    kind = _not_regular(st)
+    if kind is not None:
+        raise DataError(f"--out {out}: is {kind}, not a regular file; give the {what} file "
+                        "to write")
     if path.name in beside:
         raise DataError(f"--out {out}: {path.name} is written beside {what}; choose another "
                         "name")
@@ -132,8 +151,13 @@ def output_folder(out: str | Path) -> Iterator[Path]:
 def _writing(path: str | Path) -> Iterator[Path]:
     """A temporary path beside ``path`` (its folder made) to write into, renamed onto
     ``path`` when the block ends normally, removed when it raises
-    (:func:`calib.report.replacing`); an OSError is a DataError naming ``path``."""
+    (:func:`calib.report.replacing`); an OSError is a DataError naming ``path``, and so
+    is a ``path`` that is there and is not a regular file (a FIFO, a device), which is
+    left as it is."""
     path = Path(path)
+    kind = _not_regular(_stat(path, "--out", path))
+    if kind is not None:
+        raise DataError(f"--out {path}: is {kind}, not a regular file; it is not replaced")
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         with replacing(path) as tmp:

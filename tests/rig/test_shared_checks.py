@@ -20,6 +20,7 @@ import argparse
 import csv
 import errno
 import os
+import stat
 from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from typing import Any
@@ -33,6 +34,7 @@ from calib.robot import load_robot, save_robot
 from calib.samples import Samples
 from calib.validation import Cube, Program
 from rig.cli import COMMAND_MODULES, build_parser, main
+from rig.output import write_csv, write_out
 from rig.track import Tracked, save_tracked
 from rig.validate import Verification, save_program, save_verification
 from tests.conftest import ROBOT
@@ -142,6 +144,33 @@ def test_a_symlink_loop_as_out_or_input_is_refused_by_every_command(
     assert rc_line == (f"dialcal: error: {flag} {loop}: is a loop of symbolic links (it "
                        "never reaches a file)")
     assert loop.is_symlink() and not (tmp_path / "o.csv").exists()
+
+
+@pytest.mark.parametrize("command", sorted(OUT_CASES))
+def test_an_out_that_is_not_a_regular_file_is_refused_even_with_overwrite(
+        command: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Hostile-test D16: --overwrite replaced a FIFO (as root, ``--out /dev/null`` would
+    have replaced /dev/null) with a regular file; anything that exists and is not a
+    regular file (a FIFO here, not a device node) is refused and left as it was."""
+    fifo = tmp_path / "pipe"
+    os.mkfifo(fifo)
+    line = _refused_and_nothing_written(capsys, command, tmp_path, str(fifo), "--overwrite")
+    assert line.startswith(f"dialcal: error: --out {fifo}: is a named pipe (FIFO), not a "
+                           "regular file; give the "), line
+    assert stat.S_ISFIFO(fifo.lstat().st_mode)
+
+
+def test_a_writer_refuses_to_replace_what_is_not_a_regular_file(tmp_path: Path) -> None:
+    """D16 for the files a command writes into its folder (validate's CSV and JSON),
+    which no --out check sees: the writers refuse a FIFO too and leave it."""
+    fifo = tmp_path / "validation.json"
+    os.mkfifo(fifo)
+    for write in (lambda: write_out(fifo, "{}\n"), lambda: write_csv(fifo, ["a"], [[1]])):
+        with pytest.raises(DataError, match=f"^--out {fifo}: is a named pipe \\(FIFO\\), "
+                                            "not a regular file"):
+            write()
+        assert stat.S_ISFIFO(fifo.lstat().st_mode)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["validation.json"]
 
 
 class _FullDisk:
