@@ -79,7 +79,8 @@ def _not_regular(st: os.stat_result | None) -> str | None:
 
 def check_out(out: str | Path, inputs: Mapping[str, str | Path | None], overwrite: bool, *,
               what: str, beside: tuple[str, ...] = (), new_folder: bool = True) -> None:
-    """Refuse an ``--out`` before any work: a DataError naming it when it is empty, holds
+    """Refuse an ``--out`` before any work: a DataError naming it when it is empty, names
+    a folder (ends in '/', '.' or '..'), holds
     a name longer than the file system allows, is a loop of symbolic links (an input
     that is one, or too long a name, is refused by its flag), is a directory or anything
     else there that is not a regular file (a FIFO, a device: even with ``overwrite``),
@@ -91,6 +92,8 @@ def check_out(out: str | Path, inputs: Mapping[str, str | Path | None], overwrit
     path = Path(out)
     if not str(out).strip():
         raise DataError(f"--out: expected the {what} file to write, got an empty path")
+    if os.path.basename(os.fspath(out)) in ("", ".", ".."):  # dir/ (pathlib drops the /)
+        raise DataError(f"--out {out}: expected a file name, not a folder")
     st = _stat(path, "--out", out)
     if st is not None and stat.S_ISDIR(st.st_mode):
         raise DataError(f"--out {out}: is a directory; give the {what} file to write")

@@ -173,6 +173,16 @@ def test_a_writer_refuses_to_replace_what_is_not_a_regular_file(tmp_path: Path) 
     assert sorted(p.name for p in tmp_path.iterdir()) == ["validation.json"]
 
 
+@pytest.mark.parametrize("command", sorted(OUT_CASES))
+def test_an_out_ending_in_a_slash_is_refused_by_every_command(
+        command: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Hostile-test D19: ``--out dir/`` (no such folder) was written as a file named
+    ``dir``; a trailing '/' names a folder, so it is refused before any work."""
+    out = str(tmp_path / "dir") + "/"
+    line = _refused_and_nothing_written(capsys, command, tmp_path, out)
+    assert line == f"dialcal: error: --out {out}: expected a file name, not a folder"
+
+
 class _FullDisk:
     """A csv.writer whose third row fails as on a full disk."""
 
