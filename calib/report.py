@@ -36,6 +36,7 @@ condition number) is written as ``null``.
 from __future__ import annotations
 
 import datetime as _dt
+import hashlib
 import json
 import os
 from collections.abc import Iterator
@@ -244,15 +245,31 @@ def replacing(path: str | Path) -> Iterator[Path]:
     """A temporary path beside ``path`` (same folder, so the rename is atomic) to write
     into; renamed onto ``path`` when the block ends normally, removed when it raises
     (a KeyboardInterrupt too). An interrupted run so leaves the previous ``path``
-    whole, never a truncated one."""
+    whole, never a truncated one. The temporary is ``.NAME.PID.part`` with NAME cut
+    short (:func:`_temporary_name`), so that any legal name has a legal temporary."""
     path = Path(path)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.part")
+    tmp = path.with_name(_temporary_name(path.name))
     try:
         yield tmp
         os.replace(tmp, path)
     except BaseException:       # a signal between the write and the rename included
         tmp.unlink(missing_ok=True)
         raise
+
+
+#: the most bytes of a file's name its temporary's name repeats (a name holds 255)
+TEMPORARY_STEM_BYTES = 100
+
+
+def _temporary_name(name: str) -> str:
+    """``.NAME.PID.part``, at most 123 bytes: a NAME longer than
+    :data:`TEMPORARY_STEM_BYTES` is cut to them and ``~`` and 8 hex digits of its hash
+    added (two long names alike in their first bytes keep apart temporaries). Not
+    :mod:`tempfile`: it makes its files 0600, and the renamed file would keep that."""
+    raw = os.fsencode(name)
+    if len(raw) > TEMPORARY_STEM_BYTES:
+        name = f"{os.fsdecode(raw[:TEMPORARY_STEM_BYTES])}~{hashlib.sha256(raw).hexdigest()[:8]}"
+    return f".{name}.{os.getpid()}.part"
 
 
 def write_text(path: str | Path, text: str) -> None:

@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import csv
 import errno
+import json
 import os
 import stat
 from collections.abc import Callable, Iterable, Sequence
@@ -30,6 +31,7 @@ import pytest
 
 from calib.errors import DataError
 from calib.model import Compensation
+from calib.report import _temporary_name
 from calib.robot import load_robot, save_robot
 from calib.samples import Samples
 from calib.validation import Cube, Program
@@ -181,6 +183,34 @@ def test_an_out_ending_in_a_slash_is_refused_by_every_command(
     out = str(tmp_path / "dir") + "/"
     line = _refused_and_nothing_written(capsys, command, tmp_path, out)
     assert line == f"dialcal: error: --out {out}: expected a file name, not a folder"
+
+
+def test_a_legal_250_byte_out_name_is_written(tmp_path: Path,
+                                             capsys: pytest.CaptureFixture[str]) -> None:
+    """Hostile-test D17: a 250-byte name (legal: at most 255) was refused after the work
+    because the temporary ``.NAME.PID.part`` beside it was longer than 255 bytes. Both
+    writers and a command (export) now write it, and leave no temporary."""
+    name = "n" * 246 + ".csv"
+    write_out(tmp_path / name, "text\n")
+    assert (tmp_path / name).read_text() == "text\n"
+    write_csv(tmp_path / name, ["a"], [[1]])
+    assert (tmp_path / name).read_text() == "a\n1\n"
+    f = _files(tmp_path)
+    json_out = tmp_path / ("j" * 245 + ".json")
+    assert main(["export", "--robot", str(f["cal"]), "--format", "json", "--out",
+                 str(json_out)]) == 0, capsys.readouterr().err
+    assert json.loads(json_out.read_text())
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(
+        [name, json_out.name, "cal.yaml", "f.csv", "j.csv"])
+    # 254-byte names of 2-byte letters, cut inside a letter, are written too; two names
+    # alike in their first 253 bytes have apart temporaries; a short name's is as before
+    wide = ["x" + "\u00e9" * 126 + end for end in "ab"]
+    write_out(tmp_path / wide[0], "text\n")
+    assert (tmp_path / wide[0]).read_text() == "text\n"
+    temporaries = [_temporary_name(w) for w in wide]
+    assert temporaries[0] != temporaries[1]
+    assert all(len(os.fsencode(t)) <= 123 for t in temporaries)
+    assert _temporary_name("T.csv") == f".T.csv.{os.getpid()}.part"
 
 
 class _FullDisk:
