@@ -14,6 +14,9 @@ written is one DataError naming it.
 from __future__ import annotations
 
 import csv
+import errno
+import os
+import stat
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from pathlib import Path
@@ -23,33 +26,87 @@ from calib.report import replacing
 
 
 def _same_file(a: Path, b: Path) -> bool:
-    """Whether ``a`` and ``b`` name one file (the same path, a link to it, a hard link)."""
-    if a.resolve() == b.resolve():
-        return True
+    """Whether ``a`` and ``b`` name one file (the same path, a link to it, a hard link);
+    False when either is missing. By device and inode: ``Path.resolve`` raised
+    RuntimeError on a loop of links (Python 3.11)."""
     try:
-        return a.exists() and b.exists() and a.samefile(b)
+        return os.path.samefile(a, b)
     except OSError:
         return False
 
 
+#: the longest file or folder name (bytes) when the file system does not say (Linux, macOS)
+NAME_MAX = 255
+
+
+def _stat(path: Path, flag: str, given: str | Path) -> os.stat_result | None:
+    """``path``'s status (links followed), None when nothing is there; any other failure
+    is one DataError naming ``flag`` and the path as ``given`` (a name too long for the
+    file system)."""
+    try:
+        return path.stat()
+    except (FileNotFoundError, NotADirectoryError):
+        return None
+    except OSError as err:
+        raise DataError(f"{flag} {given}: {_unusable(path, err)}") from err
+
+
+def _unusable(path: Path, err: OSError) -> str:
+    """Why ``path`` cannot be used, for a message after its flag and name."""
+    if err.errno == errno.ELOOP:
+        return "is a loop of symbolic links (it never reaches a file)"
+    if err.errno == errno.ENAMETOOLONG:
+        longest = max(len(os.fsencode(part)) for part in path.parts)
+        if longest > NAME_MAX:
+            return f"expected names of at most {NAME_MAX} bytes, got one of {longest}"
+        return f"the path is too long ({len(os.fsencode(path))} bytes)"
+    return f"cannot use it ({err.strerror or type(err).__name__})"
+
+
+def _not_regular(st: os.stat_result | None) -> str | None:
+    """What a path with status ``st`` is when it is there and is neither a regular file
+    nor a folder (``"a named pipe (FIFO)"``), for a refusal; else None. Replacing such a
+    node by a regular file (as root, ``--out /dev/null --overwrite``) is never meant."""
+    if st is None or stat.S_ISREG(st.st_mode) or stat.S_ISDIR(st.st_mode):
+        return None
+    for test, kind in ((stat.S_ISFIFO, "a named pipe (FIFO)"),
+                       (stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"),
+                       (stat.S_ISSOCK, "a socket")):
+        if test(st.st_mode):
+            return kind
+    return "a special file"
+
+
 def check_out(out: str | Path, inputs: Mapping[str, str | Path | None], overwrite: bool, *,
               what: str, beside: tuple[str, ...] = (), new_folder: bool = True) -> None:
-    """Refuse an ``--out`` before any work: a DataError naming it when it is empty, a
-    directory, one of the ``inputs`` (by flag, e.g. ``{"--robot": path}``; None entries
-    are skipped; a link to an input counts), one of the files written ``beside`` it
-    (track: the truth files), under a file (no folder can be made there), under a
-    missing folder (only when not ``new_folder``), or (without ``overwrite``) an
-    existing file. ``what`` names the file in the message (``"T.csv"``)."""
+    """Refuse an ``--out`` before any work: a DataError naming it when it is empty, names
+    a folder (ends in '/', '.' or '..'), holds
+    a name longer than the file system allows, is a loop of symbolic links (an input
+    that is one, or too long a name, is refused by its flag), is a directory or anything
+    else there that is not a regular file (a FIFO, a device: even with ``overwrite``),
+    is one of the ``inputs`` (by flag, e.g. ``{"--robot": path}``; None entries are
+    skipped; a link to an input counts), one of the files written ``beside`` it (track:
+    the truth files), under a file (no folder can be made there), under a missing folder
+    (only when not ``new_folder``), or (without ``overwrite``) an existing file. ``what``
+    names the file in the message (``"T.csv"``)."""
     path = Path(out)
     if not str(out).strip():
         raise DataError(f"--out: expected the {what} file to write, got an empty path")
-    if path.is_dir():
+    if os.path.basename(os.fspath(out)) in ("", ".", ".."):  # dir/ (pathlib drops the /)
+        raise DataError(f"--out {out}: expected a file name, not a folder")
+    st = _stat(path, "--out", out)
+    if st is not None and stat.S_ISDIR(st.st_mode):
         raise DataError(f"--out {out}: is a directory; give the {what} file to write")
+    kind = _not_regular(st)
+    if kind is not None:
+        raise DataError(f"--out {out}: is {kind}, not a regular file; give the {what} file "
+                        "to write")
     if path.name in beside:
         raise DataError(f"--out {out}: {path.name} is written beside {what}; choose another "
                         "name")
     for flag, given in inputs.items():
-        if given is not None and _same_file(path, Path(given)):
+        if given is not None and _stat(Path(given), flag, given) is not None \
+                and _same_file(path, Path(given)):
             raise DataError(f"--out {out}: is an input ({flag} {given}); choose another "
                             "output")
     parent = path.parent
@@ -59,7 +116,7 @@ def check_out(out: str | Path, inputs: Mapping[str, str | Path | None], overwrit
         raise DataError(f"--out {out}: {parent} is a file, so no folder can be made under it")
     if not new_folder and parent != path.parent:
         raise DataError(f"--out {out}: folder {path.parent} does not exist")
-    if path.exists() and not overwrite:
+    if st is not None and not overwrite:
         raise DataError(f"--out {out}: exists; choose another name or add --overwrite to "
                         "replace it")
 
@@ -97,8 +154,13 @@ def output_folder(out: str | Path) -> Iterator[Path]:
 def _writing(path: str | Path) -> Iterator[Path]:
     """A temporary path beside ``path`` (its folder made) to write into, renamed onto
     ``path`` when the block ends normally, removed when it raises
-    (:func:`calib.report.replacing`); an OSError is a DataError naming ``path``."""
+    (:func:`calib.report.replacing`); an OSError is a DataError naming ``path``, and so
+    is a ``path`` that is there and is not a regular file (a FIFO, a device), which is
+    left as it is."""
     path = Path(path)
+    kind = _not_regular(_stat(path, "--out", path))
+    if kind is not None:
+        raise DataError(f"--out {path}: is {kind}, not a regular file; it is not replaced")
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         with replacing(path) as tmp:

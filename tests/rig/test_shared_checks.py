@@ -19,7 +19,9 @@ from __future__ import annotations
 import argparse
 import csv
 import errno
+import json
 import os
+import stat
 from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from typing import Any
@@ -29,10 +31,12 @@ import pytest
 
 from calib.errors import DataError
 from calib.model import Compensation
+from calib.report import _temporary_name
 from calib.robot import load_robot, save_robot
 from calib.samples import Samples
 from calib.validation import Cube, Program
 from rig.cli import COMMAND_MODULES, build_parser, main
+from rig.output import write_csv, write_out
 from rig.track import Tracked, save_tracked
 from rig.validate import Verification, save_program, save_verification
 from tests.conftest import ROBOT
@@ -99,6 +103,114 @@ def test_an_input_as_out_is_refused_the_same_way_by_every_command(
     assert line == (f"dialcal: error: --out {out}: is an input ({flag} {given}); choose "
                     "another output")
     assert given.read_bytes() == before
+
+
+def _refused_and_nothing_written(capsys: pytest.CaptureFixture[str], command: str,
+                                 tmp_path: Path, out: str, *extra: str) -> str:
+    """The one line ``command`` prints for ``--out out``; the folder as it was before."""
+    argv, _, _ = OUT_CASES[command](_files(tmp_path))
+    before = sorted(p.name for p in tmp_path.iterdir())
+    line = _one_line_exit_2(capsys, [*argv, "--out", out, *extra])
+    assert sorted(p.name for p in tmp_path.iterdir()) == before
+    return line
+
+
+@pytest.mark.parametrize("command", sorted(OUT_CASES))
+def test_an_out_name_longer_than_the_file_system_allows_is_refused_by_every_command(
+        command: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Hostile-test D7: a 304-byte file name was an OSError (ENAMETOOLONG) traceback out
+    of check_out's ``is_dir``; now one line naming --out and the limit, before any work."""
+    out = str(tmp_path / ("a" * 300 + ".csv"))
+    line = _refused_and_nothing_written(capsys, command, tmp_path, out)
+    assert line == (f"dialcal: error: --out {out}: expected names of at most 255 bytes, "
+                    "got one of 304")
+
+
+@pytest.mark.parametrize("as_input", [False, True], ids=["out", "input"])
+@pytest.mark.parametrize("command", sorted(OUT_CASES))
+def test_a_symlink_loop_as_out_or_input_is_refused_by_every_command(
+        command: str, as_input: bool, tmp_path: Path,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    """Hostile-test D8: ``ln -s loop.csv loop.csv`` as --out, or as an input, was a
+    RuntimeError ('Symlink loop') traceback out of the input comparison (``resolve``);
+    now one line naming the flag."""
+    argv, flag, given = OUT_CASES[command](_files(tmp_path))
+    loop = tmp_path / "loop.csv"
+    loop.symlink_to(loop.name)
+    out = str(tmp_path / "o.csv")
+    if as_input:
+        argv = [str(loop) if a == str(given) else a for a in argv]
+    else:
+        flag, out = "--out", str(loop)
+    rc_line = _one_line_exit_2(capsys, [*argv, "--out", out, "--overwrite"])
+    assert rc_line == (f"dialcal: error: {flag} {loop}: is a loop of symbolic links (it "
+                       "never reaches a file)")
+    assert loop.is_symlink() and not (tmp_path / "o.csv").exists()
+
+
+@pytest.mark.parametrize("command", sorted(OUT_CASES))
+def test_an_out_that_is_not_a_regular_file_is_refused_even_with_overwrite(
+        command: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Hostile-test D16: --overwrite replaced a FIFO (as root, ``--out /dev/null`` would
+    have replaced /dev/null) with a regular file; anything that exists and is not a
+    regular file (a FIFO here, not a device node) is refused and left as it was."""
+    fifo = tmp_path / "pipe"
+    os.mkfifo(fifo)
+    line = _refused_and_nothing_written(capsys, command, tmp_path, str(fifo), "--overwrite")
+    assert line.startswith(f"dialcal: error: --out {fifo}: is a named pipe (FIFO), not a "
+                           "regular file; give the "), line
+    assert stat.S_ISFIFO(fifo.lstat().st_mode)
+
+
+def test_a_writer_refuses_to_replace_what_is_not_a_regular_file(tmp_path: Path) -> None:
+    """D16 for the files a command writes into its folder (validate's CSV and JSON),
+    which no --out check sees: the writers refuse a FIFO too and leave it."""
+    fifo = tmp_path / "validation.json"
+    os.mkfifo(fifo)
+    for write in (lambda: write_out(fifo, "{}\n"), lambda: write_csv(fifo, ["a"], [[1]])):
+        with pytest.raises(DataError, match=f"^--out {fifo}: is a named pipe \\(FIFO\\), "
+                                            "not a regular file"):
+            write()
+        assert stat.S_ISFIFO(fifo.lstat().st_mode)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["validation.json"]
+
+
+@pytest.mark.parametrize("command", sorted(OUT_CASES))
+def test_an_out_ending_in_a_slash_is_refused_by_every_command(
+        command: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Hostile-test D19: ``--out dir/`` (no such folder) was written as a file named
+    ``dir``; a trailing '/' names a folder, so it is refused before any work."""
+    out = str(tmp_path / "dir") + "/"
+    line = _refused_and_nothing_written(capsys, command, tmp_path, out)
+    assert line == f"dialcal: error: --out {out}: expected a file name, not a folder"
+
+
+def test_a_legal_250_byte_out_name_is_written(tmp_path: Path,
+                                             capsys: pytest.CaptureFixture[str]) -> None:
+    """Hostile-test D17: a 250-byte name (legal: at most 255) was refused after the work
+    because the temporary ``.NAME.PID.part`` beside it was longer than 255 bytes. Both
+    writers and a command (export) now write it, and leave no temporary."""
+    name = "n" * 246 + ".csv"
+    write_out(tmp_path / name, "text\n")
+    assert (tmp_path / name).read_text() == "text\n"
+    write_csv(tmp_path / name, ["a"], [[1]])
+    assert (tmp_path / name).read_text() == "a\n1\n"
+    f = _files(tmp_path)
+    json_out = tmp_path / ("j" * 245 + ".json")
+    assert main(["export", "--robot", str(f["cal"]), "--format", "json", "--out",
+                 str(json_out)]) == 0, capsys.readouterr().err
+    assert json.loads(json_out.read_text())
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(
+        [name, json_out.name, "cal.yaml", "f.csv", "j.csv"])
+    # 254-byte names of 2-byte letters, cut inside a letter, are written too; two names
+    # alike in their first 253 bytes have apart temporaries; a short name's is as before
+    wide = ["x" + "\u00e9" * 126 + end for end in "ab"]
+    write_out(tmp_path / wide[0], "text\n")
+    assert (tmp_path / wide[0]).read_text() == "text\n"
+    temporaries = [_temporary_name(w) for w in wide]
+    assert temporaries[0] != temporaries[1]
+    assert all(len(os.fsencode(t)) <= 123 for t in temporaries)
+    assert _temporary_name("T.csv") == f".T.csv.{os.getpid()}.part"
 
 
 class _FullDisk:
