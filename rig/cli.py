@@ -333,10 +333,12 @@ def _refuse_overwriting(out: str | Path, inputs: dict[str, str | Path | None],
     the files the command writes into --out (resolved paths compared): the run would
     overwrite, or rename aside, its own input."""
     out = Path(out)
-    written = {(out / name).resolve(): name for name in outputs}
+    # realpath, not Path.resolve: a loop of symbolic links stays a path (the loaders
+    # then name it) instead of a RuntimeError traceback
+    written = {os.path.realpath(out / name): name for name in outputs}
     for option, given in inputs.items():
-        if given and Path(given).resolve() in written:
-            raise DataError(f"--{option} {given} is {written[Path(given).resolve()]}, a file "
+        if given and os.path.realpath(given) in written:
+            raise DataError(f"--{option} {given} is {written[os.path.realpath(given)]}, a file "
                             f"this command writes into --out {out}: it would overwrite its "
                             "own input; copy the input elsewhere or choose another --out")
 

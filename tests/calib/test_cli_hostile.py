@@ -82,6 +82,18 @@ def test_d2_an_input_that_is_an_output_is_refused(
     assert sorted(p.name for p in out.iterdir()) == ["robot_calibrated.yaml"]
 
 
+@pytest.mark.parametrize("command", ["calibrate", "compare"])
+def test_an_input_that_is_a_symlink_loop_is_one_line(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], command: str) -> None:
+    """A --robot that is a loop of symbolic links: one line naming it, exit 2 (the check
+    that an input is not an output raised RuntimeError from Path.resolve)."""
+    loop = tmp_path / "loop.yaml"
+    loop.symlink_to(loop)
+    code = main([command, "--robot", str(loop), "--gauge", str(GAUGE), "--samples",
+                 str(EXAMPLE), "--out", str(tmp_path / "o")])
+    assert str(loop) in _one_line(capsys, code, 2)
+
+
 def test_d2_compare_refuses_a_samples_file_it_would_write(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "o"
