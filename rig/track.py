@@ -15,6 +15,8 @@ orientation), base frame. :func:`calib.samples.load_poses` reads it back.
 from __future__ import annotations
 
 import argparse
+import os
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -95,6 +97,47 @@ def save_tracked(t: Tracked, path: str | Path) -> None:
 TRUTH_FILES = ("true_robot.yaml", "true_faces.yaml")
 
 
+def rig_inputs(rig_path: str | Path, rig: RigConfig) -> dict[str, Path]:
+    """The files a command reads through its rig, by what names them: ``--rig`` itself
+    and the files its keys name (``twin.robot``, ``twin.gauge``, ``twin.profile``,
+    ``robot.eds``; absolute, as :func:`rig.config.load_rig` found them)."""
+    named = {"--rig": Path(rig_path)}
+    for key in ("robot", "gauge", "profile"):
+        if rig.twin is not None and rig.twin.get(key):
+            named[f"--rig {rig_path} twin.{key}"] = Path(rig.twin[key])
+    if isinstance(rig.robot.get("eds"), str):
+        named[f"--rig {rig_path} robot.eds"] = Path(rig.robot["eds"])
+    return named
+
+
+def _same_file(a: Path, b: Path) -> bool:
+    """Whether ``a`` and ``b`` name one existing file (a symbolic or hard link counts)."""
+    try:
+        return os.path.samefile(a, b)
+    except OSError:
+        return a.resolve() == b.resolve()
+
+
+def check_written(flag: str, written: Iterable[Path], inputs: Mapping[str, str | Path | None],
+                  overwrite: bool, why: str) -> None:
+    """Refuse, before any work, the files a command will write beside or into its
+    output (``flag`` names that output in the message; ``why`` says why the file is
+    written): a DataError when one is a directory, one of the ``inputs`` (by what names
+    it; a link to an input counts; with ``overwrite`` too) or, without ``overwrite``,
+    an existing file."""
+    for path in written:
+        if path.is_dir():
+            raise DataError(f"{flag}: {path} is a directory, where {why}; remove it or "
+                            "choose another folder")
+        for name, given in inputs.items():
+            if given is not None and _same_file(path, Path(given)):
+                raise DataError(f"{flag}: {path}, where {why}, is an input ({name} {given}); "
+                                "choose another folder")
+        if path.exists() and not overwrite:
+            raise DataError(f"{flag}: {path} exists, where {why}; choose another folder or "
+                            "add --overwrite to replace it")
+
+
 def run_track(rig_path: str | Path, joints_path: str | Path, out: str | Path, *,
               overwrite: bool = False) -> Tracked:
     """``dialcal track``: the joints CSV ``sample_id,q1_deg..q6_deg`` (other columns
@@ -102,11 +145,16 @@ def run_track(rig_path: str | Path, joints_path: str | Path, out: str | Path, *,
     measured, written to ``out``. Bad input is a DataError / ConfigError naming the
     file, line and column; so is an ``--out`` that :func:`rig.output.check_out` refuses
     (a directory, an input, a truth file's name, an existing file without
-    ``overwrite``)."""
+    ``overwrite``) and truth files beside it that :func:`check_written` refuses (a
+    directory, an input -- the rig, a file the rig names, --joints --, an existing file
+    without ``overwrite``)."""
     rig = load_rig(rig_path)
     twin = _require_twin(rig)
-    check_out(out, {"--rig": rig_path, "--joints": joints_path}, overwrite, what="T.csv",
-              beside=TRUTH_FILES)
+    inputs: dict[str, str | Path | None] = {**rig_inputs(rig_path, rig),
+                                            "--joints": joints_path}
+    check_out(out, inputs, overwrite, what="T.csv", beside=TRUTH_FILES)
+    check_written(f"--out {out}", (Path(out).parent / name for name in TRUTH_FILES), inputs,
+                  overwrite, "track writes the twin's truth beside T.csv")
     nominal = load_robot(config_path(rig.path.parent, twin["robot"]))
     poses = load_poses(joints_path, nominal)
     return track(rig, poses.sample_id, poses.q, out)

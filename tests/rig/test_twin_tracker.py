@@ -4,6 +4,8 @@ files beside the output, bad input refused in one line with exit 2."""
 
 from __future__ import annotations
 
+import os
+import shutil
 import subprocess
 import sys
 from collections.abc import Callable
@@ -167,3 +169,50 @@ def test_sigterm_mid_write_leaves_the_old_file_and_no_temporary(
                  "--overwrite"]) == 143
     assert out.read_text() == "previous\n"
     assert not list(tmp_path.glob(".T.csv.*.part"))
+
+
+@pytest.mark.parametrize("case", ["rig-names-it", "hard-link", "exists", "joints"])
+def test_the_truth_files_beside_out_are_never_an_input_nor_replaced_unasked(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], case: str) -> None:
+    """Hostile-test defect D1: track wrote true_robot.yaml / true_faces.yaml beside --out
+    whatever was there: a rig whose twin robot: is true_robot.yaml in that folder had its
+    nominal file replaced by the truth, and an earlier run's truth went without
+    --overwrite. An input there is refused even with --overwrite, an existing truth
+    file without it: one line naming it, exit 2, the file's bytes kept, no T.csv."""
+    nominal = (ROOT / "configs/robots/hsr_jr680_compliant.yaml").read_bytes()
+    joints = _joints(tmp_path / "J.csv", np.zeros((2, 6)))
+    rig = _rig(tmp_path, "default")
+    extra: list[str] = ["--overwrite"]
+    if case == "rig-names-it":       # the rig's twin robot: is true_robot.yaml beside --out
+        kept = tmp_path / "true_robot.yaml"
+        kept.write_bytes(nominal)
+        rig.write_text(rig.read_text().replace("configs/robots/hsr_jr680_compliant.yaml",
+                                               "true_robot.yaml"))
+        words = ["true_robot.yaml", "is an input", "twin.robot"]
+    elif case == "hard-link":        # the same file under another name
+        mine = tmp_path / "my_robot.yaml"
+        mine.write_bytes(nominal)
+        rig.write_text(rig.read_text().replace("configs/robots/hsr_jr680_compliant.yaml",
+                                               "my_robot.yaml"))
+        kept = tmp_path / "true_faces.yaml"
+        os.link(mine, kept)
+        words = ["true_faces.yaml", "is an input", "twin.robot"]
+    elif case == "joints":           # --joints named true_faces.yaml
+        kept = tmp_path / "true_faces.yaml"
+        joints = Path(shutil.copy(joints, kept))
+        words = ["true_faces.yaml", "is an input", "--joints"]
+    else:                            # an earlier run's truth, no --overwrite
+        kept = tmp_path / "true_faces.yaml"
+        kept.write_text("recorded\n")
+        extra = []
+        words = ["true_faces.yaml", "exists", "--overwrite"]
+    before = kept.read_bytes()
+    out = tmp_path / "T.csv"
+    assert main(["track", "--rig", str(rig), "--joints", str(joints), "--out", str(out),
+                 *extra]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("dialcal: error: --out "), err
+    for w in words:
+        assert w in err, (w, err)
+    assert kept.read_bytes() == before
+    assert not out.exists()

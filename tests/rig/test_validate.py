@@ -174,7 +174,9 @@ def test_validate_on_the_geometric_only_twin(geometric: Path, tmp_path: Path) ->
 
 
 def _tracked(rig: Path, program: Path, out: Path) -> np.ndarray:
-    """The twin tracker's stylus centres (N, 3) m at a program CSV (``dialcal track``)."""
+    """The twin tracker's stylus centres (N, 3) m at a program CSV (``dialcal track``;
+    ``out`` in a folder of its own: the truth files written beside it are not replaced
+    unasked)."""
     assert dialcal(["track", "--rig", str(rig), "--joints", str(program), "--out",
                     str(out)]) == 0
     t = load_poses(out, values=TRACK_COLUMNS, what="tracker")
@@ -206,10 +208,10 @@ def test_validation_rrd_holds_the_error_field_to_the_physical_truth(
     ws = slice(n_cube, None)
     intent = predict(nominal, nom.q[ws]).ball
     tracked = {"before": _tracked(geometric / "rig.yaml",
-                                  out / "validation_program_nominal.csv", tmp_path / "Tb.csv"),
+                                  out / "validation_program_nominal.csv", tmp_path / "b" / "T.csv"),
                "after": _tracked(geometric / "rig.yaml",
                                  out / "validation_program_compensated.csv",
-                                 tmp_path / "Ta.csv")}
+                                 tmp_path / "a" / "T.csv")}
     ents = rrd_entities(rrd)
     for cond, ball in tracked.items():
         e = ents[f"/error_field/{cond}/truth"]
