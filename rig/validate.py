@@ -28,7 +28,8 @@ On hardware (no tracker) a verification session stands in::
     dialcal validate --rig RIG.yaml --robot CAL.yaml --nominal NOM.yaml --out DIR \\
         --verify-samples S.csv --gauge G.yaml [--report report.json]
 
-S.csv holds touches of the gauge at poses not used in the fit (a samples CSV). Each
+S.csv holds touches of the gauge at poses not used in the fit (a samples CSV; a touch at
+the joints of one of the fit's training touches is refused, :func:`require_unseen`). Each
 touch's measured reading is compared with the reading the calibrated model predicts
 there: the reading at which its stylus ball, at the touch's joints, lies on the touched
 face as the fit placed it (the faces are in the fit's ``report.json``, default beside
@@ -45,6 +46,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -54,14 +57,14 @@ import numpy as np
 from calib.clearance import fixture_boxes
 from calib.errors import ConfigError, DataError
 from calib.gauge import Gauge, load_gauge
-from calib.io import config_path, read_text
+from calib.io import config_path, read_text, sha256_file
 from calib.kinematics import N_KIN, FloatArray
 from calib.poses import AccuracyWorkspace
 from calib.problem import FACE_FIELDS, Problem
 from calib.report import to_json
 from calib.rerun_log import write_validation_rrd
 from calib.robot import Robot
-from calib.samples import POSE_COLUMNS, Samples, load_samples
+from calib.samples import HELD_OUT, POSE_COLUMNS, Samples, load_samples, seeded_split
 from calib.validation import Cube, Program, judge, place_cube, validation_program
 from rig.calibrated import load_calibrated_pair
 from rig.compensate import RESULT_COLUMNS, result_cells, statuses
@@ -213,14 +216,16 @@ class Verification:
 
 
 def load_fit(report_path: str | Path, calibrated: Robot, robot_path: str | Path
-             ) -> dict[str, Any]:
-    """The chosen method's entry of a fit's report.json, checked to be the fit that wrote
-    ``calibrated`` (the samples' hash of its calibration block)."""
+             ) -> tuple[dict[str, Any], dict[str, Any]]:
+    """The chosen method's entry of a fit's report.json and the report's ``inputs``,
+    checked to be the fit that wrote ``calibrated`` (the samples' hash of its
+    calibration block)."""
     try:
         report = json.loads(read_text(Path(report_path), "report"))
         method = report["result"]["method"]
         entry = report["methods"][method]
-        sha = report["inputs"]["samples"]["sha256"]
+        inputs = report["inputs"]
+        sha = inputs["samples"]["sha256"]
     except json.JSONDecodeError as err:
         raise DataError(f"{report_path}: not JSON ({err.msg}, line {err.lineno})") from err
     except (KeyError, TypeError) as err:
@@ -229,21 +234,78 @@ def load_fit(report_path: str | Path, calibrated: Robot, robot_path: str | Path
     if cal.get("samples_sha256") != sha:
         raise DataError(f"{report_path}: is the report of another fit than {robot_path} "
                         "(calibration: samples_sha256 differs); give its own --report")
-    return dict(entry)
+    return dict(entry), dict(inputs)
 
 
-def require_unseen(samples_path: str | Path, calibrated: Robot, robot_path: str | Path
-                   ) -> None:
-    """Refuse as verification touches the fit's own samples file (its sha256 is the
-    calibration block's ``samples_sha256``): a DataError naming it."""
-    from calib.io import sha256_file
+#: two touches at joints this close (deg, every joint) are one pose: the samples CSV
+#: holds 9 decimals, and a re-touch of a pose the fit saw is no test of the model there
+SAME_POSE_DEG = 1e-6
 
-    path = Path(samples_path)
-    if path.is_file() and sha256_file(path) == (calibrated.calibration or {}).get(
-            "samples_sha256"):
-        raise DataError(f"--verify-samples {samples_path}: is the samples file used in the "
-                        f"fit of {robot_path} (its sha256 is the calibration's "
-                        "samples_sha256); a verification needs touches not used in the fit")
+
+def fit_samples_file(samples_path: str | Path, inputs: dict[str, Any],
+                     report_path: str | Path) -> tuple[Path | None, str]:
+    """The fit's samples file, the one whose sha256 the report's ``inputs`` hold: the
+    verification file itself, the path the report names, or a file of that name beside
+    the report; else None and why not (for the warning)."""
+    sha = str(inputs["samples"]["sha256"])
+    named = Path(str(inputs["samples"].get("path", "samples.csv")))
+    seen: list[Path] = []
+    for cand in (Path(samples_path), named, Path(report_path).parent / named.name):
+        if cand.is_file():
+            if sha256_file(cand) == sha:
+                return cand, ""
+            seen.append(cand)
+    if seen and any(c.resolve() != Path(samples_path).resolve() for c in seen):
+        return None, f"{named} has changed since the fit (sha256 differs)"
+    return None, f"{named} is not there"
+
+
+def training_rows(fit: Samples, inputs: dict[str, Any]) -> np.ndarray:
+    """(N,) bool: the rows of the fit's samples ``fit`` it was fitted to: its split
+    column's ``train`` rows, else the seeded split the report's ``inputs.split`` names
+    (``seeded (seed S)``, as ``dialcal calibrate`` draws it); every row when neither
+    says (a row of the file is the fit's data until shown otherwise)."""
+    if fit.split is not None:
+        return np.asarray(fit.split == "train")
+    found = re.match(r"seeded \(seed (\d+)\)", str(inputs.get("split", "")))
+    if found is None:
+        return np.ones(len(fit), dtype=bool)
+    return np.asarray(seeded_split(len(fit), HELD_OUT, int(found.group(1))) == "train")
+
+
+def require_unseen(samples: Samples, samples_path: str | Path, robot_path: str | Path,
+                   inputs: dict[str, Any], report_path: str | Path) -> None:
+    """Refuse as verification touches any the fit was fitted to: a touch at the joints
+    (within :data:`SAME_POSE_DEG` on every joint) of a training touch of the fit's
+    samples file (:func:`fit_samples_file`, :func:`training_rows`), whatever the file's
+    bytes (its line ends, blank lines, a subset of its rows, renamed ids): a DataError
+    naming the file and the overlapping sample_ids. Without the fit's file only the
+    whole file's sha256 can be compared: one warning line on stderr says so."""
+    from scipy.spatial import cKDTree
+
+    fit_path, why = fit_samples_file(samples_path, inputs, report_path)
+    if fit_path is None:
+        print(f"dialcal: warning: --verify-samples {samples_path}: its touches were not "
+              f"compared with the fit's ({why}; --report {report_path} names it): only "
+              "the whole file's sha256 was", file=sys.stderr)
+        return
+    fit = load_samples(fit_path)
+    train = training_rows(fit, inputs)
+    if not np.any(train):
+        return
+    tree = cKDTree(np.degrees(fit.q[train]))
+    dist, idx = tree.query(np.degrees(samples.q), p=np.inf,
+                           distance_upper_bound=SAME_POSE_DEG)
+    hit = np.flatnonzero(np.isfinite(dist))
+    if hit.size:
+        ids = fit.sample_id[train]
+        pairs = [str(samples.sample_id[k]) if samples.sample_id[k] == ids[idx[k]]
+                 else f"{samples.sample_id[k]} (= {ids[idx[k]]})" for k in hit[:5]]
+        more = f" and {hit.size - 5} more" if hit.size > 5 else ""
+        raise DataError(f"--verify-samples {samples_path}: {hit.size} of {len(samples)} "
+                        f"touches are used in the fit of {robot_path} (at the joints of "
+                        f"training touches of {fit_path}): {', '.join(pairs)}{more}; a "
+                        "verification needs touches not used in the fit")
 
 
 def face_vector(problem: Problem, entry: dict[str, Any], report_path: str | Path
@@ -350,9 +412,9 @@ def run_validate(args: argparse.Namespace) -> int:
         raise ConfigError("--verify-samples needs --gauge G.yaml (the gauge of the fit)")
     gauge = load_gauge(args.gauge)
     report_path = args.report or Path(args.robot).parent / "report.json"
-    entry = load_fit(report_path, calibrated, args.robot)
-    require_unseen(args.verify_samples, calibrated, args.robot)
+    entry, inputs = load_fit(report_path, calibrated, args.robot)
     samples = load_samples(args.verify_samples, nominal, gauge)
+    require_unseen(samples, args.verify_samples, args.robot, inputs, report_path)
     with output_folder(out):
         v = verify(calibrated, gauge, samples, entry, report_path)
         result = verification_result(v)

@@ -39,6 +39,7 @@ from __future__ import annotations
 import csv
 import importlib.util
 import json
+import shutil
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -507,3 +508,68 @@ def test_a_calibration_of_another_robot_is_refused_before_any_work(
                               str(other), "--nominal", str(NOMINAL), "--out",
                               str(tmp_path / "o")], str(other), "'other_arm'")
     assert not (tmp_path / "o").exists()
+
+
+def _fit_rows(d: Path, out: Path, edit: str) -> Path:
+    """The fit's own samples file, changed by bytes only (``blank``: an extra blank line;
+    ``line-ends``: LF for CRLF) or cut to a few of its training rows (``subset``; the
+    split column dropped, one row's id renamed: the joints are the touch)."""
+    text = (d / "samples.csv").read_text()
+    if edit == "blank":
+        out.write_text(text + "\n")
+    elif edit == "line-ends":     # the other line ends than the file's (csv writes CRLF)
+        data = (d / "samples.csv").read_bytes()
+        out.write_bytes(data.replace(b"\r\n", b"\n") if b"\r\n" in data
+                        else data.replace(b"\n", b"\r\n"))
+    else:
+        with (d / "samples.csv").open() as f:
+            rows = [r for r in csv.DictReader(f)]
+        train = [r for r in rows if r["split"] == "train"][:3]
+        train[0]["sample_id"] = "renamed"
+        test = [r for r in rows if r["split"] == "test"][:2]
+        with out.open("w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=[k for k in rows[0] if k != "split"],
+                               extrasaction="ignore")
+            w.writeheader()
+            w.writerows([*test, *train])
+    return out
+
+
+@pytest.mark.parametrize("edit", ["blank", "line-ends", "subset"])
+def test_the_fits_own_touches_are_no_verification_whatever_the_bytes(
+        geometric: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], edit: str
+        ) -> None:
+    """Hostile-test defect D5: the fit's samples file with an extra blank line, other line
+    ends, or a subset of its rows passed as a 'verification' (the check compared the
+    whole file's sha256). The touches are compared with the fit's training touches (the
+    report's inputs name the samples file; its hash is checked): one line naming the
+    overlap, exit 2, no --out."""
+    hw = str(ROOT / "configs" / "rigs" / "hardware_example.yaml")
+    s = _fit_rows(geometric, tmp_path / "S.csv", edit)
+    with (geometric / "samples.csv").open() as f:
+        first = next(r["sample_id"] for r in csv.DictReader(f) if r["split"] == "train")
+    _one_line_exit_2(capsys, ["validate", "--rig", hw, "--robot",
+                              str(geometric / "cal" / "robot_calibrated.yaml"), "--nominal",
+                              str(NOMINAL), "--out", str(tmp_path / "o"), "--gauge",
+                              str(GAUGE), "--verify-samples", str(s)],
+                     str(s), "used in the fit", "renamed" if edit == "subset" else first)
+    assert not (tmp_path / "o").exists()
+
+
+def test_without_the_fits_samples_file_the_check_says_what_it_could_not_do(
+        geometric: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """D5, the limit: a report whose samples file is gone (moved to another machine)
+    allows only the whole-file hash: held-out touches pass, with one warning line on
+    stderr naming the file the touches could not be compared with."""
+    hw = str(ROOT / "configs" / "rigs" / "hardware_example.yaml")
+    cal = tmp_path / "cal"
+    shutil.copytree(geometric / "cal", cal)
+    rep = json.loads((cal / "report.json").read_text())
+    rep["inputs"]["samples"]["path"] = str(tmp_path / "gone" / "samples.csv")
+    (cal / "report.json").write_text(json.dumps(rep))
+    s = _held_out(geometric, tmp_path / "S.csv")
+    assert dialcal(["validate", "--rig", hw, "--robot", str(cal / "robot_calibrated.yaml"),
+                    "--nominal", str(NOMINAL), "--out", str(tmp_path / "o"), "--gauge",
+                    str(GAUGE), "--verify-samples", str(s)]) == 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "gone" in err[0] and "not compared" in err[0], err
