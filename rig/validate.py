@@ -48,6 +48,7 @@ import argparse
 import json
 import re
 import sys
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -377,14 +378,18 @@ def verification_result(v: Verification) -> dict[str, Any]:
     }
 
 
-def keep_results(out: Path, names: tuple[str, ...], overwrite: bool) -> None:
-    """Refuse, without ``overwrite``, an --out folder that already holds one of the files
-    ``names`` the run would write (a main job's folder holds the twin's validation): a
-    DataError naming it, before any work."""
-    for name in names:
-        if (out / name).exists() and not overwrite:
-            raise DataError(f"--out {out}: {out / name} exists; choose another folder or "
-                            "add --overwrite to replace it")
+def keep_results(out: Path, names: tuple[str, ...], overwrite: bool,
+                 inputs: Mapping[str, str | Path | None]) -> None:
+    """Refuse, before any work, the files ``names`` the run would write into its --out
+    folder (:func:`rig.track.check_written`): a DataError naming the file when it is a
+    directory, one of the ``inputs`` (by flag; a link counts; with ``overwrite`` too:
+    ``--overwrite --verify-samples DIR/verification.csv`` wrote the result over its own
+    touches), or, without ``overwrite``, an existing file (a main job's folder holds the
+    twin's validation)."""
+    from rig.track import check_written
+
+    check_written(f"--out {out}", (out / name for name in names), inputs, overwrite,
+                  "validate writes its results")
 
 
 def run_validate(args: argparse.Namespace) -> int:
@@ -394,8 +399,14 @@ def run_validate(args: argparse.Namespace) -> int:
     rig = load_rig(args.rig)
     calibrated, nominal = load_calibrated_pair(args.robot, args.nominal, "validate")
     out = Path(args.out)
+    report_path = args.report or Path(args.robot).parent / "report.json"
+    from rig.track import rig_inputs
+
+    inputs = {**rig_inputs(args.rig, rig), "--robot": args.robot, "--nominal": args.nominal,
+              "--gauge": args.gauge, "--verify-samples": args.verify_samples,
+              "--report": report_path if args.verify_samples is not None else None}
     keep_results(out, VERIFICATION_FILES if args.verify_samples is not None else TWIN_FILES,
-                 args.overwrite)
+                 args.overwrite, inputs)
     if args.verify_samples is None:
         if rig.twin is None:
             raise ConfigError(f"{args.rig}: twin: missing: a rig without a twin has no "
@@ -411,7 +422,6 @@ def run_validate(args: argparse.Namespace) -> int:
     if args.gauge is None:
         raise ConfigError("--verify-samples needs --gauge G.yaml (the gauge of the fit)")
     gauge = load_gauge(args.gauge)
-    report_path = args.report or Path(args.robot).parent / "report.json"
     entry, inputs = load_fit(report_path, calibrated, args.robot)
     samples = load_samples(args.verify_samples, nominal, gauge)
     require_unseen(samples, args.verify_samples, args.robot, inputs, report_path)

@@ -510,6 +510,33 @@ def test_a_calibration_of_another_robot_is_refused_before_any_work(
     assert not (tmp_path / "o").exists()
 
 
+@pytest.mark.parametrize("case", ["verify-samples", "report"])
+def test_an_input_that_validate_would_write_over_is_refused_with_overwrite_too(
+        geometric: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], case: str
+        ) -> None:
+    """Hostile-test defect D3: ``validate --overwrite`` with --verify-samples being
+    verification.csv in --out (or --report being its validation.json) wrote the result
+    over its own input. An input among the files the run writes into --out is one line
+    naming the flag, exit 2, with --overwrite too; the input keeps its bytes."""
+    hw = str(ROOT / "configs" / "rigs" / "hardware_example.yaml")
+    out = tmp_path / "run"
+    out.mkdir()
+    s = _held_out(geometric, out / "verification.csv")
+    report = geometric / "cal" / "report.json"
+    extra: list[str] = []
+    if case == "report":
+        s = _held_out(geometric, tmp_path / "S.csv")
+        report = Path(shutil.copy(report, out / "validation.json"))
+        extra = ["--report", str(report)]
+    kept = {p: p.read_bytes() for p in (s, report)}
+    _one_line_exit_2(capsys, ["validate", "--rig", hw, "--robot",
+                              str(geometric / "cal" / "robot_calibrated.yaml"), "--nominal",
+                              str(NOMINAL), "--out", str(out), "--gauge", str(GAUGE),
+                              "--verify-samples", str(s), *extra, "--overwrite"],
+                     f"--{case}", "is an input")
+    assert {p: p.read_bytes() for p in kept} == kept
+
+
 def _fit_rows(d: Path, out: Path, edit: str) -> Path:
     """The fit's own samples file, changed by bytes only (``blank``: an extra blank line;
     ``line-ends``: LF for CRLF) or cut to a few of its training rows (``subset``; the
