@@ -16,7 +16,9 @@ from __future__ import annotations
 
 import argparse
 import os
-from collections.abc import Iterable, Mapping
+import shutil
+import tempfile
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -33,7 +35,7 @@ from calib.robot import Robot, load_robot
 from calib.samples import POSE_COLUMNS, Samples, load_poses
 from drivers.registry import start_services
 from rig.config import RigConfig, load_rig
-from rig.output import check_out, write_csv
+from rig.output import check_out, output_folder, write_csv
 
 #: the tracker columns after the pose ones (mm; the quaternion is w, x, y, z)
 BALL_COLUMNS = ("x_mm", "y_mm", "z_mm")
@@ -56,16 +58,44 @@ class Tracked:
 def track(rig: RigConfig, sample_id: NDArray[np.str_], q: FloatArray, out: str | Path
           ) -> Tracked:
     """Measure the rig's twin at commanded angles ``q`` (N, 6) rad; write T.csv to
-    ``out`` and the twin's truth files beside it. A ConfigError for a rig without a
-    twin."""
+    ``out`` and the twin's truth files beside it, as one set (:func:`write_together`).
+    A ConfigError for a rig without a twin."""
     service = tracker(rig)
     ball, flange, quat = service.measure(np.asarray(q, dtype=float))
     result = Tracked(np.asarray(sample_id, dtype=str), np.asarray(q, dtype=float),
                      np.asarray(ball), np.asarray(flange), np.asarray(quat))
     out = Path(out)
-    save_tracked(result, out)      # makes the folder
-    service.write_truth(out.parent)
+
+    def write(stage: Path) -> None:
+        save_tracked(result, stage / out.name)
+        service.write_truth(stage)
+
+    write_together(out, write)
     return result
+
+
+def write_together(out: Path, write: Callable[[Path], None]) -> None:
+    """Write ``out`` and the files beside it as one set: ``write(stage)`` writes them
+    into a temporary folder beside ``out`` (made, with ``out``'s folder, here), then
+    each is renamed into place, ``out`` last. A failure or a signal while writing
+    leaves every previous file whole and the stage removed; an OSError is one DataError
+    naming ``out``."""
+    with output_folder(out.parent) as folder:
+        try:
+            stage = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".part", dir=folder))
+        except OSError as err:
+            raise DataError(f"--out {out}: cannot write in {folder} "
+                            f"({err.strerror or err})") from err
+        try:
+            write(stage)
+            names = sorted((p.name for p in stage.iterdir()), key=lambda n: n == out.name)
+            for name in names:
+                os.replace(stage / name, folder / name)
+        except OSError as err:
+            raise DataError(f"--out {out}: cannot write it and the files beside it in "
+                            f"{folder} ({err.strerror or err})") from err
+        finally:
+            shutil.rmtree(stage, ignore_errors=True)
 
 
 def tracker(rig: RigConfig) -> Any:

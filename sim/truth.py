@@ -15,6 +15,7 @@ import yaml
 from calib.compliance import Compliance, MassModel
 from calib.gauge import Gauge
 from calib.kinematics import I_TOOL, N_JOINTS, joint_transforms, kin_index
+from calib.report import replacing, write_text
 from calib.robot import Robot, save_robot
 from calib.synthetic import Truth, make_truth
 from sim.profile import TwinProfile
@@ -76,15 +77,18 @@ def _true_mass(robot: Robot, profile: TwinProfile, seed: int) -> Robot:
 
 
 def write_truth(truth: Truth, folder: str | Path, header: str) -> tuple[Path, Path]:
-    """``true_robot.yaml`` and ``true_faces.yaml`` in ``folder``; ``header`` names where
-    the truth came from (profile, seed)."""
+    """``true_robot.yaml`` and ``true_faces.yaml`` in ``folder``, each atomically (a
+    temporary beside it renamed, :func:`calib.report.replacing`: a failure part-way
+    leaves the previous file whole and no temporary); ``header`` names where the truth
+    came from (profile, seed)."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     rob = folder / "true_robot.yaml"
-    save_robot(truth.robot, rob, header=f"TRUTH of {header}; evaluation only.")
+    with replacing(rob) as tmp:
+        save_robot(truth.robot, tmp, header=f"TRUTH of {header}; evaluation only.")
     faces = {fid: {"normal": [float(v) for v in n], "offset_mm": float(c * 1e3)}
              for fid, (n, c) in truth.planes.items()}
     fac = folder / "true_faces.yaml"
-    fac.write_text("# TRUE face planes n . x = offset; evaluation only\n"
-                   + yaml.safe_dump(faces, sort_keys=False))
+    write_text(fac, "# TRUE face planes n . x = offset; evaluation only\n"
+               + yaml.safe_dump(faces, sort_keys=False))
     return rob, fac

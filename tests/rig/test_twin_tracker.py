@@ -216,3 +216,45 @@ def test_the_truth_files_beside_out_are_never_an_input_nor_replaced_unasked(
         assert w in err, (w, err)
     assert kept.read_bytes() == before
     assert not out.exists()
+
+
+@pytest.mark.parametrize("case", ["directory", "full-disk"])
+def test_track_writes_its_three_files_whole_or_not_at_all(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch,
+        case: str) -> None:
+    """Hostile-test defect D2: a folder named true_robot.yaml beside --out was an
+    IsADirectoryError traceback after T.csv had been written, and the truth files were
+    written in place (a failure part-way left a new T.csv beside the previous truth, or
+    a truncated file). The folder is refused before any work; a disk that fills while the
+    truth is written is one line, exit 2, with the previous T.csv and truth files byte
+    for byte and no temporary left."""
+    import sim.truth
+
+    rig = _rig(tmp_path, "default")
+    joints = _joints(tmp_path / "J.csv", np.zeros((2, 6)))
+    out = tmp_path / "T.csv"
+    extra: list[str] = []
+    if case == "directory":
+        (tmp_path / "true_robot.yaml").mkdir()
+        words = ["true_robot.yaml", "is a directory"]
+    else:
+        for p in (out, tmp_path / "true_robot.yaml", tmp_path / "true_faces.yaml"):
+            p.write_text("previous\n")
+        real = sim.truth.save_robot
+
+        def full_disk(*args: object, **kwargs: object) -> None:
+            real(*args, **kwargs)  # type: ignore[arg-type]
+            raise OSError(28, "No space left on device")
+
+        monkeypatch.setattr(sim.truth, "save_robot", full_disk)
+        extra = ["--overwrite"]
+        words = ["No space left on device", str(tmp_path)]
+    before = {p.name: p.read_bytes() for p in tmp_path.iterdir() if p.is_file()}
+    assert main(["track", "--rig", str(rig), "--joints", str(joints), "--out", str(out),
+                 *extra]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("dialcal: error: --out "), err
+    for w in words:
+        assert w in err, (w, err)
+    assert {p.name: p.read_bytes() for p in tmp_path.iterdir() if p.is_file()} == before
+    assert not [p.name for p in tmp_path.iterdir() if p.name.startswith(".")]
