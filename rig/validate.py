@@ -46,6 +46,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import re
 import sys
 from collections.abc import Mapping
@@ -64,7 +65,7 @@ from calib.poses import AccuracyWorkspace
 from calib.problem import FACE_FIELDS, Problem
 from calib.report import to_json
 from calib.rerun_log import write_validation_rrd
-from calib.robot import Robot
+from calib.robot import Robot, load_robot
 from calib.samples import HELD_OUT, POSE_COLUMNS, Samples, load_samples, seeded_split
 from calib.validation import Cube, Program, judge, place_cube, validation_program
 from rig.calibrated import load_calibrated_pair
@@ -392,11 +393,31 @@ def keep_results(out: Path, names: tuple[str, ...], overwrite: bool,
                   "validate writes its results")
 
 
+def require_nominal(nominal: Robot, nominal_path: str | Path, robot_path: str | Path
+                    ) -> None:
+    """Refuse a ``--nominal`` that holds a ``calibration:`` block, ``--robot`` itself (a
+    link counts) or another calibration: the program would be made on a calibrated
+    model and compensated for it again, a comparison of a model with itself (AP x -> x).
+    A ConfigError naming --nominal, before any work."""
+    if nominal.calibration is None:
+        return
+    try:
+        same = os.path.samefile(nominal_path, robot_path)
+    except OSError:
+        same = False
+    what = "is the same file as --robot" if same else "has a calibration: block"
+    raise ConfigError(f"--nominal {nominal_path}: {what}, so not a nominal model; give the "
+                      "robot YAML the fit started from (its calibration: block's "
+                      "nominal_robot_sha256 names it)")
+
+
 def run_validate(args: argparse.Namespace) -> int:
     """``dialcal validate`` (see the module)."""
     from rig.cli import console
 
     rig = load_rig(args.rig)
+    if load_robot(args.robot).calibration is not None:    # else: the swapped-files hint
+        require_nominal(load_robot(args.nominal), args.nominal, args.robot)
     calibrated, nominal = load_calibrated_pair(args.robot, args.nominal, "validate")
     out = Path(args.out)
     report_path = args.report or Path(args.robot).parent / "report.json"

@@ -600,3 +600,22 @@ def test_without_the_fits_samples_file_the_check_says_what_it_could_not_do(
                     str(GAUGE), "--verify-samples", str(s)]) == 0
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "gone" in err[0] and "not compared" in err[0], err
+
+
+@pytest.mark.parametrize("case", ["same-file", "calibrated-copy"])
+def test_a_calibrated_nominal_is_refused(geometric: Path, tmp_path: Path,
+                                        capsys: pytest.CaptureFixture[str], case: str
+                                        ) -> None:
+    """Hostile-test defect D15: --nominal being --robot (or another calibrated file)
+    reported AP x -> x, a comparison of the calibration with itself. One line naming
+    --nominal, exit 2, before any work."""
+    hw = str(ROOT / "configs" / "rigs" / "hardware_example.yaml")
+    cal = geometric / "cal" / "robot_calibrated.yaml"
+    nominal = cal if case == "same-file" else Path(shutil.copy(cal, tmp_path / "nominal.yaml"))
+    s = _held_out(geometric, tmp_path / "S.csv")
+    _one_line_exit_2(capsys, ["validate", "--rig", hw, "--robot", str(cal), "--nominal",
+                              str(nominal), "--out", str(tmp_path / "o"), "--gauge",
+                              str(GAUGE), "--verify-samples", str(s)],
+                     f"--nominal {nominal}", "calibration" if case != "same-file"
+                     else "same file")
+    assert not (tmp_path / "o").exists()
