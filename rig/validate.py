@@ -465,9 +465,28 @@ def run_validate(args: argparse.Namespace) -> int:
     return 0 if result["passed"] else 1
 
 
+#: --cycles: ISO 9283 repeatability needs 2 cycles at least (the standard's 30 is the
+#: default); 1000 (5000 cube rows, each compensated and tracked) bounds the work and the
+#: memory a typing slip can ask for (1e9 cycles was 5e9 rows of program)
+CYCLES_RANGE = (2, 1000)
+
+
+def cycles_count(text: str) -> int:
+    """argparse type of --cycles: a whole number in :data:`CYCLES_RANGE`."""
+    lo, hi = CYCLES_RANGE
+    expected = f"a whole number of ISO 9283 cycles in [{lo}, {hi}]"
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected {expected}, got {text!r}") from None
+    if not lo <= value <= hi:
+        raise argparse.ArgumentTypeError(f"expected {expected}, got {text}")
+    return value
+
+
 def add_parser(sub: Any) -> None:
     """Register ``dialcal validate``."""
-    from rig.cli import count, out_dir
+    from rig.cli import out_dir
 
     v = sub.add_parser("validate", help="validate a calibration: ISO 9283 and workspace "
                        "accuracy on the twin, or a verification session on hardware")
@@ -475,8 +494,9 @@ def add_parser(sub: Any) -> None:
     v.add_argument("--robot", required=True, help="calibrated robot YAML (robot_calibrated.yaml)")
     v.add_argument("--nominal", required=True, help="nominal robot YAML the program is made on")
     v.add_argument("--out", required=True, type=out_dir, help="output folder")
-    v.add_argument("--cycles", type=count, default=30,
-                   help="ISO 9283 cube cycles (default 30, the standard's)")
+    v.add_argument("--cycles", type=cycles_count, default=30,
+                   help=f"ISO 9283 cube cycles, {CYCLES_RANGE[0]} to {CYCLES_RANGE[1]} "
+                   "(default 30, the standard's)")
     v.add_argument("--gauge", help="gauge YAML (default: the twin's; required with "
                    "--verify-samples)")
     v.add_argument("--verify-samples", metavar="S.csv",

@@ -394,11 +394,6 @@ def test_bad_input_is_one_line_and_exit_2(geometric: Path, tmp_path: Path,
                               str(NOMINAL), "--out", str(bad)], str(bad),
                      "cannot make this folder")
     monkeypatch.undo()
-    # a validation the program refuses (too few cycles) leaves no --out folder behind
-    _one_line_exit_2(capsys, ["validate", "--rig", rig, "--robot", cal, "--nominal",
-                              str(NOMINAL), "--out", str(tmp_path / "new" / "o"),
-                              "--cycles", "1"], "cycles")
-    assert not (tmp_path / "new" / "o").exists()
     assert not (tmp_path / "o" / "validation.json").exists()
 
 
@@ -508,6 +503,24 @@ def test_a_calibration_of_another_robot_is_refused_before_any_work(
                               str(other), "--nominal", str(NOMINAL), "--out",
                               str(tmp_path / "o")], str(other), "'other_arm'")
     assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("given", ["1", "0", "1001", "1e9", "x"])
+def test_cycles_outside_2_to_1000_is_refused_by_the_parser_naming_it(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], given: str) -> None:
+    """Hostile-test defect D10: --cycles 1e9 was taken (30 million rows of program, the
+    memory exhausted) and --cycles 1 was refused by the library in words not naming
+    --cycles. Both are argparse's one line naming --cycles and its range, exit 2, before
+    any file is read (the paths here do not exist) and no --out folder made."""
+    out = tmp_path / "new" / "o"
+    with pytest.raises(SystemExit) as exc:
+        dialcal(["validate", "--rig", str(tmp_path / "r.yaml"), "--robot",
+                 str(tmp_path / "c.yaml"), "--nominal", str(NOMINAL), "--out", str(out),
+                 "--cycles", given])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "argument --cycles" in err[0] and "[2, 1000]" in err[0], err
+    assert not out.exists()
 
 
 @pytest.mark.parametrize("case", ["verify-samples", "report"])
