@@ -70,30 +70,31 @@ def track(rig: RigConfig, sample_id: NDArray[np.str_], q: FloatArray, out: str |
         save_tracked(result, stage / out.name)
         service.write_truth(stage)
 
-    write_together(out, write)
+    write_together(out, out.parent, write, last=out.name)
     return result
 
 
-def write_together(out: Path, write: Callable[[Path], None]) -> None:
-    """Write ``out`` and the files beside it as one set: ``write(stage)`` writes them
-    into a temporary folder beside ``out`` (made, with ``out``'s folder, here), then
-    each is renamed into place, ``out`` last. A failure or a signal while writing
-    leaves every previous file whole and the stage removed; an OSError is one DataError
-    naming ``out``."""
-    with output_folder(out.parent) as folder:
+def write_together(out: str | Path, folder: str | Path, write: Callable[[Path], None], *,
+                   last: str | None = None) -> None:
+    """Write a set of files into ``folder`` as one: ``write(stage)`` writes them into a
+    temporary folder in ``folder`` (made here, with ``folder``), then each is renamed
+    into place (``last``, e.g. T.csv, last). A failure or a signal while writing leaves
+    every previous file whole and the stage removed; an OSError is one DataError naming
+    ``out`` (the ``--out`` given: T.csv, or the folder)."""
+    with output_folder(folder) as where:
         try:
-            stage = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".part", dir=folder))
+            stage = Path(tempfile.mkdtemp(prefix=f".{Path(out).name}.", suffix=".part",
+                                          dir=where))
         except OSError as err:
-            raise DataError(f"--out {out}: cannot write in {folder} "
+            raise DataError(f"--out {out}: cannot write in {where} "
                             f"({err.strerror or err})") from err
         try:
             write(stage)
-            names = sorted((p.name for p in stage.iterdir()), key=lambda n: n == out.name)
-            for name in names:
-                os.replace(stage / name, folder / name)
+            for name in sorted((p.name for p in stage.iterdir()), key=lambda n: n == last):
+                os.replace(stage / name, where / name)
         except OSError as err:
-            raise DataError(f"--out {out}: cannot write it and the files beside it in "
-                            f"{folder} ({err.strerror or err})") from err
+            raise DataError(f"--out {out}: cannot write its files in {where} "
+                            f"({err.strerror or err})") from err
         finally:
             shutil.rmtree(stage, ignore_errors=True)
 

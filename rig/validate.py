@@ -107,8 +107,10 @@ def _rig_gauge(rig: RigConfig, gauge_path: str | Path | None) -> Gauge:
 def validate_on_twin(rig: RigConfig, calibrated: Robot, nominal: Robot, gauge: Gauge,
                      out: str | Path, *, cycles: int = 30) -> dict[str, Any]:
     """The twin validation (see the module): program, tracker, figures; writes the
-    programs, validation.json and validation.md into ``out``; returns the figures."""
-    from rig.track import tracker
+    programs, validation.json, validation.md and validation.rrd into ``out`` as one set
+    (:func:`rig.track.write_together`: an interrupt leaves the previous files or none);
+    returns the figures."""
+    from rig.track import tracker, write_together
 
     boxes = fixture_boxes(gauge)
     acc = rig.accuracy
@@ -118,7 +120,10 @@ def validate_on_twin(rig: RigConfig, calibrated: Robot, nominal: Robot, gauge: G
     service = tracker(rig)      # the ConfigError for a rig without a twin comes first
     with output_folder(out) as out:   # an --out that cannot exist: refused before tracking
         ball, _, _ = service.measure(np.vstack([program.q_nominal, program.compensation.q]))
-        return _write_twin(program, cube, cycles, acc, ball, gauge, out)
+        result: dict[str, Any] = {}
+        write_together(out, out, lambda stage: result.update(
+            _write_twin(program, cube, cycles, acc, ball, gauge, stage)))
+        return result
 
 
 def _write_twin(program: Program, cube: Cube, cycles: int, acc: AccuracyWorkspace,
@@ -421,7 +426,7 @@ def run_validate(args: argparse.Namespace) -> int:
     calibrated, nominal = load_calibrated_pair(args.robot, args.nominal, "validate")
     out = Path(args.out)
     report_path = args.report or Path(args.robot).parent / "report.json"
-    from rig.track import rig_inputs
+    from rig.track import rig_inputs, write_together
 
     inputs = {**rig_inputs(args.rig, rig), "--robot": args.robot, "--nominal": args.nominal,
               "--gauge": args.gauge, "--verify-samples": args.verify_samples,
@@ -446,18 +451,21 @@ def run_validate(args: argparse.Namespace) -> int:
     entry, inputs = load_fit(report_path, calibrated, args.robot)
     samples = load_samples(args.verify_samples, nominal, gauge)
     require_unseen(samples, args.verify_samples, args.robot, inputs, report_path)
-    with output_folder(out):
-        v = verify(calibrated, gauge, samples, entry, report_path)
-        result = verification_result(v)
-        save_verification(v, out / "verification.csv")
-    write_out(out / "validation.json", to_json(result))
-    write_out(out / "validation.md", "\n".join([
-        "# Verification session", "",
-        f"{result['n_pass']} of {result['n']} touches within tolerance "
-        f"({result['tolerance']}, {result['tolerance_mm']['min']:.4f}.."
-        f"{result['tolerance_mm']['max']:.4f} mm); measured - predicted reading: "
-        f"{result['rms_error_mm']:.4f} mm RMS, {result['max_abs_error_mm']:.4f} mm max.",
-        "", f"Failed: {', '.join(result['failed']) or 'none'}.", ""]))
+    v = verify(calibrated, gauge, samples, entry, report_path)
+    result = verification_result(v)
+
+    def write(stage: Path) -> None:
+        save_verification(v, stage / "verification.csv")
+        write_out(stage / "validation.json", to_json(result))
+        write_out(stage / "validation.md", "\n".join([
+            "# Verification session", "",
+            f"{result['n_pass']} of {result['n']} touches within tolerance "
+            f"({result['tolerance']}, {result['tolerance_mm']['min']:.4f}.."
+            f"{result['tolerance_mm']['max']:.4f} mm); measured - predicted reading: "
+            f"{result['rms_error_mm']:.4f} mm RMS, {result['max_abs_error_mm']:.4f} mm max.",
+            "", f"Failed: {', '.join(result['failed']) or 'none'}.", ""]))
+
+    write_together(out, out, write)     # the three files, or none (an interrupt)
     console.print(f"verification: {result['n_pass']} of {result['n']} touches pass; "
                   f"reading error {result['rms_error_mm']:.4f} mm RMS, "
                   f"{result['max_abs_error_mm']:.4f} mm max; {out / 'verification.csv'}",

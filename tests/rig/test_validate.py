@@ -632,3 +632,33 @@ def test_a_calibrated_nominal_is_refused(geometric: Path, tmp_path: Path,
                      f"--nominal {nominal}", "calibration" if case != "same-file"
                      else "same file")
     assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("case", ["new", "overwrite"])
+def test_an_interrupted_twin_validation_leaves_the_old_set_or_none(
+        geometric: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str],
+        monkeypatch: pytest.MonkeyPatch, case: str) -> None:
+    """Hostile-test defect D4: Ctrl-C while validation.rrd was written left
+    validation.json, .md and the program CSVs of the new run without the .rrd (with
+    --overwrite: beside the previous run's .rrd, a mix of two runs). The set is written
+    into a stage folder and moved at the end: an interrupt leaves the previous files
+    byte for byte (or none), and no stage."""
+    import rig.validate
+
+    out = tmp_path / "v"
+    out.mkdir()
+    extra: list[str] = []
+    if case == "overwrite":
+        for name in rig.validate.TWIN_FILES:
+            (out / name).write_text(f"previous {name}\n")
+        extra = ["--overwrite"]
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+
+    def interrupted(path: Path, *args: Any, **kwargs: Any) -> None:
+        Path(path).write_bytes(b"half an rrd")
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(rig.validate, "write_validation_rrd", interrupted)
+    assert _validate(geometric / "rig.yaml", geometric / "cal", out, *extra) == 130
+    assert "interrupted" in capsys.readouterr().err
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
