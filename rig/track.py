@@ -234,5 +234,6 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
     tr.add_argument("--out", required=True,
                     help="T.csv to write (true_robot.yaml, true_faces.yaml beside it)")
     tr.add_argument("--overwrite", action="store_true",
-                    help="replace an existing T.csv (atomically)")
+                    help="replace an existing T.csv and the truth files beside it "
+                    "(as one set)")
     tr.set_defaults(func=cmd_track)

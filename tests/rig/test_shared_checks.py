@@ -225,7 +225,8 @@ def test_track_is_registered_by_its_own_module_with_the_same_help(
                  "--rig RIG        rig YAML with a twin: key",
                  "--joints JOINTS  CSV with sample_id,q1_deg..q6_deg (other columns ignored)",
                  "--out OUT        T.csv to write (true_robot.yaml, true_faces.yaml beside it)",
-                 "--overwrite      replace an existing T.csv (atomically)"):
+                 "--overwrite      replace an existing T.csv and the truth files beside it "
+                 "(as one set)"):
         assert line in text, (line, text)
     args = build_parser().parse_args(["track", "--rig", "r", "--joints", "j", "--out", "o"])
     assert args.func is rig.track.cmd_track
