@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import os
 import shutil
+import stat
 import tempfile
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
@@ -142,29 +143,41 @@ def rig_inputs(rig_path: str | Path, rig: RigConfig) -> dict[str, Path]:
 
 
 def _same_file(a: Path, b: Path) -> bool:
-    """Whether ``a`` and ``b`` name one existing file (a symbolic or hard link counts)."""
+    """Whether ``a`` and ``b`` name one existing file (a symbolic or hard link counts;
+    by device and inode, so a loop of links is no error, just not the same file)."""
     try:
         return os.path.samefile(a, b)
     except OSError:
-        return a.resolve() == b.resolve()
+        return False
 
 
 def check_written(flag: str, written: Iterable[Path], inputs: Mapping[str, str | Path | None],
                   overwrite: bool, why: str) -> None:
     """Refuse, before any work, the files a command will write beside or into its
     output (``flag`` names that output in the message; ``why`` says why the file is
-    written): a DataError when one is a directory, one of the ``inputs`` (by what names
-    it; a link to an input counts; with ``overwrite`` too) or, without ``overwrite``,
-    an existing file."""
+    written): a DataError when one is a directory or anything else not a regular file
+    (a FIFO, a device, a loop of links; with ``overwrite`` too), one of the ``inputs``
+    (by what names it; a link to an input counts; with ``overwrite`` too) or, without
+    ``overwrite``, an existing file."""
     for path in written:
-        if path.is_dir():
+        try:
+            mode: int | None = path.stat().st_mode
+        except (FileNotFoundError, NotADirectoryError):
+            mode = None
+        except OSError as err:
+            raise DataError(f"{flag}: {path}, where {why}, cannot be used "
+                            f"({err.strerror or type(err).__name__})") from err
+        if mode is not None and stat.S_ISDIR(mode):
             raise DataError(f"{flag}: {path} is a directory, where {why}; remove it or "
                             "choose another folder")
+        if mode is not None and not stat.S_ISREG(mode):
+            raise DataError(f"{flag}: {path} is not a regular file, where {why}; it is not "
+                            "replaced: choose another folder")
         for name, given in inputs.items():
             if given is not None and _same_file(path, Path(given)):
                 raise DataError(f"{flag}: {path}, where {why}, is an input ({name} {given}); "
                                 "choose another folder")
-        if path.exists() and not overwrite:
+        if mode is not None and not overwrite:
             raise DataError(f"{flag}: {path} exists, where {why}; choose another folder or "
                             "add --overwrite to replace it")
 

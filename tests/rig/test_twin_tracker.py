@@ -218,7 +218,7 @@ def test_the_truth_files_beside_out_are_never_an_input_nor_replaced_unasked(
     assert not out.exists()
 
 
-@pytest.mark.parametrize("case", ["directory", "full-disk"])
+@pytest.mark.parametrize("case", ["directory", "fifo", "link-loop", "full-disk"])
 def test_track_writes_its_three_files_whole_or_not_at_all(
         tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch,
         case: str) -> None:
@@ -227,7 +227,8 @@ def test_track_writes_its_three_files_whole_or_not_at_all(
     written in place (a failure part-way left a new T.csv beside the previous truth, or
     a truncated file). The folder is refused before any work; a disk that fills while the
     truth is written is one line, exit 2, with the previous T.csv and truth files byte
-    for byte and no temporary left."""
+    for byte and no temporary left. A FIFO or a loop of links where a truth file goes is
+    refused too."""
     import sim.truth
 
     rig = _rig(tmp_path, "default")
@@ -237,6 +238,13 @@ def test_track_writes_its_three_files_whole_or_not_at_all(
     if case == "directory":
         (tmp_path / "true_robot.yaml").mkdir()
         words = ["true_robot.yaml", "is a directory"]
+    elif case == "fifo":           # never replaced by a regular file, --overwrite or not
+        os.mkfifo(tmp_path / "true_faces.yaml")
+        extra = ["--overwrite"]
+        words = ["true_faces.yaml", "not a regular file"]
+    elif case == "link-loop":      # Path.resolve raised RuntimeError on such a loop
+        os.symlink(tmp_path / "true_faces.yaml", tmp_path / "true_faces.yaml")
+        words = ["true_faces.yaml", "cannot be used"]
     else:
         for p in (out, tmp_path / "true_robot.yaml", tmp_path / "true_faces.yaml"):
             p.write_text("previous\n")
