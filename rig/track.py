@@ -15,6 +15,11 @@ orientation), base frame. :func:`calib.samples.load_poses` reads it back.
 from __future__ import annotations
 
 import argparse
+import os
+import shutil
+import stat
+import tempfile
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -31,7 +36,7 @@ from calib.robot import Robot, load_robot
 from calib.samples import POSE_COLUMNS, Samples, load_poses
 from drivers.registry import start_services
 from rig.config import RigConfig, load_rig
-from rig.output import check_out, write_csv
+from rig.output import check_out, output_folder, write_csv
 
 #: the tracker columns after the pose ones (mm; the quaternion is w, x, y, z)
 BALL_COLUMNS = ("x_mm", "y_mm", "z_mm")
@@ -54,16 +59,45 @@ class Tracked:
 def track(rig: RigConfig, sample_id: NDArray[np.str_], q: FloatArray, out: str | Path
           ) -> Tracked:
     """Measure the rig's twin at commanded angles ``q`` (N, 6) rad; write T.csv to
-    ``out`` and the twin's truth files beside it. A ConfigError for a rig without a
-    twin."""
+    ``out`` and the twin's truth files beside it, as one set (:func:`write_together`).
+    A ConfigError for a rig without a twin."""
     service = tracker(rig)
     ball, flange, quat = service.measure(np.asarray(q, dtype=float))
     result = Tracked(np.asarray(sample_id, dtype=str), np.asarray(q, dtype=float),
                      np.asarray(ball), np.asarray(flange), np.asarray(quat))
     out = Path(out)
-    save_tracked(result, out)      # makes the folder
-    service.write_truth(out.parent)
+
+    def write(stage: Path) -> None:
+        save_tracked(result, stage / out.name)
+        service.write_truth(stage)
+
+    write_together(out, out.parent, write, last=out.name)
     return result
+
+
+def write_together(out: str | Path, folder: str | Path, write: Callable[[Path], None], *,
+                   last: str | None = None) -> None:
+    """Write a set of files into ``folder`` as one: ``write(stage)`` writes them into a
+    temporary folder in ``folder`` (made here, with ``folder``), then each is renamed
+    into place (``last``, e.g. T.csv, last). A failure or a signal while writing leaves
+    every previous file whole and the stage removed; an OSError is one DataError naming
+    ``out`` (the ``--out`` given: T.csv, or the folder)."""
+    with output_folder(folder) as where:
+        try:
+            stage = Path(tempfile.mkdtemp(prefix=f".{Path(out).name}.", suffix=".part",
+                                          dir=where))
+        except OSError as err:
+            raise DataError(f"--out {out}: cannot write in {where} "
+                            f"({err.strerror or err})") from err
+        try:
+            write(stage)
+            for name in sorted((p.name for p in stage.iterdir()), key=lambda n: n == last):
+                os.replace(stage / name, where / name)
+        except OSError as err:
+            raise DataError(f"--out {out}: cannot write its files in {where} "
+                            f"({err.strerror or err})") from err
+        finally:
+            shutil.rmtree(stage, ignore_errors=True)
 
 
 def tracker(rig: RigConfig) -> Any:
@@ -95,6 +129,59 @@ def save_tracked(t: Tracked, path: str | Path) -> None:
 TRUTH_FILES = ("true_robot.yaml", "true_faces.yaml")
 
 
+def rig_inputs(rig_path: str | Path, rig: RigConfig) -> dict[str, Path]:
+    """The files a command reads through its rig, by what names them: ``--rig`` itself
+    and the files its keys name (``twin.robot``, ``twin.gauge``, ``twin.profile``,
+    ``robot.eds``; absolute, as :func:`rig.config.load_rig` found them)."""
+    named = {"--rig": Path(rig_path)}
+    for key in ("robot", "gauge", "profile"):
+        if rig.twin is not None and rig.twin.get(key):
+            named[f"--rig {rig_path} twin.{key}"] = Path(rig.twin[key])
+    if isinstance(rig.robot.get("eds"), str):
+        named[f"--rig {rig_path} robot.eds"] = Path(rig.robot["eds"])
+    return named
+
+
+def _same_file(a: Path, b: Path) -> bool:
+    """Whether ``a`` and ``b`` name one existing file (a symbolic or hard link counts;
+    by device and inode, so a loop of links is no error, just not the same file)."""
+    try:
+        return os.path.samefile(a, b)
+    except OSError:
+        return False
+
+
+def check_written(flag: str, written: Iterable[Path], inputs: Mapping[str, str | Path | None],
+                  overwrite: bool, why: str) -> None:
+    """Refuse, before any work, the files a command will write beside or into its
+    output (``flag`` names that output in the message; ``why`` says why the file is
+    written): a DataError when one is a directory or anything else not a regular file
+    (a FIFO, a device, a loop of links; with ``overwrite`` too), one of the ``inputs``
+    (by what names it; a link to an input counts; with ``overwrite`` too) or, without
+    ``overwrite``, an existing file."""
+    for path in written:
+        try:
+            mode: int | None = path.stat().st_mode
+        except (FileNotFoundError, NotADirectoryError):
+            mode = None
+        except OSError as err:
+            raise DataError(f"{flag}: {path}, where {why}, cannot be used "
+                            f"({err.strerror or type(err).__name__})") from err
+        if mode is not None and stat.S_ISDIR(mode):
+            raise DataError(f"{flag}: {path} is a directory, where {why}; remove it or "
+                            "choose another folder")
+        if mode is not None and not stat.S_ISREG(mode):
+            raise DataError(f"{flag}: {path} is not a regular file, where {why}; it is not "
+                            "replaced: choose another folder")
+        for name, given in inputs.items():
+            if given is not None and _same_file(path, Path(given)):
+                raise DataError(f"{flag}: {path}, where {why}, is an input ({name} {given}); "
+                                "choose another folder")
+        if mode is not None and not overwrite:
+            raise DataError(f"{flag}: {path} exists, where {why}; choose another folder or "
+                            "add --overwrite to replace it")
+
+
 def run_track(rig_path: str | Path, joints_path: str | Path, out: str | Path, *,
               overwrite: bool = False) -> Tracked:
     """``dialcal track``: the joints CSV ``sample_id,q1_deg..q6_deg`` (other columns
@@ -102,11 +189,16 @@ def run_track(rig_path: str | Path, joints_path: str | Path, out: str | Path, *,
     measured, written to ``out``. Bad input is a DataError / ConfigError naming the
     file, line and column; so is an ``--out`` that :func:`rig.output.check_out` refuses
     (a directory, an input, a truth file's name, an existing file without
-    ``overwrite``)."""
+    ``overwrite``) and truth files beside it that :func:`check_written` refuses (a
+    directory, an input -- the rig, a file the rig names, --joints --, an existing file
+    without ``overwrite``)."""
     rig = load_rig(rig_path)
     twin = _require_twin(rig)
-    check_out(out, {"--rig": rig_path, "--joints": joints_path}, overwrite, what="T.csv",
-              beside=TRUTH_FILES)
+    inputs: dict[str, str | Path | None] = {**rig_inputs(rig_path, rig),
+                                            "--joints": joints_path}
+    check_out(out, inputs, overwrite, what="T.csv", beside=TRUTH_FILES)
+    check_written(f"--out {out}", (Path(out).parent / name for name in TRUTH_FILES), inputs,
+                  overwrite, "track writes the twin's truth beside T.csv")
     nominal = load_robot(config_path(rig.path.parent, twin["robot"]))
     poses = load_poses(joints_path, nominal)
     return track(rig, poses.sample_id, poses.q, out)
@@ -155,5 +247,6 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
     tr.add_argument("--out", required=True,
                     help="T.csv to write (true_robot.yaml, true_faces.yaml beside it)")
     tr.add_argument("--overwrite", action="store_true",
-                    help="replace an existing T.csv (atomically)")
+                    help="replace an existing T.csv and the truth files beside it "
+                    "(as one set)")
     tr.set_defaults(func=cmd_track)

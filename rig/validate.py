@@ -28,7 +28,8 @@ On hardware (no tracker) a verification session stands in::
     dialcal validate --rig RIG.yaml --robot CAL.yaml --nominal NOM.yaml --out DIR \\
         --verify-samples S.csv --gauge G.yaml [--report report.json]
 
-S.csv holds touches of the gauge at poses not used in the fit (a samples CSV). Each
+S.csv holds touches of the gauge at poses not used in the fit (a samples CSV; a touch at
+the joints of one of the fit's training touches is refused, :func:`require_unseen`). Each
 touch's measured reading is compared with the reading the calibrated model predicts
 there: the reading at which its stylus ball, at the touch's joints, lies on the touched
 face as the fit placed it (the faces are in the fit's ``report.json``, default beside
@@ -45,6 +46,10 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import re
+import sys
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -54,14 +59,14 @@ import numpy as np
 from calib.clearance import fixture_boxes
 from calib.errors import ConfigError, DataError
 from calib.gauge import Gauge, load_gauge
-from calib.io import config_path, read_text
+from calib.io import config_path, read_text, sha256_file
 from calib.kinematics import N_KIN, FloatArray
 from calib.poses import AccuracyWorkspace
 from calib.problem import FACE_FIELDS, Problem
 from calib.report import to_json
 from calib.rerun_log import write_validation_rrd
-from calib.robot import Robot
-from calib.samples import POSE_COLUMNS, Samples, load_samples
+from calib.robot import Robot, load_robot
+from calib.samples import HELD_OUT, POSE_COLUMNS, Samples, load_samples, seeded_split
 from calib.validation import Cube, Program, judge, place_cube, validation_program
 from rig.calibrated import load_calibrated_pair
 from rig.compensate import RESULT_COLUMNS, result_cells, statuses
@@ -102,8 +107,10 @@ def _rig_gauge(rig: RigConfig, gauge_path: str | Path | None) -> Gauge:
 def validate_on_twin(rig: RigConfig, calibrated: Robot, nominal: Robot, gauge: Gauge,
                      out: str | Path, *, cycles: int = 30) -> dict[str, Any]:
     """The twin validation (see the module): program, tracker, figures; writes the
-    programs, validation.json and validation.md into ``out``; returns the figures."""
-    from rig.track import tracker
+    programs, validation.json, validation.md and validation.rrd into ``out`` as one set
+    (:func:`rig.track.write_together`: an interrupt leaves the previous files or none);
+    returns the figures."""
+    from rig.track import tracker, write_together
 
     boxes = fixture_boxes(gauge)
     acc = rig.accuracy
@@ -113,7 +120,10 @@ def validate_on_twin(rig: RigConfig, calibrated: Robot, nominal: Robot, gauge: G
     service = tracker(rig)      # the ConfigError for a rig without a twin comes first
     with output_folder(out) as out:   # an --out that cannot exist: refused before tracking
         ball, _, _ = service.measure(np.vstack([program.q_nominal, program.compensation.q]))
-        return _write_twin(program, cube, cycles, acc, ball, gauge, out)
+        result: dict[str, Any] = {}
+        write_together(out, out, lambda stage: result.update(
+            _write_twin(program, cube, cycles, acc, ball, gauge, stage)))
+        return result
 
 
 def _write_twin(program: Program, cube: Cube, cycles: int, acc: AccuracyWorkspace,
@@ -213,14 +223,16 @@ class Verification:
 
 
 def load_fit(report_path: str | Path, calibrated: Robot, robot_path: str | Path
-             ) -> dict[str, Any]:
-    """The chosen method's entry of a fit's report.json, checked to be the fit that wrote
-    ``calibrated`` (the samples' hash of its calibration block)."""
+             ) -> tuple[dict[str, Any], dict[str, Any]]:
+    """The chosen method's entry of a fit's report.json and the report's ``inputs``,
+    checked to be the fit that wrote ``calibrated`` (the samples' hash of its
+    calibration block)."""
     try:
         report = json.loads(read_text(Path(report_path), "report"))
         method = report["result"]["method"]
         entry = report["methods"][method]
-        sha = report["inputs"]["samples"]["sha256"]
+        inputs = report["inputs"]
+        sha = inputs["samples"]["sha256"]
     except json.JSONDecodeError as err:
         raise DataError(f"{report_path}: not JSON ({err.msg}, line {err.lineno})") from err
     except (KeyError, TypeError) as err:
@@ -229,21 +241,78 @@ def load_fit(report_path: str | Path, calibrated: Robot, robot_path: str | Path
     if cal.get("samples_sha256") != sha:
         raise DataError(f"{report_path}: is the report of another fit than {robot_path} "
                         "(calibration: samples_sha256 differs); give its own --report")
-    return dict(entry)
+    return dict(entry), dict(inputs)
 
 
-def require_unseen(samples_path: str | Path, calibrated: Robot, robot_path: str | Path
-                   ) -> None:
-    """Refuse as verification touches the fit's own samples file (its sha256 is the
-    calibration block's ``samples_sha256``): a DataError naming it."""
-    from calib.io import sha256_file
+#: two touches at joints this close (deg, every joint) are one pose: the samples CSV
+#: holds 9 decimals, and a re-touch of a pose the fit saw is no test of the model there
+SAME_POSE_DEG = 1e-6
 
-    path = Path(samples_path)
-    if path.is_file() and sha256_file(path) == (calibrated.calibration or {}).get(
-            "samples_sha256"):
-        raise DataError(f"--verify-samples {samples_path}: is the samples file used in the "
-                        f"fit of {robot_path} (its sha256 is the calibration's "
-                        "samples_sha256); a verification needs touches not used in the fit")
+
+def fit_samples_file(samples_path: str | Path, inputs: dict[str, Any],
+                     report_path: str | Path) -> tuple[Path | None, str]:
+    """The fit's samples file, the one whose sha256 the report's ``inputs`` hold: the
+    verification file itself, the path the report names, or a file of that name beside
+    the report; else None and why not (for the warning)."""
+    sha = str(inputs["samples"]["sha256"])
+    named = Path(str(inputs["samples"].get("path", "samples.csv")))
+    seen: list[Path] = []
+    for cand in (Path(samples_path), named, Path(report_path).parent / named.name):
+        if cand.is_file():
+            if sha256_file(cand) == sha:
+                return cand, ""
+            seen.append(cand)
+    if seen and any(c.resolve() != Path(samples_path).resolve() for c in seen):
+        return None, f"{named} has changed since the fit (sha256 differs)"
+    return None, f"{named} is not there"
+
+
+def training_rows(fit: Samples, inputs: dict[str, Any]) -> np.ndarray:
+    """(N,) bool: the rows of the fit's samples ``fit`` it was fitted to: its split
+    column's ``train`` rows, else the seeded split the report's ``inputs.split`` names
+    (``seeded (seed S)``, as ``dialcal calibrate`` draws it); every row when neither
+    says (a row of the file is the fit's data until shown otherwise)."""
+    if fit.split is not None:
+        return np.asarray(fit.split == "train")
+    found = re.match(r"seeded \(seed (\d+)\)", str(inputs.get("split", "")))
+    if found is None:
+        return np.ones(len(fit), dtype=bool)
+    return np.asarray(seeded_split(len(fit), HELD_OUT, int(found.group(1))) == "train")
+
+
+def require_unseen(samples: Samples, samples_path: str | Path, robot_path: str | Path,
+                   inputs: dict[str, Any], report_path: str | Path) -> None:
+    """Refuse as verification touches any the fit was fitted to: a touch at the joints
+    (within :data:`SAME_POSE_DEG` on every joint) of a training touch of the fit's
+    samples file (:func:`fit_samples_file`, :func:`training_rows`), whatever the file's
+    bytes (its line ends, blank lines, a subset of its rows, renamed ids): a DataError
+    naming the file and the overlapping sample_ids. Without the fit's file only the
+    whole file's sha256 can be compared: one warning line on stderr says so."""
+    from scipy.spatial import cKDTree
+
+    fit_path, why = fit_samples_file(samples_path, inputs, report_path)
+    if fit_path is None:
+        print(f"dialcal: warning: --verify-samples {samples_path}: its touches were not "
+              f"compared with the fit's ({why}; --report {report_path} names it): only "
+              "the whole file's sha256 was", file=sys.stderr)
+        return
+    fit = load_samples(fit_path)
+    train = training_rows(fit, inputs)
+    if not np.any(train):
+        return
+    tree = cKDTree(np.degrees(fit.q[train]))
+    dist, idx = tree.query(np.degrees(samples.q), p=np.inf,
+                           distance_upper_bound=SAME_POSE_DEG)
+    hit = np.flatnonzero(np.isfinite(dist))
+    if hit.size:
+        ids = fit.sample_id[train]
+        pairs = [str(samples.sample_id[k]) if samples.sample_id[k] == ids[idx[k]]
+                 else f"{samples.sample_id[k]} (= {ids[idx[k]]})" for k in hit[:5]]
+        more = f" and {hit.size - 5} more" if hit.size > 5 else ""
+        raise DataError(f"--verify-samples {samples_path}: {hit.size} of {len(samples)} "
+                        f"touches are used in the fit of {robot_path} (at the joints of "
+                        f"training touches of {fit_path}): {', '.join(pairs)}{more}; a "
+                        "verification needs touches not used in the fit")
 
 
 def face_vector(problem: Problem, entry: dict[str, Any], report_path: str | Path
@@ -315,14 +384,36 @@ def verification_result(v: Verification) -> dict[str, Any]:
     }
 
 
-def keep_results(out: Path, names: tuple[str, ...], overwrite: bool) -> None:
-    """Refuse, without ``overwrite``, an --out folder that already holds one of the files
-    ``names`` the run would write (a main job's folder holds the twin's validation): a
-    DataError naming it, before any work."""
-    for name in names:
-        if (out / name).exists() and not overwrite:
-            raise DataError(f"--out {out}: {out / name} exists; choose another folder or "
-                            "add --overwrite to replace it")
+def keep_results(out: Path, names: tuple[str, ...], overwrite: bool,
+                 inputs: Mapping[str, str | Path | None]) -> None:
+    """Refuse, before any work, the files ``names`` the run would write into its --out
+    folder (:func:`rig.track.check_written`): a DataError naming the file when it is a
+    directory, one of the ``inputs`` (by flag; a link counts; with ``overwrite`` too:
+    ``--overwrite --verify-samples DIR/verification.csv`` wrote the result over its own
+    touches), or, without ``overwrite``, an existing file (a main job's folder holds the
+    twin's validation)."""
+    from rig.track import check_written
+
+    check_written(f"--out {out}", (out / name for name in names), inputs, overwrite,
+                  "validate writes its results")
+
+
+def require_nominal(nominal: Robot, nominal_path: str | Path, robot_path: str | Path
+                    ) -> None:
+    """Refuse a ``--nominal`` that holds a ``calibration:`` block, ``--robot`` itself (a
+    link counts) or another calibration: the program would be made on a calibrated
+    model and compensated for it again, a comparison of a model with itself (AP x -> x).
+    A ConfigError naming --nominal, before any work."""
+    if nominal.calibration is None:
+        return
+    try:
+        same = os.path.samefile(nominal_path, robot_path)
+    except OSError:
+        same = False
+    what = "is the same file as --robot" if same else "has a calibration: block"
+    raise ConfigError(f"--nominal {nominal_path}: {what}, so not a nominal model; give the "
+                      "robot YAML the fit started from (its calibration: block's "
+                      "nominal_robot_sha256 names it)")
 
 
 def run_validate(args: argparse.Namespace) -> int:
@@ -330,10 +421,18 @@ def run_validate(args: argparse.Namespace) -> int:
     from rig.cli import console
 
     rig = load_rig(args.rig)
+    if load_robot(args.robot).calibration is not None:    # else: the swapped-files hint
+        require_nominal(load_robot(args.nominal), args.nominal, args.robot)
     calibrated, nominal = load_calibrated_pair(args.robot, args.nominal, "validate")
     out = Path(args.out)
+    report_path = args.report or Path(args.robot).parent / "report.json"
+    from rig.track import rig_inputs, write_together
+
+    inputs = {**rig_inputs(args.rig, rig), "--robot": args.robot, "--nominal": args.nominal,
+              "--gauge": args.gauge, "--verify-samples": args.verify_samples,
+              "--report": report_path if args.verify_samples is not None else None}
     keep_results(out, VERIFICATION_FILES if args.verify_samples is not None else TWIN_FILES,
-                 args.overwrite)
+                 args.overwrite, inputs)
     if args.verify_samples is None:
         if rig.twin is None:
             raise ConfigError(f"{args.rig}: twin: missing: a rig without a twin has no "
@@ -349,22 +448,24 @@ def run_validate(args: argparse.Namespace) -> int:
     if args.gauge is None:
         raise ConfigError("--verify-samples needs --gauge G.yaml (the gauge of the fit)")
     gauge = load_gauge(args.gauge)
-    report_path = args.report or Path(args.robot).parent / "report.json"
-    entry = load_fit(report_path, calibrated, args.robot)
-    require_unseen(args.verify_samples, calibrated, args.robot)
+    entry, inputs = load_fit(report_path, calibrated, args.robot)
     samples = load_samples(args.verify_samples, nominal, gauge)
-    with output_folder(out):
-        v = verify(calibrated, gauge, samples, entry, report_path)
-        result = verification_result(v)
-        save_verification(v, out / "verification.csv")
-    write_out(out / "validation.json", to_json(result))
-    write_out(out / "validation.md", "\n".join([
-        "# Verification session", "",
-        f"{result['n_pass']} of {result['n']} touches within tolerance "
-        f"({result['tolerance']}, {result['tolerance_mm']['min']:.4f}.."
-        f"{result['tolerance_mm']['max']:.4f} mm); measured - predicted reading: "
-        f"{result['rms_error_mm']:.4f} mm RMS, {result['max_abs_error_mm']:.4f} mm max.",
-        "", f"Failed: {', '.join(result['failed']) or 'none'}.", ""]))
+    require_unseen(samples, args.verify_samples, args.robot, inputs, report_path)
+    v = verify(calibrated, gauge, samples, entry, report_path)
+    result = verification_result(v)
+
+    def write(stage: Path) -> None:
+        save_verification(v, stage / "verification.csv")
+        write_out(stage / "validation.json", to_json(result))
+        write_out(stage / "validation.md", "\n".join([
+            "# Verification session", "",
+            f"{result['n_pass']} of {result['n']} touches within tolerance "
+            f"({result['tolerance']}, {result['tolerance_mm']['min']:.4f}.."
+            f"{result['tolerance_mm']['max']:.4f} mm); measured - predicted reading: "
+            f"{result['rms_error_mm']:.4f} mm RMS, {result['max_abs_error_mm']:.4f} mm max.",
+            "", f"Failed: {', '.join(result['failed']) or 'none'}.", ""]))
+
+    write_together(out, out, write)     # the three files, or none (an interrupt)
     console.print(f"verification: {result['n_pass']} of {result['n']} touches pass; "
                   f"reading error {result['rms_error_mm']:.4f} mm RMS, "
                   f"{result['max_abs_error_mm']:.4f} mm max; {out / 'verification.csv'}",
@@ -372,9 +473,28 @@ def run_validate(args: argparse.Namespace) -> int:
     return 0 if result["passed"] else 1
 
 
+#: --cycles: ISO 9283 repeatability needs 2 cycles at least (the standard's 30 is the
+#: default); 1000 (5000 cube rows, each compensated and tracked) bounds the work and the
+#: memory a typing slip can ask for (1e9 cycles was 5e9 rows of program)
+CYCLES_RANGE = (2, 1000)
+
+
+def cycles_count(text: str) -> int:
+    """argparse type of --cycles: a whole number in :data:`CYCLES_RANGE`."""
+    lo, hi = CYCLES_RANGE
+    expected = f"a whole number of ISO 9283 cycles in [{lo}, {hi}]"
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected {expected}, got {text!r}") from None
+    if not lo <= value <= hi:
+        raise argparse.ArgumentTypeError(f"expected {expected}, got {text}")
+    return value
+
+
 def add_parser(sub: Any) -> None:
     """Register ``dialcal validate``."""
-    from rig.cli import count, out_dir
+    from rig.cli import out_dir
 
     v = sub.add_parser("validate", help="validate a calibration: ISO 9283 and workspace "
                        "accuracy on the twin, or a verification session on hardware")
@@ -382,8 +502,9 @@ def add_parser(sub: Any) -> None:
     v.add_argument("--robot", required=True, help="calibrated robot YAML (robot_calibrated.yaml)")
     v.add_argument("--nominal", required=True, help="nominal robot YAML the program is made on")
     v.add_argument("--out", required=True, type=out_dir, help="output folder")
-    v.add_argument("--cycles", type=count, default=30,
-                   help="ISO 9283 cube cycles (default 30, the standard's)")
+    v.add_argument("--cycles", type=cycles_count, default=30,
+                   help=f"ISO 9283 cube cycles, {CYCLES_RANGE[0]} to {CYCLES_RANGE[1]} "
+                   "(default 30, the standard's)")
     v.add_argument("--gauge", help="gauge YAML (default: the twin's; required with "
                    "--verify-samples)")
     v.add_argument("--verify-samples", metavar="S.csv",

@@ -39,6 +39,7 @@ from __future__ import annotations
 import csv
 import importlib.util
 import json
+import shutil
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -174,7 +175,9 @@ def test_validate_on_the_geometric_only_twin(geometric: Path, tmp_path: Path) ->
 
 
 def _tracked(rig: Path, program: Path, out: Path) -> np.ndarray:
-    """The twin tracker's stylus centres (N, 3) m at a program CSV (``dialcal track``)."""
+    """The twin tracker's stylus centres (N, 3) m at a program CSV (``dialcal track``;
+    ``out`` in a folder of its own: the truth files written beside it are not replaced
+    unasked)."""
     assert dialcal(["track", "--rig", str(rig), "--joints", str(program), "--out",
                     str(out)]) == 0
     t = load_poses(out, values=TRACK_COLUMNS, what="tracker")
@@ -206,10 +209,10 @@ def test_validation_rrd_holds_the_error_field_to_the_physical_truth(
     ws = slice(n_cube, None)
     intent = predict(nominal, nom.q[ws]).ball
     tracked = {"before": _tracked(geometric / "rig.yaml",
-                                  out / "validation_program_nominal.csv", tmp_path / "Tb.csv"),
+                                  out / "validation_program_nominal.csv", tmp_path / "b" / "T.csv"),
                "after": _tracked(geometric / "rig.yaml",
                                  out / "validation_program_compensated.csv",
-                                 tmp_path / "Ta.csv")}
+                                 tmp_path / "a" / "T.csv")}
     ents = rrd_entities(rrd)
     for cond, ball in tracked.items():
         e = ents[f"/error_field/{cond}/truth"]
@@ -391,11 +394,6 @@ def test_bad_input_is_one_line_and_exit_2(geometric: Path, tmp_path: Path,
                               str(NOMINAL), "--out", str(bad)], str(bad),
                      "cannot make this folder")
     monkeypatch.undo()
-    # a validation the program refuses (too few cycles) leaves no --out folder behind
-    _one_line_exit_2(capsys, ["validate", "--rig", rig, "--robot", cal, "--nominal",
-                              str(NOMINAL), "--out", str(tmp_path / "new" / "o"),
-                              "--cycles", "1"], "cycles")
-    assert not (tmp_path / "new" / "o").exists()
     assert not (tmp_path / "o" / "validation.json").exists()
 
 
@@ -505,3 +503,162 @@ def test_a_calibration_of_another_robot_is_refused_before_any_work(
                               str(other), "--nominal", str(NOMINAL), "--out",
                               str(tmp_path / "o")], str(other), "'other_arm'")
     assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("given", ["1", "0", "1001", "1e9", "x"])
+def test_cycles_outside_2_to_1000_is_refused_by_the_parser_naming_it(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], given: str) -> None:
+    """Hostile-test defect D10: --cycles 1e9 was taken (30 million rows of program, the
+    memory exhausted) and --cycles 1 was refused by the library in words not naming
+    --cycles. Both are argparse's one line naming --cycles and its range, exit 2, before
+    any file is read (the paths here do not exist) and no --out folder made."""
+    out = tmp_path / "new" / "o"
+    with pytest.raises(SystemExit) as exc:
+        dialcal(["validate", "--rig", str(tmp_path / "r.yaml"), "--robot",
+                 str(tmp_path / "c.yaml"), "--nominal", str(NOMINAL), "--out", str(out),
+                 "--cycles", given])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "argument --cycles" in err[0] and "[2, 1000]" in err[0], err
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("case", ["verify-samples", "report"])
+def test_an_input_that_validate_would_write_over_is_refused_with_overwrite_too(
+        geometric: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], case: str
+        ) -> None:
+    """Hostile-test defect D3: ``validate --overwrite`` with --verify-samples being
+    verification.csv in --out (or --report being its validation.json) wrote the result
+    over its own input. An input among the files the run writes into --out is one line
+    naming the flag, exit 2, with --overwrite too; the input keeps its bytes."""
+    hw = str(ROOT / "configs" / "rigs" / "hardware_example.yaml")
+    out = tmp_path / "run"
+    out.mkdir()
+    s = _held_out(geometric, out / "verification.csv")
+    report = geometric / "cal" / "report.json"
+    extra: list[str] = []
+    if case == "report":
+        s = _held_out(geometric, tmp_path / "S.csv")
+        report = Path(shutil.copy(report, out / "validation.json"))
+        extra = ["--report", str(report)]
+    kept = {p: p.read_bytes() for p in (s, report)}
+    _one_line_exit_2(capsys, ["validate", "--rig", hw, "--robot",
+                              str(geometric / "cal" / "robot_calibrated.yaml"), "--nominal",
+                              str(NOMINAL), "--out", str(out), "--gauge", str(GAUGE),
+                              "--verify-samples", str(s), *extra, "--overwrite"],
+                     f"--{case}", "is an input")
+    assert {p: p.read_bytes() for p in kept} == kept
+
+
+def _fit_rows(d: Path, out: Path, edit: str) -> Path:
+    """The fit's own samples file, changed by bytes only (``blank``: an extra blank line;
+    ``line-ends``: LF for CRLF) or cut to a few of its training rows (``subset``; the
+    split column dropped, one row's id renamed: the joints are the touch)."""
+    text = (d / "samples.csv").read_text()
+    if edit == "blank":
+        out.write_text(text + "\n")
+    elif edit == "line-ends":     # the other line ends than the file's (csv writes CRLF)
+        data = (d / "samples.csv").read_bytes()
+        out.write_bytes(data.replace(b"\r\n", b"\n") if b"\r\n" in data
+                        else data.replace(b"\n", b"\r\n"))
+    else:
+        with (d / "samples.csv").open() as f:
+            rows = [r for r in csv.DictReader(f)]
+        train = [r for r in rows if r["split"] == "train"][:3]
+        train[0]["sample_id"] = "renamed"
+        test = [r for r in rows if r["split"] == "test"][:2]
+        with out.open("w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=[k for k in rows[0] if k != "split"],
+                               extrasaction="ignore")
+            w.writeheader()
+            w.writerows([*test, *train])
+    return out
+
+
+@pytest.mark.parametrize("edit", ["blank", "line-ends", "subset"])
+def test_the_fits_own_touches_are_no_verification_whatever_the_bytes(
+        geometric: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], edit: str
+        ) -> None:
+    """Hostile-test defect D5: the fit's samples file with an extra blank line, other line
+    ends, or a subset of its rows passed as a 'verification' (the check compared the
+    whole file's sha256). The touches are compared with the fit's training touches (the
+    report's inputs name the samples file; its hash is checked): one line naming the
+    overlap, exit 2, no --out."""
+    hw = str(ROOT / "configs" / "rigs" / "hardware_example.yaml")
+    s = _fit_rows(geometric, tmp_path / "S.csv", edit)
+    with (geometric / "samples.csv").open() as f:
+        first = next(r["sample_id"] for r in csv.DictReader(f) if r["split"] == "train")
+    _one_line_exit_2(capsys, ["validate", "--rig", hw, "--robot",
+                              str(geometric / "cal" / "robot_calibrated.yaml"), "--nominal",
+                              str(NOMINAL), "--out", str(tmp_path / "o"), "--gauge",
+                              str(GAUGE), "--verify-samples", str(s)],
+                     str(s), "used in the fit", "renamed" if edit == "subset" else first)
+    assert not (tmp_path / "o").exists()
+
+
+def test_without_the_fits_samples_file_the_check_says_what_it_could_not_do(
+        geometric: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """D5, the limit: a report whose samples file is gone (moved to another machine)
+    allows only the whole-file hash: held-out touches pass, with one warning line on
+    stderr naming the file the touches could not be compared with."""
+    hw = str(ROOT / "configs" / "rigs" / "hardware_example.yaml")
+    cal = tmp_path / "cal"
+    shutil.copytree(geometric / "cal", cal)
+    rep = json.loads((cal / "report.json").read_text())
+    rep["inputs"]["samples"]["path"] = str(tmp_path / "gone" / "samples.csv")
+    (cal / "report.json").write_text(json.dumps(rep))
+    s = _held_out(geometric, tmp_path / "S.csv")
+    assert dialcal(["validate", "--rig", hw, "--robot", str(cal / "robot_calibrated.yaml"),
+                    "--nominal", str(NOMINAL), "--out", str(tmp_path / "o"), "--gauge",
+                    str(GAUGE), "--verify-samples", str(s)]) == 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "gone" in err[0] and "not compared" in err[0], err
+
+
+@pytest.mark.parametrize("case", ["same-file", "calibrated-copy"])
+def test_a_calibrated_nominal_is_refused(geometric: Path, tmp_path: Path,
+                                        capsys: pytest.CaptureFixture[str], case: str
+                                        ) -> None:
+    """Hostile-test defect D15: --nominal being --robot (or another calibrated file)
+    reported AP x -> x, a comparison of the calibration with itself. One line naming
+    --nominal, exit 2, before any work."""
+    hw = str(ROOT / "configs" / "rigs" / "hardware_example.yaml")
+    cal = geometric / "cal" / "robot_calibrated.yaml"
+    nominal = cal if case == "same-file" else Path(shutil.copy(cal, tmp_path / "nominal.yaml"))
+    s = _held_out(geometric, tmp_path / "S.csv")
+    _one_line_exit_2(capsys, ["validate", "--rig", hw, "--robot", str(cal), "--nominal",
+                              str(nominal), "--out", str(tmp_path / "o"), "--gauge",
+                              str(GAUGE), "--verify-samples", str(s)],
+                     f"--nominal {nominal}", "calibration" if case != "same-file"
+                     else "same file")
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("case", ["new", "overwrite"])
+def test_an_interrupted_twin_validation_leaves_the_old_set_or_none(
+        geometric: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str],
+        monkeypatch: pytest.MonkeyPatch, case: str) -> None:
+    """Hostile-test defect D4: Ctrl-C while validation.rrd was written left
+    validation.json, .md and the program CSVs of the new run without the .rrd (with
+    --overwrite: beside the previous run's .rrd, a mix of two runs). The set is written
+    into a stage folder and moved at the end: an interrupt leaves the previous files
+    byte for byte (or none), and no stage."""
+    import rig.validate
+
+    out = tmp_path / "v"
+    out.mkdir()
+    extra: list[str] = []
+    if case == "overwrite":
+        for name in rig.validate.TWIN_FILES:
+            (out / name).write_text(f"previous {name}\n")
+        extra = ["--overwrite"]
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+
+    def interrupted(path: Path, *args: Any, **kwargs: Any) -> None:
+        Path(path).write_bytes(b"half an rrd")
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(rig.validate, "write_validation_rrd", interrupted)
+    assert _validate(geometric / "rig.yaml", geometric / "cal", out, *extra) == 130
+    assert "interrupted" in capsys.readouterr().err
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
