@@ -236,7 +236,9 @@ def load_fit(report_path: str | Path, calibrated: Robot, robot_path: str | Path
     except json.JSONDecodeError as err:
         raise DataError(f"{report_path}: not JSON ({err.msg}, line {err.lineno})") from err
     except (KeyError, TypeError) as err:
-        raise DataError(f"{report_path}: not a dialcal report.json (missing {err})") from err
+        what = (f"expected a JSON object, got {type(report).__name__}"
+                if not isinstance(report, dict) else f"missing {err}")
+        raise DataError(f"{report_path}: not a dialcal report.json ({what})") from err
     cal = calibrated.calibration or {}
     if cal.get("samples_sha256") != sha:
         raise DataError(f"{report_path}: is the report of another fit than {robot_path} "
@@ -346,15 +348,35 @@ def verify(calibrated: Robot, gauge: Gauge, samples: Samples, entry: dict[str, A
     bumped = Samples(samples.sample_id, samples.face, samples.q, samples.reading + step)
     slope = (problem.with_samples(bumped).residuals(x) - r0) / step
     predicted = samples.reading - r0 / slope
-    pred = entry.get("predicted_error", {}).get("test_touches", {}).get("aligned_rms_mm")
-    noise = entry.get("noise_estimated_mm") or entry.get("noise_assumed_mm")
-    if pred is None or noise is None:
-        raise DataError(f"{report_path}: no predicted_error.test_touches or noise for the "
-                        "tolerance")
+    pred = _tolerance_term(entry, report_path, ("predicted_error", "test_touches",
+                                                "aligned_rms_mm"))
+    noise = (_tolerance_term(entry, report_path, ("noise_estimated_mm",), missing_ok=True)
+             or _tolerance_term(entry, report_path, ("noise_assumed_mm",)))
     sigma = float(np.hypot(pred, noise))
     return Verification(samples=samples, predicted=predicted * 1e3,
                         error=(samples.reading - predicted) * 1e3,
                         tolerance=TOLERANCE_SIGMAS * sigma / np.abs(slope))
+
+
+def _tolerance_term(entry: dict[str, Any], report_path: str | Path, keys: tuple[str, ...],
+                    missing_ok: bool = False) -> float:
+    """A figure (mm) of the report's method entry the tolerance is made of: a finite
+    number >= 0, else a DataError naming the report and the key (0.0 when missing and
+    ``missing_ok``)."""
+    value: Any = entry
+    for key in keys:
+        value = value.get(key) if isinstance(value, dict) else None
+    where = ".".join(keys)
+    if value is None:
+        if missing_ok:
+            return 0.0
+        raise DataError(f"{report_path}: methods.<method>.{where} missing: the tolerance "
+                        "is made of it (a report.json of dialcal calibrate or compare)")
+    if isinstance(value, bool) or not isinstance(value, (int, float)) \
+            or not np.isfinite(value) or value < 0:
+        raise DataError(f"{report_path}: methods.<method>.{where}: expected a length in mm "
+                        f"(a finite number >= 0), got {value!r}")
+    return float(value)
 
 
 def save_verification(v: Verification, path: str | Path) -> None:

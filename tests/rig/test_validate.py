@@ -662,3 +662,44 @@ def test_an_interrupted_twin_validation_leaves_the_old_set_or_none(
     assert _validate(geometric / "rig.yaml", geometric / "cal", out, *extra) == 130
     assert "interrupted" in capsys.readouterr().err
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+
+
+@pytest.mark.parametrize(("edit", "words"), [
+    (lambda e: e.update(noise_estimated_mm="abc"), ("noise_estimated_mm", "'abc'")),
+    (lambda e: e.update(noise_estimated_mm=float("nan")), ("noise_estimated_mm", "nan")),
+    (lambda e: e["predicted_error"]["test_touches"].update(aligned_rms_mm=-1.0),
+     ("predicted_error.test_touches.aligned_rms_mm", "-1.0")),
+    (lambda e: e.pop("predicted_error"), ("predicted_error.test_touches", "missing")),
+], ids=["text", "nan", "negative", "missing"])
+def test_a_report_with_a_bad_tolerance_figure_is_one_line(
+        geometric: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], edit: Any,
+        words: tuple[str, ...]) -> None:
+    """The verification's tolerance is made of the report's predicted error and noise:
+    a figure there that is text, NaN, negative or missing is bad input naming the key,
+    exit 2, no folder (it was a TypeError traceback from np.hypot, or exit 1 with every
+    touch failing a NaN tolerance)."""
+    rep = json.loads((geometric / "cal" / "report.json").read_text())
+    edit(rep["methods"][rep["result"]["method"]])
+    bad = tmp_path / "report.json"
+    bad.write_text(json.dumps(rep))
+    hw = str(ROOT / "configs" / "rigs" / "hardware_example.yaml")
+    _one_line_exit_2(capsys, ["validate", "--rig", hw, "--robot",
+                              str(geometric / "cal" / "robot_calibrated.yaml"), "--nominal",
+                              str(NOMINAL), "--out", str(tmp_path / "o"), "--gauge",
+                              str(GAUGE), "--verify-samples",
+                              str(_held_out(geometric, tmp_path / "S.csv")),
+                              "--report", str(bad)], str(bad), *words)
+    assert not (tmp_path / "o").exists()
+
+
+def test_a_report_that_is_no_json_object_says_so(geometric: Path, tmp_path: Path,
+                                                 capsys: pytest.CaptureFixture[str]) -> None:
+    bad = tmp_path / "report.json"
+    bad.write_text("[1, 2]")
+    hw = str(ROOT / "configs" / "rigs" / "hardware_example.yaml")
+    _one_line_exit_2(capsys, ["validate", "--rig", hw, "--robot",
+                              str(geometric / "cal" / "robot_calibrated.yaml"), "--nominal",
+                              str(NOMINAL), "--out", str(tmp_path / "o"), "--gauge",
+                              str(GAUGE), "--verify-samples",
+                              str(_held_out(geometric, tmp_path / "S.csv")),
+                              "--report", str(bad)], "expected a JSON object, got list")
