@@ -664,6 +664,15 @@ def test_an_interrupted_twin_validation_leaves_the_old_set_or_none(
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before
 
 
+def _verify_argv(geometric: Path, tmp_path: Path, report: Path) -> list[str]:
+    """A hardware verification of the held-out touches against ``report``."""
+    return ["validate", "--rig", str(ROOT / "configs" / "rigs" / "hardware_example.yaml"),
+            "--robot", str(geometric / "cal" / "robot_calibrated.yaml"), "--nominal",
+            str(NOMINAL), "--out", str(tmp_path / "o"), "--gauge", str(GAUGE),
+            "--verify-samples", str(_held_out(geometric, tmp_path / "S.csv")),
+            "--report", str(report)]
+
+
 @pytest.mark.parametrize(("edit", "words"), [
     (lambda e: e.update(noise_estimated_mm="abc"), ("noise_estimated_mm", "'abc'")),
     (lambda e: e.update(noise_estimated_mm=float("nan")), ("noise_estimated_mm", "nan")),
@@ -682,13 +691,7 @@ def test_a_report_with_a_bad_tolerance_figure_is_one_line(
     edit(rep["methods"][rep["result"]["method"]])
     bad = tmp_path / "report.json"
     bad.write_text(json.dumps(rep))
-    hw = str(ROOT / "configs" / "rigs" / "hardware_example.yaml")
-    _one_line_exit_2(capsys, ["validate", "--rig", hw, "--robot",
-                              str(geometric / "cal" / "robot_calibrated.yaml"), "--nominal",
-                              str(NOMINAL), "--out", str(tmp_path / "o"), "--gauge",
-                              str(GAUGE), "--verify-samples",
-                              str(_held_out(geometric, tmp_path / "S.csv")),
-                              "--report", str(bad)], str(bad), *words)
+    _one_line_exit_2(capsys, _verify_argv(geometric, tmp_path, bad), str(bad), *words)
     assert not (tmp_path / "o").exists()
 
 
@@ -696,10 +699,5 @@ def test_a_report_that_is_no_json_object_says_so(geometric: Path, tmp_path: Path
                                                  capsys: pytest.CaptureFixture[str]) -> None:
     bad = tmp_path / "report.json"
     bad.write_text("[1, 2]")
-    hw = str(ROOT / "configs" / "rigs" / "hardware_example.yaml")
-    _one_line_exit_2(capsys, ["validate", "--rig", hw, "--robot",
-                              str(geometric / "cal" / "robot_calibrated.yaml"), "--nominal",
-                              str(NOMINAL), "--out", str(tmp_path / "o"), "--gauge",
-                              str(GAUGE), "--verify-samples",
-                              str(_held_out(geometric, tmp_path / "S.csv")),
-                              "--report", str(bad)], "expected a JSON object, got list")
+    _one_line_exit_2(capsys, _verify_argv(geometric, tmp_path, bad),
+                     "expected a JSON object, got list")
