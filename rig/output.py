@@ -140,14 +140,32 @@ def output_folder(out: str | Path) -> Iterator[Path]:
     the folder was made here and is still empty, it is removed again, so a refused
     command leaves nothing behind."""
     path = Path(out)
-    made = not path.exists()
+    made = _missing(path)
     make_folder(path)
     try:
         yield path
     except BaseException:
-        if made and path.is_dir() and not any(path.iterdir()):
-            path.rmdir()
+        _remove_empty(made)
         raise
+
+
+def _missing(path: Path) -> list[Path]:
+    """The folders of ``path`` (itself included) that do not exist yet, deepest first."""
+    out: list[Path] = []
+    while not path.exists() and path != path.parent:
+        out.append(path)
+        path = path.parent
+    return out
+
+
+def _remove_empty(folders: list[Path]) -> None:
+    """Remove ``folders`` (deepest first) that are there and empty: what a refused
+    command made and did not use."""
+    for folder in folders:
+        try:
+            folder.rmdir()
+        except OSError:
+            break    # not empty (or gone): the ones above it are not empty either
 
 
 @contextmanager
@@ -161,12 +179,17 @@ def _writing(path: str | Path) -> Iterator[Path]:
     kind = _not_regular(_stat(path, "--out", path))
     if kind is not None:
         raise DataError(f"--out {path}: is {kind}, not a regular file; it is not replaced")
+    made = _missing(path.parent)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         with replacing(path) as tmp:
             yield tmp
     except OSError as err:
+        _remove_empty(made)
         raise DataError(f"--out {path}: cannot write it ({err.strerror or err})") from err
+    except BaseException:
+        _remove_empty(made)
+        raise
 
 
 def write_out(path: str | Path, text: str) -> None:

@@ -22,7 +22,7 @@ import errno
 import json
 import os
 import stat
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -342,3 +342,27 @@ def test_track_is_registered_by_its_own_module_with_the_same_help(
         assert line in text, (line, text)
     args = build_parser().parse_args(["track", "--rig", "r", "--joints", "j", "--out", "o"])
     assert args.func is rig.track.cmd_track
+
+
+def test_a_refused_write_leaves_no_new_empty_folders(tmp_path: Path) -> None:
+    """The folders a writer or an output folder made for a run that then failed are
+    removed again (deepest first, only while empty): a refused command leaves nothing
+    behind (a hostile test: `validate --out new/a/b` refused left `new/a`)."""
+    from rig.output import output_folder, write_csv
+
+    def rows() -> Iterator[list[object]]:
+        yield [1]
+        raise RuntimeError("a row that cannot be made")
+
+    with pytest.raises(RuntimeError):
+        write_csv(tmp_path / "new" / "a" / "x.csv", ["n"], rows())
+    assert not (tmp_path / "new").exists()
+    with pytest.raises(RuntimeError), output_folder(tmp_path / "fresh" / "a" / "b"):
+        raise RuntimeError("refused")
+    assert not (tmp_path / "fresh").exists()
+    # a folder that was there, or one the run put a file in, stays
+    (tmp_path / "kept").mkdir()
+    with pytest.raises(RuntimeError), output_folder(tmp_path / "kept" / "b") as out:
+        (out / "partial.json").write_text("{}")
+        raise RuntimeError("refused after writing")
+    assert (tmp_path / "kept" / "b" / "partial.json").exists()
