@@ -95,6 +95,10 @@ RP_NOTE = ("On the twin every cycle commands the same joint angles and the track
            "repeatability, which needs a real tracker on a real robot.")
 
 
+#: ISO 9283's cycles of the cube (``--cycles`` default)
+DEFAULT_CYCLES = 30
+
+
 def _rig_gauge(rig: RigConfig, gauge_path: str | Path | None) -> Gauge:
     """The fixture the workspace and cube poses keep clear of: --gauge, else the twin's."""
     if gauge_path is not None:
@@ -105,7 +109,7 @@ def _rig_gauge(rig: RigConfig, gauge_path: str | Path | None) -> Gauge:
 
 
 def validate_on_twin(rig: RigConfig, calibrated: Robot, nominal: Robot, gauge: Gauge,
-                     out: str | Path, *, cycles: int = 30) -> dict[str, Any]:
+                     out: str | Path, *, cycles: int = DEFAULT_CYCLES) -> dict[str, Any]:
     """The twin validation (see the module): program, tracker, figures; writes the
     programs, validation.json, validation.md and validation.rrd into ``out`` as one set
     (:func:`rig.track.write_together`: an interrupt leaves the previous files or none);
@@ -442,6 +446,14 @@ def run_validate(args: argparse.Namespace) -> int:
     """``dialcal validate`` (see the module)."""
     from rig.cli import console
 
+    # an option of the other mode is a mistake to say, not to ignore
+    if args.verify_samples is None and args.report is not None:
+        raise ConfigError(f"--report {args.report}: the fit's report is read by a "
+                          "verification session (--verify-samples); the twin validation "
+                          "does not use it: leave it out")
+    if args.verify_samples is not None and args.cycles is not None:
+        raise ConfigError(f"--cycles {args.cycles}: the ISO 9283 cube's cycles are the twin "
+                          "validation's; a verification session (--verify-samples) has none")
     rig = load_rig(args.rig)
     if load_robot(args.robot).calibration is not None:    # else: the swapped-files hint
         require_nominal(load_robot(args.nominal), args.nominal, args.robot)
@@ -461,7 +473,7 @@ def run_validate(args: argparse.Namespace) -> int:
                               "tracker; give --verify-samples S.csv --gauge G.yaml (touches "
                               "not used in the fit)")
         result = validate_on_twin(rig, calibrated, nominal, _rig_gauge(rig, args.gauge), out,
-                                  cycles=args.cycles)
+                                  cycles=args.cycles or DEFAULT_CYCLES)
         console.print(summary_line(result), soft_wrap=True)
         console.print(f"wrote {out / 'validation.json'}, validation.md, validation.rrd and "
                       "the programs validation_program_nominal.csv, "
@@ -524,15 +536,16 @@ def add_parser(sub: Any) -> None:
     v.add_argument("--robot", required=True, help="calibrated robot YAML (robot_calibrated.yaml)")
     v.add_argument("--nominal", required=True, help="nominal robot YAML the program is made on")
     v.add_argument("--out", required=True, type=out_dir, help="output folder")
-    v.add_argument("--cycles", type=cycles_count, default=30,
+    v.add_argument("--cycles", type=cycles_count, default=None,
                    help=f"ISO 9283 cube cycles, {CYCLES_RANGE[0]} to {CYCLES_RANGE[1]} "
-                   "(default 30, the standard's)")
+                   f"(default {DEFAULT_CYCLES}, the standard's; the twin validation only)")
     v.add_argument("--gauge", help="gauge YAML (default: the twin's; required with "
                    "--verify-samples)")
     v.add_argument("--verify-samples", metavar="S.csv",
                    help="hardware: touches not used in the fit (samples CSV); compares "
                    "measured and predicted readings instead of tracking")
-    v.add_argument("--report", help="the fit's report.json (default: beside --robot)")
+    v.add_argument("--report", help="the fit's report.json (default: beside --robot; "
+                   "with --verify-samples only)")
     v.add_argument("--overwrite", action="store_true",
                    help="replace results already in --out (validation.json, ...)")
     v.set_defaults(func=run_validate)

@@ -701,3 +701,19 @@ def test_a_report_that_is_no_json_object_says_so(geometric: Path, tmp_path: Path
     bad.write_text("[1, 2]")
     _one_line_exit_2(capsys, _verify_argv(geometric, tmp_path, bad),
                      "expected a JSON object, got list")
+
+
+def test_an_option_of_the_other_mode_is_refused_not_ignored(
+        geometric: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """--report belongs to a verification session and --cycles to the twin validation:
+    given to the other mode, each is one line naming it, exit 2, before any work (they
+    were silently ignored)."""
+    rig = str(geometric / "rig.yaml")
+    cal = str(geometric / "cal" / "robot_calibrated.yaml")
+    _one_line_exit_2(capsys, ["validate", "--rig", rig, "--robot", cal, "--nominal",
+                              str(NOMINAL), "--out", str(tmp_path / "o"), "--report",
+                              str(tmp_path / "nowhere.json")], "--report", "leave it out")
+    report = geometric / "cal" / "report.json"
+    _one_line_exit_2(capsys, [*_verify_argv(geometric, tmp_path, report), "--cycles", "5"],
+                     "--cycles 5", "verification session")
+    assert not (tmp_path / "o").exists()
