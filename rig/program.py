@@ -576,13 +576,18 @@ def _touch_pose(nominal: Robot, gauge: Gauge, t: _Touch, k: int, path: Path) -> 
         return np.radians(np.asarray(t.q_deg, dtype=float))
     face = gauge.faces[gauge.index(t.face)]
     u, v = np.asarray(t.at_mm) / 1e3
-    target = touch_targets(nominal, face, np.array([u]), np.array([v]),
-                           np.radians([t.tilt_deg]), np.radians([t.azimuth_deg]),
-                           np.radians([t.spin_deg]), np.zeros(1))
-    q, ok = solve_touch_ik(nominal, target, ik_seeds(nominal, np.random.default_rng(k), (12, 1)))
+    # a target absurdly far (at_mm 1e300) overflows inside the IK: it is unreachable,
+    # which the error says; numpy's warnings would only add lines to it
+    with np.errstate(all="ignore"):
+        target = touch_targets(nominal, face, np.array([u]), np.array([v]),
+                               np.radians([t.tilt_deg]), np.radians([t.azimuth_deg]),
+                               np.radians([t.spin_deg]), np.zeros(1))
+        q, ok = solve_touch_ik(nominal, target,
+                               ik_seeds(nominal, np.random.default_rng(k), (12, 1)))
     if not ok[0]:
-        raise ConfigError(f"{path}: touches[{k}]: no joint configuration within the limits "
-                          f"reaches u, v = {u * 1e3:g}, {v * 1e3:g} mm (at_mm) on face {t.face} "
+        raise ConfigError(f"{path}: touches[{k}] (face {t.face}): no joint configuration "
+                          "within the limits "
+                          f"reaches u, v = {u * 1e3:g}, {v * 1e3:g} mm (at_mm) "
                           "with tilt "
                           f"{t.tilt_deg:g} deg, azimuth {t.azimuth_deg:g} deg, spin "
                           f"{t.spin_deg:g} deg")

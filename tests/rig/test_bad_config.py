@@ -193,3 +193,25 @@ def test_a_wrong_case_face_in_a_program_names_its_line(tmp_path: Path) -> None:
                     if "face: Plate" in text)
     with pytest.raises(ConfigError, match=rf"p\.yaml line {line}: touches\[1\]: .*'plate'"):
         load_program(path, nominal, gauge)
+
+
+def test_a_touch_target_far_out_of_reach_is_one_line_without_numpy_warnings(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str],
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """``at_mm: [1e300, 0]``: the IK's one line, and no RuntimeWarning of numpy's
+    overflow besides (two warning lines went to stderr before the error)."""
+    import warnings
+
+    opened = _no_devices(monkeypatch)
+    def edit(t: Any) -> None:
+        t[0].pop("q_deg")
+        t[0].update(at_mm=[1.0e300, 0.0])
+
+    with warnings.catch_warnings(record=True) as seen:
+        warnings.simplefilter("always")
+        rc = jam.main(["--rig", str(ROOT / "configs" / "rigs" / "twin.yaml"), "--program",
+                       str(_program(tmp_path, edit)), "--force", "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and len(err.splitlines()) == 1 and "touches[0]" in err, err
+    assert not [w for w in seen if issubclass(w.category, RuntimeWarning)], seen
+    assert not opened

@@ -228,8 +228,8 @@ def test_the_main_jobs_summary_names_a_review_command_that_works_anywhere(
     ({"azimuth_deg": float("inf")}, r"touches\[0\]\.azimuth_deg: expected a finite number"),
     ({"spin_deg": float("nan")}, r"touches\[0\]\.spin_deg: expected a finite number"),
     ({"preload_mm": float("nan")}, r"touches\[0\]\.preload_mm: expected a finite number"),
-    ({"at_mm": [5000, 0]}, r"touches\[0\]: no joint configuration .* reaches u, v = "
-                           r"5000, 0 mm \(at_mm\) on face plate with tilt 20 deg"),
+    ({"at_mm": [5000, 0]}, r"touches\[0\] \(face plate\): no joint configuration .* "
+                           r"reaches u, v = 5000, 0 mm \(at_mm\) with tilt 20 deg"),
 ])
 def test_program_touch_targets_are_bounded(tmp_path: Path, edit: dict[str, Any],
                                            match: str) -> None:
