@@ -8,7 +8,10 @@ every file a command writes (its ``--out``, and the CSV files ``validate`` write
 its folder) goes through :func:`write_out` or :func:`write_csv`: written to a temporary
 file beside it and renamed (:func:`calib.report.replacing`), so a failure or a signal
 part-way leaves the previous file whole and no temporary behind; a file that cannot be
-written is one DataError naming it.
+written is one DataError naming it. The files a command writes beside or into its output
+(track's truth files, validate's result set) are checked by :func:`check_written` and
+written as one set by :func:`write_together`; :func:`output_folder` removes the folders a
+refused run made.
 """
 
 from __future__ import annotations
@@ -16,8 +19,10 @@ from __future__ import annotations
 import csv
 import errno
 import os
+import shutil
 import stat
-from collections.abc import Iterable, Iterator, Mapping, Sequence
+import tempfile
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -210,4 +215,61 @@ def write_csv(path: str | Path, header: Sequence[str],
         w.writerows(rows)
 
 
-__all__ = ["check_out", "make_folder", "output_folder", "write_csv", "write_out"]
+def check_written(flag: str, written: Iterable[Path], inputs: Mapping[str, str | Path | None],
+                  overwrite: bool, why: str) -> None:
+    """Refuse, before any work, the files a command will write beside or into its
+    output (``flag`` names that output in the message; ``why`` says why the file is
+    written): a DataError when one is a directory or anything else not a regular file
+    (a FIFO, a device, a loop of links; with ``overwrite`` too), one of the ``inputs``
+    (by what names it; a link to an input counts; with ``overwrite`` too) or, without
+    ``overwrite``, an existing file."""
+    for path in written:
+        try:
+            mode: int | None = path.stat().st_mode
+        except (FileNotFoundError, NotADirectoryError):
+            mode = None
+        except OSError as err:
+            raise DataError(f"{flag}: {path}, where {why}, cannot be used "
+                            f"({err.strerror or type(err).__name__})") from err
+        if mode is not None and stat.S_ISDIR(mode):
+            raise DataError(f"{flag}: {path} is a directory, where {why}; remove it or "
+                            "choose another folder")
+        if mode is not None and not stat.S_ISREG(mode):
+            raise DataError(f"{flag}: {path} is not a regular file, where {why}; it is not "
+                            "replaced: choose another folder")
+        for name, given in inputs.items():
+            if given is not None and _same_file(path, Path(given)):
+                raise DataError(f"{flag}: {path}, where {why}, is an input ({name} {given}); "
+                                "choose another folder")
+        if mode is not None and not overwrite:
+            raise DataError(f"{flag}: {path} exists, where {why}; choose another folder or "
+                            "add --overwrite to replace it")
+
+
+def write_together(out: str | Path, folder: str | Path, write: Callable[[Path], None], *,
+                   last: str | None = None) -> None:
+    """Write a set of files into ``folder`` as one: ``write(stage)`` writes them into a
+    temporary folder in ``folder`` (made here, with ``folder``), then each is renamed
+    into place (``last``, e.g. T.csv, last). A failure or a signal while writing leaves
+    every previous file whole and the stage removed; an OSError is one DataError naming
+    ``out`` (the ``--out`` given: T.csv, or the folder)."""
+    with output_folder(folder) as where:
+        try:
+            stage = Path(tempfile.mkdtemp(prefix=f".{Path(out).name}.", suffix=".part",
+                                          dir=where))
+        except OSError as err:
+            raise DataError(f"--out {out}: cannot write in {where} "
+                            f"({err.strerror or err})") from err
+        try:
+            write(stage)
+            for name in sorted((p.name for p in stage.iterdir()), key=lambda n: n == last):
+                os.replace(stage / name, where / name)
+        except OSError as err:
+            raise DataError(f"--out {out}: cannot write its files in {where} "
+                            f"({err.strerror or err})") from err
+        finally:
+            shutil.rmtree(stage, ignore_errors=True)
+
+
+__all__ = ["check_out", "check_written", "make_folder", "output_folder", "write_csv",
+           "write_out", "write_together"]

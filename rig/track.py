@@ -15,11 +15,6 @@ orientation), base frame. :func:`calib.samples.load_poses` reads it back.
 from __future__ import annotations
 
 import argparse
-import os
-import shutil
-import stat
-import tempfile
-from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -36,7 +31,7 @@ from calib.robot import Robot, load_robot
 from calib.samples import POSE_COLUMNS, Samples, load_poses
 from drivers.registry import start_services
 from rig.config import RigConfig, load_rig
-from rig.output import check_out, output_folder, write_csv
+from rig.output import check_out, check_written, write_csv, write_together
 
 #: the tracker columns after the pose ones (mm; the quaternion is w, x, y, z)
 BALL_COLUMNS = ("x_mm", "y_mm", "z_mm")
@@ -73,31 +68,6 @@ def track(rig: RigConfig, sample_id: NDArray[np.str_], q: FloatArray, out: str |
 
     write_together(out, out.parent, write, last=out.name)
     return result
-
-
-def write_together(out: str | Path, folder: str | Path, write: Callable[[Path], None], *,
-                   last: str | None = None) -> None:
-    """Write a set of files into ``folder`` as one: ``write(stage)`` writes them into a
-    temporary folder in ``folder`` (made here, with ``folder``), then each is renamed
-    into place (``last``, e.g. T.csv, last). A failure or a signal while writing leaves
-    every previous file whole and the stage removed; an OSError is one DataError naming
-    ``out`` (the ``--out`` given: T.csv, or the folder)."""
-    with output_folder(folder) as where:
-        try:
-            stage = Path(tempfile.mkdtemp(prefix=f".{Path(out).name}.", suffix=".part",
-                                          dir=where))
-        except OSError as err:
-            raise DataError(f"--out {out}: cannot write in {where} "
-                            f"({err.strerror or err})") from err
-        try:
-            write(stage)
-            for name in sorted((p.name for p in stage.iterdir()), key=lambda n: n == last):
-                os.replace(stage / name, where / name)
-        except OSError as err:
-            raise DataError(f"--out {out}: cannot write its files in {where} "
-                            f"({err.strerror or err})") from err
-        finally:
-            shutil.rmtree(stage, ignore_errors=True)
 
 
 def tracker(rig: RigConfig) -> Any:
@@ -140,46 +110,6 @@ def rig_inputs(rig_path: str | Path, rig: RigConfig) -> dict[str, Path]:
     if isinstance(rig.robot.get("eds"), str):
         named[f"--rig {rig_path} robot.eds"] = Path(rig.robot["eds"])
     return named
-
-
-def _same_file(a: Path, b: Path) -> bool:
-    """Whether ``a`` and ``b`` name one existing file (a symbolic or hard link counts;
-    by device and inode, so a loop of links is no error, just not the same file)."""
-    try:
-        return os.path.samefile(a, b)
-    except OSError:
-        return False
-
-
-def check_written(flag: str, written: Iterable[Path], inputs: Mapping[str, str | Path | None],
-                  overwrite: bool, why: str) -> None:
-    """Refuse, before any work, the files a command will write beside or into its
-    output (``flag`` names that output in the message; ``why`` says why the file is
-    written): a DataError when one is a directory or anything else not a regular file
-    (a FIFO, a device, a loop of links; with ``overwrite`` too), one of the ``inputs``
-    (by what names it; a link to an input counts; with ``overwrite`` too) or, without
-    ``overwrite``, an existing file."""
-    for path in written:
-        try:
-            mode: int | None = path.stat().st_mode
-        except (FileNotFoundError, NotADirectoryError):
-            mode = None
-        except OSError as err:
-            raise DataError(f"{flag}: {path}, where {why}, cannot be used "
-                            f"({err.strerror or type(err).__name__})") from err
-        if mode is not None and stat.S_ISDIR(mode):
-            raise DataError(f"{flag}: {path} is a directory, where {why}; remove it or "
-                            "choose another folder")
-        if mode is not None and not stat.S_ISREG(mode):
-            raise DataError(f"{flag}: {path} is not a regular file, where {why}; it is not "
-                            "replaced: choose another folder")
-        for name, given in inputs.items():
-            if given is not None and _same_file(path, Path(given)):
-                raise DataError(f"{flag}: {path}, where {why}, is an input ({name} {given}); "
-                                "choose another folder")
-        if mode is not None and not overwrite:
-            raise DataError(f"{flag}: {path} exists, where {why}; choose another folder or "
-                            "add --overwrite to replace it")
 
 
 def run_track(rig_path: str | Path, joints_path: str | Path, out: str | Path, *,

@@ -71,7 +71,7 @@ from calib.validation import Cube, Program, judge, place_cube, validation_progra
 from rig.calibrated import load_calibrated_pair
 from rig.compensate import RESULT_COLUMNS, result_cells, statuses
 from rig.config import RigConfig, load_rig
-from rig.output import output_folder, write_csv, write_out
+from rig.output import check_written, output_folder, write_csv, write_out, write_together
 
 VALIDATION_FILES = ("validation.json", "validation.md", "validation_program_nominal.csv",
                     "validation_program_compensated.csv", "validation.rrd",
@@ -112,9 +112,9 @@ def validate_on_twin(rig: RigConfig, calibrated: Robot, nominal: Robot, gauge: G
                      out: str | Path, *, cycles: int = DEFAULT_CYCLES) -> dict[str, Any]:
     """The twin validation (see the module): program, tracker, figures; writes the
     programs, validation.json, validation.md and validation.rrd into ``out`` as one set
-    (:func:`rig.track.write_together`: an interrupt leaves the previous files or none);
+    (:func:`rig.output.write_together`: an interrupt leaves the previous files or none);
     returns the figures."""
-    from rig.track import tracker, write_together
+    from rig.track import tracker
 
     boxes = fixture_boxes(gauge)
     acc = rig.accuracy
@@ -413,13 +413,11 @@ def verification_result(v: Verification) -> dict[str, Any]:
 def keep_results(out: Path, names: tuple[str, ...], overwrite: bool,
                  inputs: Mapping[str, str | Path | None]) -> None:
     """Refuse, before any work, the files ``names`` the run would write into its --out
-    folder (:func:`rig.track.check_written`): a DataError naming the file when it is a
+    folder (:func:`rig.output.check_written`): a DataError naming the file when it is a
     directory, one of the ``inputs`` (by flag; a link counts; with ``overwrite`` too:
     ``--overwrite --verify-samples DIR/verification.csv`` wrote the result over its own
     touches), or, without ``overwrite``, an existing file (a main job's folder holds the
     twin's validation)."""
-    from rig.track import check_written
-
     check_written(f"--out {out}", (out / name for name in names), inputs, overwrite,
                   "validate writes its results")
 
@@ -460,7 +458,7 @@ def run_validate(args: argparse.Namespace) -> int:
     calibrated, nominal = load_calibrated_pair(args.robot, args.nominal, "validate")
     out = Path(args.out)
     report_path = args.report or Path(args.robot).parent / "report.json"
-    from rig.track import rig_inputs, write_together
+    from rig.track import rig_inputs
 
     inputs = {**rig_inputs(args.rig, rig), "--robot": args.robot, "--nominal": args.nominal,
               "--gauge": args.gauge, "--verify-samples": args.verify_samples,
