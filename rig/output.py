@@ -30,7 +30,7 @@ from calib.errors import DataError
 from calib.report import replacing
 
 
-def _same_file(a: Path, b: Path) -> bool:
+def same_file(a: Path, b: Path) -> bool:
     """Whether ``a`` and ``b`` name one file (the same path, a link to it, a hard link);
     False when either is missing. By device and inode: ``Path.resolve`` raised
     RuntimeError on a loop of links (Python 3.11)."""
@@ -111,7 +111,7 @@ def check_out(out: str | Path, inputs: Mapping[str, str | Path | None], overwrit
                         "name")
     for flag, given in inputs.items():
         if given is not None and _stat(Path(given), flag, given) is not None \
-                and _same_file(path, Path(given)):
+                and same_file(path, Path(given)):
             raise DataError(f"--out {out}: is an input ({flag} {given}); choose another "
                             "output")
     parent = path.parent
@@ -238,7 +238,7 @@ def check_written(flag: str, written: Iterable[Path], inputs: Mapping[str, str |
             raise DataError(f"{flag}: {path} is not a regular file, where {why}; it is not "
                             "replaced: choose another folder")
         for name, given in inputs.items():
-            if given is not None and _same_file(path, Path(given)):
+            if given is not None and same_file(path, Path(given)):
                 raise DataError(f"{flag}: {path}, where {why}, is an input ({name} {given}); "
                                 "choose another folder")
         if mode is not None and not overwrite:
@@ -271,5 +271,13 @@ def write_together(out: str | Path, folder: str | Path, write: Callable[[Path], 
             shutil.rmtree(stage, ignore_errors=True)
 
 
-__all__ = ["check_out", "check_written", "make_folder", "output_folder", "write_csv",
-           "write_out", "write_together"]
+__all__ = [
+    "check_out",
+    "check_written",
+    "make_folder",
+    "output_folder",
+    "same_file",
+    "write_csv",
+    "write_out",
+    "write_together",
+]

@@ -46,7 +46,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import re
 import sys
 from collections.abc import Mapping
@@ -68,10 +67,17 @@ from calib.rerun_log import write_validation_rrd
 from calib.robot import Robot, load_robot
 from calib.samples import HELD_OUT, POSE_COLUMNS, Samples, load_samples, seeded_split
 from calib.validation import Cube, Program, judge, place_cube, validation_program
-from rig.calibrated import load_calibrated_pair
+from rig.calibrated import check_same_robot, require_calibrated
 from rig.compensate import RESULT_COLUMNS, result_cells, statuses
 from rig.config import RigConfig, load_rig
-from rig.output import check_written, output_folder, write_csv, write_out, write_together
+from rig.output import (
+    check_written,
+    output_folder,
+    same_file,
+    write_csv,
+    write_out,
+    write_together,
+)
 
 VALIDATION_FILES = ("validation.json", "validation.md", "validation_program_nominal.csv",
                     "validation_program_compensated.csv", "validation.rrd",
@@ -430,10 +436,7 @@ def require_nominal(nominal: Robot, nominal_path: str | Path, robot_path: str | 
     A ConfigError naming --nominal, before any work."""
     if nominal.calibration is None:
         return
-    try:
-        same = os.path.samefile(nominal_path, robot_path)
-    except OSError:
-        same = False
+    same = same_file(Path(nominal_path), Path(robot_path))
     what = "is the same file as --robot" if same else "has a calibration: block"
     raise ConfigError(f"--nominal {nominal_path}: {what}, so not a nominal model; give the "
                       "robot YAML the fit started from (its calibration: block's "
@@ -453,9 +456,11 @@ def run_validate(args: argparse.Namespace) -> int:
         raise ConfigError(f"--cycles {args.cycles}: the ISO 9283 cube's cycles are the twin "
                           "validation's; a verification session (--verify-samples) has none")
     rig = load_rig(args.rig)
-    if load_robot(args.robot).calibration is not None:    # else: the swapped-files hint
-        require_nominal(load_robot(args.nominal), args.nominal, args.robot)
-    calibrated, nominal = load_calibrated_pair(args.robot, args.nominal, "validate")
+    calibrated, nominal = load_robot(args.robot), load_robot(args.nominal)
+    if calibrated.calibration is not None:    # else: require_calibrated's swapped-files hint
+        require_nominal(nominal, args.nominal, args.robot)
+    require_calibrated(calibrated, args.robot, "validate", nominal)
+    check_same_robot(calibrated, args.robot, nominal, args.nominal)
     out = Path(args.out)
     report_path = args.report or Path(args.robot).parent / "report.json"
     from rig.track import rig_inputs
