@@ -66,7 +66,7 @@ from calib.report import to_json
 from calib.rerun_log import write_validation_rrd
 from calib.robot import Robot, load_robot
 from calib.samples import HELD_OUT, POSE_COLUMNS, Samples, load_samples, seeded_split
-from calib.validation import Cube, Program, judge, place_cube, validation_program
+from calib.validation import Program, judge, place_cube, validation_program
 from rig.calibrated import check_same_robot, require_calibrated
 from rig.compensate import RESULT_COLUMNS, result_cells, statuses
 from rig.config import RigConfig, load_rig
@@ -132,20 +132,20 @@ def validate_on_twin(rig: RigConfig, calibrated: Robot, nominal: Robot, gauge: G
         ball, _, _ = service.measure(np.vstack([program.q_nominal, program.compensation.q]))
         result: dict[str, Any] = {}
         write_together(out, out, lambda stage: result.update(
-            _write_twin(program, cube, cycles, acc, ball, gauge, stage)))
+            _write_twin(program, acc, ball, gauge, stage)))
         return result
 
 
-def _write_twin(program: Program, cube: Cube, cycles: int, acc: AccuracyWorkspace,
-                ball: FloatArray,
-                gauge: Gauge, out: Path) -> dict[str, Any]:
+def _write_twin(program: Program, acc: AccuracyWorkspace, ball: FloatArray, gauge: Gauge,
+                out: Path) -> dict[str, Any]:
     """The twin validation's figures from the tracked balls, written into ``out``."""
     m = len(program.sample_id)
+    cube = program.cube
     result = {
         "format": "dialcal-validation", "version": 1, "mode": "twin",
         "frames": FRAMES_NOTE, "repeatability": RP_NOTE,
         "cube": {"centre_mm": (cube.centre * 1e3).tolist(), "side_mm": cube.side * 1e3,
-                 "cycles": cycles, "tool_z_axis": cube.rotation[:, 2].tolist(),
+                 "cycles": program.cycles, "tool_z_axis": cube.rotation[:, 2].tolist(),
                  "poses_mm": {f"P{k + 1}": (p * 1e3).tolist()
                               for k, p in enumerate(cube.positions)}},
         "workspace": acc.describe(),
