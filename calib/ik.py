@@ -94,7 +94,7 @@ def solve_touch_ik(nominal: Robot, target: FloatArray, seeds: FloatArray
         if todo.size == 0:
             break
         qk, ok = solve_ik(kin, target[todo], seeds[k, todo])
-        qk = (qk + np.pi) % (2 * np.pi) - np.pi
+        qk = wrap_angles(qk)
         ok &= nominal.within_limits(qk)
         ok &= np.abs(np.sin(qk[:, 4])) > WRIST_SINGULAR
         if k == 0:
@@ -105,7 +105,8 @@ def solve_touch_ik(nominal: Robot, target: FloatArray, seeds: FloatArray
     return q, found
 
 
-def _wrap(q: FloatArray) -> FloatArray:
+def wrap_angles(q: FloatArray) -> FloatArray:
+    """Angles (...) rad wrapped into [-pi, pi)."""
     return np.asarray((q + np.pi) % (2 * np.pi) - np.pi)
 
 
@@ -114,9 +115,9 @@ def wrist_flip(q: FloatArray, theta5: float = 0.0) -> FloatArray:
     angle theta5 + q5 of D-H offset ``theta5`` rad negated), q6 + pi; the same flange
     pose on a spherical wrist, an IK seed for it on any other."""
     out = np.array(q, dtype=float, copy=True)
-    out[..., 3] = _wrap(out[..., 3] + np.pi)
-    out[..., 4] = _wrap(-out[..., 4] - 2.0 * theta5)
-    out[..., 5] = _wrap(out[..., 5] + np.pi)
+    out[..., 3] = wrap_angles(out[..., 3] + np.pi)
+    out[..., 4] = wrap_angles(-out[..., 4] - 2.0 * theta5)
+    out[..., 5] = wrap_angles(out[..., 5] + np.pi)
     return out
 
 
@@ -141,14 +142,14 @@ def touch_configurations(nominal: Robot, target: FloatArray, seeds: FloatArray,
     count = np.zeros(m, dtype=int)
 
     def offer(q: FloatArray, ok: np.ndarray, rows: np.ndarray) -> None:
-        q = _wrap(q)
+        q = wrap_angles(q)
         ok = ok & nominal.within_limits(q) & (np.abs(np.sin(q[:, 4])) > WRIST_SINGULAR)
         for i in np.flatnonzero(ok):
             r = rows[i]
             c = count[r]
             if c >= k:
                 continue
-            d = np.abs(_wrap(out[r, :c] - q[i])).max(axis=1) if c else np.array([np.inf])
+            d = np.abs(wrap_angles(out[r, :c] - q[i])).max(axis=1) if c else np.array([np.inf])
             if np.all(d > distinct):
                 out[r, c], have[r, c] = q[i], True
                 count[r] += 1
@@ -171,4 +172,4 @@ def touch_configurations(nominal: Robot, target: FloatArray, seeds: FloatArray,
 
 
 __all__ = ["IKError", "pose_error", "solve_ik", "solve_touch_ik", "touch_configurations",
-           "wrist_flip"]
+           "wrap_angles", "wrist_flip"]

@@ -26,7 +26,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from calib.compliance import gravity_torque, robot_link_angles
-from calib.ik import pose_error, solve_ik
+from calib.ik import pose_error, solve_ik, wrap_angles
 from calib.kinematics import FloatArray, flange, geometric_jacobian, tool_vector
 from calib.robot import Robot
 from calib.targets import ik_seeds
@@ -191,7 +191,7 @@ def into_limits(robot: Robot, q: FloatArray) -> FloatArray:
     """Joint angles (N, 6) rad moved by whole turns to inside the joint limits where a
     turn does it (q wrapped to [-pi, pi), then +-2 pi joint by joint); elsewhere
     wrapped."""
-    q = (np.asarray(q, dtype=float) + np.pi) % (2 * np.pi) - np.pi
+    q = wrap_angles(np.asarray(q, dtype=float))
     lo, hi = robot.joint_limits[:, 0], robot.joint_limits[:, 1]
     for turn in (2 * np.pi, -2 * np.pi):
         moved = q + turn

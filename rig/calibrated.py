@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from calib.errors import ConfigError
+from calib.ik import wrap_angles
 from calib.robot import Robot, load_robot
 
 
@@ -67,7 +68,7 @@ def check_same_robot(cal: Robot, robot_path: str | Path, nominal: Robot,
                           f"{nominal_path} robot '{nominal.name}': a calibration corrects "
                           "the targets of its own robot's nominal model only")
     change = cal.kin_vector() - nominal.kin_vector()
-    change[KIN_IS_ANGLE] = (change[KIN_IS_ANGLE] + np.pi) % (2 * np.pi) - np.pi
+    change[KIN_IS_ANGLE] = wrap_angles(change[KIN_IS_ANGLE])
     bound = np.where(KIN_IS_LENGTH, PHYSICAL_RANGE["length_change_m"],
                      np.where(KIN_IS_ANGLE, PHYSICAL_RANGE["angle_change_rad"], np.inf))
     far = np.flatnonzero(np.abs(change) > bound)
