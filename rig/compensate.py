@@ -233,12 +233,11 @@ def compensate_program_file(cal: Robot, nominal: Robot, gauge_path: str | Path,
     """``--program``: P.yaml on the nominal model and the gauge -> OUT (a program YAML
     of corrected touch poses; see the module for what the loader derives)."""
     from calib.gauge import load_gauge
-    from calib.io import load_yaml_mapping
     from rig.program import load_program
 
     gauge = load_gauge(gauge_path)
     program = load_program(path, nominal, gauge)
-    name = str(load_yaml_mapping(path, "program").get("name", "program"))
+    name = program.name
     n = len(program)
     m = len(PROGRAM_TARGETS)
     q = np.array([[t.q_touch if getattr(t, attr) is None else getattr(t, attr)

@@ -92,6 +92,8 @@ class Program:
     source: str
     dropped: dict[str, int] = field(default_factory=dict)
     n_candidates: int = 0
+    name: str = "program"
+    """The program file's ``name:`` (what a program written from it keeps)."""
 
     def __len__(self) -> int:
         return len(self.touches)
@@ -562,7 +564,7 @@ def load_program(path: str | Path, nominal: Robot, gauge: Gauge,
     if blocked:
         raise ConfigError(f"{path}: {blocked} touches cannot be reached from the previous "
                           "one even via home without passing the fixture")
-    return Program(touches, f"file {path}", {}, len(touches))
+    return Program(touches, f"file {path}", {}, len(touches), name=data.name)
 
 
 def _touch_pose(nominal: Robot, gauge: Gauge, t: _Touch, k: int, path: Path) -> FloatArray:
