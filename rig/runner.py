@@ -292,6 +292,11 @@ class Plan:
     why: str = ""
     """What the program cannot identify (when refused), for the one line on stderr."""
 
+    def refusal(self, prog: str) -> str:
+        """The one stderr line of a refused plan, for the script ``prog``."""
+        return (f"{prog}: error: program refused before any motion: {self.why} (add "
+                "touches, or --force to run it anyway)")
+
 
 def within_rig_limits(nominal: Robot, limits: Limits | None) -> Robot:
     """The nominal robot with its joint limits narrowed to the rig's

@@ -137,9 +137,7 @@ def main(argv: list[str]) -> int:
                          accuracy=rig.accuracy, design_at=args.design_at,
                          limits=rig.limits)
                 if p.refused:
-                    print(f"jog_and_measure: error: program refused before any motion: "
-                          f"{p.why} (add touches, or --force to run it anyway)",
-                          file=sys.stderr)
+                    print(p.refusal("jog_and_measure"), file=sys.stderr)
                     return 2
                 held.make_room()   # --overwrite: the old files go aside only now
                 result = run(rig, nominal, gauge, p, out, resume=bool(args.resume),

@@ -146,8 +146,7 @@ def _job(args: argparse.Namespace, out: Path, held: Held, again: str) -> int:
              configurations=args.configurations,
              limits=rig.limits)
     if p.refused:
-        print(f"simulate_session: error: program refused before any motion: {p.why} "
-              "(add touches, or --force to run it anyway)", file=sys.stderr)
+        print(p.refusal("simulate_session"), file=sys.stderr)
         return 2
     held.make_room()   # --overwrite: the old files go aside only now
     result = run(rig, nominal, gauge, p, out, resume=args.resume, seed=seed,
