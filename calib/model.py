@@ -257,6 +257,11 @@ def quaternions(rot: FloatArray) -> FloatArray:
                       .as_quat(canonical=True, scalar_first=True))
 
 
+#: how far from 1 a quaternion's norm may be and still be taken for a unit one (input
+#: files: compensate's X.csv, frame's FRAME.yaml)
+QUATERNION_TOL = 1e-6
+
+
 def rotations(quat: FloatArray) -> FloatArray:
     """Rotation matrices (N, 3, 3) of quaternions (N, 4) ``w, x, y, z`` (the convention
     of :func:`quaternions`; scipy normalises them, so check the norm first)."""
@@ -265,7 +270,8 @@ def rotations(quat: FloatArray) -> FloatArray:
 
 
 __all__ = [
-    "Compensation", "Prediction", "compensate", "compensate_joints", "compensate_poses",
+    "QUATERNION_TOL", "Compensation", "Prediction", "compensate", "compensate_joints",
+    "compensate_poses",
     "encoder_angles", "into_limits", "predict", "quaternions", "rotations",
     "solve_pose", "tool_frames",
 ]

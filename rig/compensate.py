@@ -75,6 +75,7 @@ from calib.frame import UserFrame
 from calib.kinematics import N_JOINTS, FloatArray
 from calib.model import (
     POSITION_TOL_M,
+    QUATERNION_TOL,
     ROTATION_TOL_RAD,
     Compensation,
     compensate_joints,
@@ -97,8 +98,6 @@ FRAME_NOTE = ("frames: a co-estimated fixture does not pin the base frame; compe
 POSE_INPUT = ("x_mm", "y_mm", "z_mm", "qw", "qx", "qy", "qz")
 """The columns of X.csv after sample_id (mm; the quaternion w, x, y, z)."""
 RESULT_COLUMNS = ("residual_mm", "residual_deg", "status")
-QUATERNION_TOL = 1e-6
-"""|(norm of qw,qx,qy,qz) - 1| a pose may have; beyond it is a typo or a truncation."""
 CHUNK_ROWS = 5000
 """Rows solved per batch: a huge file is solved chunk by chunk (its memory bounded), one
 progress line on stderr per chunk when there is more than one."""

@@ -43,7 +43,7 @@ from calib.errors import ConfigError
 from calib.frame import UserFrame, user_frame
 from calib.io import load_yaml_mapping, sha256_file, validate
 from calib.kinematics import FloatArray
-from calib.model import quaternions, rotations
+from calib.model import QUATERNION_TOL, quaternions, rotations
 from calib.samples import load_poses
 from rig.calibrated import load_calibrated
 from rig.output import check_out, write_out
@@ -55,8 +55,6 @@ POINT_COLUMNS = ("x_mm", "y_mm", "z_mm")
 CONVENTION = ("maps work-object coordinates into the base frame: p_base = R p_work + t "
               "(R from the quaternion, Hamilton, scalar first; rpy_deg: roll, pitch, yaw "
               "about the fixed base axes x, y, z in turn, R = Rz(yaw) Ry(pitch) Rx(roll))")
-QUATERNION_TOL = 1e-6
-"""|(norm of qw,qx,qy,qz) - 1| FRAME.yaml may have (as compensate's X.csv)."""
 RPY_TOL_DEG = 1e-6
 """The largest rotation (deg) between ``rpy_deg`` and the quaternion of one FRAME.yaml."""
 
