@@ -8,6 +8,12 @@ block when a ``parallel`` pair with a separation describes a block standing on i
 face. The twin builds its MuJoCo geoms from the same functions, so the planner and the
 twin agree on shapes; only the twin's are at the TRUE poses.
 
+A transit (``tip=True``) also checks the free plunger and its ball: a capsule from the
+indicator body's end to the ball centre, radius the ball's. A touch's own moves leave it
+out (the ball is meant to meet the face), but a swing between lift poses must not drive
+the ball into a face the body clears: one did, 11 mm into the raised plate's edge, and
+the twin made a protective stop (three-station study, seed 17).
+
 All lengths m; a clearance is the distance between surfaces (negative = overlap).
 """
 
@@ -78,11 +84,13 @@ def fixture_boxes(gauge: Gauge, planes: dict[str, tuple[FloatArray, float]] | No
     return boxes
 
 
-def link_segments(robot: Robot, q: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+def link_segments(robot: Robot, q: FloatArray, *, tip: bool = False
+                  ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Capsules at joint angles q (N, 6): starts (N, K, 3), ends (N, K, 3), radii (K,).
 
     K = the links at least :data:`MIN_LINK_LENGTH_M` long (on the model's own lengths,
-    which do not depend on q), then the indicator body."""
+    which do not depend on q), then the indicator body, then with ``tip`` the free
+    plunger down to the ball centre (radius the ball's)."""
     q = np.atleast_2d(q)
     kin = robot.kin_vector()
     frames = chain(kin, q).frames                       # (N, 7, 4, 4)
@@ -98,7 +106,13 @@ def link_segments(robot: Robot, q: FloatArray) -> tuple[FloatArray, FloatArray, 
     tool_b = tool_a + (robot.tool.length - TOOL_TIP_CLEARANCE_M) * r6[:, :, 2]
     starts = np.concatenate([starts, tool_a[:, None]], axis=1)
     ends = np.concatenate([ends, tool_b[:, None]], axis=1)
-    return starts, ends, np.append(radii, TOOL_RADIUS_M)
+    radii = np.append(radii, TOOL_RADIUS_M)
+    if tip:
+        ball = tool_a + robot.tool.length * r6[:, :, 2]
+        starts = np.concatenate([starts, tool_b[:, None]], axis=1)
+        ends = np.concatenate([ends, ball[:, None]], axis=1)
+        radii = np.append(radii, robot.tool.ball_radius)
+    return starts, ends, radii
 
 
 def _box_distance2(p: FloatArray, box: Box) -> FloatArray:
@@ -110,12 +124,13 @@ def _box_distance2(p: FloatArray, box: Box) -> FloatArray:
 
 
 def clearance_matrix(robot: Robot, q: FloatArray, boxes: list[Box],
-                     samples_per_link: int = 9) -> FloatArray:
-    """Surface distances (N, K, B) m of each capsule (links, then the indicator) to each
-    box. Each capsule axis is sampled at ``samples_per_link`` points; the error of that
-    against the exact segment-box distance is below (segment length / samples)^2 / 8R,
-    about 1 mm for the longest link — well inside the clearance a planner asks for."""
-    starts, ends, radii = link_segments(robot, q)
+                     samples_per_link: int = 9, *, tip: bool = False) -> FloatArray:
+    """Surface distances (N, K, B) m of each capsule (links, then the indicator, with
+    ``tip`` its plunger and ball: :func:`link_segments`) to each box. Each capsule axis
+    is sampled at ``samples_per_link`` points; the error of that against the exact
+    segment-box distance is below (segment length / samples)^2 / 8R, about 1 mm for the
+    longest link — well inside the clearance a planner asks for."""
+    starts, ends, radii = link_segments(robot, q, tip=tip)
     s = np.linspace(0.0, 1.0, samples_per_link)
     pts = starts[:, :, None] + s[None, None, :, None] * (ends - starts)[:, :, None]
     out = np.empty((pts.shape[0], pts.shape[1], len(boxes)))
@@ -125,14 +140,17 @@ def clearance_matrix(robot: Robot, q: FloatArray, boxes: list[Box],
 
 
 def clearance(robot: Robot, q: FloatArray, boxes: list[Box], *,
-              tool_skip: np.ndarray | None = None, tool_min: float = 0.0) -> FloatArray:
-    """Smallest surface distance (N,) m between the arm (+ indicator) and the boxes.
+              tool_skip: np.ndarray | None = None, tool_min: float = 0.0,
+              tip: bool = False) -> FloatArray:
+    """Smallest surface distance (N,) m between the arm (+ indicator, with ``tip`` its
+    plunger and ball too) and the boxes.
 
     ``tool_skip`` (N, B) bool: boxes the indicator may come closer to (the face being
     touched); for those the indicator's distance counts only below ``tool_min``."""
-    m = clearance_matrix(robot, q, boxes)
-    links = m[:, :-1, :].min(axis=(1, 2))
-    tool = m[:, -1, :]
+    m = clearance_matrix(robot, q, boxes, tip=tip)
+    n_tool = 2 if tip else 1
+    links = m[:, :-n_tool, :].min(axis=(1, 2))
+    tool = m[:, -n_tool:, :].min(axis=1)
     if tool_skip is not None:
         tool = np.where(tool_skip, np.where(tool < tool_min, -np.inf, np.inf), tool)
     return np.asarray(np.minimum(links, tool.min(axis=1)))
@@ -140,11 +158,13 @@ def clearance(robot: Robot, q: FloatArray, boxes: list[Box], *,
 
 def path_clearance(robot: Robot, q0: FloatArray, q1: FloatArray, boxes: list[Box],
                    step: float = float(np.radians(2.0)), *,
-                   tool_skip: np.ndarray | None = None, tool_min: float = 0.0) -> FloatArray:
+                   tool_skip: np.ndarray | None = None, tool_min: float = 0.0,
+                   tip: bool = False) -> FloatArray:
     """Smallest clearance (N,) m along joint-linear moves q0 -> q1 (both (N, 6)), sampled
     at most ``step`` rad apart on the joint that moves furthest (a synchronised move is
     linear in joint space): each move at its own number of samples (both ends and at
-    least one between), all moves in one :func:`clearance` call."""
+    least one between), all moves in one :func:`clearance` call (``tip``: the plunger
+    and ball count too, as in a transit)."""
     q0, q1 = np.atleast_2d(q0), np.atleast_2d(q1)
     if q0.shape[0] == 0:
         return np.zeros(0)
@@ -155,5 +175,5 @@ def path_clearance(robot: Robot, q0: FloatArray, q1: FloatArray, boxes: list[Box
     s = (np.arange(row.size) - first[row]) / (k[row] - 1)
     path = q0[row] + s[:, None] * (q1 - q0)[row]
     c = clearance(robot, path, boxes, tool_skip=None if tool_skip is None else tool_skip[row],
-                  tool_min=tool_min)
+                  tool_min=tool_min, tip=tip)
     return np.asarray(np.minimum.reduceat(c, first))

@@ -269,7 +269,8 @@ def assemble(nominal: Robot, gauge: Gauge, face: np.ndarray, p: _Poses, preload:
              boxes: list[Box] | None = None, workspace: Workspace | None = None
              ) -> tuple[list[TouchTarget], int]:
     """Touch targets in travel order, with a via-home where the direct transit between
-    lift poses is too close to the fixture or (with ``workspace``, the rig's
+    lift poses is too close to the fixture (the arm, the indicator and its ball:
+    :func:`calib.clearance.path_clearance` with ``tip``) or (with ``workspace``, the rig's
     ``limits.workspace_mm``) leaves the workspace box, as a swing between two stations
     can; touches whose transit is blocked even via home are dropped (their count
     returned)."""
@@ -286,7 +287,7 @@ def assemble(nominal: Robot, gauge: Gauge, face: np.ndarray, p: _Poses, preload:
     dropped = 0
 
     def clear(q0: FloatArray, q1: FloatArray) -> bool:
-        return bool(path_clearance(nominal, q0, q1, boxes)[0] >= TRAVEL_CLEARANCE
+        return bool(path_clearance(nominal, q0, q1, boxes, tip=True)[0] >= TRAVEL_CLEARANCE
                     and (workspace is None or _inside(workspace, nominal, q0[None],
                                                       q1[None])[0]))
 

@@ -52,3 +52,33 @@ def test_a_perturbed_robot_has_the_nominal_capsules(seed: int) -> None:
     assert np.array_equal(r_true, r_nom)
     assert _mjcf_link_capsules(true) == _mjcf_link_capsules(nominal) == \
         ["link1", "link2", "link3", "link4", "link6"]
+
+
+def test_a_transit_checks_the_ball_where_the_indicator_body_clears() -> None:
+    """The indicator body's capsule ends 30 mm above the ball (the free plunger). A face
+    5 mm above the ball centre, across the tool axis, is clear of the body by more than
+    a transit's 15 mm; only ``tip=True`` sees the ball inside it. Without the tip a swing
+    between lift poses drove the ball 11 mm into a raised plate's edge on the twin (a
+    protective stop)."""
+    from calib.clearance import Box, clearance, path_clearance
+    from rig.program import TRAVEL_CLEARANCE
+
+    robot = load_robot(ROBOT)
+    q = np.radians([[0.0, 20.0, 30.0, 0.0, 40.0, 0.0]])
+    frame = chain(robot.kin_vector(), q).frames[0, -1]
+    axis = frame[:3, 2]
+    ball = frame[:3, 3] + robot.tool.length * axis
+    # a 100 mm cube whose face (normal -axis) lies 5 mm up the tool axis from the ball
+    u = np.cross(axis, [0.0, 0.0, 1.0])
+    u /= np.linalg.norm(u)
+    rot = np.stack([u, np.cross(-axis, u), -axis], axis=1)
+    face = ball - 0.005 * axis
+    box = Box("face", face + 0.05 * axis, rot, np.array([0.05, 0.05, 0.05]))
+    body_only = float(clearance(robot, q, [box])[0])
+    with_tip = float(clearance(robot, q, [box], tip=True)[0])
+    assert body_only >= TRAVEL_CLEARANCE, body_only
+    assert with_tip < 0.0, with_tip
+    # along a move that ends there, too (a spin about the tool axis: the indicator stays)
+    start = q + np.radians([[0.0, 0.0, 0.0, 0.0, 0.0, -60.0]])
+    assert path_clearance(robot, start, q, [box])[0] >= TRAVEL_CLEARANCE
+    assert path_clearance(robot, start, q, [box], tip=True)[0] < 0.0

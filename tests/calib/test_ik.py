@@ -92,9 +92,10 @@ def test_path_clearance_samples_each_move_for_its_own_length(jr680: Robot) -> No
     real = cl.clearance
 
     def spy(robot: Robot, q: FloatArray, b: list[cl.Box], *,
-            tool_skip: np.ndarray | None = None, tool_min: float = 0.0) -> FloatArray:
+            tool_skip: np.ndarray | None = None, tool_min: float = 0.0,
+            tip: bool = False) -> FloatArray:
         seen.append(int(np.atleast_2d(q).shape[0]))
-        return real(robot, q, b, tool_skip=tool_skip, tool_min=tool_min)
+        return real(robot, q, b, tool_skip=tool_skip, tool_min=tool_min, tip=tip)
     with mock.patch.object(cl, "clearance", spy):
         c = cl.path_clearance(jr680, q0, q1, boxes)
     assert seen == [int(np.ceil(2.0 / np.radians(2.0))) + 1 + 50 * 3]

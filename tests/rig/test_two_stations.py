@@ -57,3 +57,31 @@ def test_a_second_station_lowers_the_predicted_workspace_error(jr680: Robot) -> 
         assert check.predicted_workspace_mm is not None
         got[name] = check.predicted_workspace_mm
     assert got["two_stations"] <= 0.5 * got["plate_block_angles"], got
+
+
+def test_transits_keep_the_ball_clear_of_the_fixture(jr680: Robot) -> None:
+    """Every transit of a generated program (previous lift pose, its vias, the next lift
+    pose) keeps the stylus ball, not only the indicator body, a transit's clearance off
+    every face on the nominal model (:func:`calib.clearance.path_clearance` with
+    ``tip``). Seed 2: before the planner checked the ball, a direct swing passed it 12 mm
+    from a face (the body's capsule ends 30 mm above the ball), and on a three-station
+    study gauge one drove it 11 mm into a raised plate's edge (a protective stop)."""
+    from calib.clearance import fixture_boxes, path_clearance
+    from rig.program import TRAVEL_CLEARANCE
+
+    rig = load_rig(TWIN_RIG)
+    gauge = load_gauge(GAUGES / "two_stations.yaml")
+    boxes = fixture_boxes(gauge)
+    program = generate_program(jr680, gauge, 80, seed=2, workspace=rig.workspace,
+                               accuracy=rig.accuracy)
+    assert len(program) == 80
+    moves, prev = [], np.zeros(6)
+    for t in program:
+        for q in (*t.via, t.q_lift):
+            moves.append((prev, q))
+            prev = q
+    q0 = np.array([m[0] for m in moves])
+    q1 = np.array([m[1] for m in moves])
+    c = path_clearance(jr680, q0, q1, boxes, tip=True)
+    assert np.all(c >= TRAVEL_CLEARANCE), (np.min(c), int(np.argmin(c)))
+
