@@ -85,3 +85,23 @@ def test_transits_keep_the_ball_clear_of_the_fixture(jr680: Robot) -> None:
     c = path_clearance(jr680, q0, q1, boxes, tip=True)
     assert np.all(c >= TRAVEL_CLEARANCE), (np.min(c), int(np.argmin(c)))
 
+
+def test_a_third_station_near_the_base_lowers_the_predicted_workspace_error(
+        jr680: Robot) -> None:
+    """``configs/gauges/three_stations.yaml`` (a third plate + block 700 mm in front,
+    550 mm up) against the two-station gauge: 80 touches, seed 1, within the twin rig's
+    workspace box, noise 2 um: the predicted workspace error at most 0.8x (measured
+    0.037 against 0.053 mm), and every new face is used."""
+    rig = load_rig(TWIN_RIG)
+    got, used = {}, {}
+    for name in ("two_stations", "three_stations"):
+        gauge = load_gauge(GAUGES / f"{name}.yaml")
+        program = generate_program(jr680, gauge, 80, seed=1, workspace=rig.workspace,
+                                   accuracy=rig.accuracy, design_at="workspace")
+        check = program_check(jr680, gauge, program,
+                              workspace_q=design_poses(jr680, gauge, rig.accuracy))
+        assert check.predicted_workspace_mm is not None and len(program) == 80
+        got[name] = check.predicted_workspace_mm
+        used[name] = {t.face for t in program}
+    assert got["three_stations"] <= 0.8 * got["two_stations"], got
+    assert {"plate_lo", "block_top_lo"} <= used["three_stations"], used
