@@ -57,7 +57,7 @@ import numpy as np
 
 from calib.clearance import fixture_boxes
 from calib.errors import ConfigError, DataError
-from calib.gauge import Gauge, load_gauge
+from calib.gauge import Face, Gauge, load_gauge
 from calib.io import config_path, read_text, sha256_file
 from calib.kinematics import N_KIN, FloatArray
 from calib.poses import AccuracyWorkspace
@@ -106,12 +106,39 @@ DEFAULT_CYCLES = 30
 
 
 def _rig_gauge(rig: RigConfig, gauge_path: str | Path | None) -> Gauge:
-    """The fixture the workspace and cube poses keep clear of: --gauge, else the twin's."""
-    if gauge_path is not None:
-        return load_gauge(gauge_path)
+    """The fixture the workspace and cube poses keep clear of: the twin's, or --gauge when
+    that holds every face of the twin's where the twin has it (extra faces only keep the
+    poses further off). Another fixture is refused: the poses would be planned clear of
+    faces the twin's cell does not have, and not of those it has."""
     if rig.twin is None:
-        raise ConfigError(f"{rig.path}: twin: missing; give --gauge")
-    return load_gauge(config_path(rig.path.parent, rig.twin["gauge"]))
+        if gauge_path is None:
+            raise ConfigError(f"{rig.path}: twin: missing; give --gauge")
+        return load_gauge(gauge_path)
+    twin_path = config_path(rig.path.parent, rig.twin["gauge"])
+    twin = load_gauge(twin_path)
+    if gauge_path is None:
+        return twin
+    given = load_gauge(gauge_path)
+    for face in twin.faces:
+        other = next((f for f in given.faces if f.id == face.id), None)
+        if other is None or not _same_face(face, other):
+            how = "lacks" if other is None else "places elsewhere"
+            raise ConfigError(f"--gauge {gauge_path}: the twin's fixture ({twin_path}) has "
+                              f"face {face.id}, which {gauge_path} {how}; the twin "
+                              "validation keeps its poses clear of the twin's own fixture: "
+                              "leave --gauge out")
+    return given
+
+
+def _same_face(a: Face, b: Face) -> bool:
+    """The same plane, in-plane axis and extent, to 1 um and 1e-9 (SI)."""
+    size_a = np.zeros(2) if a.size is None else a.size
+    size_b = np.zeros(2) if b.size is None else b.size
+    return bool(np.allclose(a.normal, b.normal, atol=1e-9, rtol=0.0)
+                and np.allclose(a.point, b.point, atol=1e-6, rtol=0.0)
+                and np.allclose(a.u, b.u, atol=1e-9, rtol=0.0)
+                and (a.size is None) == (b.size is None)
+                and np.allclose(size_a, size_b, atol=1e-6, rtol=0.0))
 
 
 def validate_on_twin(rig: RigConfig, calibrated: Robot, nominal: Robot, gauge: Gauge,
@@ -542,8 +569,8 @@ def add_parser(sub: Any) -> None:
     v.add_argument("--cycles", type=cycles_count, default=None,
                    help=f"ISO 9283 cube cycles, {CYCLES_RANGE[0]} to {CYCLES_RANGE[1]} "
                    f"(default {DEFAULT_CYCLES}, the standard's; the twin validation only)")
-    v.add_argument("--gauge", help="gauge YAML (default: the twin's; required with "
-                   "--verify-samples)")
+    v.add_argument("--gauge", help="gauge YAML (default: the twin's; in a twin validation "
+                   "it must hold the twin's faces; required with --verify-samples)")
     v.add_argument("--verify-samples", metavar="S.csv",
                    help="hardware: touches not used in the fit (samples CSV); compares "
                    "measured and predicted readings instead of tracking")

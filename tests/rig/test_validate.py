@@ -717,3 +717,32 @@ def test_an_option_of_the_other_mode_is_refused_not_ignored(
     _one_line_exit_2(capsys, [*_verify_argv(geometric, tmp_path, report), "--cycles", "5"],
                      "--cycles 5", "verification session")
     assert not (tmp_path / "o").exists()
+
+
+def test_a_twin_validation_with_another_fixture_is_refused(
+        geometric: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """In the twin validation, --gauge must hold every face of the twin's own fixture,
+    where the twin has it: the workspace and cube poses are planned clear of it. A gauge
+    that lacks one (the one-station gauge on the two-station twin) or moves one is one
+    line naming the face, exit 2, before any work (it was taken as given, so the poses
+    kept clear of a fixture the twin's cell does not have); the twin's own file, or a
+    copy of it, is accepted."""
+    from rig.validate import _rig_gauge
+
+    rig = str(geometric / "rig.yaml")
+    cal = str(geometric / "cal" / "robot_calibrated.yaml")
+    argv = ["validate", "--rig", rig, "--robot", cal, "--nominal", str(NOMINAL),
+            "--out", str(tmp_path / "o"), "--gauge"]
+    _one_line_exit_2(capsys, [*argv, str(GAUGE)], "--gauge", "plate_hi", "lacks",
+                     "leave --gauge out")
+    twin_gauge = ROOT / "configs" / "gauges" / "two_stations.yaml"
+    moved = tmp_path / "moved.yaml"
+    moved.write_text(twin_gauge.read_text().replace("point_mm: [1000, -900, 1100]",
+                                                    "point_mm: [1000, -890, 1100]"))
+    _one_line_exit_2(capsys, [*argv, str(moved)], "block_top_hi", "places elsewhere")
+    assert not (tmp_path / "o").exists()
+    copy = tmp_path / "copy.yaml"
+    copy.write_text(twin_gauge.read_text())
+    loaded = load_rig(geometric / "rig.yaml")
+    assert [f.id for f in _rig_gauge(loaded, copy).faces] == \
+        [f.id for f in _rig_gauge(loaded, None).faces]
