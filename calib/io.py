@@ -444,9 +444,30 @@ def _non_number(annotation: Any, value: Any, loc: Loc) -> tuple[Loc, Any] | None
     return None
 
 
+#: keys that name an entry of a list in a config file (a program's touch by its face, a
+#: gauge face by its id), so that an error inside the entry says which one it is
+ENTRY_KEYS = ("face", "id", "name")
+
+
 def _line_text(data: Mapping[str, Any], loc: Sequence[Any]) -> str:
     line = data.line_of(loc) if isinstance(data, YamlMapping) else None
-    return "" if line is None else f" line {line}"
+    return ("" if line is None else f" line {line}") + _entry_text(data, loc)
+
+
+def _entry_text(data: Mapping[str, Any], loc: Sequence[Any]) -> str:
+    """' (face plate_hi)' for an error inside a list entry that names itself (the
+    innermost such entry on the path ``loc``), else ''."""
+    label, node = "", data
+    for part in loc:
+        try:
+            node = node[part]
+        except (KeyError, IndexError, TypeError):
+            break
+        if isinstance(part, int) and isinstance(node, Mapping):
+            key = next((k for k in ENTRY_KEYS if isinstance(node.get(k), str)), None)
+            if key is not None:
+                label = f" ({key} {node[key]})"
+    return label
 
 
 def validate(model: type[BaseModel], data: Mapping[str, Any], path: str | Path) -> Any:

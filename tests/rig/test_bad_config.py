@@ -215,3 +215,28 @@ def test_a_touch_target_far_out_of_reach_is_one_line_without_numpy_warnings(
     assert rc == 2 and len(err.splitlines()) == 1 and "touches[0]" in err, err
     assert not [w for w in seen if issubclass(w.category, RuntimeWarning)], seen
     assert not opened
+
+
+def test_a_schema_error_in_a_list_entry_names_the_entry(tmp_path: Path) -> None:
+    """An error inside a program touch names the touch's face beside its line, and one
+    inside a gauge face names the face's id (they named only the line and the index):
+    a q_deg of 5 values, a preload written ``yes``, a gauge face with an unknown key."""
+    from rig.program import load_program
+
+    nominal, gauge = load_robot(ROBOT), load_gauge(GAUGES / "plate_block_angles.yaml")
+    path = _program(tmp_path, lambda t: t[2].update(q_deg=t[2]["q_deg"][:5]))
+    face = yaml.safe_load(path.read_text())["touches"][2]["face"]
+    with pytest.raises(ConfigError, match=rf"p\.yaml line \d+ \(face {face}\): "
+                                          r"touches\[2\]\.q_deg: List should have at least 6"):
+        load_program(path, nominal, gauge)
+    path = _program(tmp_path, lambda t: t[3].update(preload_mm=True))
+    face = yaml.safe_load(path.read_text())["touches"][3]["face"]
+    with pytest.raises(ConfigError, match=rf"line \d+ \(face {face}\): touches\[3\]\."
+                                          r"preload_mm: expected a finite number"):
+        load_program(path, nominal, gauge)
+    text = (GAUGES / "plate_block_angles.yaml").read_text()
+    bad = tmp_path / "g.yaml"
+    bad.write_text(text.replace("  - id: angle_a\n", "  - id: angle_a\n    colour: red\n"))
+    with pytest.raises(ConfigError, match=r"g\.yaml line \d+ \(id angle_a\): faces\[2\]\."
+                                          r"colour: unknown key"):
+        load_gauge(bad)
