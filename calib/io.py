@@ -447,6 +447,8 @@ def _non_number(annotation: Any, value: Any, loc: Loc) -> tuple[Loc, Any] | None
 #: keys that name an entry of a list in a config file (a program's touch by its face, a
 #: gauge face by its id), so that an error inside the entry says which one it is
 ENTRY_KEYS = ("face", "id", "name")
+#: the longest entry name an error shows whole (a longer one is cut, with '...')
+ENTRY_NAME_MAX = 40
 
 
 def _line_text(data: Mapping[str, Any], loc: Sequence[Any]) -> str:
@@ -466,8 +468,16 @@ def _entry_text(data: Mapping[str, Any], loc: Sequence[Any]) -> str:
         if isinstance(part, int) and isinstance(node, Mapping):
             key = next((k for k in ENTRY_KEYS if isinstance(node.get(k), str)), None)
             if key is not None:
-                label = f" ({key} {node[key]})"
+                label = f" ({key} {_entry_name(node[key])})"
     return label
+
+
+def _entry_name(name: str) -> str:
+    """An entry's name for a one-line message: as written, escaped (``'pl\\nate'``) when
+    it holds a line break or another invisible character, cut after
+    :data:`ENTRY_NAME_MAX` characters."""
+    cut = name[:ENTRY_NAME_MAX] + ("..." if len(name) > ENTRY_NAME_MAX else "")
+    return cut if name.isprintable() else repr(cut)
 
 
 def validate(model: type[BaseModel], data: Mapping[str, Any], path: str | Path) -> Any:

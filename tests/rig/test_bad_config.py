@@ -240,3 +240,23 @@ def test_a_schema_error_in_a_list_entry_names_the_entry(tmp_path: Path) -> None:
     with pytest.raises(ConfigError, match=r"g\.yaml line \d+ \(id angle_a\): faces\[2\]\."
                                           r"colour: unknown key"):
         load_gauge(bad)
+
+
+@pytest.mark.parametrize("fid, shown", [
+    ("pla\nte\x1b[31m", r"'pla\nte\x1b[31m'"),          # a line break, a terminal escape
+    ("x" * 5000, "x" * 40 + "..."),                       # cut, not 5000 characters twice
+])
+def test_an_entry_name_in_an_error_is_one_short_line(tmp_path: Path, fid: str,
+                                                     shown: str) -> None:
+    """The entry's name beside the line is shown escaped when it holds a line break or
+    another invisible character, and cut when long: the error stays one line on a
+    terminal (a face id ``"pla\\nte\\e[31m"`` split the message in two and turned the
+    terminal red; a 5000-character id made a 5 kB line)."""
+    bad = tmp_path / "g.yaml"
+    bad.write_text(yaml.safe_dump({"name": "g", "faces": [
+        {"id": fid, "normal": [0, 0, 1], "point_mm": [1400, 0, 400], "colour": "red"}]}))
+    with pytest.raises(ConfigError) as err:
+        load_gauge(bad)
+    msg = str(err.value)
+    assert msg.isprintable() and len(msg) < 300, msg
+    assert f"(id {shown}): faces[0].colour: unknown key" in msg, msg
