@@ -339,7 +339,9 @@ def test_gauge_numbers_beyond_their_physical_bound_are_refused(
     line = next(i + 1 for i, s in enumerate(gauge.read_text().splitlines()) if new in s)
     with pytest.raises(ConfigError) as exc:
         load_gauge(gauge)
-    assert f"gauge.yaml line {line}: {key}: {text}" in str(exc.value), exc.value
+    # an error inside a face names it beside the line (calib.io._entry_text)
+    entry = " (id plate)" if key.startswith("faces[0]") else ""
+    assert f"gauge.yaml line {line}{entry}: {key}: {text}" in str(exc.value), exc.value
 
 
 @pytest.mark.parametrize(("u_axis", "text"), [
