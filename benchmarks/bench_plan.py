@@ -111,9 +111,10 @@ def _old_candidates(nominal: Robot, gauge: Gauge, per_face: int, rng: np.random.
 
 def _old_path_clearance(robot: Robot, q0: FloatArray, q1: FloatArray, boxes: list[Box],
                         step: float = float(np.radians(2.0)), *,
-                        tool_skip: np.ndarray | None = None, tool_min: float = 0.0
-                        ) -> FloatArray:
-    """Path clearance before: every move sampled as finely as the longest one needs."""
+                        tool_skip: np.ndarray | None = None, tool_min: float = 0.0,
+                        tip: bool = False) -> FloatArray:
+    """Path clearance before: every move sampled as finely as the longest one needs
+    (``tip`` as :func:`calib.clearance.path_clearance`'s: the transits pass it)."""
     q0, q1 = np.atleast_2d(q0), np.atleast_2d(q1)
     span = np.abs(q1 - q0).max(axis=1)
     k = int(max(2, np.ceil(span.max() / step) + 1)) if span.size else 2
@@ -122,7 +123,7 @@ def _old_path_clearance(robot: Robot, q0: FloatArray, q1: FloatArray, boxes: lis
     skip = None if tool_skip is None else np.broadcast_to(
         tool_skip[None], (k, *tool_skip.shape)).reshape(-1, tool_skip.shape[-1])
     c = clearance(robot, path.reshape(-1, 6), boxes, tool_skip=skip,
-                  tool_min=tool_min).reshape(k, -1)
+                  tool_min=tool_min, tip=tip).reshape(k, -1)
     return np.asarray(c.min(axis=0))
 
 

@@ -106,3 +106,31 @@ def test_path_clearance_samples_each_move_for_its_own_length(jr680: Robot) -> No
     s = np.linspace(0.0, 1.0, 5)[:, None]
     coarse = real(jr680, q0[0] + s * (q1[0] - q0[0]), boxes).min()
     assert c[0] <= coarse + 1e-12
+
+
+def test_the_planning_benchmark_stands_in_for_path_clearance_with_the_tip(
+        jr680: Robot) -> None:
+    """``benchmarks/bench_plan.py`` times the planner with its ``_old_path_clearance``
+    patched in for :func:`calib.clearance.path_clearance`; the planner's transits pass
+    ``tip=True`` (0a93068), which the stand-in refused (TypeError: the benchmark the
+    README names did not run). It takes ``tip`` and gives the same clearances."""
+    import importlib.util
+
+    from tests.conftest import ROOT
+
+    spec = importlib.util.spec_from_file_location(
+        "bench_plan", ROOT / "benchmarks" / "bench_plan.py")
+    assert spec is not None and spec.loader is not None
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    boxes = cl.fixture_boxes(gauge("plate_block_angles"))
+    rng = np.random.default_rng(3)
+    q0 = rng.uniform(-0.5, 0.5, (20, 6)) + np.array([0, 0.3, 0, 0, 1.2, 0])
+    q1 = q0 + rng.uniform(-0.3, 0.3, (20, 6))
+    old = {tip: bench._old_path_clearance(jr680, q0, q1, boxes, tip=tip)
+           for tip in (False, True)}
+    for tip, c in old.items():
+        # the old sampling is at least as fine as the new (2 deg on the longest move)
+        np.testing.assert_allclose(c, cl.path_clearance(jr680, q0, q1, boxes, tip=tip),
+                                   atol=2e-3)
+    assert np.any(old[True] < old[False])
