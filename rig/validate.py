@@ -55,9 +55,9 @@ from typing import Any
 
 import numpy as np
 
-from calib.clearance import fixture_boxes
+from calib.clearance import Box, fixture_boxes
 from calib.errors import ConfigError, DataError
-from calib.gauge import Face, Gauge, load_gauge
+from calib.gauge import Gauge, load_gauge
 from calib.io import config_path, read_text, sha256_file
 from calib.kinematics import N_KIN, FloatArray
 from calib.poses import AccuracyWorkspace
@@ -107,9 +107,11 @@ DEFAULT_CYCLES = 30
 
 def _rig_gauge(rig: RigConfig, gauge_path: str | Path | None) -> Gauge:
     """The fixture the workspace and cube poses keep clear of: the twin's, or --gauge when
-    that holds every face of the twin's where the twin has it (extra faces only keep the
-    poses further off). Another fixture is refused: the poses would be planned clear of
-    faces the twin's cell does not have, and not of those it has."""
+    that holds every box of the twin's fixture where the twin has it
+    (:func:`calib.clearance.fixture_boxes`: a face's slab, or a whole block where a
+    ``parallel`` constraint stands it on its root face; extra faces only keep the poses
+    further off). Another fixture is refused: the poses would be planned clear of boxes
+    the twin's cell does not have, and not of those it has."""
     if rig.twin is None:
         if gauge_path is None:
             raise ConfigError(f"{rig.path}: twin: missing; give --gauge")
@@ -119,26 +121,31 @@ def _rig_gauge(rig: RigConfig, gauge_path: str | Path | None) -> Gauge:
     if gauge_path is None:
         return twin
     given = load_gauge(gauge_path)
-    for face in twin.faces:
-        other = next((f for f in given.faces if f.id == face.id), None)
-        if other is None or not _same_face(face, other):
-            how = "lacks" if other is None else "places elsewhere"
+    boxes = {b.face: b for b in fixture_boxes(given)}
+    for box in fixture_boxes(twin):
+        other = boxes.get(box.face)
+        if other is None or not _same_box(box, other):
+            how = "lacks" if other is None else "places elsewhere or shapes otherwise"
             raise ConfigError(f"--gauge {gauge_path}: the twin's fixture ({twin_path}) has "
-                              f"face {face.id}, which {gauge_path} {how}; the twin "
+                              f"face {box.face}, which {gauge_path} {how}; the twin "
                               "validation keeps its poses clear of the twin's own fixture: "
                               "leave --gauge out")
     return given
 
 
-def _same_face(a: Face, b: Face) -> bool:
-    """The same plane, in-plane axis and extent, to 1 um and 1e-9 (SI)."""
-    size_a = np.zeros(2) if a.size is None else a.size
-    size_b = np.zeros(2) if b.size is None else b.size
-    return bool(np.allclose(a.normal, b.normal, atol=1e-9, rtol=0.0)
-                and np.allclose(a.point, b.point, atol=1e-6, rtol=0.0)
-                and np.allclose(a.u, b.u, atol=1e-9, rtol=0.0)
-                and (a.size is None) == (b.size is None)
-                and np.allclose(size_a, size_b, atol=1e-6, rtol=0.0))
+def _same_box(a: Box, b: Box, tol: float = 1e-6) -> bool:
+    """The same solid: every corner of each box within ``tol`` m of one of the other's
+    (an in-plane axis written reversed, or a normal written to more digits, is the same
+    box; a moved face, another extent or a block's other depth is not)."""
+    ca, cb = _corners(a), _corners(b)
+    d = np.linalg.norm(ca[:, None] - cb[None], axis=2)             # (8, 8)
+    return bool(d.min(axis=0).max() <= tol and d.min(axis=1).max() <= tol)
+
+
+def _corners(box: Box) -> FloatArray:
+    """The 8 corners (8, 3) m of a box."""
+    signs = np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1])).reshape(3, -1).T
+    return np.asarray(box.centre + (signs * box.half) @ box.rot.T)
 
 
 def validate_on_twin(rig: RigConfig, calibrated: Robot, nominal: Robot, gauge: Gauge,

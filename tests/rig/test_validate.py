@@ -746,3 +746,31 @@ def test_a_twin_validation_with_another_fixture_is_refused(
     loaded = load_rig(geometric / "rig.yaml")
     assert [f.id for f in _rig_gauge(loaded, copy).faces] == \
         [f.id for f in _rig_gauge(loaded, None).faces]
+
+
+def test_a_twin_validation_compares_the_fixture_boxes_not_the_face_fields(
+        tmp_path: Path) -> None:
+    """The poses keep clear of the fixture's boxes (:func:`calib.clearance.fixture_boxes`),
+    and a block's box comes from its ``parallel`` constraint, not from its faces: a
+    --gauge with the twin's faces but without the plate/block constraint shrank the
+    100 mm block to a 20 mm slab and was accepted. The same boxes written otherwise (the
+    25 deg normals to nine digits, a plate's u_axis reversed) are the twin's fixture:
+    they were refused as "places elsewhere"."""
+    from calib.errors import ConfigError
+    from rig.validate import _rig_gauge
+
+    rig = load_rig(ROOT / "configs" / "rigs" / "twin.yaml")
+    text = (ROOT / "configs" / "gauges" / "two_stations.yaml").read_text()
+    loose = tmp_path / "loose.yaml"
+    line = "  - {type: parallel, faces: [plate, block_top], separation_mm: 100}\n"
+    assert text.count(line) == 1
+    loose.write_text(text.replace(line, ""))
+    with pytest.raises(ConfigError, match="face block_top, which .* places elsewhere"):
+        _rig_gauge(rig, loose)
+    c, s = np.cos(np.radians(25.0)), np.sin(np.radians(25.0))
+    same = text.replace("[-0.906308, 0.422618, 0]", f"[{-c:.9f}, {s:.9f}, 0]").replace(
+        "u_axis: [1, 0, 0]", "u_axis: [-1, 0, 0]", 1)
+    assert same.count(f"{s:.9f}") == 1 and "[-1, 0, 0]" in same
+    written = tmp_path / "same.yaml"
+    written.write_text(same)
+    assert _rig_gauge(rig, written).ids == _rig_gauge(rig, None).ids
