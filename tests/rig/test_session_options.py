@@ -220,7 +220,8 @@ def test_the_main_jobs_summary_names_a_review_command_that_works_anywhere(
 
 # ---------------------------------------------------------------- program schema
 @pytest.mark.parametrize("edit, match", [
-    ({"tilt_deg": 400}, r"line 6: touches\[0\]\.tilt_deg: .*less than 90 \(got 400\)"),
+    ({"tilt_deg": 400}, r"line 6 \(face plate\): touches\[0\]\.tilt_deg: .*less than 90 "
+                        r"\(got 400\)"),
     ({"tilt_deg": 380}, r"touches\[0\]\.tilt_deg: .*less than 90"),
     ({"tilt_deg": 90}, r"touches\[0\]\.tilt_deg: .*less than 90"),
     ({"tilt_deg": -10}, r"touches\[0\]\.tilt_deg: .*greater than or equal to 0"),
