@@ -444,9 +444,11 @@ def _non_number(annotation: Any, value: Any, loc: Loc) -> tuple[Loc, Any] | None
     return None
 
 
-#: keys that name an entry of a list in a config file (a program's touch by its face, a
-#: gauge face by its id), so that an error inside the entry says which one it is
-ENTRY_KEYS = ("face", "id", "name")
+#: the key that names an entry of a list in a config file, by the list's own key (a
+#: program's touch by its face, a gauge face by its id), so that an error inside the
+#: entry says which one it is. Per list: a key another schema names its entries by is,
+#: here, only a key the error may be about (a gauge face's stray ``face: top``)
+ENTRY_KEYS = {"touches": "face", "faces": "id"}
 #: the longest entry name an error shows whole (a longer one is cut, with '...')
 ENTRY_NAME_MAX = 40
 
@@ -459,16 +461,17 @@ def _line_text(data: Mapping[str, Any], loc: Sequence[Any]) -> str:
 def _entry_text(data: Mapping[str, Any], loc: Sequence[Any]) -> str:
     """' (face plate_hi)' for an error inside a list entry that names itself (the
     innermost such entry on the path ``loc``), else ''."""
-    label, node = "", data
+    label, node, parent = "", data, None
     for part in loc:
         try:
             node = node[part]
         except (KeyError, IndexError, TypeError):
             break
-        if isinstance(part, int) and isinstance(node, Mapping):
-            key = next((k for k in ENTRY_KEYS if isinstance(node.get(k), str)), None)
-            if key is not None:
-                label = f" ({key} {_entry_name(node[key])})"
+        key = ENTRY_KEYS.get(parent) if isinstance(parent, str) else None
+        if (key is not None and isinstance(part, int) and isinstance(node, Mapping)
+                and isinstance(node.get(key), str)):
+            label = f" ({key} {_entry_name(node[key])})"
+        parent = part
     return label
 
 

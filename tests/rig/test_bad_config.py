@@ -260,3 +260,15 @@ def test_an_entry_name_in_an_error_is_one_short_line(tmp_path: Path, fid: str,
     msg = str(err.value)
     assert msg.isprintable() and len(msg) < 300, msg
     assert f"(id {shown}): faces[0].colour: unknown key" in msg, msg
+
+
+def test_an_entry_is_named_by_its_own_list_key(tmp_path: Path) -> None:
+    """A gauge face is named by its id, whatever other keys it holds: one with a stray
+    ``face: top`` (the key a program touch is named by) was named "(face top)" in the
+    very error that refused that key."""
+    bad = tmp_path / "g.yaml"
+    bad.write_text(yaml.safe_dump({"name": "g", "faces": [
+        {"id": "plate", "face": "top", "normal": [0, 0, 1], "point_mm": [1400, 0, 400]}]}))
+    with pytest.raises(ConfigError, match=r"g\.yaml line \d+ \(id plate\): faces\[0\]\.face: "
+                                          "unknown key 'face'"):
+        load_gauge(bad)
