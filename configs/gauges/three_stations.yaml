@@ -12,11 +12,12 @@
 # workspace box, the twin's robot file: c2, c3 estimated) falls from 0.053 to 0.037 mm
 # (seeds 1-3; the designs touch the third block 0-1 times in seeds 1-5); on the default
 # twin the main job's physical workspace error, seeds 1-5, has a median of 0.044 mm
-# against 0.067 mm with two stations, cell time 307-332 s (seeds 1-18 of an earlier build: 0.054 against
-# 0.0725 mm, 12 of 18 seeds better). Other placements with the same predicted figure
-# (at y = -300 mm, or with its top at z = 400 mm), seeds 1-9, gained only 5-15 % in the
-# RMS over the seeds, and on the median one was worse (0.065 and 0.057 against 0.060 mm),
-# so part of that is the draw (docs/design.md section 10, "A third station").
+# against 0.067 mm with two stations, cell time 307-332 s (seeds 1-18 of an earlier
+# build: 0.054 against 0.0725 mm, 12 of 18 seeds better). Other placements with the
+# same predicted figure (at y = -300 mm, or with its top at z = 400 mm), seeds 1-9,
+# gained only 5-15 % in the RMS over the seeds, and on the median one was worse (0.065
+# and 0.057 against 0.060 mm), so part of that is the draw (docs/design.md section 10,
+# "A third station").
 # To use it: set twin.gauge in a copy of configs/rigs/twin.yaml.
 name: three_stations
 faces:
