@@ -765,7 +765,7 @@ def test_a_twin_validation_compares_the_fixture_boxes_not_the_face_fields(
     line = "  - {type: parallel, faces: [plate, block_top], separation_mm: 100}\n"
     assert text.count(line) == 1
     loose.write_text(text.replace(line, ""))
-    with pytest.raises(ConfigError, match="face block_top, which .* places elsewhere"):
+    with pytest.raises(ConfigError, match=r"face block_top, which .* places elsewhere"):
         _rig_gauge(rig, loose)
     c, s = np.cos(np.radians(25.0)), np.sin(np.radians(25.0))
     same = text.replace("[-0.906308, 0.422618, 0]", f"[{-c:.9f}, {s:.9f}, 0]").replace(
