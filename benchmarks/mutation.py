@@ -63,7 +63,7 @@ DEFAULT_MODULES = [
 ]
 
 # Copied beside the mutated package so the tests import as they do in the repository.
-COPIED = ["calib", "drivers", "sim", "rig", "scripts", "configs", "examples"]
+COPIED = ["calib", "drivers", "sim", "rig", "scripts", "benchmarks", "configs", "examples"]
 
 # Per module, the calib unit tests that exercise it (fast, in-process); a module not named
 # here gets FALLBACK_TESTS. mutmut runs, per mutant, only the selected tests that call the

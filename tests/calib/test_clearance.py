@@ -82,3 +82,91 @@ def test_a_transit_checks_the_ball_where_the_indicator_body_clears() -> None:
     start = q + np.radians([[0.0, 0.0, 0.0, 0.0, 0.0, -60.0]])
     assert path_clearance(robot, start, q, [box])[0] >= TRAVEL_CLEARANCE
     assert path_clearance(robot, start, q, [box], tip=True)[0] < 0.0
+
+
+def _offset_tool_robot() -> Robot:
+    """The JR680 with its indicator 20 mm off the flange axis, so a sign slip in the
+    offset or along the tool axis moves a capsule."""
+    from dataclasses import replace
+
+    robot = load_robot(ROBOT)
+    return replace(robot, tool=replace(robot.tool, offset_x=0.02, offset_y=-0.01))
+
+
+def test_the_capsules_are_where_the_arm_and_the_indicator_are() -> None:
+    """Each link capsule covers the middle of its link (LINK_SPAN of the origin-to-origin
+    segment), the indicator body runs from the flange, at the tool's offset, down the
+    flange z axis to TOOL_TIP_CLEARANCE_M short of the ball, and with ``tip`` a last
+    capsule of the ball's radius runs on to the ball centre, which is the model's own
+    stylus at reading 0 (:func:`calib.kinematics.stylus`)."""
+    from calib.clearance import LINK_RADIUS_M, LINK_SPAN, TOOL_RADIUS_M, TOOL_TIP_CLEARANCE_M
+    from calib.kinematics import stylus
+
+    robot = _offset_tool_robot()
+    q = np.random.default_rng(3).uniform(-1.0, 1.0, (4, 6))
+    frames = chain(robot.kin_vector(), q).frames
+    o = frames[:, :, :3, 3]
+    starts, ends, radii = link_segments(robot, q)
+    keep = np.flatnonzero(_link_lengths(robot) >= MIN_LINK_LENGTH_M)
+    seg = o[:, 1:] - o[:, :-1]
+    assert np.allclose(starts[:, :-1], (o[:, :-1] + LINK_SPAN[0] * seg)[:, keep], atol=1e-12)
+    assert np.allclose(ends[:, :-1], (o[:, :-1] + LINK_SPAN[1] * seg)[:, keep], atol=1e-12)
+    assert np.array_equal(radii[:-1], np.asarray(LINK_RADIUS_M)[keep])
+    ball = stylus(robot.kin_vector(), q, np.zeros(q.shape[0]))
+    axis = frames[:, -1, :3, 2]
+    root = frames[:, -1, :3, 3] + frames[:, -1, :3, :3] @ np.array([0.02, -0.01, 0.0])
+    assert np.allclose(starts[:, -1], root, atol=1e-12)
+    assert np.allclose(ends[:, -1], ball - TOOL_TIP_CLEARANCE_M * axis, atol=1e-12)
+    assert radii[-1] == TOOL_RADIUS_M
+    t_starts, t_ends, t_radii = link_segments(robot, q, tip=True)
+    assert np.array_equal(t_starts[:, :-1], starts) and np.array_equal(t_ends[:, :-1], ends)
+    assert np.allclose(t_starts[:, -1], ends[:, -1]) and np.allclose(t_ends[:, -1], ball)
+    assert t_radii[-1] == robot.tool.ball_radius and np.array_equal(t_radii[:-1], radii)
+
+
+def test_the_touched_face_is_skipped_for_the_indicator_only_down_to_tool_min() -> None:
+    """``tool_skip`` lets the indicator (body, and with ``tip`` the ball too) into a box,
+    the face being touched, and counts it (as -inf) only when its surface distance is
+    below ``tool_min`` (a negative depth; else the box is +inf for it); the links always
+    count, skipped box or not."""
+    from calib.clearance import Box, clearance
+
+    robot = _offset_tool_robot()
+    q = np.radians([[0.0, 20.0, 30.0, 0.0, 40.0, 0.0]])
+    frame = chain(robot.kin_vector(), q).frames[0, -1]
+    axis = frame[:3, 2]
+    root = frame[:3, 3] + frame[:3, :3] @ np.array([0.02, -0.01, 0.0])
+    ball = root + robot.tool.length * axis
+    u = np.cross(axis, [0.0, 0.0, 1.0])
+    u /= np.linalg.norm(u)
+    rot = np.stack([u, np.cross(-axis, u), -axis], axis=1)
+
+    def box_with_face_at(point: np.ndarray) -> Box:     # face across the axis at point
+        return Box("face", point + 0.05 * axis, rot, np.array([0.05, 0.05, 0.05]))
+
+    from calib.clearance import clearance_matrix
+
+    def links_only(box: Box) -> float:
+        return float(clearance_matrix(robot, q, [box], tip=True)[0, :-2].min())
+
+    touched = box_with_face_at(ball - 0.005 * axis)     # the ball (1 mm radius) 5 mm in
+    skip = np.array([[True]])
+    arm = links_only(touched)
+    assert 0.0 < arm < np.inf
+    assert clearance(robot, q, [touched], tip=True)[0] == pytest.approx(-0.001)
+    assert clearance(robot, q, [touched])[0] > 0.0        # the body 25 mm off
+    assert clearance(robot, q, [touched], tip=True, tool_skip=skip,
+                     tool_min=-0.002)[0] == pytest.approx(arm)
+    assert clearance(robot, q, [touched], tip=True, tool_skip=skip,
+                     tool_min=-0.0005)[0] == -np.inf
+    # the indicator body (6 mm radius) 10 mm inside
+    deep = box_with_face_at(ball - 0.04 * axis)
+    assert clearance(robot, q, [deep])[0] == pytest.approx(-0.006)
+    assert clearance(robot, q, [deep], tool_skip=skip,
+                     tool_min=-0.01)[0] == pytest.approx(links_only(deep))
+    assert clearance(robot, q, [deep], tool_skip=skip, tool_min=-0.001)[0] == -np.inf
+    # a link inside a skipped box still counts
+    wrist = chain(robot.kin_vector(), q).frames[0, 4, :3, 3]
+    around = Box("face", wrist, np.eye(3), np.array([0.3, 0.3, 0.3]))
+    assert clearance(robot, q, [around], tool_skip=skip)[0] < 0.0
+    assert clearance(robot, q, [around], tool_skip=skip, tip=True)[0] < 0.0
