@@ -57,6 +57,7 @@ DEFAULT_MODULES = [
     "calib/fit.py",
     "calib/estimators/*.py",
     "calib/model.py",
+    "calib/configuration.py",
     "calib/iso9283.py",
     "calib/validation.py",
     "calib/export.py",
@@ -112,7 +113,8 @@ TESTS: dict[str, list[str]] = {
     # issue 13's core: prediction and compensation, the ISO 9283 cube, the validation's
     # program and judgement, the exports (not tests/rig/test_validate.py or
     # test_export_cmd.py: twin sessions and the CLI)
-    "calib/model.py": ["tests/calib/test_model.py"],
+    "calib/model.py": ["tests/calib/test_model.py", "tests/calib/test_configuration.py"],
+    "calib/configuration.py": ["tests/calib/test_configuration.py"],
     "calib/iso9283.py": ["tests/calib/test_iso9283.py"],
     "calib/validation.py": ["tests/calib/test_validation.py"],
     "calib/export.py": ["tests/calib/test_export.py"],

@@ -20,14 +20,14 @@ Shapes: ``N`` targets; joint angles ``(N, 6)`` rad; positions ``(N, 3)`` m; fram
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
 from calib.compliance import gravity_torque, robot_link_angles
-from calib.ik import pose_error, solve_ik, wrap_angles
-from calib.kinematics import FloatArray, flange, geometric_jacobian, tool_vector
+from calib.ik import pose_error, solve_ik, wrap_angles, wrist_flip
+from calib.kinematics import FloatArray, chain, flange, geometric_jacobian, kin_index, tool_vector
 from calib.robot import Robot
 from calib.targets import ik_seeds
 
@@ -103,6 +103,8 @@ class Compensation:
         rotation_residual: (N,) rad, angle of the model tool rotation from the target.
         reached: (N,) bool, both residuals within tolerance.
         within_limits: (N,) bool, q inside the model's joint limits.
+        in_configuration: (N,) bool, q in the arm configuration asked for
+            (:func:`compensate_poses` with ``require``), else None.
     """
 
     q: FloatArray
@@ -110,11 +112,14 @@ class Compensation:
     rotation_residual: FloatArray
     reached: np.ndarray
     within_limits: np.ndarray
+    in_configuration: np.ndarray | None = None
 
     @property
     def ok(self) -> np.ndarray:
-        """(N,) bool: reached and within the joint limits."""
-        return self.reached & self.within_limits
+        """(N,) bool: reached, within the joint limits and, where a configuration was
+        required, in it."""
+        ok = self.reached & self.within_limits
+        return ok if self.in_configuration is None else ok & self.in_configuration
 
 
 def solve_pose(kin: FloatArray, target: FloatArray, seeds: FloatArray,
@@ -199,54 +204,184 @@ def into_limits(robot: Robot, q: FloatArray) -> FloatArray:
     return q
 
 
+def configuration_seeds(nominal: Robot, flange_target: FloatArray,
+                        iterations: int = 40) -> FloatArray:
+    """IK seeds (4, N, 6) rad for flange frames ``flange_target`` (N, 4, 4), one per arm
+    configuration front-up, front-down, back-up, back-down (:mod:`calib.configuration`):
+    q1 at the wrist centre's azimuth (+ pi for back), q3 a quarter turn either side of the
+    stretched elbow, then joints 1-3 put the wrist centre (frame 4's origin, taken where
+    the zero pose has it in the flange frame: exact on a spherical wrist) in place and
+    joints 4-6 turn the flange to the target's orientation, each by damped least squares
+    from there, so that the full solve that follows starts in the configuration. Where a
+    configuration cannot reach the pose the seed ends wherever its solve stalls."""
+    kin = nominal.kin_vector()
+    n = flange_target.shape[0]
+    zero = chain(kin, np.zeros((1, 6))).frames[0]
+    in_flange = np.linalg.solve(zero[6], np.r_[zero[4, :3, 3], 1.0])
+    wc = (flange_target @ in_flange)[:, :3]
+    w = zero[4, :3, 3] - zero[2, :3, 3]
+    stretched = -np.arctan2(zero[2, :3, 1] @ w, zero[2, :3, 0] @ w)
+    azimuth = np.arctan2(wc[:, 1], wc[:, 0])
+    out = np.zeros((4, n, 6))
+    for k, (shoulder, elbow) in enumerate(((0.0, 1), (0.0, -1), (np.pi, 1), (np.pi, -1))):
+        q = np.zeros((n, 6))
+        q[:, 0] = azimuth + shoulder
+        q[:, 2] = stretched + elbow * np.pi / 2
+        q = into_limits(nominal, q)
+        for _ in range(iterations):               # joints 1-3: the wrist centre
+            frames = chain(kin, q).frames
+            o4 = frames[:, 4, :3, 3]
+            e = wc - o4
+            jac = np.stack([np.cross(frames[:, i, :3, 2], o4 - frames[:, i, :3, 3])
+                            for i in range(3)], axis=2)
+            q[:, :3] += _damped_step(jac, e, 0.3)
+        for _ in range(iterations):               # joints 4-6: the orientation
+            t, jac6 = geometric_jacobian(kin, q)
+            q[:, 3:] += _damped_step(jac6[:, 3:, 3:], pose_error(flange_target, t)[:, 3:], 0.5)
+        out[k] = q
+    return out
+
+
+def _damped_step(jac: FloatArray, e: FloatArray, max_step: float) -> FloatArray:
+    """A damped least-squares step (N, 3) for Jacobians (N, 3, 3) and errors (N, 3),
+    at most ``max_step`` rad long."""
+    dq = np.linalg.solve(np.swapaxes(jac, 1, 2) @ jac + 1e-8 * np.eye(3),
+                         np.einsum("nji,nj->ni", jac, e)[..., None])[..., 0]
+    step = np.linalg.norm(dq, axis=1, keepdims=True)
+    return np.asarray(dq * np.minimum(1.0, max_step / np.maximum(step, 1e-12)))
+
+
+def nearest_turns(robot: Robot, q: FloatArray, near: FloatArray) -> FloatArray:
+    """Joint angles (N, 6) rad moved joint by joint by whole turns to the angle inside the
+    joint limits nearest ``near`` (6,) rad (a q6 of +-360 deg has two or three); a joint
+    no turn brings inside its limits is left as :func:`into_limits` has it."""
+    q = into_limits(robot, q)
+    lo, hi = robot.joint_limits[:, 0], robot.joint_limits[:, 1]
+    turns = 2 * np.pi * np.arange(-2, 3)
+    cand = q[..., None] + turns                                  # (N, 6, 5)
+    inside = (cand >= lo[:, None]) & (cand <= hi[:, None])
+    dist = np.where(inside, np.abs(cand - np.asarray(near)[:, None]), np.inf)
+    best = np.take_along_axis(cand, dist.argmin(axis=-1)[..., None], axis=-1)[..., 0]
+    return np.where(inside.any(axis=-1), best, q)
+
+
 def compensate_poses(calibrated: Robot, nominal: Robot, target: FloatArray,
-                     tcp: FloatArray | None = None, seed: int = 0) -> Compensation:
+                     tcp: FloatArray | None = None, seed: int = 0, *,
+                     near: FloatArray | None = None,
+                     require: np.ndarray | None = None) -> Compensation:
     """Encoder angles that put the CALIBRATED model's tool frame at Cartesian targets
-    ``target`` (N, 4, 4) (base frame; tool frame as in the module docstring), seeded
-    from scratch: for each of :data:`POSE_SEED_SETS` random seed sets in turn (the same
-    for every row, so each row's answer is its own; q1 at the
-    target's azimuth as :func:`calib.ik.solve_touch_ik` has it, at the azimuth + pi, or
-    as drawn, in turn; ``seed`` draws them), on the
-    rows not yet ok, the nominal model's IK of the same tool frames, moved into the
-    joint limits by whole turns (:func:`into_limits`), refined on the calibrated model
-    by :func:`compensate`. Per row the first ok answer, else the first reached one,
-    else the one of least position residual. Poses at or near the wrist singularity
-    (theta5 + q5 = 0, axes 4 and 6 in line; q5 = +-90 deg on the JR680), which the touch
-    planner's IK refuses, are solved too."""
+    ``target`` (N, 4, 4) (base frame; tool frame as in the module docstring), solved
+    from scratch, in the arm configuration the user asks for.
+
+    Candidates, per row: the nominal model's IK of the tool frame from one seed per arm
+    configuration (front/back x up/down, :func:`configuration_seeds`) and the wrist flip
+    of each (:func:`calib.ik.wrist_flip`), each moved by whole turns to the angles inside
+    the limits nearest ``near`` (:func:`nearest_turns`). They are ranked, in this order:
+    solved, in the ``require``d configuration (flags (3,) of :mod:`calib.configuration`,
+    0 = any) and inside the limits; solved in it, outside the limits; solved in another
+    configuration, inside the limits, then outside; among equals, in the configuration
+    of ``near`` (6,) rad (default the zero pose: front, up, noflip on the JR680) on the
+    most flags, then the nearest ``near`` in joint space; unsolved ones by their
+    residual. Each row's first is refined on the calibrated model (:func:`compensate`).
+    Where that is not ok, or not in the configuration aimed at (the required flags, the
+    others ``near``'s), :data:`POSE_SEED_SETS` random seed sets join (one draw for every
+    row, ``seed`` draws it; q1 at the target's azimuth, at the azimuth + pi, or as
+    drawn, in turn) with their flips, and all of the row's candidates are refined and
+    ranked again on the calibrated model. A row's answer depends on that row alone.
+    ``in_configuration`` says, with ``require``, which rows have their answer in it.
+    Poses at or near the wrist singularity (theta5 + q5 = 0, axes 4 and 6 in line; q5 =
+    +-90 deg on the JR680), which the touch planner's IK refuses, are solved too."""
+    from calib.configuration import configuration, matches
+
     target = np.asarray(target, dtype=float).reshape(-1, 4, 4)
     n = target.shape[0]
+    near = np.zeros(6) if near is None else np.asarray(near, dtype=float).reshape(6)
     want = target.copy()
     want[:, :3, 3] -= target[:, :3, :3] @ _tcp(nominal, tcp)
-    # one seed set for every row: a pose's answer (its arm configuration) must not hang
-    # on the file's length or the pose's row
-    seeds = np.repeat(ik_seeds(nominal, np.random.default_rng(seed), (POSE_SEED_SETS, 1)),
-                      n, axis=1)
-    # q1 at the target's azimuth, at the azimuth + pi (an arm reaching over its back,
-    # elbow past the vertical), and as drawn, in turn
-    azimuth = np.arctan2(want[:, 1, 3], want[:, 0, 3])
-    seeds[0::3, :, 0] = azimuth
-    seeds[1::3, :, 0] = into_limits(nominal, np.column_stack(
-        [azimuth + np.pi, np.zeros((n, 5))]))[:, 0]
     kin = nominal.kin_vector()
-    q, pos, rot = np.zeros((n, 6)), np.full(n, np.inf), np.full(n, np.inf)
-    reached, within = np.zeros(n, dtype=bool), np.zeros(n, dtype=bool)
-    score = np.full(n, 3)                       # 0 ok, 1 reached, 2 neither
-    for k in range(POSE_SEED_SETS):
-        todo = np.flatnonzero(score > 0)
-        if todo.size == 0:
-            break
-        q_nominal, _ = solve_ik(kin, want[todo], seeds[k, todo])
-        c = compensate(calibrated, target[todo], into_limits(nominal, q_nominal), tcp)
-        s = np.where(c.ok, 0, np.where(c.reached, 1, 2))
-        better = (s < score[todo]) | ((s == 2) & (score[todo] == 2)
-                                      & (c.position_residual < pos[todo]))
-        rows = todo[better]
-        q[rows], pos[rows], rot[rows] = (c.q[better], c.position_residual[better],
-                                         c.rotation_residual[better])
-        reached[rows], within[rows], score[rows] = (c.reached[better],
-                                                    c.within_limits[better], s[better])
-    return Compensation(q=q, position_residual=pos, rotation_residual=rot, reached=reached,
-                        within_limits=within)
+    theta5 = float(kin[kin_index("theta", 5)])
+    rows, cands, solved = [], [], []
+
+    def offer(seeds: FloatArray, which: np.ndarray) -> None:
+        """Solve rows ``which`` from ``seeds`` (len(which), 6) and from the wrist flip of
+        each solution; every solution is a candidate, the flips where they converge."""
+        q_nominal, converged = solve_ik(kin, want[which], seeds)
+        rows.append(which)
+        cands.append(q_nominal)
+        solved.append(converged)
+        flip, flipped = solve_ik(kin, want[which[converged]],
+                                 wrist_flip(q_nominal[converged], theta5))
+        rows.append(which[converged][flipped])
+        cands.append(flip[flipped])
+        solved.append(np.ones(int(flipped.sum()), bool))
+
+    preferred = configuration(nominal, near[None])[0]
+
+    def best(model: Robot, row: np.ndarray, q: FloatArray, reached: np.ndarray,
+             within: np.ndarray, residual: FloatArray) -> np.ndarray:
+        """Index of each row's best candidate (in the order of the docstring), by row."""
+        flags = configuration(model, q)
+        fits = matches(flags, require) if require is not None else np.ones(row.size, bool)
+        mismatch = np.sum(flags != preferred, axis=1)
+        dist = np.linalg.norm(q - near, axis=1)
+        tier = np.where(reached, np.where(within, 0, 1) + np.where(fits, 0, 2), 4)
+        key = tier * 1e6 + np.where(reached, mismatch * 1e3 + dist, residual)
+        order = np.lexsort((key, row))
+        first = order[np.r_[True, row[order][1:] != row[order][:-1]]]
+        return np.asarray(first[np.argsort(row[first])])
+
+    def refine(target: FloatArray, seeds: FloatArray) -> Compensation:
+        """:func:`compensate` on the calibrated model, its answers turned again (a
+        refined angle may leave the limits where another turn of it does not)."""
+        done = compensate(calibrated, target, seeds, tcp)
+        q = nearest_turns(calibrated, done.q, near)
+        return replace(done, q=q, within_limits=calibrated.within_limits(q))
+
+    every = np.arange(n)
+    for arm in configuration_seeds(nominal, want):     # front/back x up/down
+        offer(arm, every)
+    # rank on the nominal solutions, refine each row's best on the calibrated model; only
+    # where that is not ok, or not in the configuration aimed at, do the row's random seed
+    # sets join, and all of its candidates are refined and ranked again on the calibrated
+    # model
+    q_cand = nearest_turns(nominal, np.concatenate(cands), near)
+    first = best(nominal, np.concatenate(rows), q_cand, np.concatenate(solved),
+                 nominal.within_limits(q_cand), np.full(q_cand.shape[0], np.inf))
+    c = refine(target, q_cand[first])
+    # the configuration each row should end in: the required flags, the rest as near's
+    aim = preferred if require is None else np.where(np.asarray(require) != 0, require,
+                                                     preferred)
+    flags = configuration(calibrated, c.q)
+    fits = matches(flags, require) if require is not None else np.ones(n, bool)
+    again = np.flatnonzero(~(c.ok & matches(flags, aim)))
+    if again.size:
+        # one draw for every row (a pose's answer must not hang on the file's length or
+        # its row); q1 at the target's azimuth, at the azimuth + pi, and as drawn
+        seeds = np.repeat(ik_seeds(nominal, np.random.default_rng(seed),
+                                   (POSE_SEED_SETS, 1)), again.size, axis=1)
+        azimuth = np.arctan2(want[again, 1, 3], want[again, 0, 3])
+        seeds[0::3, :, 0] = azimuth
+        seeds[1::3, :, 0] = into_limits(nominal, np.column_stack(
+            [azimuth + np.pi, np.zeros((again.size, 5))]))[:, 0]
+        for k in range(POSE_SEED_SETS):
+            offer(seeds[k], again)
+        row = np.concatenate(rows)
+        q_cand = nearest_turns(nominal, np.concatenate(cands), near)
+        sel = np.flatnonzero(np.isin(row, again))
+        ca = refine(target[row[sel]], q_cand[sel])
+        pick = best(calibrated, row[sel], ca.q, ca.reached, ca.within_limits,
+                    ca.position_residual)
+        q, pos, rot, reach, within = (np.array(c.q), np.array(c.position_residual),
+                                      np.array(c.rotation_residual), np.array(c.reached),
+                                      np.array(c.within_limits))
+        q[again], pos[again], rot[again] = ca.q[pick], ca.position_residual[pick], \
+            ca.rotation_residual[pick]
+        reach[again], within[again] = ca.reached[pick], ca.within_limits[pick]
+        c = Compensation(q=q, position_residual=pos, rotation_residual=rot, reached=reach,
+                         within_limits=within)
+        if require is not None:
+            fits = matches(configuration(calibrated, c.q), require)
+    return replace(c, in_configuration=None if require is None else fits)
 
 
 def quaternions(rot: FloatArray) -> FloatArray:
