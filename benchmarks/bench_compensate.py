@@ -1,6 +1,7 @@
 """Compensation time of a whole program: the batched solve against a per-pose loop.
 
     .venv/bin/python benchmarks/bench_compensate.py [--runs 3] [--poses 1000] [--seed 1]
+        [--cartesian]
 
 Issue 13's acceptance: compensating a whole 1,000-pose program takes <= 2 s. The poses
 are a program-like spread on the JR680: uniform within the joint limits less 10 deg,
@@ -13,6 +14,12 @@ Both sides run :func:`calib.model.compensate_joints` (the solve the ``dialcal
 compensate`` command runs) in one process: once on all poses in one batch, once one pose
 per call. Prints the median wall and CPU time of each over ``--runs``, their ratio,
 whether both gave the same joint targets, and whether the 2 s target is met.
+
+With ``--cartesian`` both sides run :func:`calib.model.compensate_poses` instead (what
+``dialcal compensate --poses`` runs) on the tool frames of the same poses, solved from
+scratch in the default arm configuration; it also prints how many answers came out in
+each configuration (:mod:`calib.configuration`) beside the configurations the poses
+were made in.
 """
 
 from __future__ import annotations
@@ -30,8 +37,9 @@ from rich.console import Console
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from calib.configuration import configuration, describe  # noqa: E402
 from calib.kinematics import FloatArray, geometric_jacobian  # noqa: E402
-from calib.model import compensate_joints  # noqa: E402
+from calib.model import compensate_joints, compensate_poses, tool_frames  # noqa: E402
 from calib.robot import Robot, load_robot  # noqa: E402
 from calib.synthetic import perturb_robot  # noqa: E402
 
@@ -57,6 +65,8 @@ class Result:
     ok_batched: int
     ok_loop: int
     max_q_difference_rad: float
+    configurations: dict[str, tuple[int, int]] | None = None
+    """--cartesian: per configuration, (answers in it, poses made in it)."""
 
     @property
     def ratio(self) -> float:
@@ -92,18 +102,24 @@ def program_poses(robot: Robot, n: int, seed: int) -> FloatArray:
     return np.vstack(kept)[:n]
 
 
-def measure(n_poses: int = TARGET_POSES, runs: int = 3, seed: int = 1) -> Result:
+def measure(n_poses: int = TARGET_POSES, runs: int = 3, seed: int = 1,
+            cartesian: bool = False) -> Result:
     """Time both ways ``runs`` times on ``n_poses`` poses (medians)."""
     nominal, cal = models()
     q = program_poses(nominal, n_poses, seed)
+    frames = tool_frames(nominal, q)
 
-    def batched() -> tuple[FloatArray, np.ndarray]:
-        c = compensate_joints(cal, nominal, q)
+    def solve(k: slice) -> tuple[FloatArray, np.ndarray]:
+        c = (compensate_poses(cal, nominal, frames[k]) if cartesian
+             else compensate_joints(cal, nominal, q[k]))
         return c.q, c.ok
 
+    def batched() -> tuple[FloatArray, np.ndarray]:
+        return solve(slice(0, n_poses))
+
     def loop() -> tuple[FloatArray, np.ndarray]:
-        out = [compensate_joints(cal, nominal, q[k:k + 1]) for k in range(n_poses)]
-        return np.vstack([c.q for c in out]), np.concatenate([c.ok for c in out])
+        out = [solve(slice(k, k + 1)) for k in range(n_poses)]
+        return np.vstack([c[0] for c in out]), np.concatenate([c[1] for c in out])
 
     times: dict[str, list[tuple[float, float]]] = {"batched": [], "loop": []}
     answers: dict[str, tuple[FloatArray, np.ndarray]] = {}
@@ -118,9 +134,14 @@ def measure(n_poses: int = TARGET_POSES, runs: int = 3, seed: int = 1) -> Result
     def med(name: str, i: int) -> float:
         return statistics.median(t[i] for t in times[name])
 
+    counts = None
+    if cartesian:
+        got, made = describe(configuration(cal, qb)), describe(configuration(nominal, q))
+        counts = {name: (got.count(name), made.count(name))
+                  for name in sorted(set(got) | set(made), key=lambda w: -got.count(w))}
     return Result(n_poses, runs, med("batched", 0), med("loop", 0), med("batched", 1),
                   med("loop", 1), int(np.sum(okb)), int(np.sum(okl)),
-                  float(np.max(np.abs(qb - ql))))
+                  float(np.max(np.abs(qb - ql))), counts)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -128,10 +149,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--runs", type=int, default=3)
     p.add_argument("--poses", type=int, default=TARGET_POSES)
     p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--cartesian", action="store_true",
+                   help="time compensate_poses (tool frames, from scratch) instead")
     args = p.parse_args(argv)
     console = Console(highlight=False)
-    r = measure(args.poses, args.runs, args.seed)
-    console.print(f"compensate_joints on {r.n_poses} program-like poses (JR680, perturbed "
+    r = measure(args.poses, args.runs, args.seed, args.cartesian)
+    what = "compensate_poses" if args.cartesian else "compensate_joints"
+    console.print(f"{what} on {r.n_poses} program-like poses (JR680, perturbed "
                   f"and compliant), median of {r.runs} runs, one process:")
     console.print(f"  batched:  wall {r.batched_s:.3f} s  cpu {r.batched_cpu_s:.3f} s  "
                   f"({r.ok_batched} ok)")
@@ -139,6 +163,10 @@ def main(argv: list[str] | None = None) -> int:
                   f"({r.ok_loop} ok)")
     console.print(f"  ratio {r.ratio:.1f}x; largest joint difference between the two "
                   f"{r.max_q_difference_rad:.2g} rad")
+    if r.configurations is not None:
+        console.print("  arm configurations: answers (poses made in it)")
+        for name, (got, made) in r.configurations.items():
+            console.print(f"    {name:18s} {got:5d} ({made})")
     met = r.per_1000_s <= TARGET_S
     console.print(f"target: a 1,000-pose program in <= {TARGET_S:g} s: batched "
                   f"{r.per_1000_s:.3f} s per 1,000 poses: {'met' if met else 'NOT met'}")

@@ -2,8 +2,9 @@
 nominal model, or a Cartesian pose, meant it (issue 13)::
 
     dialcal compensate --robot CAL.yaml --nominal NOM.yaml
-        (--joints J.csv | --poses X.csv [--frame FRAME.yaml] | --program P.yaml
-         --gauge G.yaml) --out OUT [--tcp-mm X Y Z] [--overwrite]
+        (--joints J.csv | --poses X.csv [--frame FRAME.yaml] [--configuration WORDS]
+         [--near-deg Q1 .. Q6] | --program P.yaml --gauge G.yaml) --out OUT
+        [--tcp-mm X Y Z] [--overwrite]
 
 ``--robot`` is a calibrated robot YAML (it has the ``calibration:`` block a fit writes,
 :func:`calib.robot.save_robot`), ``--nominal`` the nominal model the targets were made on.
@@ -24,8 +25,14 @@ Inputs and outputs:
 - ``--poses X.csv`` (``sample_id,x_mm,y_mm,z_mm,qw,qx,qy,qz``: tool frames in the base
   frame, the TCP's position and the rotation of the tool frame in the base frame as a
   unit quaternion, Hamilton convention, scalar first, |q| within 1e-6 of 1): OUT is
-  ``sample_id,q1_deg..q6_deg`` on the calibrated model, the pose columns as given, and
-  ``residual_mm,residual_deg,status`` (:func:`calib.model.compensate_poses`). With
+  ``sample_id,q1_deg..q6_deg`` on the calibrated model, the pose columns as given,
+  ``configuration`` (the answer's arm configuration, e.g. ``front up noflip``,
+  :mod:`calib.configuration`) and ``residual_mm,residual_deg,status``
+  (:func:`calib.model.compensate_poses`). The configuration is the zero pose's where the
+  pose has one inside the limits, else the nearest; ``--near-deg`` sets another
+  reference pose (whose configuration is then preferred, and which picks the turn of q4
+  and q6), ``--configuration`` requires flags (a row reached only in another
+  configuration is ``not in configuration``). With
   ``--frame FRAME.yaml`` (a user frame ``dialcal frame`` taught with this ``--robot``,
   :mod:`rig.frame`) the poses are in that work-object frame and are mapped into the
   base frame first; the run prints which frame the poses were in.
@@ -46,8 +53,9 @@ Inputs and outputs:
 Per row: ``residual_mm`` is the distance of the calibrated model's tool from its target,
 ``residual_deg`` the angle between their rotations; ``status`` is ``ok`` (both within
 1e-6 m and 1e-6 rad, :data:`calib.model.POSITION_TOL_M`, and inside the calibrated
-model's joint limits), ``unreachable`` (the IK misses the target), or ``outside joint
-limits`` (reached, but a joint beyond its limit). Every row not ok is named on stderr
+model's joint limits), ``unreachable`` (the IK misses the target), ``outside joint
+limits`` (reached, but a joint beyond its limit) or, with ``--configuration``, ``not in
+configuration``. Every row not ok is named on stderr
 (where, the residual, which joint is out and its limit), OUT is still written, and the
 exit status is :data:`EXIT_NOT_OK` (3). Bad input is one line and exit 2, nothing written.
 
@@ -70,6 +78,7 @@ from typing import Any
 import numpy as np
 import yaml
 
+from calib.configuration import FLAG_NAMES, configuration, describe, parse_configuration
 from calib.errors import DataError, DialcalError
 from calib.frame import UserFrame
 from calib.kinematics import N_JOINTS, FloatArray
@@ -98,6 +107,9 @@ FRAME_NOTE = ("frames: a co-estimated fixture does not pin the base frame; compe
 POSE_INPUT = ("x_mm", "y_mm", "z_mm", "qw", "qx", "qy", "qz")
 """The columns of X.csv after sample_id (mm; the quaternion w, x, y, z)."""
 RESULT_COLUMNS = ("residual_mm", "residual_deg", "status")
+CONFIGURATION_COLUMN = "configuration"
+"""The --poses output's column of each answer's arm configuration, e.g. ``front up noflip``
+(:mod:`calib.configuration`)."""
 CHUNK_ROWS = 5000
 """Rows solved per batch: a huge file is solved chunk by chunk (its memory bounded), one
 progress line on stderr per chunk when there is more than one."""
@@ -105,6 +117,8 @@ METRES_LOOK_M = 0.010
 """X.csv positions all within this of the base origin (inside the robot's base) look
 like metres written in the mm columns: one warning line."""
 OK, UNREACHABLE, OUTSIDE = "ok", "unreachable", "outside joint limits"
+OTHER_CONFIGURATION = "not in configuration"
+"""Status of a --poses row reached only in another arm configuration than --configuration."""
 #: the program targets corrected per touch, by their TouchTarget attribute
 PROGRAM_TARGETS = (("touch", "q_touch"), ("stand-off", "q_standoff"),
                    ("end of approach", "q_end"), ("lift", "q_lift"),
@@ -112,12 +126,26 @@ PROGRAM_TARGETS = (("touch", "q_touch"), ("stand-off", "q_standoff"),
 
 
 def statuses(comp: Compensation) -> np.ndarray:
-    """Per row (N,) ``ok``, ``unreachable`` or ``outside joint limits``."""
-    return np.where(~comp.reached, UNREACHABLE, np.where(comp.within_limits, OK, OUTSIDE))
+    """Per row (N,) ``ok``, ``unreachable``, ``outside joint limits`` or (a configuration
+    was required) ``not in configuration``."""
+    status = np.where(~comp.reached, UNREACHABLE, np.where(comp.within_limits, OK, OUTSIDE))
+    if comp.in_configuration is not None:
+        status = np.where((status == OK) & ~comp.in_configuration, OTHER_CONFIGURATION,
+                          status)
+    return status
 
 
-def why_not_ok(comp: Compensation, k: int, robot: Robot) -> str:
-    """Why row k is not ok, in words: the residual, and every joint beyond its limit."""
+def why_not_ok(comp: Compensation, k: int, robot: Robot,
+               required: np.ndarray | None = None) -> str:
+    """Why row k is not ok, in words: the residual, every joint beyond its limit, or the
+    configuration its solution is in instead of the ``required`` flags (3,)."""
+    if (comp.in_configuration is not None and comp.reached[k] and comp.within_limits[k]
+            and not comp.in_configuration[k]):
+        got = describe(configuration(robot, comp.q[k]))[0]
+        want = " ".join(FLAG_NAMES[j][0 if required[j] > 0 else 1]
+                        for j in range(3) if required is not None and required[j] != 0)
+        return (f"{OTHER_CONFIGURATION} {want}: no solution in it found; the pose is "
+                f"reached in {got}")
     res = (f"residual {comp.position_residual[k] * 1e3:.6g} mm, "
            f"{math.degrees(comp.rotation_residual[k]):.6g} deg")
     lim = np.degrees(robot.joint_limits)
@@ -183,13 +211,17 @@ def in_chunks(n: int, solve: Callable[[slice], Compensation]) -> Compensation:
         if n > CHUNK_ROWS:
             print(f"dialcal: compensate: {min(start + CHUNK_ROWS, n)} of {n} rows solved",
                   file=sys.stderr, flush=True)
-    return Compensation(**{f.name: np.concatenate([getattr(p, f.name) for p in parts])
-                           for f in fields(Compensation)})
+    def joined(name: str) -> np.ndarray | None:
+        got = [getattr(p, name) for p in parts]
+        return None if any(g is None for g in got) else np.concatenate(got)
+
+    return Compensation(**{f.name: joined(f.name) for f in fields(Compensation)})  # type: ignore[arg-type]
 
 
-def _rows_outcome(comp: Compensation, where: list[str], robot: Robot) -> Outcome:
+def _rows_outcome(comp: Compensation, where: list[str], robot: Robot,
+                  required: np.ndarray | None = None) -> Outcome:
     status = statuses(comp)
-    return Outcome(status, [f"{where[k]}: {why_not_ok(comp, int(k), robot)}"
+    return Outcome(status, [f"{where[k]}: {why_not_ok(comp, int(k), robot, required)}"
                             for k in np.flatnonzero(status != OK)])
 
 
@@ -211,19 +243,26 @@ def compensate_joint_file(cal: Robot, nominal: Robot, path: str | Path, out: str
 
 
 def compensate_pose_file(cal: Robot, nominal: Robot, path: str | Path, out: str | Path,
-                         tcp: FloatArray | None, frame: UserFrame | None = None) -> Outcome:
-    """``--poses``: X.csv -> OUT (joint targets on the calibrated model); with ``frame``
-    the poses are in that user frame and are mapped into the base frame first."""
+                         tcp: FloatArray | None, frame: UserFrame | None = None, *,
+                         near: FloatArray | None = None,
+                         require: np.ndarray | None = None) -> Outcome:
+    """``--poses``: X.csv -> OUT (joint targets on the calibrated model, each with its
+    arm configuration); with ``frame`` the poses are in that user frame and are mapped
+    into the base frame first. ``near`` (6,) rad and ``require`` (3,) flags choose the
+    configuration (:func:`calib.model.compensate_poses`)."""
     t, frames = load_tool_poses(path)
     if frame is not None:
         frames = frame.frames_to_base(frames)
-    comp = in_chunks(len(t), lambda k: compensate_poses(cal, nominal, frames[k], tcp))
+    comp = in_chunks(len(t), lambda k: compensate_poses(cal, nominal, frames[k], tcp,
+                                                        near=near, require=require))
     outcome = _rows_outcome(comp, [f"{path} line {n} (sample {s})" for s, n in
-                                   zip(t.sample_id, t.lines, strict=True)], cal)
+                                   zip(t.sample_id, t.lines, strict=True)], cal, require)
     given = t.stack(POSE_INPUT)
-    write_csv(out, (*POSE_COLUMNS, *POSE_INPUT, *RESULT_COLUMNS),
+    words = describe(configuration(cal, comp.q)) if len(t) else []
+    write_csv(out, (*POSE_COLUMNS, *POSE_INPUT, CONFIGURATION_COLUMN, *RESULT_COLUMNS),
               [[str(t.sample_id[k]), *deg(comp.q[k]), *(f"{v:.12g}" for v in given[k]),
-                *result_cells(comp, k, str(outcome.status[k]))] for k in range(len(t))])
+                words[k], *result_cells(comp, k, str(outcome.status[k]))]
+               for k in range(len(t))])
     return outcome
 
 
@@ -297,6 +336,13 @@ def run_compensate(args: argparse.Namespace) -> Outcome:
         raise DataError("--gauge applies to --program only")
     if args.frame is not None and args.poses is None:
         raise DataError("--frame applies to --poses only (joint targets have no frame)")
+    if args.poses is None and (args.configuration is not None or args.near_deg is not None):
+        flag = "--configuration" if args.configuration is not None else "--near-deg"
+        raise DataError(f"{flag} applies to --poses only (joint targets keep the "
+                        "configuration they were made in)")
+    require = (None if args.configuration is None
+               else parse_configuration(args.configuration))
+    near = None if args.near_deg is None else np.radians(np.asarray(args.near_deg, float))
     if args.program is not None and args.tcp_mm is not None:
         raise DataError("--tcp-mm does not apply to --program (its touches are made with "
                         "the stylus ball, each model's own)")
@@ -308,7 +354,8 @@ def run_compensate(args: argparse.Namespace) -> Outcome:
         return compensate_joint_file(cal, nominal, args.joints, args.out, tcp)
     if args.poses is not None:
         frame = None if args.frame is None else load_frame(args.frame, args.robot)
-        return compensate_pose_file(cal, nominal, args.poses, args.out, tcp, frame)
+        return compensate_pose_file(cal, nominal, args.poses, args.out, tcp, frame,
+                                    near=near, require=require)
     return compensate_program_file(cal, nominal, args.gauge, args.program, args.out,
                                    program_header(args.robot, args.nominal, args.program))
 
@@ -377,6 +424,17 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                     help="with --poses: the poses are in this user (work-object) frame, "
                     "taught with this --robot by dialcal frame; they are mapped into the "
                     "base frame before compensation")
+    sp.add_argument("--configuration", metavar="WORDS",
+                    help="with --poses: the arm configuration every answer must be in, "
+                    "e.g. front,up,noflip, or some of it (up; front,flip): shoulder "
+                    "front/back, elbow up/down, wrist noflip/flip (docs: "
+                    "calib/configuration.py); a row reached only in another one is "
+                    f"'{OTHER_CONFIGURATION}', exit {EXIT_NOT_OK}")
+    sp.add_argument("--near-deg", type=float, nargs=6, metavar="Q",
+                    help="with --poses: reference joint angles, deg (default all 0, the zero "
+                    "pose): each answer is in the reference's configuration where it has "
+                    "one, else the nearest, and of equal ones the nearest in joint space "
+                    "(which turn of q4, q6)")
     sp.add_argument("--out", required=True, help="CSV (or program YAML) to write")
     sp.add_argument("--tcp-mm", type=length_mm, nargs=3, metavar=("X", "Y", "Z"),
                     help="tool centre point in the flange frame, mm, used on both models "

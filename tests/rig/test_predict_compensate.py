@@ -15,6 +15,7 @@ import pytest
 import yaml
 
 from calib.compliance import robot_link_angles
+from calib.configuration import configuration, describe
 from calib.gauge import load_gauge
 from calib.kinematics import flange, geometric_jacobian, stylus
 from calib.model import compensate_joints, predict, tool_frames
@@ -276,8 +277,10 @@ def test_cartesian_poses_become_joint_targets_on_the_calibrated_model(
                  "--poses", str(x), "--out", str(out)]) == 0
     header, rows = _read(out)
     assert header == ["sample_id", *Q, "x_mm", "y_mm", "z_mm", "qw", "qx", "qy", "qz",
-                      "residual_mm", "residual_deg", "status"]
+                      "configuration", "residual_mm", "residual_deg", "status"]
     assert {r["status"] for r in rows} == {"ok"}
+    assert [r["configuration"] for r in rows] == describe(
+        configuration(cal, np.radians(_col(rows, Q))))
     got = tool_frames(cal, np.radians(_col(rows, Q)))
     assert np.max(np.linalg.norm(got[:, :3, 3] - frames[:, :3, 3], axis=1)) < 1e-6
     assert np.max(_angle(got[:, :3, :3], frames[:, :3, :3])) < 1e-6
@@ -498,6 +501,15 @@ def test_the_benchmark_runs_on_20_poses() -> None:
     assert result.n_poses == 20 and result.batched_s > 0 and result.loop_s > 0
     assert result.ok_batched == result.ok_loop >= 18
     assert result.max_q_difference_rad < 1e-9
+    assert result.configurations is None
+    # --cartesian: the tool frames from scratch, a row's answer its own; the counts add
+    # up, and most answers are in the zero pose's configuration
+    cart = bench.measure(n_poses=20, runs=1, cartesian=True)
+    assert cart.ok_batched == cart.ok_loop >= 18 and cart.max_q_difference_rad == 0.0
+    assert cart.configurations is not None
+    assert sum(g for g, _ in cart.configurations.values()) == 20
+    assert sum(m for _, m in cart.configurations.values()) == 20
+    assert cart.configurations["front up noflip"][0] >= 15
 
 
 def test_a_program_touch_out_of_limits_is_named_and_the_refusal_to_load_too(
@@ -667,3 +679,70 @@ def test_a_large_file_is_solved_in_chunks_with_progress(
         _, rows_c = _read(chunked)
         assert [r["status"] for r in rows_c] == ["ok"] * 25
         assert np.allclose(_col(rows_c, Q), _col(rows_w, Q), atol=1e-6)
+
+
+def test_poses_get_the_configuration_asked_for_or_are_named_not_in_it(
+        robots: tuple[Path, Path, Robot, Robot], tmp_path: Path,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    """``--configuration back``: a pose in reach of the back shoulder is solved in it;
+    one 2.06 m out in front is not (out of the back shoulder's reach): its row is ``not
+    in configuration``, named on stderr with the configuration it is reached in, and the
+    run exits 3. ``--near-deg`` picks the turn of q6. The configuration column says each
+    answer's."""
+    nom_path, cal_path, nominal, cal = robots
+    q = np.radians([[150.0, -30.0, 20.0, 10.0, 30.0, 40.0],     # reaches back-up too
+                    [0.0, 60.0, -60.0, 0.0, 20.0, 0.0]])       # front only
+    from calib.model import quaternions
+
+    frames = tool_frames(nominal, q)
+    x = _write(tmp_path / "x.csv", ["sample_id", "x_mm", "y_mm", "z_mm", "qw", "qx", "qy",
+                                    "qz"],
+               [[f"p{k}", *(f[:3, 3] * 1e3), *quaternions(f[None, :3, :3])[0]]
+                for k, f in enumerate(frames)])
+    base = ["compensate", "--robot", str(cal_path), "--nominal", str(nom_path),
+            "--poses", str(x)]
+    out = tmp_path / "q.csv"
+    rc = main([*base, "--configuration", "back", "--out", str(out)])
+    err = capsys.readouterr().err
+    assert rc == 3, err
+    _, rows = _read(out)
+    assert [r["status"] for r in rows] == ["ok", "not in configuration"]
+    words = [r["configuration"] for r in rows]
+    assert words[0].startswith("back ") and words[1].startswith("front ")
+    assert words == describe(configuration(cal, np.radians(_col(rows, Q))))
+    named = [ln for ln in err.splitlines() if "(sample p1)" in ln]
+    assert len(named) == 1 and "not in configuration back: no solution in it found" in \
+        named[0] and f"reached in {words[1]}" in named[0], err
+    got = tool_frames(cal, np.radians(_col(rows, Q)))
+    assert np.max(np.linalg.norm(got[:, :3, 3] - frames[:, :3, 3], axis=1)) < 1e-6
+    # the same run without the requirement: both ok, front (the zero pose's)
+    out2 = tmp_path / "q2.csv"
+    assert main([*base, "--out", str(out2)]) == 0
+    assert [r["configuration"].split()[0] for r in _read(out2)[1]] == ["front", "front"]
+    # --near-deg with q6 a turn away: the same arm, q6 360 deg on
+    out3 = tmp_path / "q3.csv"
+    q6 = float(_col(_read(out2)[1], Q)[0, 5])
+    assert main([*base, "--near-deg", "0", "0", "0", "0", "0",
+                 str(q6 - 360.0 if q6 > 0 else q6 + 360.0), "--out", str(out3)]) == 0
+    got6 = float(_col(_read(out3)[1], Q)[0, 5])
+    assert abs(abs(got6 - q6) - 360.0) < 1e-6
+
+
+def test_a_bad_configuration_is_one_line_and_exit_2(
+        robots: tuple[Path, Path, Robot, Robot], tmp_path: Path,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    nom_path, cal_path, nominal, _ = robots
+    base = ["compensate", "--robot", str(cal_path), "--nominal", str(nom_path)]
+    x = _poses_csv(tmp_path / "x.csv", _nice_frames(nominal, 2, 11)[1])
+    j = _joints_csv(tmp_path / "j.csv", _poses(nominal, 2, 10))
+    out = tmp_path / "out.csv"
+    _one_line_exit_2(capsys, [*base, "--poses", str(x), "--configuration", "front,left",
+                              "--out", str(out)], "--configuration", "'left'",
+                     "front/back, up/down, noflip/flip")
+    _one_line_exit_2(capsys, [*base, "--poses", str(x), "--configuration", "up,down",
+                              "--out", str(out)], "the elbow is given twice")
+    _one_line_exit_2(capsys, [*base, "--joints", str(j), "--configuration", "up",
+                              "--out", str(out)], "--configuration applies to --poses only")
+    _one_line_exit_2(capsys, [*base, "--joints", str(j), "--near-deg", *["0"] * 6,
+                              "--out", str(out)], "--near-deg applies to --poses only")
+    assert not out.exists()
