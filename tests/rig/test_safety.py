@@ -115,3 +115,26 @@ def test_contact_before_the_approach_aborts_the_touch(
         recs = store.records()
         assert [r.status for r in recs] == ["unexpected contact"] * 2
         assert all(r.reading is not None and abs(r.reading - 0.002) < 1e-4 for r in recs)
+
+
+def test_the_workspace_is_checked_along_the_whole_move_and_for_the_stylus() -> None:
+    """README (Sessions, Safety): the workspace box holds 'the flange and the stylus,
+    checked on the nominal model along every move'. A joint-1 swing from -60 to +60 deg
+    starts and ends at x = 640 mm but passes x = 1280 mm half-way: a box with its x
+    ceiling at 1200 mm refuses it (an end-points-only check would let it through). At
+    the home pose the stylus ball hangs 120 mm below the flange: a floor between the two
+    refuses the stylus while the flange is inside."""
+    nominal = load_robot(ROBOT)
+    box = Workspace(np.array([-2.0, -2.0, 0.0]), np.array([1.2, 2.0, 2.5]))
+    q0, q1 = np.radians([-60.0, 0, 0, 0, 0, 0]), np.radians([60.0, 0, 0, 0, 0, 0])
+    assert box.violation(nominal, q0, q0) is None and box.violation(nominal, q1, q1) is None
+    why = box.violation(nominal, q0, q1)
+    assert why is not None and why.startswith("the flange would reach x = 12"), why
+    assert "outside the workspace -2000..1200 mm (limits.workspace_mm)" in why, why
+    with pytest.raises(SafetyError, match=r"session move: refused, the flange .* nothing was "
+                                          r"sent"):
+        box.check(nominal, q0, q1, "session move")
+    home = np.zeros(6)
+    floor = Workspace(np.array([-2.0, -2.0, 1.5]), np.array([2.0, 2.0, 2.5]))
+    why = floor.violation(nominal, home, home)
+    assert why is not None and why.startswith("the stylus would reach z = 1439.4 mm"), why
