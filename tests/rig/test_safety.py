@@ -4,6 +4,7 @@ device that keeps failing stops the session (robot halted, touches kept)."""
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -138,3 +139,48 @@ def test_the_workspace_is_checked_along_the_whole_move_and_for_the_stylus() -> N
     floor = Workspace(np.array([-2.0, -2.0, 1.5]), np.array([2.0, 2.0, 2.5]))
     why = floor.violation(nominal, home, home)
     assert why is not None and why.startswith("the stylus would reach z = 1439.4 mm"), why
+
+
+def test_a_lost_robot_link_stops_the_session_at_once(
+        tmp_path: Path, setup: tuple[Robot, Gauge, Program],
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """README (Sessions): '... a lost robot link or a refused retract stop it (robot
+    halted, touches kept, resumable)'. Unlike a controller fault (recorded, the session
+    goes on until three in a row), a robot link that no longer answers (no joint state:
+    the CANopen heartbeat gone) ends the session at the touch it happened in: no
+    made-up 'fault' row with joints nobody read, the committed touch kept, the robot
+    told to stop."""
+    _, _, program = setup
+    rig = load_rig(RIG)
+    with rig_devices(rig) as dev:
+        lost = {"now": False}
+        real = dev.robot._read_state
+        stops: list[str] = []
+        real_stop = dev.robot._send_stop
+
+        def read_state() -> Any:
+            if lost["now"]:
+                raise LinkLost("robot link (canopen): no heartbeat from node 1 for 0.3 s")
+            return real()
+
+        def send_stop() -> None:
+            stops.append("stop")
+            real_stop()
+
+        def progress(rec: Any) -> None:
+            lost["now"] = True   # the link goes away once the first touch is committed
+
+        monkeypatch.setattr(dev.robot, "_read_state", read_state)
+        monkeypatch.setattr(dev.robot, "_send_stop", send_stop)
+        store = SessionStore(tmp_path / "s.sqlite")
+        s = Session(dev.indicator, dev.robot, program, store, speed=rig.limits.speed_max,
+                    progress=progress)
+        with pytest.raises(LinkLost, match=r"session stopped at touch 1: .*no heartbeat.*"
+                                           r"; 1 touches saved in "):
+            s.run()
+        assert [r.program_index for r in store.records()] == [0]   # kept, nothing made up
+        assert stops, "the robot was not told to stop"
+        lost["now"] = False
+        assert not twin_of(dev.robot).moving
+    resumed = SessionStore(tmp_path / "s.sqlite")
+    assert resumed.done() == {0}
