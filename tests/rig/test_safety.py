@@ -12,7 +12,7 @@ import pytest
 from calib.gauge import Gauge, load_gauge
 from calib.kinematics import FloatArray, chain
 from calib.robot import Robot, load_robot
-from drivers.base import Reading
+from drivers.base import JointState, Reading
 from drivers.errors import DeviceError, LinkLost, SafetyError
 from rig.config import load_rig
 from rig.devices import rig_devices
@@ -184,3 +184,59 @@ def test_a_lost_robot_link_stops_the_session_at_once(
         assert not twin_of(dev.robot).moving
     resumed = SessionStore(tmp_path / "s.sqlite")
     assert resumed.done() == {0}
+
+
+class _Bench:
+    """A scripted indicator (readings in mm, one per read, 0.1 s of robot clock each) on
+    a robot that is moving for the first ``moving`` reads, then stationary."""
+
+    def __init__(self, readings_mm: list[float], moving: int = 0) -> None:
+        self.readings = [v / 1e3 for v in readings_mm]
+        self.moving = moving
+        self.reads = 0
+
+    # the indicator
+    def read(self, timeout: float = 1.0) -> Reading:
+        v = self.readings[min(self.reads, len(self.readings) - 1)]
+        self.reads += 1
+        return Reading(v, self.clock(), b"frame %d" % self.reads)
+
+    # the robot
+    def clock(self) -> float:
+        return 0.1 * self.reads
+
+    def is_stationary(self, speed_tol: float = 1e-4) -> bool:
+        return self.reads > self.moving
+
+    def joint_state(self) -> JointState:
+        return JointState(np.zeros(6), np.zeros(6), self.clock())
+
+
+def test_a_touch_settles_on_three_readings_within_2_um_while_stationary(
+        tmp_path: Path, setup: tuple[Robot, Gauge, Program]) -> None:
+    """README (Sessions): 'settle (stationary, 3 readings within 2 um)', the session's
+    defaults. Readings (um above 5 mm) 0, 3, 6, 7, 7.9: no two before 6 agree within
+    2 um, (3, 6, 7) spans 4 um, (6, 7, 7.9) 1.9 um: the touch is their mean. Readings
+    that agree while the robot still moves do not count; readings that never agree are
+    'unstable' after the 3 s settle time (robot clock); a stable reading outside the 3-8
+    mm preload window is 'out of window'."""
+    t = setup[2].touches[0]
+
+    def settled(readings_mm: list[float], moving: int = 0) -> tuple[str, float | None, int]:
+        bench = _Bench(readings_mm, moving)
+        store = SessionStore(tmp_path / f"s{len(list(tmp_path.iterdir()))}.sqlite")
+        s = Session(bench, bench, [t], store, speed=np.ones(6))  # type: ignore[arg-type]
+        rec = s._settle(t)
+        return rec.status, rec.reading, bench.reads
+
+    status, value, reads = settled([5.0, 5.003, 5.006, 5.007, 5.0079, 5.02])
+    assert (status, reads) == ("ok", 5), (status, reads)
+    assert value is not None and abs(value - (5.006 + 5.007 + 5.0079) / 3e3) < 1e-15, value
+    # agreeing at 4 mm while moving, then stationary at 5 mm: only the stationary count
+    status, value, reads = settled([4.0] * 4 + [5.0] * 5, moving=4)
+    assert (status, value, reads) == ("ok", 5e-3, 7), (status, value, reads)
+    status, value, reads = settled([5.0 + 0.003 * (k % 2) for k in range(100)])
+    assert status == "unstable" and 29 <= reads <= 31, (status, reads)
+    assert value in (5e-3, 5.003 / 1e3), value   # the last reading
+    status, value, _ = settled([9.0] * 5)
+    assert (status, value) == ("out of window", 9e-3)
