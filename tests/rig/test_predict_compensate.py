@@ -16,7 +16,7 @@ import yaml
 
 from calib.compliance import robot_link_angles
 from calib.gauge import load_gauge
-from calib.kinematics import flange, geometric_jacobian, stylus
+from calib.kinematics import KIN_NAMES, flange, geometric_jacobian, stylus
 from calib.model import compensate_joints, predict, tool_frames
 from calib.robot import Robot, load_robot, save_robot
 from calib.synthetic import perturb_robot
@@ -667,3 +667,39 @@ def test_a_large_file_is_solved_in_chunks_with_progress(
         _, rows_c = _read(chunked)
         assert [r["status"] for r in rows_c] == ["ok"] * 25
         assert np.allclose(_col(rows_c, Q), _col(rows_w, Q), atol=1e-6)
+
+
+def test_an_angle_further_off_than_a_calibration_moves_it_is_refused(
+        robots: tuple[Path, Path, Robot, Robot], tmp_path: Path,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    """README: compensate refuses a calibrated YAML whose 'link or angle [is] further off
+    than a calibration may move it: 20 mm, 2 deg'. The link case is tested above; here
+    alpha3 2.5 deg off is one line naming it and the 2 deg bound, 1.5 deg is compensated,
+    and theta3 written -179.5 deg for the nominal's 180 is 0.5 deg off, not 359.5."""
+    nom_path, _, nominal, _ = robots
+    j = _joints_csv(tmp_path / "j.csv", _poses(nominal, 3, 10))
+    out = tmp_path / "out.csv"
+    i_alpha3, i_theta3 = KIN_NAMES.index("alpha3"), KIN_NAMES.index("theta3")
+    assert np.isclose(nominal.kin_vector()[i_theta3], np.pi)
+
+    def calibrated(index: int, value_deg: float, name: str) -> Path:
+        kin = nominal.kin_vector()
+        kin[index] = np.radians(value_deg)
+        path = tmp_path / name
+        save_robot(nominal.with_kin_vector(kin), path, calibration={"method": "lm"})
+        return path
+
+    alpha3 = float(np.degrees(nominal.kin_vector()[i_alpha3]))
+    far = calibrated(i_alpha3, alpha3 + 2.5, "far.yaml")
+    _one_line_exit_2(capsys, ["compensate", "--robot", str(far), "--nominal", str(nom_path),
+                              "--joints", str(j), "--out", str(out)],
+                     str(far), "alpha3 is +2.5 deg", "beyond the 2 deg",
+                     "not a calibration of")
+    assert not out.exists()
+    near = calibrated(i_alpha3, alpha3 + 1.5, "near.yaml")
+    assert main(["compensate", "--robot", str(near), "--nominal", str(nom_path),
+                 "--joints", str(j), "--out", str(out)]) == 0, capsys.readouterr().err
+    wrapped = calibrated(i_theta3, -179.5, "wrapped.yaml")
+    assert main(["compensate", "--robot", str(wrapped), "--nominal", str(nom_path),
+                 "--joints", str(j), "--out", str(out), "--overwrite"]) == 0, \
+        capsys.readouterr().err
