@@ -292,6 +292,34 @@ def test_resume_with_another_program_or_devices_is_refused(tmp_path: Path, stopp
     assert _committed(db) == kept
 
 
+def test_a_resume_runs_the_stored_program_whatever_touches_design_and_seed_say(
+        tmp_path: Path, stopped: Path) -> None:
+    """README (Reliability): '--touches, --design and --seed are not compared: a resume
+    runs the program stored in the file' (and the seed stored with it, which draws the
+    held-out split). A resume given --touches 3 --design random --seed 9 completes the
+    stored 24-touch program, and its samples are split with the stored seed 1."""
+    from calib.fit import held_out_count
+    from rig.store import SessionStore
+    from tests.rig.test_crash import _rows
+
+    db = _copy(stopped, tmp_path / "s")
+    rc, _, err = _run("--resume", str(db), "--force", "--touches", "3", "--design",
+                      "random", "--seed", "9")
+    assert rc == 0, err
+    store = SessionStore(db)
+    try:
+        assert sorted(store.done()) == list(range(24))
+        assert json.loads(store.meta()["seed"]) == 1
+        n_test = held_out_count(store.counts()["ok"])
+        for seed in (1, 9):
+            store.export_samples(tmp_path / f"seed{seed}.csv", n_test=n_test, seed=seed)
+    finally:
+        store.close()
+    split = {seed: _rows(tmp_path / f"seed{seed}.csv") for seed in (1, 9)}
+    assert split[1] != split[9]          # the seed would show
+    assert _rows(db.parent / "samples.csv") == split[1]
+
+
 # ------------------------------------------------ item 5: damage, any exception
 def test_a_damaged_store_is_refused_before_motion(tmp_path: Path, stopped: Path) -> None:
     """Garbage over a page in the middle of the file (the touches table): the resume is
