@@ -96,6 +96,26 @@ def test_unreachable_or_wrong_program_is_one_line(
     assert not opened
 
 
+def test_a_program_touch_outside_the_workspace_box_is_refused_before_any_device_opens(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str],
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """README (Sessions, Programs): every entry is checked before any motion, the
+    workspace among the checks; the first bad one is one line naming it, its index and
+    face. A rig whose limits.workspace_mm floor is at z = 750 mm (the faces are at 400)
+    refuses the program's first touch when the program loads, not at its first move."""
+    opened = _no_devices(monkeypatch)
+    rig = _rig(tmp_path, lambda d: d["limits"].update(
+        workspace_mm={"min": [300, -1200, 750], "max": [2600, 1200, 2600]}))
+    prog = _program(tmp_path, lambda t: None)
+    first = yaml.safe_load(prog.read_text())["touches"][0]["face"]
+    rc = jam.main(["--rig", str(rig), "--program", str(prog), "--force",
+                   "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and len(err.splitlines()) == 1, err
+    assert f"p.yaml: touches[0] (face {first}): unreachable: outside the workspace" in err, err
+    assert not opened and not (tmp_path / "o" / "session.sqlite").exists()
+
+
 def test_too_small_a_program_is_refused_before_motion(
         tmp_path: Path, capsys: pytest.CaptureFixture[str],
         monkeypatch: pytest.MonkeyPatch) -> None:
