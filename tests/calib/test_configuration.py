@@ -76,6 +76,8 @@ def test_configuration_words_are_parsed_and_bad_ones_named() -> None:
         with pytest.raises(DataError, match=what) as err:
             parse_configuration(text, where="--configuration")
         assert str(err.value).startswith("--configuration: ")
+        if "twice" not in what:
+            assert str(err.value).endswith("front/back, up/down, noflip/flip")
 
 
 def test_each_of_the_eight_configurations_of_a_pose_is_found_on_demand(
