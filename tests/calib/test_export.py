@@ -421,6 +421,26 @@ def test_urdf_fixed_joint_names(jr680: Robot) -> None:
                        [t.offset_x, t.offset_y, t.length], atol=1e-15)
 
 
+def test_urdf_effort_and_velocity_limits_are_written_0(jr680: Robot) -> None:
+    """README: "URDF effort and velocity limits are written 0 (dialcal does not know
+    them)": each of the six revolute joints has one <limit> whose effort and velocity
+    are the literal 0 (a consumer reads no invented torque or speed), its lower/upper
+    the robot file's joint limits; pinocchio reads them as 0 too."""
+    text = urdf_text(jr680)
+    root = ET.fromstring(text)
+    revolute = root.findall("joint[@type='revolute']")
+    assert [j.get("name") for j in revolute] == [f"joint{i}" for i in range(1, 7)]
+    for k, joint in enumerate(revolute):
+        limits = joint.findall("limit")
+        assert len(limits) == 1, joint.get("name")
+        limit = limits[0]
+        assert limit.get("effort") == "0" and limit.get("velocity") == "0", limit.attrib
+        assert [float(str(limit.get(a))) for a in ("lower", "upper")] == pytest.approx(
+            list(jr680.joint_limits[k]), rel=1e-15)
+    model = pin.buildModelFromXML(text)
+    assert np.all(model.effortLimit == 0.0) and np.all(model.velocityLimit == 0.0)
+
+
 def test_urdf_inertials_combine_bodies_by_the_mass_weighted_mean(jr680: Robot) -> None:
     """Two bodies on link 3 are one URDF inertial of their summed mass at the
     mass-weighted mean of their centres (each body's own inertial alone); a body of
