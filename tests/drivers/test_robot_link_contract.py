@@ -24,7 +24,12 @@ import pytest
 from calib.errors import ConfigError
 from drivers.base import LinkState, RobotLink, limits_from_options
 from drivers.canopen_link import CanopenRobotLink
-from drivers.canopen_od import PROFILE_ACCELERATION, PROFILE_DECELERATION, index
+from drivers.canopen_od import (
+    PROFILE_ACCELERATION,
+    PROFILE_DECELERATION,
+    PROFILE_VELOCITY,
+    index,
+)
 from drivers.errors import DeviceError, LinkLost, SafetyError
 from drivers.registry import ROBOT_LINKS, make_robot_link
 from sim.emulators.controller import ControllerEmulator, ControllerFaults
@@ -284,6 +289,46 @@ def test_a_move_commands_its_acceleration_and_deceleration(rig: Case, accel_deg:
         counts = [ax.profile_acceleration for ax in rig.emulator.axes]
         np.testing.assert_array_equal(np.array(counts) * COUNT, acc)
         assert [ax.profile_deceleration for ax in rig.emulator.axes] == counts
+
+
+def test_the_canopen_link_writes_0x6081_0x6083_0x6084_before_every_move() -> None:
+    """README: "the CANopen link writes 0x6081, 0x6083 and 0x6084 before every move, in
+    whole counts rounded down". Three moves in a row, the second at other speeds per
+    joint and another acceleration, the third back at the first's: before each move's
+    first target RPDO the host wrote all three objects on all six axes with that move's
+    values (floor(deg/s / 360 * counts per rev)); the controller holds the last."""
+    case = _canopen()
+    c = next(case)
+    link, rec, emu = c.link, c.rec, c.emulator
+    assert isinstance(rec, BusRecorder) and emu is not None
+    try:
+        link.activate()
+        q0 = link.joint_state().q
+        moves = [(np.full(6, 40.0), 300.0, [2, 0, 0, 0, 0, 0]),
+                 (np.array([10.0, 20.0, 30.0, 44.0, 50.0, 60.0]), 120.0, [2, 1, 1, 1, 1, 1]),
+                 (np.full(6, 40.0), 300.0, [0, 0, 0, 0, 0, 0])]
+        for speed_deg, accel_deg, dq_deg in moves:
+            t0 = rec.mark()
+            res = link.move_to(q0 + np.radians(dq_deg), np.radians(speed_deg), timeout=5.0,
+                               accel=np.radians(accel_deg))
+            assert res.reached, res.message
+            frames = rec.sent(t0)
+            first_rpdo = next(i for i, m in enumerate(frames) if m.arbitration_id == 0x201)
+            writes: dict[int, int] = {}
+            for m in frames[:first_rpdo]:
+                if m.arbitration_id == 0x601 and m.data[0] & 0xE3 == 0x23:
+                    size = 4 - ((m.data[0] >> 2) & 0x3)
+                    writes[m.data[1] | m.data[2] << 8] = int.from_bytes(m.data[4:4 + size],
+                                                                        "little")
+            vel = [int(np.floor(v / 360 * CPR[a] + 1e-9)) for a, v in enumerate(speed_deg)]
+            acc = int(np.floor(accel_deg / 360 * CPR[0] + 1e-9))
+            for a in range(6):
+                assert writes.get(index(PROFILE_VELOCITY, a)) == vel[a], (speed_deg, a, writes)
+                assert writes.get(index(PROFILE_ACCELERATION, a)) == acc, (accel_deg, a)
+                assert writes.get(index(PROFILE_DECELERATION, a)) == acc, (accel_deg, a)
+            assert [ax.profile_velocity for ax in emu.axes] == vel
+    finally:
+        next(case, None)
 
 
 def test_a_move_takes_the_time_of_its_acceleration(rig: Case) -> None:
