@@ -15,6 +15,7 @@ import numpy as np
 import pexpect
 
 from calib.gauge import Gauge, load_gauge
+from calib.kinematics import flange
 from calib.robot import Robot, load_robot
 from rig.config import load_rig
 from rig.devices import rig_devices
@@ -66,6 +67,51 @@ def test_jog_keys_move_refuse_and_capture(tmp_path: Path) -> None:
         assert len(recs) == 1 and recs[0].status == "ok" and recs[0].flags == ("manual",)
         assert recs[0].reading is not None and abs(recs[0].reading - readings[-1]) < 5e-5
         assert jog.key("q") == "quit" and jog.done
+
+
+def test_jog_step_sizes_run_from_0_01_to_10_and_f_picks_the_face(tmp_path: Path) -> None:
+    """README: "`[`/`]` step size (0.01-10 mm or deg), `f` face". `[` pressed past the
+    bottom stays at 0.01 and a step then moves joint 1 by 0.01 deg and the flange 0.01 mm
+    along the tool axis; `]` past the top stays at 10 and a step moves the flange 10 mm
+    along base x. `f` goes through the gauge's faces in order and back to the first,
+    and a capture is recorded against the face it chose."""
+    nominal, gauge, program = _program(tmp_path)
+    rig = load_rig(RIG)
+    with rig_devices(rig) as dev:
+        store = SessionStore(tmp_path / "s.sqlite")
+        jog = Jog(dev.indicator, dev.robot, nominal, gauge, store, rig.limits.speed_max,
+                  program=program.touches)
+        jog.start()
+
+        def q() -> np.ndarray:
+            return dev.robot.joint_state().q
+
+        def xyz() -> np.ndarray:
+            return flange(nominal.kin_vector(), q()[None])[0, :3, 3] * 1e3   # mm
+
+        assert [jog.key("[") for _ in range(4)][-2:] == ["step 0.01", "step 0.01"]
+        q0 = q()
+        assert jog.key("1") == "axis 1" and jog.key("+") == "jogged joint 1 +0.01 deg"
+        np.testing.assert_allclose(np.degrees(q() - q0), [0.01, 0, 0, 0, 0, 0], atol=1e-3)
+        p0 = xyz()
+        tool = flange(nominal.kin_vector(), q()[None])[0, :3, 2]
+        assert jog.key("t") == "axis t" and jog.key("+") == "jogged tool axis +0.01 mm"
+        moved = xyz() - p0
+        assert abs(float(moved @ tool) - 0.01) < 0.003, moved   # towards the face
+        assert np.linalg.norm(moved - (moved @ tool) * tool) < 0.003, moved
+        assert [jog.key("]") for _ in range(5)][-2:] == ["step 10", "step 10"]
+        p0 = xyz()
+        assert jog.key("x") == "axis x" and jog.key("+") == "jogged x +10 mm"
+        np.testing.assert_allclose(xyz() - p0, [10, 0, 0], atol=0.003)
+
+        assert jog.face == gauge.ids[0] and len(gauge.ids) > 2
+        seen = [jog.key("f") for _ in range(len(gauge.ids))]
+        assert seen == [f"face {f}" for f in (*gauge.ids[1:], gauge.ids[0])], seen
+        jog.key("f")
+        jog.key("f")
+        assert jog.face == gauge.ids[2]
+        assert jog.key(" ").startswith(f"captured m0000 on {gauge.ids[2]}: ")
+        assert [r.face for r in store.records()] == [gauge.ids[2]]
 
 
 def _expect(child: pexpect.spawn, pattern: str) -> re.Match[str]:
