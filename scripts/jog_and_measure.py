@@ -32,6 +32,7 @@ from pathlib import Path
 
 from rich.console import Console
 
+from calib import __version__
 from calib.errors import DialcalError
 from calib.gauge import Gauge, load_gauge
 from calib.io import config_path
@@ -190,7 +191,8 @@ def _manual(args: argparse.Namespace, rig: RigConfig, nominal: Robot, gauge: Gau
     held.make_room()   # --overwrite: the old files go aside only now
     with rig_devices(rig) as dev:
         store, logger = open_session(
-            out, {"rig": rig.text, "mode": "manual", "program": text or ""},
+            out, {"software": f"dialcal {__version__}", "rig": rig.text, "mode": "manual",
+                  "program": text or ""},
             resume=bool(args.resume), nominal=nominal, gauge=gauge, viewer=args.viewer)
         jog = Jog(dev.indicator, dev.robot, nominal, gauge, store, rig.limits.speed_max,
                   program=program, on_capture=logger, workspace=rig.workspace)

@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 import pexpect
 
+from calib import __version__
 from calib.gauge import Gauge, load_gauge
 from calib.kinematics import flange
 from calib.robot import Robot, load_robot
@@ -165,7 +166,11 @@ def test_manual_mode_in_a_pseudo_terminal_captures_a_touch(tmp_path: Path) -> No
     assert 3.0 <= shown <= 8.0, shown                        # the preload window, mm
     con = sqlite3.connect(out / "session.sqlite")
     rows = con.execute("SELECT status, reading_mm, flags FROM touches").fetchall()
+    meta = dict(con.execute("SELECT key, value FROM meta").fetchall())
     con.close()
+    # a manual session file holds the software version too (README: the session file)
+    assert meta["software"] == f"dialcal {__version__}" and meta["mode"] == "manual", meta
+    assert meta["rig"] == RIG.read_text() and meta["program"] == prog.read_text()
     assert len(rows) == 1 and rows[0][0] == "ok" and rows[0][2] == '["manual"]', rows
     assert abs(rows[0][1] - shown) < 5e-5, (rows, shown)   # what the operator was shown
 

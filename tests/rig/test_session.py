@@ -118,3 +118,36 @@ def test_review_of_a_truncated_recording_is_one_line(tmp_path: Path,
     assert [str(w.message) for w in shown] == []
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith(f"dialcal: error: {cut}: not a readable"), err
+
+
+def test_the_session_files_meta_holds_the_rig_program_software_version_seed_and_devices(
+        tmp_path: Path) -> None:
+    """README: "The session file holds the rig YAML, the program, the software version,
+    the seed and the devices' identities (`meta`)": a 3-touch session of the main job's
+    :func:`rig.runner.run` on the twin, seed 5; the version is this package's."""
+    import json
+
+    from rich.console import Console
+
+    from calib import __version__
+    from rig.program import save_program
+    from rig.runner import plan, run
+
+    rig = load_rig(ROOT / "configs" / "rigs" / "twin.yaml")
+    nominal, gauge = load_robot(ROBOT), load_gauge(GAUGES / "plate_block_angles.yaml")
+    prog = save_program(generate_program(nominal, gauge, 3, seed=3, faces=["plate"]),
+                        tmp_path / "p.yaml")
+    with open(tmp_path / "log.txt", "w") as log:
+        console = Console(file=log)
+        p = plan(nominal, gauge, program_path=prog, force=True, console=console)
+        run(rig, nominal, gauge, p, tmp_path / "s", seed=5, console=console)
+    store = SessionStore(tmp_path / "s" / "session.sqlite")
+    try:
+        meta = store.meta()
+    finally:
+        store.close()
+    assert meta["software"] == f"dialcal {__version__}", meta.get("software")
+    assert meta["rig"] == rig.text and meta["program"] == p.text
+    assert json.loads(meta["seed"]) == 5
+    backends = json.loads(meta["backends"])
+    assert set(backends) == {"indicator", "robot"} and all(backends.values()), backends
