@@ -52,8 +52,10 @@ def test_missing_column(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> N
     def edit(rows: list[str]) -> list[str]:
         return [",".join(r.split(",")[:-2] + r.split(",")[-1:]) for r in rows]  # drop reading
 
-    msg = _run(capsys, samples=_edit_csv(tmp_path, edit), out=tmp_path / "o")
-    assert "missing column" in msg and "reading_mm" in msg
+    samples = _edit_csv(tmp_path, edit)
+    msg = _run(capsys, samples=samples, out=tmp_path / "o")
+    # README: "one line naming the file, line or key": the file and its header line
+    assert f"{samples} line 1: missing column(s) reading_mm" in msg, msg
 
 
 def test_wrong_unit_column(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -78,8 +80,11 @@ def test_unknown_face_id(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> 
             .replace(",angle_b,", ",angle_z,").replace(",block_top,", ",angle_z,")
         return rows
 
-    msg = _run(capsys, samples=_edit_csv(tmp_path, edit), out=tmp_path / "o")
-    assert "angle_z" in msg and "sample s0002" in msg and "plate_block_angles has" in msg
+    samples = _edit_csv(tmp_path, edit)
+    msg = _run(capsys, samples=samples, out=tmp_path / "o")
+    # the file, the line and column of the bad id (row 4: the header is line 1), the id
+    assert f"{samples} line 4, column face: sample s0002: unknown face 'angle_z'" in msg, msg
+    assert "plate_block_angles has" in msg
 
 
 def test_fewer_touches_than_identifiable_parameters(tmp_path: Path,
