@@ -774,3 +774,57 @@ def test_a_twin_validation_compares_the_fixture_boxes_not_the_face_fields(
     written = tmp_path / "same.yaml"
     written.write_text(same)
     assert _rig_gauge(rig, written).ids == _rig_gauge(rig, None).ids
+
+
+def test_validate_refuses_a_calibration_of_another_robot_and_flags_another_nominal(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """README: compensate refuses a calibrated YAML of another robot than --nominal
+    (another name, or a link or angle further off than 20 mm, 2 deg) and warns when
+    --nominal is not the file the fit started from; "validate checks the same". Each
+    refusal is one line naming --robot, exit 2, before any work; a calibration inside the
+    bounds (19.5 mm, 1.95 deg) passes the check and stops only at the rig (no twin, no
+    --verify-samples); a recorded nominal sha256 other than --nominal's is one warning
+    line naming both before that, the same sha256 none."""
+    from calib.io import sha256_file
+
+    nominal = load_robot(NOMINAL)
+    hw = str(ROOT / "configs" / "rigs" / "hardware_example.yaml")
+    sha = sha256_file(NOMINAL)
+    no_twin = "twin: missing"
+
+    def calibrated(name: str, index: int | None = None, change: float = 0.0,
+                   robot_name: str | None = None, recorded: str = sha) -> Path:
+        kin = nominal.kin_vector()
+        if index is not None:
+            kin[index] += change
+        robot = nominal.with_kin_vector(kin)
+        if robot_name is not None:
+            robot = replace(robot, name=robot_name)
+        path = tmp_path / f"{name}.yaml"
+        save_robot(robot, path, calibration={"method": "lm", "nominal_robot_sha256": recorded})
+        return path
+
+    def argv(path: Path) -> list[str]:
+        return ["validate", "--rig", hw, "--robot", str(path), "--nominal", str(NOMINAL),
+                "--out", str(tmp_path / "o")]
+
+    other = calibrated("other", robot_name="other_arm")
+    _one_line_exit_2(capsys, argv(other), str(other), "'other_arm'", "'hsr_jr680'")
+    a2, alpha3 = 7, 13
+    for name, index, change, words in (
+            ("long", a2, 0.0205, ("a2 is +20.5 mm", "beyond the 20 mm")),
+            ("short", a2, -0.0205, ("a2 is -20.5 mm", "beyond the 20 mm")),
+            ("turned", alpha3, np.radians(2.05), ("alpha3 is +2.05 deg", "beyond the 2 deg")),
+            ("back", alpha3, -np.radians(2.05), ("alpha3 is -2.05 deg", "beyond the 2 deg"))):
+        path = calibrated(name, index, change)
+        _one_line_exit_2(capsys, argv(path), f"--robot {path}", *words,
+                         "not a calibration of")
+    for name, index, change in (("near", a2, 0.0195), ("tilted", alpha3, np.radians(1.95))):
+        _one_line_exit_2(capsys, argv(calibrated(name, index, change)), no_twin)
+    assert not (tmp_path / "o").exists()
+    elsewhere = calibrated("elsewhere", a2, 0.001, recorded="0" * 64)
+    assert dialcal(argv(elsewhere)) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 2 and no_twin in err[1], err
+    assert err[0].startswith("dialcal: warning: --nominal") and str(NOMINAL) in err[0], err
+    assert sha[:12] in err[0] and "0" * 12 in err[0], err
