@@ -423,15 +423,24 @@ def calibrate_refusal(problem: Problem, samples: Samples, path: str | Path,
     """Why ``calibrate`` (default options, split seed ``seed``) would refuse these
     samples before fitting, or None: no training touches, or too few for the fit
     (:func:`calib.fit.require_touches` on the training share)."""
-    from calib.fit import require_touches
-
     try:
         train, _, _ = _split(samples, seed, path)
-        rank = analyse(problem.with_samples(train)).rank
-        require_touches(len(train), len(problem.space.free_names), rank)
+        require_enough_touches(problem.with_samples(train), path)
     except DialcalError as err:
         return str(err)
     return None
+
+
+def require_enough_touches(problem: Problem, path: str | Path) -> None:
+    """Refuse, naming the samples file ``path``, a training set too small for the fit
+    (:func:`calib.fit.require_touches` on ``problem``'s samples and rank)."""
+    from calib.fit import require_touches
+
+    try:
+        require_touches(len(problem.samples), len(problem.space.free_names),
+                        analyse(problem).rank)
+    except DialcalError as err:
+        raise type(err)(f"{path}: {err}") from err
 
 
 def cmd_check(args: argparse.Namespace) -> int:
@@ -507,6 +516,7 @@ def run_calibrate(robot_path: str | Path, gauge_path: str | Path, samples_path: 
     noise = noise_mm if noise_mm == "auto" else float(noise_mm) / 1000.0
     problem = Problem(robot, gauge, train, prior=prior_of(prior_length_mm, prior_angle_deg,
                                                           prior_gain_ppm))
+    require_enough_touches(problem, samples_path)
     problem, test, screening = _screen(reject_sigma, loss, problem, test)
     train = problem.samples
     test_problem = problem.with_samples(test)
@@ -635,6 +645,7 @@ def run_compare(robot_path: str | Path, gauge_path: str | Path, samples_path: st
     problem = Problem(robot, gauge, train, prior=prior_of(prior_length_mm, prior_angle_deg,
                                                           prior_gain_ppm),
                       noise=noise_mm / 1000.0)
+    require_enough_touches(problem, samples_path)
     problem, test, screening = _screen(reject_sigma, loss, problem, test)
     train = problem.samples
     test_problem = problem.with_samples(test)

@@ -92,8 +92,14 @@ def test_fewer_touches_than_identifiable_parameters(tmp_path: Path,
     def edit(rows: list[str]) -> list[str]:
         return rows[:21]
 
-    msg = _run(capsys, samples=_edit_csv(tmp_path, edit), out=tmp_path / "o")
-    assert "touches cannot identify" in msg
+    samples = _edit_csv(tmp_path, edit)
+    msg = _run(capsys, samples=samples, out=tmp_path / "o")
+    assert f"{samples}: " in msg and "touches cannot identify" in msg
+    # compare refuses them the same way, naming the file
+    assert main(["compare", "--robot", str(ROBOT), "--gauge", str(GAUGE), "--samples",
+                 str(samples), "--out", str(tmp_path / "c")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and f"{samples}: " in err[0] and "cannot identify" in err[0], err
 
 
 def test_yaml_that_is_not_a_robot(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
