@@ -401,8 +401,7 @@ def run(rig: RigConfig, nominal: Robot, gauge: Gauge, p: Plan, out: Path, *,
             # with who they say they are
             dev.indicator.open()
             dev.robot.configure()
-            meta["backends"] = {"indicator": _identity(dev.indicator.info()),
-                                "robot": _identity(dev.robot.info())}
+            meta["backends"] = device_identities(dev.indicator, dev.robot)
             store, logger = open_session(
                 out, meta, resume=resume, nominal=nominal, gauge=gauge, viewer=viewer,
                 check=(lambda st: _check_devices(db, st.meta().get("backends"),
@@ -488,7 +487,13 @@ def open_session(out: Path, meta: dict[str, Any], *, resume: bool, nominal: Robo
     return store, logger
 
 
-def _identity(info: Any) -> dict[str, Any]:
-    """A DeviceInfo as JSON-safe data (numbers and text only)."""
-    return json.loads(json.dumps({"backend": info.backend, "model": info.model,
-                                  "port": info.port, "details": info.details}, default=str))
+def device_identities(indicator: Any, robot: Any) -> dict[str, dict[str, Any]]:
+    """Who the open indicator and the configured robot link say they are (their
+    ``info()``), as the session file's ``backends`` meta: JSON-safe data (numbers and
+    text only)."""
+    def one(info: Any) -> dict[str, Any]:
+        return json.loads(json.dumps({"backend": info.backend, "model": info.model,
+                                      "port": info.port, "details": info.details},
+                                     default=str))
+
+    return {"indicator": one(indicator.info()), "robot": one(robot.info())}

@@ -189,10 +189,15 @@ def _manual(args: argparse.Namespace, rig: RigConfig, nominal: Robot, gauge: Gau
                                else "stored program").touches
     out = held.db.parent
     held.make_room()   # --overwrite: the old files go aside only now
+    from rig.runner import device_identities
+
     with rig_devices(rig) as dev:
+        dev.indicator.open()     # who they are, for the session file (as a program run)
+        dev.robot.configure()
         store, logger = open_session(
             out, {"software": f"dialcal {__version__}", "rig": rig.text, "mode": "manual",
-                  "program": text or ""},
+                  "program": text or "",
+                  "backends": device_identities(dev.indicator, dev.robot)},
             resume=bool(args.resume), nominal=nominal, gauge=gauge, viewer=args.viewer)
         jog = Jog(dev.indicator, dev.robot, nominal, gauge, store, rig.limits.speed_max,
                   program=program, on_capture=logger, workspace=rig.workspace)

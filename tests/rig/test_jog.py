@@ -4,6 +4,7 @@ a pseudo-terminal (pexpect)."""
 
 from __future__ import annotations
 
+import json
 import os
 import re
 import sqlite3
@@ -171,6 +172,11 @@ def test_manual_mode_in_a_pseudo_terminal_captures_a_touch(tmp_path: Path) -> No
     # a manual session file holds the software version too (README: the session file)
     assert meta["software"] == f"dialcal {__version__}" and meta["mode"] == "manual", meta
     assert meta["rig"] == RIG.read_text() and meta["program"] == prog.read_text()
+    # and who the devices said they were, as a program run records them
+    backends = json.loads(meta["backends"])
+    assert {k: v["backend"] for k, v in backends.items()} == {"indicator": "sim",
+                                                              "robot": "sim"}, backends
+    assert backends["robot"]["model"] == "twin robot controller"
     assert len(rows) == 1 and rows[0][0] == "ok" and rows[0][2] == '["manual"]', rows
     assert abs(rows[0][1] - shown) < 5e-5, (rows, shown)   # what the operator was shown
 

@@ -150,4 +150,6 @@ def test_the_session_files_meta_holds_the_rig_program_software_version_seed_and_
     assert meta["rig"] == rig.text and meta["program"] == p.text
     assert json.loads(meta["seed"]) == 5
     backends = json.loads(meta["backends"])
-    assert set(backends) == {"indicator", "robot"} and all(backends.values()), backends
+    assert {k: v["backend"] for k, v in backends.items()} == {"indicator": "sim",
+                                                              "robot": "sim"}, backends
+    assert backends["indicator"]["model"].startswith("twin dial indicator"), backends
