@@ -16,3 +16,15 @@ def test_every_test_the_readme_names_exists() -> None:
                for m in re.findall(r"^(?:async )?def (test_\w+)", p.read_text(), re.M)}
     assert sorted(named - defined) == []
     assert sorted(f for f in files if not (ROOT / f).is_file()) == []
+
+
+def test_mypy_checks_the_tests_and_they_hold_no_type_ignore() -> None:
+    """README (Quick start): mypy checks tests/ too, with no type-ignore comment there."""
+    import tomllib
+
+    conf = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["mypy"]
+    assert "tests" in conf["files"], conf
+    ignore = re.compile(r"#\s*type:\s*ignore")
+    found = [f"{p.relative_to(ROOT)}:{n}" for p in sorted((ROOT / "tests").rglob("*.py"))
+             for n, line in enumerate(p.read_text().splitlines(), 1) if ignore.search(line)]
+    assert found == [], found

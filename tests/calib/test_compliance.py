@@ -6,9 +6,11 @@ the robot file's keys, and every estimator fitting c2, c3 through the one object
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import replace
 from functools import cache
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -169,11 +171,13 @@ def test_robot_file_round_trip_with_std(tmp_path: Path) -> None:
     (lambda d: d.update(gravity_m_per_s2=[0, 0, -9810]), "gravity_m_per_s2"),
     (lambda d: d["links"][0].update(com_mm=[0, 0]), "com_mm"),
 ])
-def test_bad_mass_or_compliance_is_one_line(tmp_path: Path, edit: object, key: str) -> None:
+def test_bad_mass_or_compliance_is_one_line(tmp_path: Path,
+                                           edit: Callable[[dict[str, Any]], object],
+                                           key: str) -> None:
     """A wrong mass model or compliance entry: one line naming the file, the line and
     the key (a unit slip: 9810 mm/s^2 as m/s^2, a compliance in rad as urad)."""
     data = yaml.safe_load(ROBOT.read_text())
-    edit(data)  # type: ignore[operator]
+    edit(data)
     path = tmp_path / "bad.yaml"
     path.write_text(yaml.safe_dump(data, sort_keys=False))
     with pytest.raises(ConfigError) as err:

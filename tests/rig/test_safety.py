@@ -4,7 +4,7 @@ device that keeps failing stops the session (robot halted, touches kept)."""
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import pytest
@@ -12,7 +12,7 @@ import pytest
 from calib.gauge import Gauge, load_gauge
 from calib.kinematics import FloatArray, chain
 from calib.robot import Robot, load_robot
-from drivers.base import JointState, Reading
+from drivers.base import Indicator, JointState, Reading, RobotLink
 from drivers.errors import DeviceError, LinkLost, SafetyError
 from rig.config import load_rig
 from rig.devices import rig_devices
@@ -225,7 +225,8 @@ def test_a_touch_settles_on_three_readings_within_2_um_while_stationary(
     def settled(readings_mm: list[float], moving: int = 0) -> tuple[str, float | None, int]:
         bench = _Bench(readings_mm, moving)
         store = SessionStore(tmp_path / f"s{len(list(tmp_path.iterdir()))}.sqlite")
-        s = Session(bench, bench, [t], store, speed=np.ones(6))  # type: ignore[arg-type]
+        s = Session(cast(Indicator, bench), cast(RobotLink, bench), [t], store,
+                    speed=np.ones(6))
         rec = s._settle(t)
         return rec.status, rec.reading, bench.reads
 

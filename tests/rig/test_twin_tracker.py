@@ -10,6 +10,7 @@ import subprocess
 import sys
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -250,8 +251,8 @@ def test_track_writes_its_three_files_whole_or_not_at_all(
             p.write_text("previous\n")
         real = sim.truth.save_robot
 
-        def full_disk(*args: object, **kwargs: object) -> None:
-            real(*args, **kwargs)  # type: ignore[arg-type]
+        def full_disk(*args: Any, **kwargs: Any) -> None:
+            real(*args, **kwargs)
             raise OSError(28, "No space left on device")
 
         monkeypatch.setattr(sim.truth, "save_robot", full_disk)
