@@ -23,16 +23,19 @@ import pytest
 
 from calib.errors import ConfigError
 from drivers.base import LinkState, RobotLink, limits_from_options
-from drivers.canopen_link import CanopenRobotLink
+from drivers.canopen_link import EDS, CanopenRobotLink
 from drivers.canopen_od import (
     PROFILE_ACCELERATION,
     PROFILE_DECELERATION,
     PROFILE_VELOCITY,
+    build_eds,
     index,
 )
 from drivers.errors import DeviceError, LinkLost, SafetyError
 from drivers.registry import ROBOT_LINKS, make_robot_link
+from sim.emulators.controller import EDS as EMULATOR_EDS
 from sim.emulators.controller import ControllerEmulator, ControllerFaults
+from tests.conftest import ROOT
 
 CPR = [2**20] * 6
 LIMITS = limits_from_options({
@@ -457,3 +460,12 @@ def test_limits_from_options_reads_degrees_and_checks_in_radians() -> None:
     LIMITS.check_target(at, "test")
     with pytest.raises(SafetyError, match=r"joint 3 target 220\.010 deg"):
         LIMITS.check_target(at + np.radians([0, 0, 0.01, 0, 0, 0]), "test")
+
+
+def test_the_shipped_eds_is_what_the_generator_writes() -> None:
+    """README (Devices): the controller's object dictionary is
+    configs/canopen/robot_controller.eds, "regenerate with .venv/bin/python
+    drivers/canopen_od.py": the file the link and the emulator load is the generator's
+    output, so an object added to drivers/canopen_od.py cannot be missing from it."""
+    assert EDS == EMULATOR_EDS == ROOT / "configs" / "canopen" / "robot_controller.eds"
+    assert EDS.read_text() == build_eds()
