@@ -175,3 +175,59 @@ def test_basis_spans_the_svd_subspace_and_follows_the_parameter_axes(name: str) 
     bte = b[axes]                                            # B^T E, (rank, rank)
     np.testing.assert_allclose(bte, bte.T, atol=1e-12)
     assert np.linalg.eigvalsh(bte).min() > 0.0
+
+
+def _printed(capsys: pytest.CaptureFixture[str], argv: list[str]) -> str:
+    """What ``dialcal check`` prints, its line breaks (the console's wrapping) undone."""
+    from rig.cli import main
+
+    capsys.readouterr()
+    assert main(["check", *argv]) == 0
+    return " ".join(capsys.readouterr().out.split())
+
+
+def test_check_prints_rank_condition_observability_combinations_warnings_prediction(
+        capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    """README (Commands): `check` prints, before any fit, the rank, the condition number,
+    the observability indices O1-O4, the unidentifiable combinations by name (e.g.
+    `d1 + fixture translation along base z`, `d6 - tool_length`), plain warnings ("one
+    face only: scale, theta1 and d1 are not identifiable — add a second face or a gauge
+    block of known length") and the predicted 3-D accuracy. Each figure is the
+    analysis' own (:func:`calib.identifiability.analyse`, the objective's prediction)."""
+    from calib.objective import MapObjective
+    from calib.poses import workspace_poses
+    from calib.robot import load_robot
+    from calib.samples import load_samples, save_samples
+    from tests.conftest import ROBOT, ROOT
+
+    samples_path = ROOT / "examples" / "plate_block_angles" / "samples.csv"
+    gauge_path = GAUGES / "plate_block_angles.yaml"
+    robot = load_robot(ROBOT)
+    samples = load_samples(samples_path)
+    pb = Problem(robot, load_gauge(gauge_path), samples, noise=5e-6)
+    ident = analyse(pb)
+    out = _printed(capsys, ["--robot", str(ROBOT), "--gauge", str(gauge_path),
+                            "--samples", str(samples_path)])
+    assert (f"of {len(ident.names)} estimated parameters from {len(samples)} touches: "
+            f"rank {ident.rank}") in out, out
+    assert f"condition number (column-scaled): {ident.condition_number:.3g}" in out, out
+    o = ident.observability
+    assert ("observability: " + " ".join(f"O{k} {o[f'O{k}']:.3g}" for k in range(1, 5))
+            in out), out
+    assert "not identifiable (held at nominal): - " + " - ".join(ident.combinations) in out
+    assert {"d1 + fixture translation along base z", "d6 - tool_length"} <= set(
+        ident.combinations), ident.combinations
+    obj = MapObjective(pb, ident)
+    cov, _ = obj.posterior(pb.space.nominal)
+    at = obj.predicted_error(cov, samples.q, samples.reading)
+    ws = obj.predicted_error(cov, workspace_poses(robot, 300, seed=0))
+    assert "Predicted 3-D stylus error after calibration" in out, out
+    assert f"at these touch poses: {at['aligned_rms_mm']:.4f} mm RMS aligned" in out, out
+    assert f"over the workspace: {ws['aligned_rms_mm']:.4f} mm RMS aligned" in out, out
+    # one face: the plain warning the README quotes
+    plate = samples.subset(samples.face == "plate")
+    save_samples(plate, tmp_path / "plate.csv")
+    out = _printed(capsys, ["--robot", str(ROBOT), "--gauge", str(gauge_path),
+                            "--samples", str(tmp_path / "plate.csv")])
+    assert ("warning: one face only: scale, theta1 and d1 are not identifiable — add a "
+            "second face or a gauge block of known length") in out, out
