@@ -235,6 +235,42 @@ def test_review_lists_the_views_and_names_a_view_on_nothing(
     assert "no blueprint" in capsys.readouterr().out
 
 
+@pytest.mark.parametrize(("order", "says"), [
+    ([0, 1, 2], "3 (program index 0..2, in program order; none missing)"),
+    ([0, 2, 1], "3 (program index 0..2, NOT in program order; none missing)"),
+    ([0, 1, 4, 3], "4 (program index 0..4, NOT in program order; missing [2])"),
+], ids=["in-order", "out-of-order", "missing"])
+def test_review_says_which_touches_a_session_holds_and_how_to_open_it(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch,
+        order: list[int], says: str) -> None:
+    """README (Commands): `review` lists which touches a session recording holds (index
+    range, order, any missing) and prints how to open it (`.venv/bin/rerun FILE` on a
+    desktop, `.venv/bin/rerun --serve-web FILE` for a browser): the rerun beside the
+    python that runs dialcal, which is there."""
+    import sys
+
+    import rerun as rr
+
+    import rig.cli
+
+    rrd = tmp_path / "session.rrd"
+    rec = open_recording(rrd)
+    for k in order:
+        rec.set_time("touch", sequence=k)
+        rec.log("session/robot/stylus", rr.Points3D([[0.0, 0.0, float(k)]]))
+    rec.flush()
+    rec.disconnect()
+    monkeypatch.setattr(rig.cli.console, "width", 1000)   # a long tmp path on one line
+    capsys.readouterr()
+    assert main(["review", str(rrd)]) == 0
+    printed = capsys.readouterr().out
+    assert f"touches recorded: {says}" in printed, printed
+    rerun_bin = Path(sys.executable).with_name("rerun")
+    assert rerun_bin.is_file(), rerun_bin
+    assert f"on a desktop: {rerun_bin} {rrd}" in " ".join(printed.split()), printed
+    assert f"in a browser: {rerun_bin} --serve-web {rrd}" in " ".join(printed.split())
+
+
 def test_no_held_out_touches_no_series_views_and_the_drawn_workspace(
         compared: Path, tmp_path: Path) -> None:
     """A samples file whose split holds every touch for training: no residual or reading
