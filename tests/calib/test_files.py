@@ -132,3 +132,56 @@ def test_calibrate_writes_report_and_a_reusable_robot(jr680: Robot, tmp_path: Pa
                  str(EXAMPLE / "samples.csv")])
     assert code == 0
     assert "Predicted 3-D stylus error" in capsys.readouterr().out
+
+
+def test_report_json_holds_what_reading_the_report_describes(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """README ("Reading the report"): per method the residuals before|after x train|test
+    (RMSE, MAE, STD, MAX in mm), the predicted error at the held-out touch poses and over
+    the workspace, `true_error` with --truth ONLY, and per parameter its nominal,
+    estimate, change, prior and posterior sigma; at the top level `identifiability`,
+    `warnings` and `inputs` (the paths and the SHA-256 of the files)."""
+    import hashlib
+
+    files = {"robot": ROBOT, "gauge": GAUGES / "plate_block_angles.yaml",
+             "samples": EXAMPLE / "samples.csv"}
+    out = tmp_path / "out"
+    assert main(["calibrate", *(a for k, p in files.items() for a in (f"--{k}", str(p))),
+                 "--out", str(out)]) == 0
+    capsys.readouterr()
+    report = json.loads((out / "report.json").read_text())
+    assert report["format"] == "dialcal-report" and report["version"] == 1
+    for key, path in files.items():
+        assert report["inputs"][key] == {
+            "path": str(path), "sha256": hashlib.sha256(path.read_bytes()).hexdigest()}, key
+    ident = report["identifiability"]
+    assert ident["rank"] > 0 and "d1 + fixture translation along base z" in ident[
+        "unidentifiable_combinations"]
+    assert any("theta1 and d1" in w for w in report["warnings"]), report["warnings"]
+    lm = report["methods"]["lm"]
+    for when in ("before", "after"):
+        for part_ in ("train", "test"):
+            assert set(lm["residuals"][when][part_]) >= {
+                "rmse_mm", "mae_mm", "std_mm", "max_mm"}, (when, part_)
+    assert lm["residuals"]["after"]["test"]["n"] == report["inputs"]["n_test"]
+    assert set(lm["predicted_error"]) == {"test_touches", "workspace"}
+    assert "true_error" not in lm and "geometric_error" not in lm   # no --truth
+    rows = lm["parameters"]
+    assert {"a2", "theta3", "tool_length", "indicator_gain", "plate.offset"} <= set(rows)
+    for name, row in rows.items():
+        if not row["estimated"]:
+            continue
+        unit = next(k for k in row if k.startswith("nominal_"))[len("nominal_"):]
+        nom, est, change = (row[f"{k}_{unit}"] for k in ("nominal", "estimate", "change"))
+        assert change == pytest.approx(est - nom, abs=1e-12), name
+        prior, post = row[f"sigma_prior_{unit}"], row[f"sigma_posterior_{unit}"]
+        assert 0 < post <= prior * (1 + 1e-9), (name, prior, post)  # data only narrow it
+    # the default prior (1 mm / 0.1 deg) on the arm's lengths and angles
+    assert rows["a2"]["sigma_prior_mm"] == pytest.approx(1.0)
+    assert rows["theta3"]["sigma_prior_deg"] == pytest.approx(0.1)
+    # with --truth the true error is there, raw and aligned
+    assert main(["calibrate", *(a for k, p in files.items() for a in (f"--{k}", str(p))),
+                 "--truth", str(EXAMPLE / "true_robot.yaml"), "--out", str(tmp_path / "t")]) == 0
+    true = json.loads((tmp_path / "t" / "report.json").read_text())["methods"]["lm"][
+        "true_error"]
+    assert {"raw_rms_mm", "aligned_rms_mm"} <= set(true["test_touches"]["after"]), true
