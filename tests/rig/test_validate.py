@@ -408,12 +408,22 @@ def _main_job() -> Any:
 
 def test_the_main_job_ends_with_the_validation(tmp_path: Path,
                                                capsys: pytest.CaptureFixture[str]) -> None:
-    """Default profile (sag on, the geometric model): the main job's folder holds the
-    validation and the compensated program, its summary has the ISO line, and the
+    """Default profile (sag on, the geometric model): the main job's folder holds every
+    file the README lists (session, samples, truth, comparison, calibrated model, URDF,
+    recordings, validation and both programs), its summary has the ISO line, and the
     compensated workspace error is the model's own prediction error there."""
     out = tmp_path / "demo"
     assert _main_job().main(["--touches", "64", "--seed", "1", "--out", str(out)]) == 0
     text = capsys.readouterr().out
+    # README (Quick start): the files the main job leaves in its folder
+    made = {p.name for p in out.iterdir()}
+    assert made >= {
+        "session.sqlite", "session.rrd", "samples.csv", "true_robot.yaml",
+        "truth_positions.csv", "comparison.md", "comparison.json", "report.json",
+        "robot_calibrated.yaml", "robot_calibrated.urdf", "calibration.rrd",
+        "validation.json", "validation.md", "validation.rrd",
+        "validation_program_nominal.csv", "validation_program_compensated.csv"}, sorted(made)
+    assert all((out / name).stat().st_size > 0 for name in made), sorted(made)
     assert "ISO 9283 cube: AP" in text and "aligned RMS" in text
     v = json.loads((out / "validation.json").read_text())
     assert (out / "validation_program_compensated.csv").exists()
