@@ -222,6 +222,39 @@ def test_a_touch_that_misses_the_face_is_no_contact(monkeypatch: pytest.MonkeyPa
     assert seen == {"no contact"} and not twin.events
 
 
+@pytest.mark.parametrize(("start_deg", "lower", "part", "face"), [
+    ([-8.0, 58.3, 49.0, -93.6, 53.1, 62.8], 20.0, "link4_geom", "plate"),
+    ([-7.0, 8.7, 14.1, 87.4, -73.6, -103.7], 20.0, "tool_geom", "angle_a"),
+], ids=["link", "indicator-stem"])
+def test_a_link_or_the_stem_hitting_the_fixture_is_a_protective_stop(
+        start_deg: list[float], lower: float, part: str, face: str) -> None:
+    """README (The twin): a collision of a link or the indicator stem with the fixture
+    triggers a protective stop, a controller fault. From a pose clear of the fixture
+    (stylus free), joint 2 lowers the arm by ``lower`` deg into a face: the move is a
+    fault short of its target at the first contact of link 4 (or the stem,
+    ``tool_geom``), the twin logs one 'collision' naming the part and the face (not an
+    over-travel: the stylus touched nothing), the joint state carries 'collision' and
+    'fault', and the arm stays where it stopped."""
+    from calib.robot import load_robot
+
+    start = np.radians(start_deg)
+    twin = Twin(load_robot(ROOT / "configs/robots/hsr_jr680.yaml"), gauge("plate_block_angles"),
+                load_profile(PROFILES / "geometric-only.yaml"), seed=1, initial_q=start)
+    assert twin.contact().status == "no contact" and twin._link_collision() is None
+    robot = SimRobotLink(twin, load_rig(RIG).limits)
+    robot.activate()
+    target = start + np.radians([0.0, lower, 0.0, 0.0, 0.0, 0.0])
+    res = robot.move_to(target, np.radians(10), timeout=20.0)
+    assert res.outcome == "fault", res
+    assert [kind for _, kind, _ in twin.events] == ["collision"], twin.events
+    assert twin.events[0][2] == f"{part} hit face {face}", twin.events
+    state = robot.joint_state()
+    assert {"collision", "fault"} <= state.flags, state.flags
+    assert np.max(np.abs(state.q - target)) > np.radians(0.5)
+    twin.step(0.5)
+    np.testing.assert_allclose(robot.joint_state().q, state.q, atol=1e-12)
+
+
 def test_gravity_sag_matches_the_static_estimate() -> None:
     """Acceptance 3: at a stretched pose the link sags by gravity torque / stiffness
     (within 5 %), while the encoders report the commanded angles."""
