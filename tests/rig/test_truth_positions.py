@@ -189,3 +189,31 @@ def test_truth_positions_in_another_unit_are_refused(
     assert f"{bad} line {t.lines[k]}, column {BALL_COLUMNS[j]}: " in err, err
     assert f"{t.values[k, j] * scale:.6g} mm" in err and expected in err, err
     assert not (out / "report.json").exists()
+
+
+def test_compare_writes_the_robot_of_its_method_not_the_first_or_the_default(
+        synthetic: Path, tmp_path: Path) -> None:
+    """README (Commands, compare): ``robot_calibrated.yaml`` comes from ``--method``. With
+    two methods run and the second chosen, the file's ``calibration.method`` is it; with
+    the first chosen, it is that one, and the two files hold different estimates."""
+    import json
+
+    import yaml
+
+    out = tmp_path / "c"
+    assert main(["compare", *IO, "--samples", str(synthetic / "samples.csv"), "--methods",
+                 "lm,sckf+lm", "--method", "sckf+lm", "--out", str(out)]) == 0
+    cal = yaml.safe_load((out / "robot_calibrated.yaml").read_text())
+    assert cal["calibration"]["method"] == "sckf+lm"
+    rows = json.loads((out / "comparison.json").read_text())
+    assert {r["method"] for r in rows} == {"before", "lm", "sckf+lm"}
+    from calib.robot import load_robot
+
+    got = load_robot(out / "robot_calibrated.yaml").kin_vector()
+    lm_file = tmp_path / "lm"
+    assert main(["compare", *IO, "--samples", str(synthetic / "samples.csv"), "--methods",
+                 "lm,sckf+lm", "--method", "lm", "--out", str(lm_file)]) == 0
+    other = load_robot(lm_file / "robot_calibrated.yaml").kin_vector()
+    assert yaml.safe_load((lm_file / "robot_calibrated.yaml").read_text())[
+        "calibration"]["method"] == "lm"
+    assert abs(got - other).max() > 1e-7     # two estimates, one file each
