@@ -156,14 +156,23 @@ def _args(samples: Path, out: Path) -> list[str]:
 
 
 @pytest.mark.parametrize("command", ["calibrate", "compare"])
-def test_cli_is_robust_by_default_and_reports_it(tmp_path: Path, command: str) -> None:
+def test_cli_is_robust_by_default_and_reports_it(tmp_path: Path, command: str,
+                                                 capsys: pytest.CaptureFixture[str]) -> None:
     samples, ids = _corrupt_file(tmp_path)
     extra = ["--methods", "lm,sckf+lm"] if command == "compare" else []
     assert main([command, *_args(samples, tmp_path / "robust"), *extra]) == 0
+    shown = " ".join(capsys.readouterr().out.split())     # rich wraps long lines
     rep = json.loads((tmp_path / "robust" / "report.json").read_text())
+    # README: a rejected touch is named, with its residual, on the screen and in the report
+    screened = rep["screening"]["rejected_train"] + rep["screening"]["rejected_test"]
+    assert screened and {e["sample_id"] for e in screened} <= ids
+    for e in rep["screening"]["rejected_train"]:
+        assert (f"rejected training touch {e['sample_id']}: residual "
+                f"{e['residual_mm']:+.4f} mm, over 6 robust sigma") in shown, shown
     method = "lm" if command == "calibrate" else "sckf+lm"
     entry = rep["methods"][method]
     assert entry["loss"]["name"] == "cauchy" and 0 < entry["loss"]["scale_mm"] < 0.05
+    assert entry["loss"]["scale_sigmas"] == 5          # README: scale 5 robust sigmas
     err = entry["true_error"]["test_touches"]["after"]["aligned_rms_mm"]
     assert err <= 0.02
     # what screening (at most 5%) did not reject, the loss down-weighted, with weights
