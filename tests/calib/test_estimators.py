@@ -404,3 +404,31 @@ def test_the_package_init_only_re_exports_and_the_registry_holds_all_seven() -> 
                         "de": "calib.estimators.population",
                         "ekf": "calib.estimators.filters", "sckf": "calib.estimators.filters",
                         "lm": "calib.estimators.lm", "sckf+lm": "calib.estimators.lm"}
+
+
+def test_a_method_at_its_search_box_bound_says_so_in_comparison_and_report() -> None:
+    """README (The seven estimators): report.json and comparison.md list any direction a
+    method ended on its search box (``at_bound``). A PSO fit marked at the bound in two
+    directions: its table row, its comparison.md line and its report entry name them;
+    the other methods' rows say nothing of a bound."""
+    from dataclasses import replace
+
+    from calib.compare import markdown, table_rows
+    from calib.report import method_entry
+
+    outcomes, _ = _paper()
+    names = ["w3~theta2", "w7~a3"]
+    marked = {m: (replace(o, fit=replace(o.fit, at_bound=names)) if m == "pso" else o)
+              for m, o in outcomes.items()}
+    rows = table_rows(marked)
+    by = {r["method"]: r for r in rows}
+    assert by["pso"]["at_bound"] == names
+    assert all(not r["at_bound"] for m, r in by.items() if m not in ("pso", "before"))
+    md = markdown(rows)
+    pso = [ln for ln in md.splitlines() if ln.startswith(f"| {by['pso']['label']} |")]
+    assert any("at the search-box bound: w3~theta2, w7~a3" in ln for ln in pso), md
+    assert md.count("at the search-box bound:") == 1
+    sc = scenario("single_face", 1, n_train=120, n_test=35, error_scale=0.5)
+    train = Problem(sc.nominal, sc.gauge, part(sc.samples, "train"))
+    entry = method_entry(train, marked["pso"].fit, marked["pso"].evaluation)
+    assert entry["at_bound"] == names
