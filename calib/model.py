@@ -296,6 +296,8 @@ def compensate_poses(calibrated: Robot, nominal: Robot, target: FloatArray,
     target = np.asarray(target, dtype=float).reshape(-1, 4, 4)
     n = target.shape[0]
     near = np.zeros(6) if near is None else np.asarray(near, dtype=float).reshape(6)
+    if not np.all(np.isfinite(near)):
+        raise ValueError(f"compensate_poses: near must be finite joint angles, got {near}")
     want = target.copy()
     want[:, :3, 3] -= target[:, :3, :3] @ _tcp(nominal, tcp)
     kin = nominal.kin_vector()

@@ -108,6 +108,11 @@ def length_mm(text: str) -> float:
     return _number(text, "a length in mm")
 
 
+def angle_deg(text: str) -> float:
+    """argparse type: a finite angle in deg (``--near-deg``)."""
+    return _number(text, "an angle in deg")
+
+
 def _count(text: str, least: int) -> int:
     try:
         value = int(text)

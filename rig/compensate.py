@@ -393,7 +393,7 @@ def cmd_compensate(args: argparse.Namespace) -> int:
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     """Register ``dialcal compensate``."""
-    from rig.cli import length_mm
+    from rig.cli import angle_deg, length_mm
 
     sp = sub.add_parser(
         "compensate", help="joint targets that put the CALIBRATED robot's tool where the "
@@ -430,7 +430,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                     "front/back, elbow up/down, wrist noflip/flip (docs: "
                     "calib/configuration.py); a row reached only in another one is "
                     f"'{OTHER_CONFIGURATION}', exit {EXIT_NOT_OK}")
-    sp.add_argument("--near-deg", type=float, nargs=6, metavar="Q",
+    sp.add_argument("--near-deg", type=angle_deg, nargs=6, metavar="Q",
                     help="with --poses: reference joint angles, deg (default all 0, the zero "
                     "pose): each answer is in the reference's configuration where it has "
                     "one, else the nearest, and of equal ones the nearest in joint space "

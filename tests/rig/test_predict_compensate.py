@@ -748,6 +748,36 @@ def test_a_bad_configuration_is_one_line_and_exit_2(
     assert not out.exists()
 
 
+def test_a_near_deg_that_is_not_finite_is_one_line_and_exit_2(
+        robots: tuple[Path, Path, Robot, Robot], tmp_path: Path,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    """--near-deg nan (or inf, or 1e400) was taken: nan made ok rows unreachable (the
+    reference's configuration all -1, its distances nan), inf put q1 at -680 deg, outside
+    its limits with a turn inside them, on every row, exit 3. It is bad input: one line
+    naming the option and the value, exit 2, nothing written; compensate_poses refuses
+    a near that is not finite too."""
+    from calib.model import compensate_poses
+
+    nom_path, cal_path, nominal, cal = robots
+    x = _poses_csv(tmp_path / "x.csv", _nice_frames(nominal, 2, 11)[1])
+    out = tmp_path / "out.csv"
+    base = ["compensate", "--robot", str(cal_path), "--nominal", str(nom_path),
+            "--poses", str(x), "--out", str(out)]
+    for bad in ("nan", "inf", "1e400"):
+        try:
+            rc = main([*base, "--near-deg", "0", bad, "0", "0", "0", "0"])
+        except SystemExit as stop:          # argparse's own errors
+            rc = int(stop.code or 0)
+        lines = capsys.readouterr().err.strip().splitlines()
+        assert rc == 2 and len(lines) == 1, lines
+        assert "--near-deg" in lines[0] and repr(bad) in lines[0] and "not finite" in \
+            lines[0], lines
+        assert not out.exists()
+    with pytest.raises(ValueError, match="near"):
+        compensate_poses(cal, nominal, tool_frames(nominal, np.zeros((1, 6))),
+                         near=np.array([0.0, np.nan, 0.0, 0.0, 0.0, 0.0]))
+
+
 def test_an_angle_further_off_than_a_calibration_moves_it_is_refused(
         robots: tuple[Path, Path, Robot, Robot], tmp_path: Path,
         capsys: pytest.CaptureFixture[str]) -> None:
