@@ -286,8 +286,11 @@ def compensate_poses(calibrated: Robot, nominal: Robot, target: FloatArray,
     Where that is not ok, or not in the configuration aimed at (the required flags, the
     others ``near``'s), :data:`POSE_SEED_SETS` random seed sets join (one draw for every
     row, ``seed`` draws it; q1 at the target's azimuth, at the azimuth + pi, or as
-    drawn, in turn) with their flips, and all of the row's candidates are refined and
-    ranked again on the calibrated model. A row's answer depends on that row alone.
+    drawn, in turn) with their flips, and so do the configuration seeds on the
+    calibrated model's own geometry with their flips, as they are (near a singularity
+    the nominal solution of a configuration may lie far off, or not exist: the
+    calibrated arm reaches further); all of the row's candidates are refined and ranked
+    again on the calibrated model. A row's answer depends on that row alone.
     ``in_configuration`` says, with ``require``, which rows have their answer in it.
     Poses at or near the wrist singularity (theta5 + q5 = 0, axes 4 and 6 in line; q5 =
     +-90 deg on the JR680), which the touch planner's IK refuses, are solved too."""
@@ -367,6 +370,17 @@ def compensate_poses(calibrated: Robot, nominal: Robot, target: FloatArray,
             [azimuth + np.pi, np.zeros((again.size, 5))]))[:, 0]
         for k in range(POSE_SEED_SETS):
             offer(seeds[k], again)
+        # the configuration seeds on the calibrated model's own geometry, as they are
+        # (near a singularity the two models' solutions of one configuration lie far
+        # apart, or the nominal one does not exist: a longer calibrated arm reaches
+        # further)
+        want_cal = target[again].copy()
+        want_cal[:, :3, 3] -= target[again, :3, :3] @ _tcp(calibrated, tcp)
+        for arm in configuration_seeds(calibrated, want_cal):
+            for q_seed in (arm, wrist_flip(arm, theta5)):
+                rows.append(again)
+                cands.append(q_seed)
+                solved.append(np.zeros(again.size, bool))
         row = np.concatenate(rows)
         q_cand = nearest_turns(nominal, np.concatenate(cands), near)
         sel = np.flatnonzero(np.isin(row, again))

@@ -160,3 +160,35 @@ def test_a_pose_not_reachable_in_the_required_configuration_is_not_ok(
     assert list(back.reached) == [True, True] and list(back.within_limits) == [True, False]
     assert not back.ok.any()
     assert list(configuration(cal, back.q)[:, 0]) == [1, -1]
+
+
+def test_a_configuration_the_calibrated_arm_has_inside_the_limits_is_found(
+        robots: tuple[Robot, Robot]) -> None:
+    """Tool poses of the CALIBRATED arm at joint angles inside the limits, near the
+    stretched or folded elbow (q3 within 1-3 deg of -78.69 or 101.31) or the wrist
+    singularity: the configuration of those angles exists inside the limits, so the
+    default (front up noflip) or ``require`` must find it. The nominal model's solution
+    of that configuration was far off or did not exist (the calibrated arm reaches
+    further), and the refinement on the calibrated model from the nominal candidates and
+    the random seed sets did not get there: 13 of 1,000 such poses over the whole joint
+    range were answered in another configuration or not at all, 3 of them by default."""
+    nominal, cal = robots
+    q = np.radians([
+        [-82.97961551015081, 28.178101578953545, 100.30154520511435, -69.05344366488161,
+         14.88819752382668, -231.00809480494627],
+        [156.6985237160706, 78.06677989130527, 100.1204830651299, 167.05130124508722,
+         -52.93850784923585, -130.59911178869973],
+        [-169.73819736116735, 70.96177366838207, -75.84013359690032, -94.26726456846791,
+         113.12973337418698, 99.49334208146648],
+        [120.2121231643256, 56.03077495430361, 147.83971021286297, 105.41484458202001,
+         -85.89994490152328, 70.11069021482682]])
+    assert cal.within_limits(q).all()
+    flags = configuration(cal, q)
+    assert describe(flags[:2]) == ["front up noflip"] * 2
+    target = tool_frames(cal, q)
+    default = compensate_poses(cal, nominal, target[:2])
+    assert default.ok.all()
+    assert describe(configuration(cal, default.q)) == ["front up noflip"] * 2
+    for k in (2, 3):
+        c = compensate_poses(cal, nominal, target[k:k + 1], require=flags[k])
+        assert c.ok[0], (describe(flags[k]), np.degrees(c.q[0]))
