@@ -402,8 +402,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "Cartesian tool poses (--poses), or correct a rig program (--program) for the "
         "calibrated robot: position and orientation of the tool frame (flange axes at the "
         "tool centre point), by IK on the calibrated model. Each row gets residual_mm, "
-        "residual_deg and a status (ok / unreachable / outside joint limits); rows not ok "
-        f"are named on stderr, OUT is still written, exit status {EXIT_NOT_OK}. Bad input: "
+        f"residual_deg and a status ({OK} / {UNREACHABLE} / {OUTSIDE}, with --poses "
+        f"--configuration also {OTHER_CONFIGURATION}); rows not ok are named on stderr, "
+        f"OUT is still written, exit status {EXIT_NOT_OK}. Bad input: "
         f"one line, exit 2, nothing written. Note on {FRAME_NOTE}.")
     sp.add_argument("--robot", required=True, metavar="CAL.yaml",
                     help="calibrated robot YAML (with the calibration: block a fit writes)")
@@ -432,9 +433,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                     f"'{OTHER_CONFIGURATION}', exit {EXIT_NOT_OK}")
     sp.add_argument("--near-deg", type=angle_deg, nargs=6, metavar="Q",
                     help="with --poses: reference joint angles, deg (default all 0, the zero "
-                    "pose): each answer is in the reference's configuration where it has "
-                    "one, else the nearest, and of equal ones the nearest in joint space "
-                    "(which turn of q4, q6)")
+                    "pose): each answer is in the reference's configuration where the pose "
+                    "has one inside the joint limits, else the nearest, and of equal ones "
+                    "the nearest in joint space (which turn of q4, q6)")
     sp.add_argument("--out", required=True, help="CSV (or program YAML) to write")
     sp.add_argument("--tcp-mm", type=length_mm, nargs=3, metavar=("X", "Y", "Z"),
                     help="tool centre point in the flange frame, mm, used on both models "

@@ -487,6 +487,26 @@ def test_help_states_the_frame_question_and_the_conventions(
     assert "Hamilton, scalar first" in text and "base frame" in text
 
 
+def test_the_help_lists_every_status_a_row_can_get(
+        capsys: pytest.CaptureFixture[str]) -> None:
+    """The description's list of statuses named ok / unreachable / outside joint limits
+    only; --poses --configuration gives a fourth, 'not in configuration'. And the
+    --near-deg help says the reference's configuration is taken where the pose has it
+    inside the limits (not merely where it has one)."""
+    from rig.compensate import OK, OTHER_CONFIGURATION, OUTSIDE, UNREACHABLE
+
+    with pytest.raises(SystemExit):
+        main(["compensate", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    description = text[text.index("Correct joint targets"):text.index("options:")]
+    listed = description[description.index("a status"):]
+    for status in (OK, UNREACHABLE, OUTSIDE, OTHER_CONFIGURATION):
+        assert status in listed, (status, listed)
+    start = text.index("--near-deg Q Q Q Q Q Q with --poses")
+    near = text[start:text.index("--out OUT", start)]
+    assert "inside the joint limits" in near, near
+
+
 def test_the_benchmark_runs_on_20_poses() -> None:
     spec = importlib.util.spec_from_file_location(
         "bench_compensate", ROOT / "benchmarks" / "bench_compensate.py")
