@@ -130,7 +130,9 @@ def statuses(comp: Compensation) -> np.ndarray:
     was required) ``not in configuration``."""
     status = np.where(~comp.reached, UNREACHABLE, np.where(comp.within_limits, OK, OUTSIDE))
     if comp.in_configuration is not None:
-        status = np.where((status == OK) & ~comp.in_configuration, OTHER_CONFIGURATION,
+        # reached only in another configuration: that is the news, within the limits or
+        # not (a row in the configuration past a limit is outside joint limits)
+        status = np.where(comp.reached & ~comp.in_configuration, OTHER_CONFIGURATION,
                           status)
     return status
 
@@ -139,19 +141,19 @@ def why_not_ok(comp: Compensation, k: int, robot: Robot,
                required: np.ndarray | None = None) -> str:
     """Why row k is not ok, in words: the residual, every joint beyond its limit, or the
     configuration its solution is in instead of the ``required`` flags (3,)."""
-    if (comp.in_configuration is not None and comp.reached[k] and comp.within_limits[k]
-            and not comp.in_configuration[k]):
-        got = describe(configuration(robot, comp.q[k]))[0]
-        want = " ".join(FLAG_NAMES[j][0 if required[j] > 0 else 1]
-                        for j in range(3) if required is not None and required[j] != 0)
-        return (f"{OTHER_CONFIGURATION} {want}: no solution in it found; the pose is "
-                f"reached in {got}")
     res = (f"residual {comp.position_residual[k] * 1e3:.6g} mm, "
            f"{math.degrees(comp.rotation_residual[k]):.6g} deg")
     lim = np.degrees(robot.joint_limits)
     q = np.degrees(comp.q[k])
     out = [f"q{j + 1} {q[j]:.6g} deg outside its limit [{lim[j, 0]:g}, {lim[j, 1]:g}] deg"
            for j in range(N_JOINTS) if not lim[j, 0] <= q[j] <= lim[j, 1]]
+    if (comp.in_configuration is not None and comp.reached[k]
+            and not comp.in_configuration[k]):
+        got = describe(configuration(robot, comp.q[k]))[0]
+        want = " ".join(FLAG_NAMES[j][0 if required[j] > 0 else 1]
+                        for j in range(3) if required is not None and required[j] != 0)
+        return (f"{OTHER_CONFIGURATION} {want}: no solution in it found; the pose is "
+                f"reached in {got}" + (f", {OUTSIDE}: {'; '.join(out)}" if out else ""))
     if not comp.reached[k]:
         return (f"{UNREACHABLE}: {res} (tolerance {POSITION_TOL_M * 1e3:g} mm, "
                 f"{math.degrees(ROTATION_TOL_RAD):.3g} deg)" + (f"; {'; '.join(out)}"

@@ -748,6 +748,38 @@ def test_poses_get_the_configuration_asked_for_or_are_named_not_in_it(
     assert abs(abs(got6 - q6) - 360.0) < 1e-6
 
 
+def test_a_pose_reached_only_in_another_configuration_outside_the_limits_is_not_in_it(
+        robots: tuple[Path, Path, Robot, Robot], tmp_path: Path,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    """README: with --configuration 'a row reached only in another is not in
+    configuration, named on stderr with the configuration it is reached in'. A pose 2 m
+    out in front at q1 = 175 deg (past its 170 deg limit) is out of the back shoulder's
+    reach and reached front only, outside the limits: it was 'outside joint limits',
+    the line naming q1 only, as if a back solution were just past a limit. It is 'not
+    in configuration', one line naming the configuration it is reached in and the joint
+    that is out."""
+    from calib.model import quaternions
+
+    nom_path, cal_path, nominal, _ = robots
+    frames = tool_frames(nominal, np.radians([[175.0, 60.0, -60.0, 0.0, 20.0, 0.0]]))
+    x = _write(tmp_path / "x.csv", ["sample_id", "x_mm", "y_mm", "z_mm", "qw", "qx", "qy",
+                                    "qz"],
+               [["far", *(frames[0, :3, 3] * 1e3), *quaternions(frames[:, :3, :3])[0]]])
+    out = tmp_path / "q.csv"
+    rc = main(["compensate", "--robot", str(cal_path), "--nominal", str(nom_path),
+               "--poses", str(x), "--configuration", "back", "--out", str(out)])
+    err = capsys.readouterr().err
+    assert rc == 3, err
+    rows = _read(out)[1]
+    assert rows[0]["configuration"].startswith("front ")
+    assert rows[0]["status"] == "not in configuration"
+    named = [ln for ln in err.splitlines() if "(sample far)" in ln]
+    assert len(named) == 1, err
+    assert "not in configuration back: no solution in it found" in named[0]
+    assert f"reached in {rows[0]['configuration']}" in named[0]
+    assert "q1 " in named[0] and "outside its limit [-170, 170] deg" in named[0], named
+
+
 def test_a_bad_configuration_is_one_line_and_exit_2(
         robots: tuple[Path, Path, Robot, Robot], tmp_path: Path,
         capsys: pytest.CaptureFixture[str]) -> None:
