@@ -349,6 +349,16 @@ def run_compensate(args: argparse.Namespace) -> Outcome:
         raise DataError("--tcp-mm does not apply to --program (its touches are made with "
                         "the stylus ball, each model's own)")
     cal, nominal = load_calibrated_pair(args.robot, args.nominal, "compensate")
+    if near is not None:
+        # the reference is a pose of the arm; one far outside makes every turn equally
+        # far (in floating point) and swamps the ranking of compensate_poses
+        lim = np.degrees(cal.joint_limits)
+        out = [f"q{j + 1} {args.near_deg[j]:g} deg outside its limit [{lim[j, 0]:g}, "
+               f"{lim[j, 1]:g}] deg" for j in range(N_JOINTS)
+               if not cal.joint_limits[j, 0] <= near[j] <= cal.joint_limits[j, 1]]
+        if out:
+            raise DataError(f"--near-deg: {'; '.join(out)} of {args.robot} (the reference "
+                            "is a pose of the arm)")
     what = "program YAML" if args.program is not None else "CSV"
     check_out(args.out, inputs, args.overwrite, what=what)
     tcp = None if args.tcp_mm is None else np.asarray(args.tcp_mm, dtype=float) / 1e3
@@ -434,10 +444,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                     "calib/configuration.py); a row reached only in another one is "
                     f"'{OTHER_CONFIGURATION}', exit {EXIT_NOT_OK}")
     sp.add_argument("--near-deg", type=angle_deg, nargs=6, metavar="Q",
-                    help="with --poses: reference joint angles, deg (default all 0, the zero "
-                    "pose): each answer is in the reference's configuration where the pose "
-                    "has one inside the joint limits, else the nearest, and of equal ones "
-                    "the nearest in joint space (which turn of q4, q6)")
+                    help="with --poses: reference joint angles, deg, inside the joint "
+                    "limits (default all 0, the zero pose): each answer is in the "
+                    "reference's configuration where the pose has one inside the joint "
+                    "limits, else the nearest, and of equal ones the nearest in joint "
+                    "space (which turn of q4, q6)")
     sp.add_argument("--out", required=True, help="CSV (or program YAML) to write")
     sp.add_argument("--tcp-mm", type=length_mm, nargs=3, metavar=("X", "Y", "Z"),
                     help="tool centre point in the flange frame, mm, used on both models "

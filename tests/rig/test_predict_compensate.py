@@ -830,6 +830,28 @@ def test_a_near_deg_that_is_not_finite_is_one_line_and_exit_2(
                          near=np.array([0.0, np.nan, 0.0, 0.0, 0.0, 0.0]))
 
 
+def test_a_near_deg_outside_the_joint_limits_is_one_line_and_exit_2(
+        robots: tuple[Path, Path, Robot, Robot], tmp_path: Path,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    """A reference pose the arm cannot take was taken: --near-deg with q6 1e300 deg put
+    q6 of an ok row at -211.7 deg instead of the 148.3 deg nearer it (every turn equally
+    far in floating point, the first inside the limits won), and so large a distance
+    swamps the ranking of compensate_poses (ok before outside the limits before another
+    configuration). The reference is a pose of the arm: outside the calibrated robot's
+    joint limits it is bad input, one line naming the joint and its limit, exit 2,
+    nothing written."""
+    nom_path, cal_path, nominal, _ = robots
+    x = _poses_csv(tmp_path / "x.csv", _nice_frames(nominal, 2, 11)[1])
+    out = tmp_path / "out.csv"
+    base = ["compensate", "--robot", str(cal_path), "--nominal", str(nom_path),
+            "--poses", str(x), "--out", str(out)]
+    for q6, shown in (("1e300", "1e+300"), ("360.5", "360.5")):
+        _one_line_exit_2(capsys, [*base, "--near-deg", "0", "0", "0", "0", "0", q6],
+                         "--near-deg", f"q6 {shown} deg", "[-360, 360] deg")
+        assert not out.exists()
+    assert main([*base, "--near-deg", "0", "0", "0", "0", "0", "360"]) == 0
+
+
 def test_an_angle_further_off_than_a_calibration_moves_it_is_refused(
         robots: tuple[Path, Path, Robot, Robot], tmp_path: Path,
         capsys: pytest.CaptureFixture[str]) -> None:
