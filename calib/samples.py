@@ -311,6 +311,11 @@ def load_table(path: str | Path, required: Sequence[str], optional: Sequence[str
             if not sid:
                 raise DataError(f"{path} line {n}, column sample_id: empty (every pose "
                                 "needs an identifier)")
+            if len(sid.splitlines()) > 1:
+                start = n - sum(c.count("\n") for c in row)
+                raise DataError(f"{path} line {start}, column sample_id: {sid!r} holds a "
+                                "line break (every message names the row by it, on one "
+                                "line)")
             ids.append(sid)
             lines.append(n)
             rows.append([_number(row[col[c]], f"{path} line {n}, column {c}")

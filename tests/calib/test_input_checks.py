@@ -587,3 +587,22 @@ def test_a_column_without_a_name_is_named_by_its_place(tmp_path: Path) -> None:
         load_table(path, ("q1_deg", "q2_deg"))
     assert str(err.value) == (f"{path} line 1, field 3: no column name (a stray or "
                               "trailing comma?); expected sample_id,q1_deg,q2_deg")
+
+
+def test_a_sample_id_with_a_line_break_is_refused(tmp_path: Path) -> None:
+    """A quoted sample_id holding a line break (a spreadsheet cell with Alt+Enter) was
+    taken: every message naming the row by it (compensate's 'X.csv line 3 (sample
+    far<newline>front): not in configuration ...') then broke over two lines, its line
+    number the record's last. Refused in one line, at the line the record starts, with
+    the id as written (repr)."""
+    from calib.samples import load_table
+
+    path = tmp_path / "x.csv"
+    path.write_text('sample_id,q1_deg\n"far\nfront",1\n')
+    with pytest.raises(DataError) as err:
+        load_table(path, ("q1_deg",))
+    text = str(err.value)
+    assert "\n" not in text and "'far\\nfront'" in text, text
+    assert text.startswith(f"{path} line 2, column sample_id: "), text
+    path.write_text("sample_id,q1_deg\nfar\u00a0front\u00e9,1\n", encoding="utf-8")
+    assert list(load_table(path, ("q1_deg",)).sample_id) == ["far\u00a0front\u00e9"]
