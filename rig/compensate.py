@@ -130,7 +130,9 @@ def statuses(comp: Compensation) -> np.ndarray:
     was required) ``not in configuration``."""
     status = np.where(~comp.reached, UNREACHABLE, np.where(comp.within_limits, OK, OUTSIDE))
     if comp.in_configuration is not None:
-        status = np.where((status == OK) & ~comp.in_configuration, OTHER_CONFIGURATION,
+        # reached only in another configuration: that is the news, within the limits or
+        # not (a row in the configuration past a limit is outside joint limits)
+        status = np.where(comp.reached & ~comp.in_configuration, OTHER_CONFIGURATION,
                           status)
     return status
 
@@ -139,19 +141,19 @@ def why_not_ok(comp: Compensation, k: int, robot: Robot,
                required: np.ndarray | None = None) -> str:
     """Why row k is not ok, in words: the residual, every joint beyond its limit, or the
     configuration its solution is in instead of the ``required`` flags (3,)."""
-    if (comp.in_configuration is not None and comp.reached[k] and comp.within_limits[k]
-            and not comp.in_configuration[k]):
-        got = describe(configuration(robot, comp.q[k]))[0]
-        want = " ".join(FLAG_NAMES[j][0 if required[j] > 0 else 1]
-                        for j in range(3) if required is not None and required[j] != 0)
-        return (f"{OTHER_CONFIGURATION} {want}: no solution in it found; the pose is "
-                f"reached in {got}")
     res = (f"residual {comp.position_residual[k] * 1e3:.6g} mm, "
            f"{math.degrees(comp.rotation_residual[k]):.6g} deg")
     lim = np.degrees(robot.joint_limits)
     q = np.degrees(comp.q[k])
     out = [f"q{j + 1} {q[j]:.6g} deg outside its limit [{lim[j, 0]:g}, {lim[j, 1]:g}] deg"
            for j in range(N_JOINTS) if not lim[j, 0] <= q[j] <= lim[j, 1]]
+    if (comp.in_configuration is not None and comp.reached[k]
+            and not comp.in_configuration[k]):
+        got = describe(configuration(robot, comp.q[k]))[0]
+        want = " ".join(FLAG_NAMES[j][0 if required[j] > 0 else 1]
+                        for j in range(3) if required is not None and required[j] != 0)
+        return (f"{OTHER_CONFIGURATION} {want}: no solution in it found; the pose is "
+                f"reached in {got}" + (f", {OUTSIDE}: {'; '.join(out)}" if out else ""))
     if not comp.reached[k]:
         return (f"{UNREACHABLE}: {res} (tolerance {POSITION_TOL_M * 1e3:g} mm, "
                 f"{math.degrees(ROTATION_TOL_RAD):.3g} deg)" + (f"; {'; '.join(out)}"
@@ -347,6 +349,16 @@ def run_compensate(args: argparse.Namespace) -> Outcome:
         raise DataError("--tcp-mm does not apply to --program (its touches are made with "
                         "the stylus ball, each model's own)")
     cal, nominal = load_calibrated_pair(args.robot, args.nominal, "compensate")
+    if near is not None:
+        # the reference is a pose of the arm; one far outside makes every turn equally
+        # far (in floating point) and swamps the ranking of compensate_poses
+        lim = np.degrees(cal.joint_limits)
+        out = [f"q{j + 1} {args.near_deg[j]:g} deg outside its limit [{lim[j, 0]:g}, "
+               f"{lim[j, 1]:g}] deg" for j in range(N_JOINTS)
+               if not cal.joint_limits[j, 0] <= near[j] <= cal.joint_limits[j, 1]]
+        if out:
+            raise DataError(f"--near-deg: {'; '.join(out)} of {args.robot} (the reference "
+                            "is a pose of the arm)")
     what = "program YAML" if args.program is not None else "CSV"
     check_out(args.out, inputs, args.overwrite, what=what)
     tcp = None if args.tcp_mm is None else np.asarray(args.tcp_mm, dtype=float) / 1e3
@@ -393,7 +405,7 @@ def cmd_compensate(args: argparse.Namespace) -> int:
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     """Register ``dialcal compensate``."""
-    from rig.cli import length_mm
+    from rig.cli import angle_deg, length_mm
 
     sp = sub.add_parser(
         "compensate", help="joint targets that put the CALIBRATED robot's tool where the "
@@ -402,8 +414,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "Cartesian tool poses (--poses), or correct a rig program (--program) for the "
         "calibrated robot: position and orientation of the tool frame (flange axes at the "
         "tool centre point), by IK on the calibrated model. Each row gets residual_mm, "
-        "residual_deg and a status (ok / unreachable / outside joint limits); rows not ok "
-        f"are named on stderr, OUT is still written, exit status {EXIT_NOT_OK}. Bad input: "
+        f"residual_deg and a status ({OK} / {UNREACHABLE} / {OUTSIDE}, with --poses "
+        f"--configuration also {OTHER_CONFIGURATION}); rows not ok are named on stderr, "
+        f"OUT is still written, exit status {EXIT_NOT_OK}. Bad input: "
         f"one line, exit 2, nothing written. Note on {FRAME_NOTE}.")
     sp.add_argument("--robot", required=True, metavar="CAL.yaml",
                     help="calibrated robot YAML (with the calibration: block a fit writes)")
@@ -430,11 +443,12 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                     "front/back, elbow up/down, wrist noflip/flip (docs: "
                     "calib/configuration.py); a row reached only in another one is "
                     f"'{OTHER_CONFIGURATION}', exit {EXIT_NOT_OK}")
-    sp.add_argument("--near-deg", type=float, nargs=6, metavar="Q",
-                    help="with --poses: reference joint angles, deg (default all 0, the zero "
-                    "pose): each answer is in the reference's configuration where it has "
-                    "one, else the nearest, and of equal ones the nearest in joint space "
-                    "(which turn of q4, q6)")
+    sp.add_argument("--near-deg", type=angle_deg, nargs=6, metavar="Q",
+                    help="with --poses: reference joint angles, deg, inside the joint "
+                    "limits (default all 0, the zero pose): each answer is in the "
+                    "reference's configuration where the pose has one inside the joint "
+                    "limits, else the nearest, and of equal ones the nearest in joint "
+                    "space (which turn of q4, q6)")
     sp.add_argument("--out", required=True, help="CSV (or program YAML) to write")
     sp.add_argument("--tcp-mm", type=length_mm, nargs=3, metavar=("X", "Y", "Z"),
                     help="tool centre point in the flange frame, mm, used on both models "

@@ -487,6 +487,26 @@ def test_help_states_the_frame_question_and_the_conventions(
     assert "Hamilton, scalar first" in text and "base frame" in text
 
 
+def test_the_help_lists_every_status_a_row_can_get(
+        capsys: pytest.CaptureFixture[str]) -> None:
+    """The description's list of statuses named ok / unreachable / outside joint limits
+    only; --poses --configuration gives a fourth, 'not in configuration'. And the
+    --near-deg help says the reference's configuration is taken where the pose has it
+    inside the limits (not merely where it has one)."""
+    from rig.compensate import OK, OTHER_CONFIGURATION, OUTSIDE, UNREACHABLE
+
+    with pytest.raises(SystemExit):
+        main(["compensate", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    description = text[text.index("Correct joint targets"):text.index("options:")]
+    listed = description[description.index("a status"):]
+    for status in (OK, UNREACHABLE, OUTSIDE, OTHER_CONFIGURATION):
+        assert status in listed, (status, listed)
+    start = text.index("--near-deg Q Q Q Q Q Q with --poses")
+    near = text[start:text.index("--out OUT", start)]
+    assert "inside the joint limits" in near, near
+
+
 def test_the_benchmark_runs_on_20_poses() -> None:
     spec = importlib.util.spec_from_file_location(
         "bench_compensate", ROOT / "benchmarks" / "bench_compensate.py")
@@ -728,6 +748,38 @@ def test_poses_get_the_configuration_asked_for_or_are_named_not_in_it(
     assert abs(abs(got6 - q6) - 360.0) < 1e-6
 
 
+def test_a_pose_reached_only_in_another_configuration_outside_the_limits_is_not_in_it(
+        robots: tuple[Path, Path, Robot, Robot], tmp_path: Path,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    """README: with --configuration 'a row reached only in another is not in
+    configuration, named on stderr with the configuration it is reached in'. A pose 2 m
+    out in front at q1 = 175 deg (past its 170 deg limit) is out of the back shoulder's
+    reach and reached front only, outside the limits: it was 'outside joint limits',
+    the line naming q1 only, as if a back solution were just past a limit. It is 'not
+    in configuration', one line naming the configuration it is reached in and the joint
+    that is out."""
+    from calib.model import quaternions
+
+    nom_path, cal_path, nominal, _ = robots
+    frames = tool_frames(nominal, np.radians([[175.0, 60.0, -60.0, 0.0, 20.0, 0.0]]))
+    x = _write(tmp_path / "x.csv", ["sample_id", "x_mm", "y_mm", "z_mm", "qw", "qx", "qy",
+                                    "qz"],
+               [["far", *(frames[0, :3, 3] * 1e3), *quaternions(frames[:, :3, :3])[0]]])
+    out = tmp_path / "q.csv"
+    rc = main(["compensate", "--robot", str(cal_path), "--nominal", str(nom_path),
+               "--poses", str(x), "--configuration", "back", "--out", str(out)])
+    err = capsys.readouterr().err
+    assert rc == 3, err
+    rows = _read(out)[1]
+    assert rows[0]["configuration"].startswith("front ")
+    assert rows[0]["status"] == "not in configuration"
+    named = [ln for ln in err.splitlines() if "(sample far)" in ln]
+    assert len(named) == 1, err
+    assert "not in configuration back: no solution in it found" in named[0]
+    assert f"reached in {rows[0]['configuration']}" in named[0]
+    assert "q1 " in named[0] and "outside its limit [-170, 170] deg" in named[0], named
+
+
 def test_a_bad_configuration_is_one_line_and_exit_2(
         robots: tuple[Path, Path, Robot, Robot], tmp_path: Path,
         capsys: pytest.CaptureFixture[str]) -> None:
@@ -746,6 +798,58 @@ def test_a_bad_configuration_is_one_line_and_exit_2(
     _one_line_exit_2(capsys, [*base, "--joints", str(j), "--near-deg", *["0"] * 6,
                               "--out", str(out)], "--near-deg applies to --poses only")
     assert not out.exists()
+
+
+def test_a_near_deg_that_is_not_finite_is_one_line_and_exit_2(
+        robots: tuple[Path, Path, Robot, Robot], tmp_path: Path,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    """--near-deg nan (or inf, or 1e400) was taken: nan made ok rows unreachable (the
+    reference's configuration all -1, its distances nan), inf put q1 at -680 deg, outside
+    its limits with a turn inside them, on every row, exit 3. It is bad input: one line
+    naming the option and the value, exit 2, nothing written; compensate_poses refuses
+    a near that is not finite too."""
+    from calib.model import compensate_poses
+
+    nom_path, cal_path, nominal, cal = robots
+    x = _poses_csv(tmp_path / "x.csv", _nice_frames(nominal, 2, 11)[1])
+    out = tmp_path / "out.csv"
+    base = ["compensate", "--robot", str(cal_path), "--nominal", str(nom_path),
+            "--poses", str(x), "--out", str(out)]
+    for bad in ("nan", "inf", "1e400"):
+        try:
+            rc = main([*base, "--near-deg", "0", bad, "0", "0", "0", "0"])
+        except SystemExit as stop:          # argparse's own errors
+            rc = int(stop.code or 0)
+        lines = capsys.readouterr().err.strip().splitlines()
+        assert rc == 2 and len(lines) == 1, lines
+        assert "--near-deg" in lines[0] and repr(bad) in lines[0] and "not finite" in \
+            lines[0], lines
+        assert not out.exists()
+    with pytest.raises(ValueError, match="near"):
+        compensate_poses(cal, nominal, tool_frames(nominal, np.zeros((1, 6))),
+                         near=np.array([0.0, np.nan, 0.0, 0.0, 0.0, 0.0]))
+
+
+def test_a_near_deg_outside_the_joint_limits_is_one_line_and_exit_2(
+        robots: tuple[Path, Path, Robot, Robot], tmp_path: Path,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    """A reference pose the arm cannot take was taken: --near-deg with q6 1e300 deg put
+    q6 of an ok row at -211.7 deg instead of the 148.3 deg nearer it (every turn equally
+    far in floating point, the first inside the limits won), and so large a distance
+    swamps the ranking of compensate_poses (ok before outside the limits before another
+    configuration). The reference is a pose of the arm: outside the calibrated robot's
+    joint limits it is bad input, one line naming the joint and its limit, exit 2,
+    nothing written."""
+    nom_path, cal_path, nominal, _ = robots
+    x = _poses_csv(tmp_path / "x.csv", _nice_frames(nominal, 2, 11)[1])
+    out = tmp_path / "out.csv"
+    base = ["compensate", "--robot", str(cal_path), "--nominal", str(nom_path),
+            "--poses", str(x), "--out", str(out)]
+    for q6, shown in (("1e300", "1e+300"), ("360.5", "360.5")):
+        _one_line_exit_2(capsys, [*base, "--near-deg", "0", "0", "0", "0", "0", q6],
+                         "--near-deg", f"q6 {shown} deg", "[-360, 360] deg")
+        assert not out.exists()
+    assert main([*base, "--near-deg", "0", "0", "0", "0", "0", "360"]) == 0
 
 
 def test_an_angle_further_off_than_a_calibration_moves_it_is_refused(
