@@ -11,7 +11,8 @@ frame 4 (a spherical wrist, as the JR680's), at joint angles ``q``:
   axis 1;
 - **elbow** ``up`` (+1) / ``down`` (-1): the sign of ``y2 . (o4 - o2)``, the wrist centre
   on one or the other side of the line of link 2 (axis 2 to axis 3) in the arm's plane;
-  they meet where the arm is stretched;
+  they meet where the arm is stretched, and where it is folded back on itself half a
+  turn of q3 on (on the JR680 q3 = -78.69 and 101.31 deg, both inside the limits);
 - **wrist** ``noflip`` (+1) / ``flip`` (-1): the sign of ``sin(theta5 + q5)``; they meet
   at the wrist singularity, axes 4 and 6 in line.
 

@@ -191,11 +191,7 @@ def load_samples(path: str | Path, robot: Robot | None = None,
                 return _number(row[col[c]], f"{path} line {line_no}, column {c}")
 
             lines.append(line_no)
-            sid = row[col["sample_id"]].strip()
-            if not sid:
-                raise DataError(f"{path} line {line_no}, column sample_id: empty (every touch "
-                                "needs an identifier)")
-            ids.append(sid)
+            ids.append(_sample_id(row, col["sample_id"], path, line_no, "touch"))
             face = row[col["face"]].strip()
             if not face:
                 raise DataError(f"{path} line {line_no}, column face: empty")
@@ -284,6 +280,21 @@ class Table:
             np.zeros((len(self), 0))
 
 
+def _sample_id(row: list[str], k: int, path: str | Path, n: int, what: str) -> str:
+    """The ``sample_id`` cell (column ``k``) of a CSV record that ends on line ``n``:
+    a DataError when it is empty or holds a line break (every message names the row by
+    it, on one line; the error names the line the record starts on)."""
+    sid = row[k].strip()
+    if not sid:
+        raise DataError(f"{path} line {n}, column sample_id: empty (every {what} needs an "
+                        "identifier)")
+    if len(sid.splitlines()) > 1:
+        start = n - sum(c.count("\n") for c in row)
+        raise DataError(f"{path} line {start}, column sample_id: {sid!r} holds a line "
+                        "break (every message names the row by it, on one line)")
+    return sid
+
+
 def load_table(path: str | Path, required: Sequence[str], optional: Sequence[str] = (),
                *, strict: bool = True, what: str = "CSV") -> Table:
     """Read a CSV with ``sample_id`` and the numeric ``required`` columns (+ the
@@ -307,16 +318,7 @@ def load_table(path: str | Path, required: Sequence[str], optional: Sequence[str
             if len(row) != len(header):
                 raise DataError(f"{path} line {n}: expected {len(header)} fields, "
                                 f"got {len(row)}")
-            sid = row[col["sample_id"]].strip()
-            if not sid:
-                raise DataError(f"{path} line {n}, column sample_id: empty (every pose "
-                                "needs an identifier)")
-            if len(sid.splitlines()) > 1:
-                start = n - sum(c.count("\n") for c in row)
-                raise DataError(f"{path} line {start}, column sample_id: {sid!r} holds a "
-                                "line break (every message names the row by it, on one "
-                                "line)")
-            ids.append(sid)
+            ids.append(_sample_id(row, col["sample_id"], path, n, "pose"))
             lines.append(n)
             rows.append([_number(row[col[c]], f"{path} line {n}, column {c}")
                          for c in names])

@@ -125,3 +125,18 @@ def test_inconsistent_parallel_pair_is_refused(tmp_path: Path,
     bad.write_text(GAUGE.read_text().replace("separation_mm: 100", "separation_mm: -100"))
     msg = _run(capsys, gauge=bad, out=tmp_path / "o")
     assert "constraints[0]" in msg and "separation_mm" in msg
+
+
+def test_a_touch_id_with_a_line_break_is_one_line_naming_where_it_starts(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """samples.csv (calibrate's loader) refuses a quoted sample_id holding a line break,
+    as the pose and joint tables do: every message names a touch by its id, on one
+    line. The error is one line, at the line the record starts, the id as written."""
+    rows = EXAMPLE.read_text().splitlines()
+    first = rows[1].split(",")
+    rows[1] = ",".join([f'"{first[0]}\nx"', *first[1:]])
+    samples = tmp_path / "samples.csv"
+    samples.write_text("\n".join(rows) + "\n")
+    msg = _run(capsys, samples=samples, out=tmp_path / "o")
+    assert f"{samples} line 2, column sample_id: " in msg and "line break" in msg, msg
+    assert repr(f"{first[0]}\nx") in msg
