@@ -192,3 +192,22 @@ def test_a_configuration_the_calibrated_arm_has_inside_the_limits_is_found(
     for k in (2, 3):
         c = compensate_poses(cal, nominal, target[k:k + 1], require=flags[k])
         assert c.ok[0], (describe(flags[k]), np.degrees(c.q[0]))
+
+
+def test_a_pose_that_takes_the_retry_gets_the_same_answer_in_any_file(
+        robots: tuple[Robot, Robot]) -> None:
+    """The poses no first-pass candidate solves (near a singularity: rows 22, 56 and 108
+    of the random poses above) are answered from the random seed sets too; one draw
+    serves every row, so such a pose's answer is the same to the bit alone, among the
+    others in another order, or behind poses the first pass solves (seeds drawn per
+    row of the retry moved row 56 by 6e-13 rad, and could move it to another arm)."""
+    nominal, cal = robots
+    target = tool_frames(nominal, _random_q(nominal, 120, 3))
+    hard = [22, 56, 108]
+    together = compensate_poses(cal, nominal, target[hard])
+    assert not together.ok.any()
+    mixed = compensate_poses(cal, nominal, target[[108, 0, 56, 1, 22]])
+    for i, k in enumerate(hard):
+        alone = compensate_poses(cal, nominal, target[k:k + 1])
+        assert np.array_equal(alone.q[0], together.q[i]), k
+        assert np.array_equal(mixed.q[[4, 2, 0][i]], together.q[i]), k
