@@ -211,3 +211,32 @@ def test_a_pose_that_takes_the_retry_gets_the_same_answer_in_any_file(
         alone = compensate_poses(cal, nominal, target[k:k + 1])
         assert np.array_equal(alone.q[0], together.q[i]), k
         assert np.array_equal(mixed.q[[4, 2, 0][i]], together.q[i]), k
+
+
+def test_of_the_configurations_a_pose_has_the_answer_is_in_most_of_nears_flags_then_nearest(
+        robots: tuple[Robot, Robot]) -> None:
+    """The ranking against an oracle: each pose solved in each of the eight configurations
+    on demand; of those ok, the default answer (no ``require``, ``near`` a back down
+    noflip pose) is the one that shares the most flags with ``near``'s configuration, and
+    of those the nearest ``near`` in joint space (the README: 'of equal answers the one
+    nearest it in joint space wins'). Some poses have two answers one flag off (a
+    ranking without the distance took the first of them on two of 40 rows, one without
+    the flags the nearest on most)."""
+    nominal, cal = robots
+    target = tool_frames(nominal, _random_q(nominal, 40, 5))
+    near = np.radians([180.0, -60.0, 150.0, 0.0, 0.0, 0.0])
+    preferred = configuration(nominal, near[None])[0]
+    default = compensate_poses(cal, nominal, target, near=near)
+    each = [compensate_poses(cal, nominal, target, near=near, require=c) for c in ALL]
+    ties = 0
+    for k in range(len(target)):
+        options = sorted(((int(np.sum(c != preferred)), float(np.linalg.norm(e.q[k] - near)),
+                           e.q[k]) for c, e in zip(ALL, each, strict=True) if e.ok[k]),
+                         key=lambda o: o[:2])
+        if not options:
+            assert not default.ok[k], k
+            continue
+        ties += len(options) > 1 and options[0][0] == options[1][0]
+        assert default.ok[k], k
+        assert np.allclose(default.q[k], options[0][2], atol=1e-9), (k, options)
+    assert ties >= 2
