@@ -34,8 +34,9 @@ from calib.targets import ik_seeds
 #: Levenberg-Marquardt iterations of the compensation solve (it starts within a few mm
 #: and converges in 3-5; rows near a singularity take longer).
 LM_ITERATIONS = 60
-#: Seed sets of the nominal IK that starts a Cartesian target's compensation
-#: (:func:`compensate_poses`): random within the joint limits, tried in turn.
+#: Random seed sets (within the joint limits) of the nominal IK that join the
+#: configuration seeds of :func:`compensate_poses`, all at once, on the rows its first
+#: pass leaves not ok or not in the configuration aimed at.
 POSE_SEED_SETS = 12
 #: A compensated target whose model pose misses by more than this is not reached.
 POSITION_TOL_M = 1e-6
@@ -281,8 +282,9 @@ def compensate_poses(calibrated: Robot, nominal: Robot, target: FloatArray,
     0 = any) and inside the limits; solved in it, outside the limits; solved in another
     configuration, inside the limits, then outside; among equals, in the configuration
     of ``near`` (6,) rad (default the zero pose: front, up, noflip on the JR680) on the
-    most flags, then the nearest ``near`` in joint space; unsolved ones by their
-    residual. Each row's first is refined on the calibrated model (:func:`compensate`).
+    most flags, then the nearest ``near`` in joint space; unsolved ones last (on the
+    calibrated model, by their position residual). Each row's first is refined on the
+    calibrated model (:func:`compensate`).
     Where that is not ok, or not in the configuration aimed at (the required flags, the
     others ``near``'s), :data:`POSE_SEED_SETS` random seed sets join (one draw for every
     row, ``seed`` draws it; q1 at the target's azimuth, at the azimuth + pi, or as
@@ -308,8 +310,9 @@ def compensate_poses(calibrated: Robot, nominal: Robot, target: FloatArray,
     rows, cands, solved = [], [], []
 
     def offer(seeds: FloatArray, which: np.ndarray) -> None:
-        """Solve rows ``which`` from ``seeds`` (len(which), 6) and from the wrist flip of
-        each solution; every solution is a candidate, the flips where they converge."""
+        """Solve rows ``which`` from ``seeds`` (len(which), 6) rad on the nominal model,
+        and from the wrist flip of each converged solution: every solve is a candidate
+        (``solved`` where it converged), a flip only where it converges."""
         q_nominal, converged = solve_ik(kin, want[which], seeds)
         rows.append(which)
         cands.append(q_nominal)

@@ -107,9 +107,9 @@ def test_by_default_a_pose_gets_the_zero_poses_configuration_where_it_has_one(
     """Random poses of the nominal arm (10 deg inside its limits): with no ``require``
     every pose that can be solved front up noflip inside the limits is (the answer on
     demand is ok), and the rest get another; a back-shoulder ``near`` turns the
-    preference around. A few poses within a degree or two of a singularity are not
-    solved to 1 um on the calibrated model in any configuration (3 of 120 here, the
-    same rows as before configurations were chosen)."""
+    preference around. A few poses near a singularity are not ok on the calibrated
+    model in any configuration (3 of 120 here: rows 22 and 56 reached only outside the
+    limits, row 108 not to 1 um)."""
     nominal, cal = robots
     target = tool_frames(nominal, _random_q(nominal, 120, 3))
     default = compensate_poses(cal, nominal, target)
