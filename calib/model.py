@@ -74,6 +74,14 @@ def _tcp(robot: Robot, tcp: FloatArray | None) -> FloatArray:
     return tool_vector(robot.kin_vector(), np.zeros(1))[0]
 
 
+def _flange_targets(robot: Robot, target: FloatArray, tcp: FloatArray | None) -> FloatArray:
+    """The flange frames (N, 4, 4) m that put ``robot``'s tool centre point (``tcp`` or
+    its stylus ball, :func:`_tcp`) at tool frames ``target`` (N, 4, 4) m."""
+    want = np.array(target, dtype=float, copy=True)
+    want[:, :3, 3] -= want[:, :3, :3] @ _tcp(robot, tcp)
+    return want
+
+
 def tool_frames(robot: Robot, q: FloatArray, tcp: FloatArray | None = None) -> FloatArray:
     """Tool frames (N, 4, 4) of a model at encoder angles q (N, 6) rad: the flange frame
     moved to the tool centre point (see the module docstring)."""
@@ -172,9 +180,7 @@ def compensate(robot: Robot, target: FloatArray, seeds: FloatArray,
     damped-least-squares IK from ``seeds`` (N, 6) rad, compliance undone when present."""
     target = np.asarray(target, dtype=float)
     seeds = np.atleast_2d(np.asarray(seeds, dtype=float))
-    want_flange = target.copy()
-    want_flange[:, :3, 3] -= target[:, :3, :3] @ _tcp(robot, tcp)
-    q_link = solve_pose(robot.kin_vector(), want_flange, seeds)
+    q_link = solve_pose(robot.kin_vector(), _flange_targets(robot, target, tcp), seeds)
     q = encoder_angles(robot, q_link)
     got = tool_frames(robot, q, tcp)
     pos = np.linalg.norm(got[:, :3, 3] - target[:, :3, 3], axis=1)
@@ -303,8 +309,7 @@ def compensate_poses(calibrated: Robot, nominal: Robot, target: FloatArray,
     near = np.zeros(6) if near is None else np.asarray(near, dtype=float).reshape(6)
     if not np.all(np.isfinite(near)):
         raise ValueError(f"compensate_poses: near must be finite joint angles, got {near}")
-    want = target.copy()
-    want[:, :3, 3] -= target[:, :3, :3] @ _tcp(nominal, tcp)
+    want = _flange_targets(nominal, target, tcp)
     kin = nominal.kin_vector()
     theta5 = float(kin[kin_index("theta", 5)])
     rows, cands, solved = [], [], []
@@ -377,9 +382,8 @@ def compensate_poses(calibrated: Robot, nominal: Robot, target: FloatArray,
         # (near a singularity the two models' solutions of one configuration lie far
         # apart, or the nominal one does not exist: a longer calibrated arm reaches
         # further)
-        want_cal = target[again].copy()
-        want_cal[:, :3, 3] -= target[again, :3, :3] @ _tcp(calibrated, tcp)
-        for arm in configuration_seeds(calibrated, want_cal):
+        for arm in configuration_seeds(calibrated, _flange_targets(calibrated, target[again],
+                                                                   tcp)):
             for q_seed in (arm, wrist_flip(arm, theta5)):
                 rows.append(again)
                 cands.append(q_seed)
