@@ -365,7 +365,6 @@ def compensate_poses(calibrated: Robot, nominal: Robot, target: FloatArray,
     aim = preferred if require is None else np.where(np.asarray(require) != 0, require,
                                                      preferred)
     flags = configuration(calibrated, c.q)
-    fits = matches(flags, require) if require is not None else np.ones(n, bool)
     again = np.flatnonzero(~(c.ok & matches(flags, aim)))
     if again.size:
         # one draw for every row (a pose's answer must not hang on the file's length or
@@ -394,17 +393,25 @@ def compensate_poses(calibrated: Robot, nominal: Robot, target: FloatArray,
         ca = refine(target[row[sel]], q_cand[sel])
         pick = best(calibrated, row[sel], ca.q, ca.reached, ca.within_limits,
                     ca.position_residual)
-        q, pos, rot, reach, within = (np.array(c.q), np.array(c.position_residual),
-                                      np.array(c.rotation_residual), np.array(c.reached),
-                                      np.array(c.within_limits))
-        q[again], pos[again], rot[again] = ca.q[pick], ca.position_residual[pick], \
-            ca.rotation_residual[pick]
-        reach[again], within[again] = ca.reached[pick], ca.within_limits[pick]
-        c = Compensation(q=q, position_residual=pos, rotation_residual=rot, reached=reach,
-                         within_limits=within)
-        if require is not None:
-            fits = matches(configuration(calibrated, c.q), require)
-    return replace(c, in_configuration=None if require is None else fits)
+        c = _put_rows(c, again, ca, pick)
+        flags = configuration(calibrated, c.q)
+    return replace(c, in_configuration=None if require is None else matches(flags, require))
+
+
+def _put_rows(c: Compensation, rows: np.ndarray, new: Compensation,
+              pick: np.ndarray) -> Compensation:
+    """``c`` (N rows) with its rows ``rows`` (M,) replaced by ``new``'s rows ``pick``
+    (M,), every field (``in_configuration`` dropped: it is the caller's to set)."""
+    def put(old: np.ndarray, got: np.ndarray) -> np.ndarray:
+        out = np.array(old)
+        out[rows] = got[pick]
+        return out
+
+    return Compensation(q=put(c.q, new.q),
+                        position_residual=put(c.position_residual, new.position_residual),
+                        rotation_residual=put(c.rotation_residual, new.rotation_residual),
+                        reached=put(c.reached, new.reached),
+                        within_limits=put(c.within_limits, new.within_limits))
 
 
 def quaternions(rot: FloatArray) -> FloatArray:
