@@ -52,9 +52,11 @@ def configuration(robot: Robot, q: FloatArray) -> np.ndarray:
 
 
 def describe(flags: np.ndarray) -> list[str]:
-    """Each row of flags (N, 3) as words, e.g. ``front up noflip``."""
+    """Each row of flags (N, 3) as words, e.g. ``front up noflip``; a 0 (any, in
+    required flags of :func:`parse_configuration`) has no word, e.g. ``back``."""
     flags = np.atleast_2d(flags)
-    return [" ".join(FLAG_NAMES[j][0 if f[j] > 0 else 1] for j in range(3)) for f in flags]
+    return [" ".join(FLAG_NAMES[j][0 if f[j] > 0 else 1] for j in range(3) if f[j] != 0)
+            for f in flags]
 
 
 def parse_configuration(text: str, where: str = "--configuration") -> np.ndarray:

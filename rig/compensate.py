@@ -78,7 +78,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from calib.configuration import FLAG_NAMES, configuration, describe, parse_configuration
+from calib.configuration import configuration, describe, parse_configuration
 from calib.errors import DataError, DialcalError
 from calib.frame import UserFrame
 from calib.kinematics import N_JOINTS, FloatArray
@@ -150,8 +150,7 @@ def why_not_ok(comp: Compensation, k: int, robot: Robot,
     if (comp.in_configuration is not None and comp.reached[k]
             and not comp.in_configuration[k]):
         got = describe(configuration(robot, comp.q[k]))[0]
-        want = " ".join(FLAG_NAMES[j][0 if required[j] > 0 else 1]
-                        for j in range(3) if required is not None and required[j] != 0)
+        want = "" if required is None else describe(required)[0]
         return (f"{OTHER_CONFIGURATION} {want}: no solution in it found; the pose is "
                 f"reached in {got}" + (f", {OUTSIDE}: {'; '.join(out)}" if out else ""))
     if not comp.reached[k]:

@@ -69,6 +69,7 @@ def test_configuration_words_are_parsed_and_bad_ones_named() -> None:
     assert list(parse_configuration("front,up,noflip")) == [1, 1, 1]
     assert list(parse_configuration("Flip back")) == [-1, 0, -1]
     assert list(parse_configuration("down")) == [0, -1, 0]
+    assert describe(parse_configuration("Flip back")) == ["back flip"]   # 0: no word
     assert matches(np.array([[1, -1, 1], [1, 1, 1]]), np.array([0, -1, 0])).tolist() == [
         True, False]
     for text, what in (("front,sideways", "'sideways' is not a configuration word"),
