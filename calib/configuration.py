@@ -35,6 +35,8 @@ from calib.robot import Robot
 FLAG_NAMES = (("front", "back"), ("up", "down"), ("noflip", "flip"))
 #: the three flags' own names, for messages
 FLAGS = ("shoulder", "elbow", "wrist")
+#: the words --configuration takes, for its messages
+_WORDS = ", ".join("/".join(n) for n in FLAG_NAMES)
 
 
 def configuration(robot: Robot, q: FloatArray) -> np.ndarray:
@@ -62,19 +64,18 @@ def describe(flags: np.ndarray) -> list[str]:
 def parse_configuration(text: str, where: str = "--configuration") -> np.ndarray:
     """Required flags (3,) int8 from words such as ``front,up,noflip`` or ``up`` (comma or
     space separated, any order, at most one per flag): +1 / -1 where given, 0 where any
-    will do. A DataError naming ``where`` for an unknown word or a flag given twice."""
+    will do. A DataError naming ``where`` for no word, an unknown word or a flag given
+    twice."""
     want = np.zeros(3, dtype=np.int8)
     words = [w for w in text.replace(",", " ").split() if w]
     if not words:
-        raise DataError(f"{where}: empty; expected words from "
-                        + ", ".join("/".join(n) for n in FLAG_NAMES))
+        raise DataError(f"{where}: empty; expected words from {_WORDS}")
     for word in words:
         w = word.lower()
         hit = [(j, 1 if w == pos else -1) for j, (pos, neg) in enumerate(FLAG_NAMES)
                if w in (pos, neg)]
         if not hit:
-            raise DataError(f"{where}: {word!r} is not a configuration word; expected "
-                            + ", ".join("/".join(n) for n in FLAG_NAMES))
+            raise DataError(f"{where}: {word!r} is not a configuration word; expected {_WORDS}")
         j, sign = hit[0]
         if want[j] != 0:
             raise DataError(f"{where}: the {FLAGS[j]} is given twice ({text!r})")
