@@ -137,16 +137,22 @@ def statuses(comp: Compensation) -> np.ndarray:
     return status
 
 
+def outside_limits(robot: Robot, q: FloatArray) -> list[str]:
+    """Each joint of q (6,) rad beyond ``robot``'s limits (as :meth:`Robot.within_limits`
+    has it), in words: ``q2 95 deg outside its limit [-120, 90] deg``."""
+    lim, deg = np.degrees(robot.joint_limits), np.degrees(q)
+    return [f"q{j + 1} {deg[j]:.6g} deg outside its limit [{lim[j, 0]:g}, {lim[j, 1]:g}] deg"
+            for j in range(N_JOINTS)
+            if not robot.joint_limits[j, 0] <= q[j] <= robot.joint_limits[j, 1]]
+
+
 def why_not_ok(comp: Compensation, k: int, robot: Robot,
                required: np.ndarray | None = None) -> str:
     """Why row k is not ok, in words: the residual, every joint beyond its limit, or the
     configuration its solution is in instead of the ``required`` flags (3,)."""
     res = (f"residual {comp.position_residual[k] * 1e3:.6g} mm, "
            f"{math.degrees(comp.rotation_residual[k]):.6g} deg")
-    lim = np.degrees(robot.joint_limits)
-    q = np.degrees(comp.q[k])
-    out = [f"q{j + 1} {q[j]:.6g} deg outside its limit [{lim[j, 0]:g}, {lim[j, 1]:g}] deg"
-           for j in range(N_JOINTS) if not lim[j, 0] <= q[j] <= lim[j, 1]]
+    out = outside_limits(robot, comp.q[k])
     if (comp.in_configuration is not None and comp.reached[k]
             and not comp.in_configuration[k]):
         got = describe(configuration(robot, comp.q[k]))[0]
@@ -351,10 +357,7 @@ def run_compensate(args: argparse.Namespace) -> Outcome:
     if near is not None:
         # the reference is a pose of the arm; one far outside makes every turn equally
         # far (in floating point) and swamps the ranking of compensate_poses
-        lim = np.degrees(cal.joint_limits)
-        out = [f"q{j + 1} {args.near_deg[j]:g} deg outside its limit [{lim[j, 0]:g}, "
-               f"{lim[j, 1]:g}] deg" for j in range(N_JOINTS)
-               if not cal.joint_limits[j, 0] <= near[j] <= cal.joint_limits[j, 1]]
+        out = outside_limits(cal, near)
         if out:
             raise DataError(f"--near-deg: {'; '.join(out)} of {args.robot} (the reference "
                             "is a pose of the arm)")
