@@ -338,8 +338,10 @@ def compensate_poses(calibrated: Robot, nominal: Robot, target: FloatArray,
         mismatch = np.sum(flags != preferred, axis=1)
         dist = np.linalg.norm(q - near, axis=1)
         tier = np.where(reached, np.where(within, 0, 1) + np.where(fits, 0, 2), 4)
-        key = tier * 1e6 + np.where(reached, mismatch * 1e3 + dist, residual)
-        order = np.lexsort((key, row))
+        # one key each, compared exactly (a sum of scaled keys let a large distance from
+        # near outweigh the tier)
+        order = np.lexsort((np.where(reached, dist, residual), np.where(reached, mismatch, 0),
+                            tier, row))
         first = order[np.r_[True, row[order][1:] != row[order][:-1]]]
         return np.asarray(first[np.argsort(row[first])])
 

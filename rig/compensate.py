@@ -355,8 +355,8 @@ def run_compensate(args: argparse.Namespace) -> Outcome:
                         "the stylus ball, each model's own)")
     cal, nominal = load_calibrated_pair(args.robot, args.nominal, "compensate")
     if near is not None:
-        # the reference is a pose of the arm; one far outside makes every turn equally
-        # far (in floating point) and swamps the ranking of compensate_poses
+        # the reference is a pose of the arm; one far outside makes every turn of a joint
+        # equally far (in floating point), so which one an answer gets means nothing
         out = outside_limits(cal, near)
         if out:
             raise DataError(f"--near-deg: {'; '.join(out)} of {args.robot} (the reference "

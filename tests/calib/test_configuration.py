@@ -241,3 +241,20 @@ def test_of_the_configurations_a_pose_has_the_answer_is_in_most_of_nears_flags_t
         assert default.ok[k], k
         assert np.allclose(default.q[k], options[0][2], atol=1e-9), (k, options)
     assert ties >= 2
+
+
+def test_a_near_far_from_every_answer_does_not_outweigh_the_ranking(
+        robots: tuple[Robot, Robot]) -> None:
+    """``near`` with q6 at 1e150 rad (finite; the CLI refuses it, compensate_poses took
+    it): the distance is the last key, so every pose ok by default is still ok and in the
+    same configuration (no flag depends on q6). The ranking was one scaled
+    sum (tier 1e6, flags 1e3, distance), in which the distance swamped the tier: 8 of 29
+    ok rows came out not ok."""
+    nominal, cal = robots
+    target = tool_frames(nominal, _random_q(nominal, 30, 7))
+    default = compensate_poses(cal, nominal, target)
+    far = compensate_poses(cal, nominal, target, near=np.array([0, 0, 0, 0, 0, 1e150]))
+    assert default.ok.sum() >= 28
+    assert np.array_equal(far.ok, default.ok)
+    ok = default.ok
+    assert np.array_equal(configuration(cal, far.q[ok]), configuration(cal, default.q[ok]))

@@ -836,8 +836,9 @@ def test_a_near_deg_outside_the_joint_limits_is_one_line_and_exit_2(
     """A reference pose the arm cannot take was taken: --near-deg with q6 1e300 deg put
     q6 of an ok row at -211.7 deg instead of the 148.3 deg nearer it (every turn equally
     far in floating point, the first inside the limits won), and so large a distance
-    swamps the ranking of compensate_poses (ok before outside the limits before another
-    configuration). The reference is a pose of the arm: outside the calibrated robot's
+    swamped the ranking of compensate_poses (ok before outside the limits before another
+    configuration; no longer, test_a_near_far_from_every_answer_does_not_outweigh_the_ranking).
+    The reference is a pose of the arm: outside the calibrated robot's
     joint limits it is bad input, one line naming the joint and its limit, exit 2,
     nothing written."""
     nom_path, cal_path, nominal, _ = robots
