@@ -190,6 +190,11 @@ def test_a_configuration_the_calibrated_arm_has_inside_the_limits_is_found(
     default = compensate_poses(cal, nominal, target[:2])
     assert default.ok.all()
     assert describe(configuration(cal, default.q)) == ["front up noflip"] * 2
+    # a partial requirement leaves the other flags to near's configuration: the first
+    # pass's answer is noflip but back down, so the retry must run for the rest too
+    noflip = compensate_poses(cal, nominal, target[:2], require=np.array([0, 0, 1]))
+    assert noflip.ok.all()
+    assert describe(configuration(cal, noflip.q)) == ["front up noflip"] * 2
     for k in (2, 3):
         c = compensate_poses(cal, nominal, target[k:k + 1], require=flags[k])
         assert c.ok[0], (describe(flags[k]), np.degrees(c.q[0]))
