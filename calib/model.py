@@ -342,8 +342,8 @@ def compensate_poses(calibrated: Robot, nominal: Robot, target: FloatArray,
         # near outweigh the tier)
         order = np.lexsort((np.where(reached, dist, residual), np.where(reached, mismatch, 0),
                             tier, row))
-        first = order[np.r_[True, row[order][1:] != row[order][:-1]]]
-        return np.asarray(first[np.argsort(row[first])])
+        # the first of each row's run (order is by row already)
+        return np.asarray(order[np.r_[True, row[order][1:] != row[order][:-1]]])
 
     def refine(target: FloatArray, seeds: FloatArray) -> Compensation:
         """:func:`compensate` on the calibrated model, its answers turned again (a
