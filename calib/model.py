@@ -438,7 +438,7 @@ def rotations(quat: FloatArray) -> FloatArray:
 
 __all__ = [
     "QUATERNION_TOL", "Compensation", "Prediction", "compensate", "compensate_joints",
-    "compensate_poses",
-    "encoder_angles", "into_limits", "predict", "quaternions", "rotations",
+    "compensate_poses", "configuration_seeds",
+    "encoder_angles", "into_limits", "nearest_turns", "predict", "quaternions", "rotations",
     "solve_pose", "tool_frames",
 ]
