@@ -312,21 +312,26 @@ def compensate_poses(calibrated: Robot, nominal: Robot, target: FloatArray,
     want = _flange_targets(nominal, target, tcp)
     kin = nominal.kin_vector()
     theta5 = float(kin[kin_index("theta", 5)])
-    rows, cands, solved = [], [], []
+    # the candidates, in blocks: their rows, joint angles (rad), solved by the nominal IK
+    rows: list[np.ndarray] = []
+    cands: list[FloatArray] = []
+    solved: list[np.ndarray] = []
+
+    def add(which: np.ndarray, q: FloatArray, ok: np.ndarray) -> None:
+        """Candidates q (len(which), 6) rad of rows ``which``, solved where ``ok``."""
+        rows.append(which)
+        cands.append(q)
+        solved.append(ok)
 
     def offer(seeds: FloatArray, which: np.ndarray) -> None:
         """Solve rows ``which`` from ``seeds`` (len(which), 6) rad on the nominal model,
         and from the wrist flip of each converged solution: every solve is a candidate
         (``solved`` where it converged), a flip only where it converges."""
         q_nominal, converged = solve_ik(kin, want[which], seeds)
-        rows.append(which)
-        cands.append(q_nominal)
-        solved.append(converged)
+        add(which, q_nominal, converged)
         flip, flipped = solve_ik(kin, want[which[converged]],
                                  wrist_flip(q_nominal[converged], theta5))
-        rows.append(which[converged][flipped])
-        cands.append(flip[flipped])
-        solved.append(np.ones(int(flipped.sum()), bool))
+        add(which[converged][flipped], flip[flipped], np.ones(int(flipped.sum()), bool))
 
     preferred = configuration(nominal, near[None])[0]
 
@@ -386,9 +391,7 @@ def compensate_poses(calibrated: Robot, nominal: Robot, target: FloatArray,
         for arm in configuration_seeds(calibrated, _flange_targets(calibrated, target[again],
                                                                    tcp)):
             for q_seed in (arm, wrist_flip(arm, theta5)):
-                rows.append(again)
-                cands.append(q_seed)
-                solved.append(np.zeros(again.size, bool))
+                add(again, q_seed, np.zeros(again.size, bool))
         row = np.concatenate(rows)
         q_cand = nearest_turns(nominal, np.concatenate(cands), near)
         sel = np.flatnonzero(np.isin(row, again))
