@@ -897,14 +897,10 @@ def test_a_pose_out_of_reach_is_unreachable_whatever_configuration_is_asked_for(
     stalled answer's configuration means nothing), named so on stderr with its residual,
     and the answer written is the candidate of least residual (under the 300 mm of the
     reachable pose's tool frame; the worst candidates miss by about 700 mm)."""
-    from calib.model import quaternions
-
     nom_path, cal_path, nominal, _ = robots
     frames = tool_frames(nominal, np.radians([[0.0, 60.0, -60.0, 0.0, 20.0, 0.0]]))
     frames[0, 0, 3] += 0.300
-    x = _write(tmp_path / "x.csv", ["sample_id", "x_mm", "y_mm", "z_mm", "qw", "qx", "qy",
-                                    "qz"],
-               [["out", *(frames[0, :3, 3] * 1e3), *quaternions(frames[:, :3, :3])[0]]])
+    x = _poses_csv(tmp_path / "x.csv", frames)
     out = tmp_path / "q.csv"
     rc = main(["compensate", "--robot", str(cal_path), "--nominal", str(nom_path),
                "--poses", str(x), "--configuration", "back", "--out", str(out)])
@@ -913,5 +909,5 @@ def test_a_pose_out_of_reach_is_unreachable_whatever_configuration_is_asked_for(
     row = _read(out)[1][0]
     assert row["status"] == "unreachable", row
     assert 0.0 < float(row["residual_mm"]) < 300.0, row
-    named = [ln for ln in err.splitlines() if "(sample out)" in ln]
+    named = [ln for ln in err.splitlines() if "(sample x000)" in ln]
     assert len(named) == 1 and ": unreachable: residual " in named[0], err
