@@ -34,8 +34,9 @@ from calib.targets import ik_seeds
 #: Levenberg-Marquardt iterations of the compensation solve (it starts within a few mm
 #: and converges in 3-5; rows near a singularity take longer).
 LM_ITERATIONS = 60
-#: Seed sets of the nominal IK that starts a Cartesian target's compensation
-#: (:func:`compensate_poses`): random within the joint limits, tried in turn.
+#: Random seed sets (within the joint limits) of the nominal IK that join the
+#: configuration seeds of :func:`compensate_poses`, all at once, on the rows its first
+#: pass leaves not ok or not in the configuration aimed at.
 POSE_SEED_SETS = 12
 #: A compensated target whose model pose misses by more than this is not reached.
 POSITION_TOL_M = 1e-6
@@ -71,6 +72,14 @@ def _tcp(robot: Robot, tcp: FloatArray | None) -> FloatArray:
     if tcp is not None:
         return np.asarray(tcp, dtype=float).reshape(3)
     return tool_vector(robot.kin_vector(), np.zeros(1))[0]
+
+
+def _flange_targets(robot: Robot, target: FloatArray, tcp: FloatArray | None) -> FloatArray:
+    """The flange frames (N, 4, 4) m that put ``robot``'s tool centre point (``tcp`` or
+    its stylus ball, :func:`_tcp`) at tool frames ``target`` (N, 4, 4) m."""
+    want = np.array(target, dtype=float, copy=True)
+    want[:, :3, 3] -= want[:, :3, :3] @ _tcp(robot, tcp)
+    return want
 
 
 def tool_frames(robot: Robot, q: FloatArray, tcp: FloatArray | None = None) -> FloatArray:
@@ -171,9 +180,7 @@ def compensate(robot: Robot, target: FloatArray, seeds: FloatArray,
     damped-least-squares IK from ``seeds`` (N, 6) rad, compliance undone when present."""
     target = np.asarray(target, dtype=float)
     seeds = np.atleast_2d(np.asarray(seeds, dtype=float))
-    want_flange = target.copy()
-    want_flange[:, :3, 3] -= target[:, :3, :3] @ _tcp(robot, tcp)
-    q_link = solve_pose(robot.kin_vector(), want_flange, seeds)
+    q_link = solve_pose(robot.kin_vector(), _flange_targets(robot, target, tcp), seeds)
     q = encoder_angles(robot, q_link)
     got = tool_frames(robot, q, tcp)
     pos = np.linalg.norm(got[:, :3, 3] - target[:, :3, 3], axis=1)
@@ -281,8 +288,9 @@ def compensate_poses(calibrated: Robot, nominal: Robot, target: FloatArray,
     0 = any) and inside the limits; solved in it, outside the limits; solved in another
     configuration, inside the limits, then outside; among equals, in the configuration
     of ``near`` (6,) rad (default the zero pose: front, up, noflip on the JR680) on the
-    most flags, then the nearest ``near`` in joint space; unsolved ones by their
-    residual. Each row's first is refined on the calibrated model (:func:`compensate`).
+    most flags, then the nearest ``near`` in joint space; unsolved ones last (on the
+    calibrated model, by their position residual). Each row's first is refined on the
+    calibrated model (:func:`compensate`).
     Where that is not ok, or not in the configuration aimed at (the required flags, the
     others ``near``'s), :data:`POSE_SEED_SETS` random seed sets join (one draw for every
     row, ``seed`` draws it; q1 at the target's azimuth, at the azimuth + pi, or as
@@ -301,24 +309,29 @@ def compensate_poses(calibrated: Robot, nominal: Robot, target: FloatArray,
     near = np.zeros(6) if near is None else np.asarray(near, dtype=float).reshape(6)
     if not np.all(np.isfinite(near)):
         raise ValueError(f"compensate_poses: near must be finite joint angles, got {near}")
-    want = target.copy()
-    want[:, :3, 3] -= target[:, :3, :3] @ _tcp(nominal, tcp)
+    want = _flange_targets(nominal, target, tcp)
     kin = nominal.kin_vector()
     theta5 = float(kin[kin_index("theta", 5)])
-    rows, cands, solved = [], [], []
+    # the candidates, in blocks: their rows, joint angles (rad), solved by the nominal IK
+    rows: list[np.ndarray] = []
+    cands: list[FloatArray] = []
+    solved: list[np.ndarray] = []
+
+    def add(which: np.ndarray, q: FloatArray, ok: np.ndarray) -> None:
+        """Candidates q (len(which), 6) rad of rows ``which``, solved where ``ok``."""
+        rows.append(which)
+        cands.append(q)
+        solved.append(ok)
 
     def offer(seeds: FloatArray, which: np.ndarray) -> None:
-        """Solve rows ``which`` from ``seeds`` (len(which), 6) and from the wrist flip of
-        each solution; every solution is a candidate, the flips where they converge."""
+        """Solve rows ``which`` from ``seeds`` (len(which), 6) rad on the nominal model,
+        and from the wrist flip of each converged solution: every solve is a candidate
+        (``solved`` where it converged), a flip only where it converges."""
         q_nominal, converged = solve_ik(kin, want[which], seeds)
-        rows.append(which)
-        cands.append(q_nominal)
-        solved.append(converged)
+        add(which, q_nominal, converged)
         flip, flipped = solve_ik(kin, want[which[converged]],
                                  wrist_flip(q_nominal[converged], theta5))
-        rows.append(which[converged][flipped])
-        cands.append(flip[flipped])
-        solved.append(np.ones(int(flipped.sum()), bool))
+        add(which[converged][flipped], flip[flipped], np.ones(int(flipped.sum()), bool))
 
     preferred = configuration(nominal, near[None])[0]
 
@@ -330,10 +343,12 @@ def compensate_poses(calibrated: Robot, nominal: Robot, target: FloatArray,
         mismatch = np.sum(flags != preferred, axis=1)
         dist = np.linalg.norm(q - near, axis=1)
         tier = np.where(reached, np.where(within, 0, 1) + np.where(fits, 0, 2), 4)
-        key = tier * 1e6 + np.where(reached, mismatch * 1e3 + dist, residual)
-        order = np.lexsort((key, row))
-        first = order[np.r_[True, row[order][1:] != row[order][:-1]]]
-        return np.asarray(first[np.argsort(row[first])])
+        # one key each, compared exactly (a sum of scaled keys let a large distance from
+        # near outweigh the tier)
+        order = np.lexsort((np.where(reached, dist, residual), np.where(reached, mismatch, 0),
+                            tier, row))
+        # the first of each row's run (order is by row already)
+        return np.asarray(order[np.r_[True, row[order][1:] != row[order][:-1]]])
 
     def refine(target: FloatArray, seeds: FloatArray) -> Compensation:
         """:func:`compensate` on the calibrated model, its answers turned again (a
@@ -357,7 +372,6 @@ def compensate_poses(calibrated: Robot, nominal: Robot, target: FloatArray,
     aim = preferred if require is None else np.where(np.asarray(require) != 0, require,
                                                      preferred)
     flags = configuration(calibrated, c.q)
-    fits = matches(flags, require) if require is not None else np.ones(n, bool)
     again = np.flatnonzero(~(c.ok & matches(flags, aim)))
     if again.size:
         # one draw for every row (a pose's answer must not hang on the file's length or
@@ -374,30 +388,35 @@ def compensate_poses(calibrated: Robot, nominal: Robot, target: FloatArray,
         # (near a singularity the two models' solutions of one configuration lie far
         # apart, or the nominal one does not exist: a longer calibrated arm reaches
         # further)
-        want_cal = target[again].copy()
-        want_cal[:, :3, 3] -= target[again, :3, :3] @ _tcp(calibrated, tcp)
-        for arm in configuration_seeds(calibrated, want_cal):
+        for arm in configuration_seeds(calibrated, _flange_targets(calibrated, target[again],
+                                                                   tcp)):
             for q_seed in (arm, wrist_flip(arm, theta5)):
-                rows.append(again)
-                cands.append(q_seed)
-                solved.append(np.zeros(again.size, bool))
+                add(again, q_seed, np.zeros(again.size, bool))
         row = np.concatenate(rows)
         q_cand = nearest_turns(nominal, np.concatenate(cands), near)
         sel = np.flatnonzero(np.isin(row, again))
         ca = refine(target[row[sel]], q_cand[sel])
         pick = best(calibrated, row[sel], ca.q, ca.reached, ca.within_limits,
                     ca.position_residual)
-        q, pos, rot, reach, within = (np.array(c.q), np.array(c.position_residual),
-                                      np.array(c.rotation_residual), np.array(c.reached),
-                                      np.array(c.within_limits))
-        q[again], pos[again], rot[again] = ca.q[pick], ca.position_residual[pick], \
-            ca.rotation_residual[pick]
-        reach[again], within[again] = ca.reached[pick], ca.within_limits[pick]
-        c = Compensation(q=q, position_residual=pos, rotation_residual=rot, reached=reach,
-                         within_limits=within)
-        if require is not None:
-            fits = matches(configuration(calibrated, c.q), require)
-    return replace(c, in_configuration=None if require is None else fits)
+        c = _put_rows(c, again, ca, pick)
+        flags = configuration(calibrated, c.q)
+    return replace(c, in_configuration=None if require is None else matches(flags, require))
+
+
+def _put_rows(c: Compensation, rows: np.ndarray, new: Compensation,
+              pick: np.ndarray) -> Compensation:
+    """``c`` (N rows) with its rows ``rows`` (M,) replaced by ``new``'s rows ``pick``
+    (M,), every field (``in_configuration`` dropped: it is the caller's to set)."""
+    def put(old: np.ndarray, got: np.ndarray) -> np.ndarray:
+        out = np.array(old)
+        out[rows] = got[pick]
+        return out
+
+    return Compensation(q=put(c.q, new.q),
+                        position_residual=put(c.position_residual, new.position_residual),
+                        rotation_residual=put(c.rotation_residual, new.rotation_residual),
+                        reached=put(c.reached, new.reached),
+                        within_limits=put(c.within_limits, new.within_limits))
 
 
 def quaternions(rot: FloatArray) -> FloatArray:
@@ -422,7 +441,7 @@ def rotations(quat: FloatArray) -> FloatArray:
 
 __all__ = [
     "QUATERNION_TOL", "Compensation", "Prediction", "compensate", "compensate_joints",
-    "compensate_poses",
-    "encoder_angles", "into_limits", "predict", "quaternions", "rotations",
+    "compensate_poses", "configuration_seeds",
+    "encoder_angles", "into_limits", "nearest_turns", "predict", "quaternions", "rotations",
     "solve_pose", "tool_frames",
 ]

@@ -69,6 +69,7 @@ def test_configuration_words_are_parsed_and_bad_ones_named() -> None:
     assert list(parse_configuration("front,up,noflip")) == [1, 1, 1]
     assert list(parse_configuration("Flip back")) == [-1, 0, -1]
     assert list(parse_configuration("down")) == [0, -1, 0]
+    assert describe(parse_configuration("Flip back")) == ["back flip"]   # 0: no word
     assert matches(np.array([[1, -1, 1], [1, 1, 1]]), np.array([0, -1, 0])).tolist() == [
         True, False]
     for text, what in (("front,sideways", "'sideways' is not a configuration word"),
@@ -107,9 +108,9 @@ def test_by_default_a_pose_gets_the_zero_poses_configuration_where_it_has_one(
     """Random poses of the nominal arm (10 deg inside its limits): with no ``require``
     every pose that can be solved front up noflip inside the limits is (the answer on
     demand is ok), and the rest get another; a back-shoulder ``near`` turns the
-    preference around. A few poses within a degree or two of a singularity are not
-    solved to 1 um on the calibrated model in any configuration (3 of 120 here, the
-    same rows as before configurations were chosen)."""
+    preference around. A few poses near a singularity are not ok on the calibrated
+    model in any configuration (3 of 120 here: rows 22 and 56 reached only outside the
+    limits, row 108 not to 1 um)."""
     nominal, cal = robots
     target = tool_frames(nominal, _random_q(nominal, 120, 3))
     default = compensate_poses(cal, nominal, target)
@@ -189,6 +190,76 @@ def test_a_configuration_the_calibrated_arm_has_inside_the_limits_is_found(
     default = compensate_poses(cal, nominal, target[:2])
     assert default.ok.all()
     assert describe(configuration(cal, default.q)) == ["front up noflip"] * 2
+    # a partial requirement leaves the other flags to near's configuration: the first
+    # pass's answer is noflip but back down, so the retry must run for the rest too
+    noflip = compensate_poses(cal, nominal, target[:2], require=np.array([0, 0, 1]))
+    assert noflip.ok.all()
+    assert describe(configuration(cal, noflip.q)) == ["front up noflip"] * 2
     for k in (2, 3):
         c = compensate_poses(cal, nominal, target[k:k + 1], require=flags[k])
         assert c.ok[0], (describe(flags[k]), np.degrees(c.q[0]))
+
+
+def test_a_pose_that_takes_the_retry_gets_the_same_answer_in_any_file(
+        robots: tuple[Robot, Robot]) -> None:
+    """The poses no first-pass candidate solves (near a singularity: rows 22, 56 and 108
+    of the random poses above) are answered from the random seed sets too; one draw
+    serves every row, so such a pose's answer is the same to the bit alone, among the
+    others in another order, or behind poses the first pass solves (seeds drawn per
+    row of the retry moved row 56 by 6e-13 rad, and could move it to another arm)."""
+    nominal, cal = robots
+    target = tool_frames(nominal, _random_q(nominal, 120, 3))
+    hard = [22, 56, 108]
+    together = compensate_poses(cal, nominal, target[hard])
+    assert not together.ok.any()
+    mixed = compensate_poses(cal, nominal, target[[108, 0, 56, 1, 22]])
+    for i, k in enumerate(hard):
+        alone = compensate_poses(cal, nominal, target[k:k + 1])
+        assert np.array_equal(alone.q[0], together.q[i]), k
+        assert np.array_equal(mixed.q[[4, 2, 0][i]], together.q[i]), k
+
+
+def test_of_the_configurations_a_pose_has_the_answer_is_in_most_of_nears_flags_then_nearest(
+        robots: tuple[Robot, Robot]) -> None:
+    """The ranking against an oracle: each pose solved in each of the eight configurations
+    on demand; of those ok, the default answer (no ``require``, ``near`` a back down
+    noflip pose) is the one that shares the most flags with ``near``'s configuration, and
+    of those the nearest ``near`` in joint space (the README: 'of equal answers the one
+    nearest it in joint space wins'). Some poses have two answers one flag off (a
+    ranking without the distance took the first of them on two of 40 rows, one without
+    the flags the nearest on most)."""
+    nominal, cal = robots
+    target = tool_frames(nominal, _random_q(nominal, 40, 5))
+    near = np.radians([180.0, -60.0, 150.0, 0.0, 0.0, 0.0])
+    preferred = configuration(nominal, near[None])[0]
+    default = compensate_poses(cal, nominal, target, near=near)
+    each = [compensate_poses(cal, nominal, target, near=near, require=c) for c in ALL]
+    ties = 0
+    for k in range(len(target)):
+        options = sorted(((int(np.sum(c != preferred)), float(np.linalg.norm(e.q[k] - near)),
+                           e.q[k]) for c, e in zip(ALL, each, strict=True) if e.ok[k]),
+                         key=lambda o: o[:2])
+        if not options:
+            assert not default.ok[k], k
+            continue
+        ties += len(options) > 1 and options[0][0] == options[1][0]
+        assert default.ok[k], k
+        assert np.allclose(default.q[k], options[0][2], atol=1e-9), (k, options)
+    assert ties >= 2
+
+
+def test_a_near_far_from_every_answer_does_not_outweigh_the_ranking(
+        robots: tuple[Robot, Robot]) -> None:
+    """``near`` with q6 at 1e150 rad (finite; the CLI refuses it, compensate_poses took
+    it): the distance is the last key, so every pose ok by default is still ok and in the
+    same configuration (no flag depends on q6). The ranking was one scaled
+    sum (tier 1e6, flags 1e3, distance), in which the distance swamped the tier: 8 of 29
+    ok rows came out not ok."""
+    nominal, cal = robots
+    target = tool_frames(nominal, _random_q(nominal, 30, 7))
+    default = compensate_poses(cal, nominal, target)
+    far = compensate_poses(cal, nominal, target, near=np.array([0, 0, 0, 0, 0, 1e150]))
+    assert default.ok.sum() >= 28
+    assert np.array_equal(far.ok, default.ok)
+    ok = default.ok
+    assert np.array_equal(configuration(cal, far.q[ok]), configuration(cal, default.q[ok]))
