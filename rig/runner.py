@@ -470,14 +470,16 @@ def open_session(out: Path, meta: dict[str, Any], *, resume: bool, nominal: Robo
     files are removed again before the error leaves: nothing was recorded in them, and
     a half-made session must not block the next run. A resumed file is left as it was."""
     db = out / "session.sqlite"
-    store = SessionStore(db, meta=meta)
+    store: SessionStore | None = None
     try:
+        store = SessionStore(db, meta=meta)   # a disk full while it is made: no file left
         if check is not None:
             check(store)
         logger = SessionLogger(out / "session.rrd", nominal, gauge, viewer=viewer,
                                history=store.records())
     except BaseException:
-        store.close()
+        if store is not None:
+            store.close()
         if not resume:   # hold_session saw none of these before this run made them
             for name in ("session.sqlite", "session.sqlite-wal", "session.sqlite-shm",
                          "session.rrd"):

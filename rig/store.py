@@ -72,11 +72,25 @@ class SessionStore:
         new = not self.path.exists()
         try:
             self.db = sqlite3.connect(str(self.path), isolation_level=None)
-            self.db.execute("PRAGMA journal_mode=WAL")
-            self.db.execute("PRAGMA synchronous=FULL")
-            self.db.executescript(_SCHEMA)
         except sqlite3.DatabaseError as err:
+            raise DataError(f"{self.path}: cannot open the session file ({err})") from err
+        try:
+            self._open(new, meta)
+        except sqlite3.OperationalError as err:   # full disk, locked, read-only ...
+            self.db.close()
+            raise DataError(f"{self.path}: cannot "
+                            f"{'create' if new else 'open'} the session file ({err})") from err
+        except sqlite3.DatabaseError as err:
+            self.db.close()
             raise DataError(f"{self.path}: not a dialcal session file ({err})") from err
+        except BaseException:
+            self.db.close()
+            raise
+
+    def _open(self, new: bool, meta: dict[str, Any] | None) -> None:
+        self.db.execute("PRAGMA journal_mode=WAL")
+        self.db.execute("PRAGMA synchronous=FULL")
+        self.db.executescript(_SCHEMA)
         if new:
             with self.db:
                 self._put("schema_version", str(SCHEMA_VERSION))

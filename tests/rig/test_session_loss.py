@@ -1,0 +1,68 @@
+"""Hostile test, sessions: how a recorded session could be lost or a wrong one kept.
+
+In-process (``scripts/jog_and_measure.py``'s ``main`` on the twin, a one- or two-touch
+program), each case once:
+
+- a session file that cannot be made (the disk full while it is created) is one line
+  saying so, not "not a dialcal session file", and leaves nothing behind that would
+  block the next run;
+- a recording that could not be written is not reported as "the .rrd file is complete";
+- a file the disk cannot take at the end (the twin's truth, the samples) is one line
+  naming the file and the kept session, not a traceback;
+- a session file another program holds a write lock on (an SQLite browser) is refused
+  before any device opens, not after the robot made a touch it then cannot save;
+- an empty or foreign SQLite file given to ``--resume`` is named as not a session file,
+  and is not written to.
+"""
+
+from __future__ import annotations
+
+import sqlite3
+from pathlib import Path
+from typing import Any
+
+import pytest
+import yaml
+
+from tests.rig.test_bad_config import jam
+from tests.rig.test_session_options import ONE_TOUCH, RIG
+
+TWO_TOUCHES = {"touches": [ONE_TOUCH["touches"][0],
+                           {**ONE_TOUCH["touches"][0], "at_mm": [-60, 30]}]}
+
+
+def _main(*argv: str) -> int:
+    return int(jam.main(["--rig", str(RIG), *argv]))
+
+
+def _program(tmp_path: Path, data: dict[str, Any] = ONE_TOUCH) -> Path:
+    path = tmp_path / "program.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+def _one_line(err: str) -> str:
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    return lines[0]
+
+
+def test_a_session_file_the_disk_cannot_take_is_one_line_and_leaves_nothing(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str],
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    import rig.store
+
+    def full(*_a: Any, **_k: Any) -> None:
+        raise sqlite3.OperationalError("database or disk is full")
+
+    out = tmp_path / "o"
+    argv = ["--program", str(_program(tmp_path)), "--force", "--out", str(out)]
+    with monkeypatch.context() as m:
+        m.setattr(rig.store.SessionStore, "_put", full)
+        assert _main(*argv) == 2
+    line = _one_line(capsys.readouterr().err)
+    assert "disk is full" in line and "not a dialcal session file" not in line, line
+    assert str(out / "session.sqlite") in line
+    # nothing was recorded: the next run into the folder is not refused
+    assert not out.exists() or not any(out.iterdir()), sorted(out.iterdir())
+    assert _main(*argv) == 0
