@@ -107,6 +107,7 @@ class SessionLogger:
         grpc = [grpc_sink(viewer)] if viewer else []
         self.rec = rr.RecordingStream("dialcal_session")
         self.rec.set_sinks(rr.FileSink(str(path)), *grpc)
+        self.path, self.viewer = Path(path), viewer
         self.nominal = nominal
         self.warning: str | None = None
         self.points: dict[str, list[np.ndarray]] = {}
@@ -134,11 +135,18 @@ class SessionLogger:
 
     def close(self, timeout: float = 5.0) -> None:
         """Flush and close the file (disconnect writes the .rrd footer). A viewer that
-        does not answer within ``timeout`` s is given up (the file has everything)."""
+        does not answer within ``timeout`` s is given up (the file has everything). A
+        flush that fails without a viewer is the file's own (e.g. a full disk): the
+        warning says so, and that a resume rewrites it from the session file."""
         try:
             self.rec.flush(timeout_sec=timeout)
         except Exception as err:  # rerun raises its own error type on a flush timeout
-            self.warning = f"Rerun viewer not reached ({err}); the .rrd file is complete"
+            if self.viewer:
+                self.warning = f"Rerun viewer not reached ({err}); the .rrd file is complete"
+            else:
+                self.warning = (f"{self.path}: the recording could not be written ({err}); "
+                                "the touches are in the session file, and --resume "
+                                "rewrites the recording from it")
         self.rec.disconnect()
 
 

@@ -66,3 +66,23 @@ def test_a_session_file_the_disk_cannot_take_is_one_line_and_leaves_nothing(
     # nothing was recorded: the next run into the folder is not refused
     assert not out.exists() or not any(out.iterdir()), sorted(out.iterdir())
     assert _main(*argv) == 0
+
+
+def test_a_recording_that_could_not_be_written_is_not_called_complete(
+        tmp_path: Path) -> None:
+    from calib.gauge import load_gauge
+    from calib.robot import load_robot
+    from rig.rerun_session import SessionLogger
+    from tests.conftest import GAUGES, ROBOT
+
+    log = SessionLogger(tmp_path / "session.rrd", load_robot(ROBOT),
+                        load_gauge(GAUGES / "plate_block_angles.yaml"))
+
+    def broken(**_k: Any) -> None:
+        raise RuntimeError("File-writer thread shut down prematurely")
+
+    log.rec.flush = broken  # type: ignore[method-assign]
+    log.close()
+    assert log.warning is not None
+    assert "viewer" not in log.warning and "is complete" not in log.warning, log.warning
+    assert "session.rrd" in log.warning and "--resume" in log.warning, log.warning
