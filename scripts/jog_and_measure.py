@@ -147,6 +147,13 @@ def main(argv: list[str]) -> int:
     except DialcalError as err:  # one line, unwrapped (the robot halted if it moved)
         print(f"jog_and_measure: error: {err}", file=sys.stderr)
         return 2
+    except OSError as err:  # e.g. the disk full writing the samples or the twin's truth
+        kept = (f"; every committed touch is kept in {quoted(db)} (continue with: {again})"
+                if db is not None and db.is_file() else "")
+        where = (f"{err.filename}: " if err.filename else
+                 f"writing in {db.parent}: " if db is not None else "")
+        print(f"jog_and_measure: error: {where}{err.strerror or err}{kept}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt as err:  # outside the touches: planning, opening, export
         print(f"jog_and_measure: {interrupted_line(err, db, again)}", file=sys.stderr)
         return exit_status(err)

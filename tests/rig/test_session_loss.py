@@ -86,3 +86,24 @@ def test_a_recording_that_could_not_be_written_is_not_called_complete(
     assert log.warning is not None
     assert "viewer" not in log.warning and "is complete" not in log.warning, log.warning
     assert "session.rrd" in log.warning and "--resume" in log.warning, log.warning
+
+
+def test_a_full_disk_at_the_end_is_one_line_naming_the_kept_session(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str],
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    import rig.store
+
+    def full(*_a: Any, **_k: Any) -> None:
+        raise OSError(28, "No space left on device", "samples.csv")
+
+    out = tmp_path / "o"
+    with monkeypatch.context() as m:
+        m.setattr(rig.store, "save_samples", full)
+        rc = _main("--program", str(_program(tmp_path)), "--force", "--out", str(out))
+    line = _one_line(capsys.readouterr().err)
+    assert rc == 2, line
+    assert "No space left on device" in line and "samples.csv" in line, line
+    assert "--resume" in line and str(out / "session.sqlite") in line, line
+    con = sqlite3.connect(out / "session.sqlite")
+    assert con.execute("SELECT COUNT(*) FROM touches").fetchone()[0] == 1
+    con.close()
