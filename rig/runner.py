@@ -226,6 +226,7 @@ def resume_plan(db: Path, rig: RigConfig, program_path: str | Path | None = None
                         "start a new session") from err
     try:
         store.check_integrity()
+        store.check_writable()
         meta = store.meta()
     finally:
         store.close()

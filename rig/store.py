@@ -119,6 +119,20 @@ class SessionStore:
                             f"check: {rows[0]}{f'; {len(rows) - 1} more' if len(rows) > 1 else ''}"
                             "); copy it aside and start a new session")
 
+    def check_writable(self, wait_s: float = 1.0) -> None:
+        """That a touch could be committed now: a write transaction begun and rolled
+        back, waiting at most ``wait_s`` s. Another program holding the file for
+        writing (an SQLite browser with unsaved changes) is a :class:`DataError` before
+        any device opens, not a touch made and then not saved (resume calls this)."""
+        self.db.execute(f"PRAGMA busy_timeout = {int(wait_s * 1000)}")
+        try:
+            self.db.execute("BEGIN IMMEDIATE")
+            self.db.execute("ROLLBACK")
+        except sqlite3.OperationalError as err:
+            raise DataError(f"{self.path}: cannot write the session file ({err}; another "
+                            "program holds it open for writing?); close that program and "
+                            "resume again") from err
+
     def add(self, rec: TouchRecord) -> None:
         """Commit one touch (a single transaction, durable before this returns)."""
         q = np.degrees(np.asarray(rec.q, dtype=float))

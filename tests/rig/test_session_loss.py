@@ -24,7 +24,7 @@ from typing import Any
 import pytest
 import yaml
 
-from tests.rig.test_bad_config import jam
+from tests.rig.test_bad_config import _no_devices, jam
 from tests.rig.test_session_options import ONE_TOUCH, RIG
 
 TWO_TOUCHES = {"touches": [ONE_TOUCH["touches"][0],
@@ -107,3 +107,25 @@ def test_a_full_disk_at_the_end_is_one_line_naming_the_kept_session(
     con = sqlite3.connect(out / "session.sqlite")
     assert con.execute("SELECT COUNT(*) FROM touches").fetchone()[0] == 1
     con.close()
+
+
+def test_a_session_file_another_program_writes_is_refused_before_any_device(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str],
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    out = tmp_path / "o"
+    assert _main("--program", str(_program(tmp_path, TWO_TOUCHES)), "--force",
+                 "--out", str(out)) == 0
+    db = out / "session.sqlite"
+    con = sqlite3.connect(db, isolation_level=None)
+    con.execute("DELETE FROM touches WHERE program_index = 1")   # an unfinished session
+    con.execute("BEGIN IMMEDIATE")   # e.g. an SQLite browser with unsaved changes
+    capsys.readouterr()
+    opened = _no_devices(monkeypatch)
+    try:
+        rc = _main("--resume", str(db), "--force")
+    finally:
+        con.execute("ROLLBACK")
+        con.close()
+    line = _one_line(capsys.readouterr().err)
+    assert rc == 2 and not opened, line
+    assert str(db) in line and "locked" in line, line
