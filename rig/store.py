@@ -88,6 +88,13 @@ class SessionStore:
             raise
 
     def _open(self, new: bool, meta: dict[str, Any] | None) -> None:
+        if not new:   # never write the schema into an empty or another program's file
+            tables = {str(r[0]) for r in self.db.execute(
+                "SELECT name FROM sqlite_master WHERE type = 'table'")}
+            if not {"meta", "touches"} <= tables:
+                held = f"tables {', '.join(sorted(tables))}" if tables else "an empty database"
+                raise DataError(f"{self.path}: not a dialcal session file ({held}; no meta "
+                                "and touches tables)")
         self.db.execute("PRAGMA journal_mode=WAL")
         self.db.execute("PRAGMA synchronous=FULL")
         self.db.executescript(_SCHEMA)

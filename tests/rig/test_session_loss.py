@@ -129,3 +129,24 @@ def test_a_session_file_another_program_writes_is_refused_before_any_device(
     line = _one_line(capsys.readouterr().err)
     assert rc == 2 and not opened, line
     assert str(db) in line and "locked" in line, line
+
+
+@pytest.mark.parametrize("content", ["empty", "foreign"])
+def test_resuming_an_empty_or_foreign_sqlite_file_names_it_and_leaves_it(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str],
+        monkeypatch: pytest.MonkeyPatch, content: str) -> None:
+    db = tmp_path / "s" / "session.sqlite"
+    db.parent.mkdir()
+    db.touch()
+    if content == "foreign":
+        con = sqlite3.connect(db)
+        con.execute("CREATE TABLE parts (id INTEGER)")
+        con.commit()
+        con.close()
+    before = db.read_bytes()
+    opened = _no_devices(monkeypatch)
+    assert _main("--resume", str(db), "--force") == 2
+    line = _one_line(capsys.readouterr().err)
+    assert not opened and str(db) in line and "not a dialcal session file" in line, line
+    assert db.read_bytes() == before
+    assert sorted(p.name for p in db.parent.iterdir()) == ["session.sqlite"]
