@@ -41,6 +41,7 @@ from typing import Any
 import numpy as np
 import yaml
 from rich.console import Console
+from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
 from calib import __version__
@@ -149,7 +150,7 @@ class Held:
         names, self.aside = self.aside, []
         for old, new in _move_aside(self.db.parent, names):
             (self.console or Console(highlight=False)).print(
-                f"moved aside: {old} -> {new.name}", soft_wrap=True)
+                f"moved aside: {old} -> {new.name}", soft_wrap=True, markup=False)
 
 
 @contextlib.contextmanager
@@ -407,9 +408,10 @@ def run(rig: RigConfig, nominal: Robot, gauge: Gauge, p: Plan, out: Path, *,
                 out, meta, resume=resume, nominal=nominal, gauge=gauge, viewer=viewer,
                 check=(lambda st: _check_devices(db, st.meta().get("backends"),
                                                  meta["backends"])) if resume else None)
-            bar.console.print(f"[bold]session[/bold] on rig '{rig.name}': {len(p.program)} "
-                              f"touches on {', '.join(sorted({t.face for t in p.program}))}; "
-                              f"store {db}")
+            faces = ", ".join(sorted({t.face for t in p.program}))
+            bar.console.print(f"[bold]session[/bold] on rig '{escape(rig.name)}': "
+                              f"{len(p.program)} touches on {escape(faces)}; "
+                              f"store {escape(str(db))}")
             task = bar.add_task("touches", total=len(p.program), completed=len(store.done()))
 
             def progress(rec: TouchRecord) -> None:
@@ -436,7 +438,7 @@ def run(rig: RigConfig, nominal: Robot, gauge: Gauge, p: Plan, out: Path, *,
         if logger is not None:
             logger.close()
             if logger.warning:
-                console.print(f"[yellow]warning:[/yellow] {logger.warning}")
+                console.print(f"[yellow]warning:[/yellow] {escape(logger.warning)}")
     assert store is not None
     counts = store.counts()
     wall = time.perf_counter() - t0
@@ -444,8 +446,8 @@ def run(rig: RigConfig, nominal: Robot, gauge: Gauge, p: Plan, out: Path, *,
     if stopped_by is not None:
         by = _signal_name(stopped_by) if isinstance(stopped_by, Stop) else "the operator"
         console.print(f"[yellow]stopped by {by}[/yellow]: robot halted; "
-                      f"{sum(counts.values())} touches saved in {db} "
-                      f"(continue with: {resume_cmd or '--resume ' + quoted(db)})",
+                      f"{sum(counts.values())} touches saved in {escape(str(db))} "
+                      f"(continue with: {escape(resume_cmd or '--resume ' + quoted(db))})",
                       soft_wrap=True)
     elif counts.get("ok", 0):
         n_ok = counts["ok"]

@@ -165,7 +165,8 @@ def main(argv: list[str]) -> int:
                       f"\nnext: {dialcal} calibrate --robot {quoted(robot_path)} --gauge "
                       f"{quoted(gauge_path)} --samples {quoted(out / 'samples.csv')} "
                       f"--out {quoted(out)}\n"
-                      f"review: {dialcal} review {quoted(out / 'session.rrd')}", soft_wrap=True)
+                      f"review: {dialcal} review {quoted(out / 'session.rrd')}", soft_wrap=True,
+                      markup=False)   # a path's "[...]" is not rich markup
     return 0
 
 
@@ -214,7 +215,7 @@ def _manual(args: argparse.Namespace, rig: RigConfig, nominal: Robot, gauge: Gau
             logger.close()
             counts = store.counts()
             store.close()
-    console.print(f"manual session: {counts} in {out / 'session.sqlite'}")
+    console.print(f"manual session: {counts} in {out / 'session.sqlite'}", markup=False)
     return 0
 
 

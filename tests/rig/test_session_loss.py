@@ -150,3 +150,34 @@ def test_resuming_an_empty_or_foreign_sqlite_file_names_it_and_leaves_it(
     assert not opened and str(db) in line and "not a dialcal session file" in line, line
     assert db.read_bytes() == before
     assert sorted(p.name for p in db.parent.iterdir()) == ["session.sqlite"]
+
+
+def test_hints_print_a_path_with_brackets_as_it_is(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str],
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """rich read ``[old]`` in ``--out 'run[old] x'`` as markup and dropped it: the store
+    line, the stop message's resume command and the closing hints named another folder."""
+    import shlex
+
+    import rig.runner
+
+    out = tmp_path / "run[old] x"
+    db = shlex.quote(str(out / "session.sqlite"))
+    program = str(_program(tmp_path, TWO_TOUCHES))
+    real_run = rig.runner.Session.run
+
+    def one_then_ctrl_c(self: Any) -> Any:
+        self.program = self.program[:1]
+        real_run(self)
+        raise KeyboardInterrupt
+
+    with monkeypatch.context() as m:
+        m.setattr(rig.runner.Session, "run", one_then_ctrl_c)
+        assert _main("--program", program, "--force", "--out", str(out)) == 130
+    printed = " ".join(capsys.readouterr().out.split())
+    assert f"store {out / 'session.sqlite'}" in printed, printed
+    assert f"--resume {db}" in printed and "stopped by the operator" in printed, printed
+    assert _main("--resume", str(out / "session.sqlite"), "--force") == 0
+    printed = " ".join(capsys.readouterr().out.split())
+    assert f"--samples {shlex.quote(str(out / 'samples.csv'))}" in printed, printed
+    assert f"review {shlex.quote(str(out / 'session.rrd'))}" in printed, printed
