@@ -172,6 +172,9 @@ def hold_session(out: Path, *, resume: bool, resume_cmd: str, overwrite: bool = 
         raise ConfigError(f"{db}: no such session file to resume")
     if out.exists() and not out.is_dir():
         raise ConfigError(f"{out}: a file, not a folder (--out expects a folder)")
+    if out.is_symlink() and not out.exists():   # mkdir would say only 'File exists'
+        raise ConfigError(f"{out}: a symbolic link to {os.readlink(out)}, which does not "
+                          "exist (make that folder, or choose another --out)")
     created = not out.exists()
     try:
         out.mkdir(parents=True, exist_ok=True)

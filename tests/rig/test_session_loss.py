@@ -181,3 +181,17 @@ def test_hints_print_a_path_with_brackets_as_it_is(
     printed = " ".join(capsys.readouterr().out.split())
     assert f"--samples {shlex.quote(str(out / 'samples.csv'))}" in printed, printed
     assert f"review {shlex.quote(str(out / 'session.rrd'))}" in printed, printed
+
+
+def test_an_out_that_is_a_dangling_symlink_is_named_as_such(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str],
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """Before: 'cannot write the session folder here (File exists)', of a path that
+    does not exist."""
+    out = tmp_path / "link"
+    out.symlink_to(tmp_path / "gone" / "s")
+    opened = _no_devices(monkeypatch)
+    assert _main("--program", str(_program(tmp_path)), "--force", "--out", str(out)) == 2
+    line = _one_line(capsys.readouterr().err)
+    assert not opened and "symbolic link" in line and str(tmp_path / "gone" / "s") in line
+    assert "File exists" not in line, line
