@@ -120,6 +120,10 @@ def main(argv: list[str]) -> int:
                     raise DialcalError(f"{args.resume}: --resume expects a session file "
                                        "named session.sqlite (its folder holds the session)")
                 out = Path(args.resume).parent
+                if args.out and Path(args.out).resolve() != out.resolve():
+                    raise DialcalError(f"--out {args.out}: a resume writes into the session "
+                                       f"file's folder ({out}); leave --out out to resume, "
+                                       "or copy the folder first")
             else:
                 out = Path(args.out) if args.out else (
                     ROOT / "out" / "sessions" / f"{rig.name}-{time.strftime('%Y%m%d-%H%M%S')}")

@@ -195,3 +195,17 @@ def test_an_out_that_is_a_dangling_symlink_is_named_as_such(
     line = _one_line(capsys.readouterr().err)
     assert not opened and "symbolic link" in line and str(tmp_path / "gone" / "s") in line
     assert "File exists" not in line, line
+
+
+def test_a_resume_with_another_out_is_refused_not_ignored(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str],
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """Before: ``--resume S --out D`` ran, wrote samples.csv next to S and nothing in D."""
+    db = tmp_path / "s" / "session.sqlite"
+    db.parent.mkdir()
+    db.touch()
+    opened = _no_devices(monkeypatch)
+    assert _main("--resume", str(db), "--force", "--out", str(tmp_path / "d")) == 2
+    line = _one_line(capsys.readouterr().err)
+    assert not opened and "--out" in line and str(db.parent) in line, line
+    assert not (tmp_path / "d").exists()
