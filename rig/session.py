@@ -114,9 +114,13 @@ class Session:
                 try:
                     self.store.add(rec)  # committed before it is counted or shown
                 except sqlite3.DatabaseError as err:  # damaged, or the touch stored twice
+                    try:
+                        kept = f"; {len(self.store.done())} touches saved in it"
+                    except sqlite3.DatabaseError:
+                        kept = ""
                     raise DataError(f"session stopped at touch {t.index}: "
                                     f"{self.store.path}: the touch was not saved ({err})"
-                                    ) from err
+                                    f"{kept}") from err
                 if self.progress is not None:
                     self.progress(rec)
                 if self._stop_after is not None:

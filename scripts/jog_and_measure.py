@@ -149,7 +149,11 @@ def main(argv: list[str]) -> int:
                              seed=seed, viewer=args.viewer, console=console,
                              resume_cmd=again)
     except DialcalError as err:  # one line, unwrapped (the robot halted if it moved)
-        print(f"jog_and_measure: error: {err}", file=sys.stderr)
+        # a session stopped part-way (faults, a lost link, a store that cannot take a
+        # touch) is resumable: say how, as a Ctrl-C does
+        hint = (f" (continue with: {again})" if db is not None and db.is_file()
+                and str(err).startswith("session stopped") else "")
+        print(f"jog_and_measure: error: {err}{hint}", file=sys.stderr)
         return 2
     except OSError as err:  # e.g. the disk full writing the samples or the twin's truth
         kept = (f"; every committed touch is kept in {quoted(db)} (continue with: {again})"

@@ -209,3 +209,34 @@ def test_a_resume_with_another_out_is_refused_not_ignored(
     line = _one_line(capsys.readouterr().err)
     assert not opened and "--out" in line and str(db.parent) in line, line
     assert not (tmp_path / "d").exists()
+
+
+def test_a_session_stopped_by_an_error_names_what_is_kept_and_how_to_resume(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str],
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """The disk filling after one touch: before, one line 'the touch was not saved
+    (database or disk is full)', with neither the touches kept nor how to continue."""
+    import shlex
+
+    import rig.store
+
+    out = tmp_path / "o"
+    real_add = rig.store.SessionStore.add
+
+    def full_after_one(self: Any, rec: Any) -> None:
+        if rec.program_index >= 1:
+            raise sqlite3.OperationalError("database or disk is full")
+        real_add(self, rec)
+
+    program = str(_program(tmp_path, TWO_TOUCHES))
+    with monkeypatch.context() as m:
+        m.setattr(rig.store.SessionStore, "add", full_after_one)
+        assert _main("--program", program, "--force", "--out", str(out)) == 2
+    line = _one_line(capsys.readouterr().err)
+    db = out / "session.sqlite"
+    assert "disk is full" in line and "1 touches saved" in line, line
+    assert f"--resume {shlex.quote(str(db))} --force" in line, line
+    assert _main("--resume", str(db), "--force") == 0
+    con = sqlite3.connect(db)
+    assert [r[0] for r in con.execute("SELECT program_index FROM touches")] == [0, 1]
+    con.close()
