@@ -431,8 +431,10 @@ def run(rig: RigConfig, nominal: Robot, gauge: Gauge, p: Plan, out: Path, *,
                 interrupted, stopped_by = True, err
             if dev.truth_writer is not None and not interrupted:
                 truth = dev.truth_writer(out)
-            if rig.twin is not None:
-                sim_time = session.clock()   # over every run of the session
+            if rig.twin is not None and not rig.emulate:
+                # over every run of the session; behind the emulators the drivers keep
+                # the host's clock (its uptime), which is no simulated cell time
+                sim_time = session.clock()
     except BaseException:
         if store is not None:
             store.close()

@@ -240,3 +240,19 @@ def test_a_session_stopped_by_an_error_names_what_is_kept_and_how_to_resume(
     con = sqlite3.connect(db)
     assert [r[0] for r in con.execute("SELECT program_index FROM touches")] == [0, 1]
     con.close()
+
+
+def test_an_emulated_session_prints_no_host_uptime_as_simulated_cell_time(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Behind the emulators the drivers' clock is the host's monotonic clock: a 4-touch
+    session printed 'in 5057 s of simulated cell time' (the machine's uptime)."""
+    import re
+    import time
+
+    rig = RIG.with_name("twin_emulated.yaml")
+    out = tmp_path / "o"
+    assert int(jam.main(["--rig", str(rig), "--program", str(_program(tmp_path)),
+                         "--force", "--out", str(out)])) == 0
+    printed = " ".join(capsys.readouterr().out.split())
+    m = re.search(r"in (\d+) s of simulated cell time", printed)
+    assert m is None, (m.group(0), time.monotonic())
