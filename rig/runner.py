@@ -185,10 +185,10 @@ def hold_session(out: Path, *, resume: bool, resume_cmd: str, overwrite: bool = 
     try:
         existing = [] if resume else [n for n in outputs if (out / n).exists()]
         if existing and not overwrite:
+            cont = f"continue it with {resume_cmd}, " if db.exists() else ""
             raise ConfigError(
                 f"{out / existing[0]}: a session's file exists already (finished or not); "
-                f"continue it with {resume_cmd}, choose a new --out, or add --overwrite "
-                "to move the old files aside")
+                f"{cont}choose a new --out, or add --overwrite to move the old files aside")
         yield Held(db, existing, console)
     finally:
         lock.release()

@@ -37,11 +37,12 @@ from calib.errors import DialcalError
 from calib.gauge import Gauge, load_gauge
 from calib.io import config_path
 from calib.robot import Robot, load_robot
-from rig.cli import _Parser, count
+from rig.cli import COMPARE_FILES, _Parser, count
 from rig.cli import seed as seed_type
 from rig.config import RigConfig, load_rig
 from rig.rerun_session import VIEWER_FORM, viewer_url
 from rig.runner import (
+    SESSION_FILES,
     Held,
     exit_status,
     hold_session,
@@ -128,7 +129,11 @@ def main(argv: list[str]) -> int:
                 out = Path(args.out) if args.out else (
                     ROOT / "out" / "sessions" / f"{rig.name}-{time.strftime('%Y%m%d-%H%M%S')}")
             again = _resume_cmd(args, out / "session.sqlite")
+            # the closing hint calibrates into the session folder: a new session there
+            # moves that calibration aside with its session (or is refused), so an old
+            # robot_calibrated.yaml never sits next to new samples
             with hold_session(out, resume=bool(args.resume), overwrite=args.overwrite,
+                              outputs=(*SESSION_FILES, *COMPARE_FILES),
                               resume_cmd=again, console=console) as held:
                 db = held.db
                 stored, seed = None, args.seed

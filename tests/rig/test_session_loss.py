@@ -256,3 +256,25 @@ def test_an_emulated_session_prints_no_host_uptime_as_simulated_cell_time(
     printed = " ".join(capsys.readouterr().out.split())
     m = re.search(r"in (\d+) s of simulated cell time", printed)
     assert m is None, (m.group(0), time.monotonic())
+
+
+def test_overwrite_moves_the_old_calibration_aside_with_its_session(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """The closing hint calibrates into the session folder (``--out <session folder>``);
+    before, ``--overwrite`` moved the session's files aside but left that calibration's
+    robot_calibrated.yaml and report.json beside the new session's samples, and a fresh
+    run into a folder holding only a calibration went ahead."""
+    out = tmp_path / "o"
+    out.mkdir()
+    for name in ("robot_calibrated.yaml", "report.json"):
+        (out / name).write_text(f"of the earlier session: {name}\n")
+    argv = ["--program", str(_program(tmp_path)), "--force", "--out", str(out)]
+    assert _main(*argv) == 2
+    line = _one_line(capsys.readouterr().err)
+    assert "--overwrite" in line and "--resume" not in line, line   # nothing to resume
+    assert _main(*argv, "--overwrite") == 0
+    assert not (out / "robot_calibrated.yaml").exists()
+    assert not (out / "report.json").exists()
+    aside = sorted(p.name for p in out.glob("robot_calibrated.*.yaml"))
+    assert len(aside) == 1, sorted(p.name for p in out.iterdir())
+    assert (out / aside[0]).read_text() == "of the earlier session: robot_calibrated.yaml\n"
