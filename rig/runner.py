@@ -321,16 +321,18 @@ def plan(nominal: Robot, gauge: Gauge, *, program_path: str | Path | None = None
          seed: int = 1, force: bool = False, console: Console | None = None,
          workspace: Workspace | None = None, accuracy: AccuracyWorkspace | None = None,
          design_at: str = "touches", tilt_max_deg: float = 40.0, per_face: int = 150,
-         configurations: int = 1, limits: Limits | None = None) -> Plan:
+         configurations: int = 1, limits: Limits | None = None,
+         stored_from: str | Path = "the session file") -> Plan:
     """Load, generate or restore a program and check it (see the module docstring);
     ``tilt_max_deg``, ``per_face`` and ``configurations`` are the candidate set of a
     generated program (:func:`rig.program.generate_program`); ``limits`` (the rig's)
     narrow the robot file's joint limits for the planning and the checks
-    (:func:`within_rig_limits`)."""
+    (:func:`within_rig_limits`); ``stored_from`` names the file of a ``stored`` program
+    in messages (a resumed session's file)."""
     console = console or Console(highlight=False)
     nominal = within_rig_limits(nominal, limits)
     if stored is not None:
-        text, source, what = stored, "the session file", "stored program"
+        text, source, what = stored, str(stored_from), "stored program"
     elif program_path is not None:
         text, source, what = read_program(program_path), str(program_path), "program"
     else:

@@ -145,7 +145,7 @@ def main(argv: list[str]) -> int:
                          touches=args.touches, design=args.design, seed=seed,
                          force=args.force, workspace=rig.workspace, console=console,
                          accuracy=rig.accuracy, design_at=args.design_at,
-                         limits=rig.limits)
+                         limits=rig.limits, stored_from=f"{db} (its stored program)")
                 if p.refused:
                     print(p.refusal("jog_and_measure"), file=sys.stderr)
                     return 2
@@ -205,7 +205,7 @@ def _manual(args: argparse.Namespace, rig: RigConfig, nominal: Robot, gauge: Gau
     program = []
     text = stored or (read_program(args.program) if args.program else None)
     if text is not None:
-        program = load_program(args.program or "the session file", nominal, gauge,
+        program = load_program(args.program or f"{held.db} (its stored program)", nominal, gauge,
                                text=text, what="program" if stored is None
                                else "stored program").touches
     out = held.db.parent

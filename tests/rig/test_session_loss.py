@@ -278,3 +278,26 @@ def test_overwrite_moves_the_old_calibration_aside_with_its_session(
     aside = sorted(p.name for p in out.glob("robot_calibrated.*.yaml"))
     assert len(aside) == 1, sorted(p.name for p in out.iterdir())
     assert (out / aside[0]).read_text() == "of the earlier session: robot_calibrated.yaml\n"
+
+
+def test_a_stored_program_that_no_longer_loads_names_the_session_file(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str],
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """A resume with another gauge file (one without the program's face): before, the
+    line said 'the session file: touches[0]: ...', naming no file."""
+    from tests.conftest import GAUGES
+
+    out = tmp_path / "o"
+    assert _main("--program", str(_program(tmp_path, TWO_TOUCHES)), "--force",
+                 "--out", str(out)) == 0
+    db = out / "session.sqlite"
+    con = sqlite3.connect(db)
+    con.execute("DELETE FROM touches WHERE program_index = 1")
+    con.commit()
+    con.close()
+    capsys.readouterr()
+    opened = _no_devices(monkeypatch)
+    assert _main("--resume", str(db), "--force", "--gauge",
+                 str(GAUGES / "single_face.yaml")) == 2
+    line = _one_line(capsys.readouterr().err)
+    assert not opened and f"{db}" in line and "plate" in line, line
