@@ -216,11 +216,12 @@ def _move_aside(out: Path, names: Sequence[str]) -> list[tuple[Path, Path]]:
     return pairs
 
 
-def resume_plan(db: Path, rig: RigConfig, program_path: str | Path | None = None
-                ) -> tuple[str, int]:
+def resume_plan(db: Path, rig: RigConfig, program_path: str | Path | None = None,
+                models: dict[str, str] | None = None) -> tuple[str, int]:
     """The program YAML and the seed stored in a session file, for a resume: after
     SQLite's integrity check, and after comparing the rig recorded in the file (and
-    the program, if ``program_path`` is given) with the current one. A damaged file or
+    the program, if ``program_path`` is given, and the nominal ``models``, ``{"robot":
+    YAML text, "gauge": ...}``, where the file holds them) with the current one. A damaged file or
     a mismatch is one line naming the differing key (``rig: twin.profile differs:
     stored ..., now ...``), before any device opens."""
     try:
@@ -238,6 +239,9 @@ def resume_plan(db: Path, rig: RigConfig, program_path: str | Path | None = None
         raise ConfigError(f"{db}: the session file holds no program (written by an older "
                           "dialcal?); cannot resume it")
     compare = [("rig", meta.get("rig"), rig.text)]
+    # the nominal robot and gauge the touches were planned on (a program's touch
+    # targets are solved by IK on them: another model would run other poses)
+    compare += [(what, meta.get(what), text) for what, text in (models or {}).items()]
     if program_path is not None:
         compare.append(("program", meta["program"], read_program(program_path)))
     for what, stored, now in compare:

@@ -35,7 +35,7 @@ from rich.console import Console
 from calib import __version__
 from calib.errors import DialcalError
 from calib.gauge import Gauge, load_gauge
-from calib.io import config_path
+from calib.io import config_path, read_text
 from calib.robot import Robot, load_robot
 from rig.cli import COMPARE_FILES, _Parser, count
 from rig.cli import seed as seed_type
@@ -116,6 +116,9 @@ def main(argv: list[str]) -> int:
             rig = load_rig(args.rig)
             robot_path, gauge_path = _model_paths(args, rig)
             nominal, gauge = load_robot(robot_path), load_gauge(gauge_path)
+            # stored in the session file and compared on a resume
+            models = {"robot": read_text(robot_path, "robot"),
+                      "gauge": read_text(gauge_path, "gauge")}
             if args.resume:
                 if Path(args.resume).name != "session.sqlite":
                     raise DialcalError(f"{args.resume}: --resume expects a session file "
@@ -138,7 +141,7 @@ def main(argv: list[str]) -> int:
                 db = held.db
                 stored, seed = None, args.seed
                 if args.resume:
-                    stored, seed = resume_plan(db, rig, args.program)
+                    stored, seed = resume_plan(db, rig, args.program, models)
                 if args.manual:
                     return _manual(args, rig, nominal, gauge, held, stored)
                 p = plan(nominal, gauge, program_path=args.program, stored=stored,
@@ -152,7 +155,7 @@ def main(argv: list[str]) -> int:
                 held.make_room()   # --overwrite: the old files go aside only now
                 result = run(rig, nominal, gauge, p, out, resume=bool(args.resume),
                              seed=seed, viewer=args.viewer, console=console,
-                             resume_cmd=again)
+                             resume_cmd=again, extra_meta=models)
     except DialcalError as err:  # one line, unwrapped (the robot halted if it moved)
         # a session stopped part-way (faults, a lost link, a store that cannot take a
         # touch) is resumable: say how, as a Ctrl-C does

@@ -293,6 +293,9 @@ def test_a_stored_program_that_no_longer_loads_names_the_session_file(
     db = out / "session.sqlite"
     con = sqlite3.connect(db)
     con.execute("DELETE FROM touches WHERE program_index = 1")
+    # as a file recorded before the nominal models were stored (else their comparison
+    # refuses the resume first)
+    con.execute("DELETE FROM meta WHERE key IN ('robot', 'gauge')")
     con.commit()
     con.close()
     capsys.readouterr()
@@ -301,3 +304,32 @@ def test_a_stored_program_that_no_longer_loads_names_the_session_file(
                  str(GAUGES / "single_face.yaml")) == 2
     line = _one_line(capsys.readouterr().err)
     assert not opened and f"{db}" in line and "plate" in line, line
+
+
+def test_resume_with_another_nominal_robot_is_refused(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str],
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """A program's touch targets are solved by IK on the nominal robot: before, a resume
+    with ``--robot`` a file with a 15 mm longer tool silently ran its remaining touch at
+    other joint angles (a 'no contact' where the uninterrupted session had 'ok')."""
+    robot = RIG.parents[1] / "robots" / "hsr_jr680_compliant.yaml"   # the rig's nominal
+    out = tmp_path / "o"
+    assert _main("--program", str(_program(tmp_path, TWO_TOUCHES)), "--force",
+                 "--out", str(out)) == 0
+    db = out / "session.sqlite"
+    con = sqlite3.connect(db)
+    con.execute("DELETE FROM touches WHERE program_index = 1")
+    con.commit()
+    con.close()
+    longer = tmp_path / "robot.yaml"
+    longer.write_text(robot.read_text().replace("length_mm: 120.0", "length_mm: 135.0"))
+    capsys.readouterr()
+    opened = _no_devices(monkeypatch)
+    assert _main("--resume", str(db), "--force", "--robot", str(longer)) == 2
+    line = _one_line(capsys.readouterr().err)
+    assert not opened and str(db) in line and "robot: tool.length_mm differs" in line, line
+    # the same model by another path (and comments aside) resumes
+    same = tmp_path / "same.yaml"
+    same.write_text("# a copy\n" + robot.read_text())
+    monkeypatch.undo()
+    assert _main("--resume", str(db), "--force", "--robot", str(same)) == 0
