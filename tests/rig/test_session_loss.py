@@ -69,7 +69,7 @@ def test_a_session_file_the_disk_cannot_take_is_one_line_and_leaves_nothing(
 
 
 def test_a_recording_that_could_not_be_written_is_not_called_complete(
-        tmp_path: Path) -> None:
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     from calib.gauge import load_gauge
     from calib.robot import load_robot
     from rig.rerun_session import SessionLogger
@@ -81,7 +81,7 @@ def test_a_recording_that_could_not_be_written_is_not_called_complete(
     def broken(**_k: Any) -> None:
         raise RuntimeError("File-writer thread shut down prematurely")
 
-    log.rec.flush = broken  # type: ignore[method-assign]
+    monkeypatch.setattr(log.rec, "flush", broken)
     log.close()
     assert log.warning is not None
     assert "viewer" not in log.warning and "is complete" not in log.warning, log.warning
