@@ -183,6 +183,9 @@ def main(argv: list[str]) -> int:
                       f"--out {quoted(out)}\n"
                       f"review: {dialcal} review {quoted(out / 'session.rrd')}", soft_wrap=True,
                       markup=False)   # a path's "[...]" is not rich markup
+    else:   # every touch failed: say so, or the missing samples.csv is a surprise later
+        print(f"jog_and_measure: warning: no good touch in {quoted(result.store)}, so no "
+              f"samples.csv was written (the statuses are above)", file=sys.stderr)
     return 0
 
 

@@ -333,3 +333,25 @@ def test_resume_with_another_nominal_robot_is_refused(
     same.write_text("# a copy\n" + robot.read_text())
     monkeypatch.undo()
     assert _main("--resume", str(db), "--force", "--robot", str(same)) == 0
+
+
+def test_a_session_without_a_good_touch_says_no_samples_were_written(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str],
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """Before: only 'session: {"unstable": 1}' and no word that samples.csv was not
+    written (the next step, calibrate, then failed on a missing file)."""
+    import dataclasses
+
+    import rig.store
+
+    real_add = rig.store.SessionStore.add
+
+    def unstable(self: Any, rec: Any) -> None:
+        real_add(self, dataclasses.replace(rec, status="unstable"))
+
+    monkeypatch.setattr(rig.store.SessionStore, "add", unstable)
+    out = tmp_path / "o"
+    assert _main("--program", str(_program(tmp_path)), "--force", "--out", str(out)) == 0
+    line = _one_line(capsys.readouterr().err)
+    assert "no good touch" in line and "no samples.csv" in line, line
+    assert str(out / "session.sqlite") in line and not (out / "samples.csv").exists()
