@@ -142,6 +142,9 @@ def main(argv: list[str]) -> int:
                 stored, seed = None, args.seed
                 if args.resume:
                     stored, seed = resume_plan(db, rig, args.program, models)
+                    if not stored.strip() and not args.manual:   # what --manual stores
+                        raise DialcalError(f"{db}: a manual session (no program stored); "
+                                           "continue it with --manual")
                 if args.manual:
                     return _manual(args, rig, nominal, gauge, held, stored)
                 p = plan(nominal, gauge, program_path=args.program, stored=stored,

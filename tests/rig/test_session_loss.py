@@ -355,3 +355,26 @@ def test_a_session_without_a_good_touch_says_no_samples_were_written(
     line = _one_line(capsys.readouterr().err)
     assert "no good touch" in line and "no samples.csv" in line, line
     assert str(out / "session.sqlite") in line and not (out / "samples.csv").exists()
+
+
+def test_an_automatic_resume_of_a_manual_session_says_to_add_manual(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str],
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """A --manual session stores no program; before, resuming it without --manual said
+    'the stored program is empty (expected touches: ...)', as if the file were broken."""
+    import numpy as np
+
+    from rig.config import load_rig
+    from rig.store import SessionStore, TouchRecord
+
+    db = tmp_path / "m" / "session.sqlite"
+    db.parent.mkdir()
+    store = SessionStore(db, meta={"software": "dialcal", "rig": load_rig(RIG).text,
+                                   "mode": "manual", "program": "", "backends": {}})
+    store.add(TouchRecord(100_000, "m0000", "plate", np.radians([0, 20, 30, 0, -50, 0]),
+                          0.005, "ok", 1.0))
+    store.close()
+    opened = _no_devices(monkeypatch)
+    assert _main("--resume", str(db), "--force") == 2
+    line = _one_line(capsys.readouterr().err)
+    assert not opened and str(db) in line and "--manual" in line, line
