@@ -41,6 +41,7 @@ from typing import Any
 import numpy as np
 import yaml
 from rich.console import Console
+from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
 from calib import __version__
@@ -149,7 +150,7 @@ class Held:
         names, self.aside = self.aside, []
         for old, new in _move_aside(self.db.parent, names):
             (self.console or Console(highlight=False)).print(
-                f"moved aside: {old} -> {new.name}", soft_wrap=True)
+                f"moved aside: {old} -> {new.name}", soft_wrap=True, markup=False)
 
 
 @contextlib.contextmanager
@@ -171,6 +172,9 @@ def hold_session(out: Path, *, resume: bool, resume_cmd: str, overwrite: bool = 
         raise ConfigError(f"{db}: no such session file to resume")
     if out.exists() and not out.is_dir():
         raise ConfigError(f"{out}: a file, not a folder (--out expects a folder)")
+    if out.is_symlink() and not out.exists():   # mkdir would say only 'File exists'
+        raise ConfigError(f"{out}: a symbolic link to {os.readlink(out)}, which does not "
+                          "exist (make that folder, or choose another --out)")
     created = not out.exists()
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -181,10 +185,10 @@ def hold_session(out: Path, *, resume: bool, resume_cmd: str, overwrite: bool = 
     try:
         existing = [] if resume else [n for n in outputs if (out / n).exists()]
         if existing and not overwrite:
+            cont = f"continue it with {resume_cmd}, " if db.exists() else ""
             raise ConfigError(
                 f"{out / existing[0]}: a session's file exists already (finished or not); "
-                f"continue it with {resume_cmd}, choose a new --out, or add --overwrite "
-                "to move the old files aside")
+                f"{cont}choose a new --out, or add --overwrite to move the old files aside")
         yield Held(db, existing, console)
     finally:
         lock.release()
@@ -212,11 +216,12 @@ def _move_aside(out: Path, names: Sequence[str]) -> list[tuple[Path, Path]]:
     return pairs
 
 
-def resume_plan(db: Path, rig: RigConfig, program_path: str | Path | None = None
-                ) -> tuple[str, int]:
+def resume_plan(db: Path, rig: RigConfig, program_path: str | Path | None = None,
+                models: dict[str, str] | None = None) -> tuple[str, int]:
     """The program YAML and the seed stored in a session file, for a resume: after
     SQLite's integrity check, and after comparing the rig recorded in the file (and
-    the program, if ``program_path`` is given) with the current one. A damaged file or
+    the program, if ``program_path`` is given, and the nominal ``models``, ``{"robot":
+    YAML text, "gauge": ...}``, where the file holds them) with the current one. A damaged file or
     a mismatch is one line naming the differing key (``rig: twin.profile differs:
     stored ..., now ...``), before any device opens."""
     try:
@@ -226,6 +231,7 @@ def resume_plan(db: Path, rig: RigConfig, program_path: str | Path | None = None
                         "start a new session") from err
     try:
         store.check_integrity()
+        store.check_writable()
         meta = store.meta()
     finally:
         store.close()
@@ -233,6 +239,9 @@ def resume_plan(db: Path, rig: RigConfig, program_path: str | Path | None = None
         raise ConfigError(f"{db}: the session file holds no program (written by an older "
                           "dialcal?); cannot resume it")
     compare = [("rig", meta.get("rig"), rig.text)]
+    # the nominal robot and gauge the touches were planned on (a program's touch
+    # targets are solved by IK on them: another model would run other poses)
+    compare += [(what, meta.get(what), text) for what, text in (models or {}).items()]
     if program_path is not None:
         compare.append(("program", meta["program"], read_program(program_path)))
     for what, stored, now in compare:
@@ -316,16 +325,18 @@ def plan(nominal: Robot, gauge: Gauge, *, program_path: str | Path | None = None
          seed: int = 1, force: bool = False, console: Console | None = None,
          workspace: Workspace | None = None, accuracy: AccuracyWorkspace | None = None,
          design_at: str = "touches", tilt_max_deg: float = 40.0, per_face: int = 150,
-         configurations: int = 1, limits: Limits | None = None) -> Plan:
+         configurations: int = 1, limits: Limits | None = None,
+         stored_from: str | Path = "the session file") -> Plan:
     """Load, generate or restore a program and check it (see the module docstring);
     ``tilt_max_deg``, ``per_face`` and ``configurations`` are the candidate set of a
     generated program (:func:`rig.program.generate_program`); ``limits`` (the rig's)
     narrow the robot file's joint limits for the planning and the checks
-    (:func:`within_rig_limits`)."""
+    (:func:`within_rig_limits`); ``stored_from`` names the file of a ``stored`` program
+    in messages (a resumed session's file)."""
     console = console or Console(highlight=False)
     nominal = within_rig_limits(nominal, limits)
     if stored is not None:
-        text, source, what = stored, "the session file", "stored program"
+        text, source, what = stored, str(stored_from), "stored program"
     elif program_path is not None:
         text, source, what = read_program(program_path), str(program_path), "program"
     else:
@@ -406,9 +417,10 @@ def run(rig: RigConfig, nominal: Robot, gauge: Gauge, p: Plan, out: Path, *,
                 out, meta, resume=resume, nominal=nominal, gauge=gauge, viewer=viewer,
                 check=(lambda st: _check_devices(db, st.meta().get("backends"),
                                                  meta["backends"])) if resume else None)
-            bar.console.print(f"[bold]session[/bold] on rig '{rig.name}': {len(p.program)} "
-                              f"touches on {', '.join(sorted({t.face for t in p.program}))}; "
-                              f"store {db}")
+            faces = ", ".join(sorted({t.face for t in p.program}))
+            bar.console.print(f"[bold]session[/bold] on rig '{escape(rig.name)}': "
+                              f"{len(p.program)} touches on {escape(faces)}; "
+                              f"store {escape(str(db))}")
             task = bar.add_task("touches", total=len(p.program), completed=len(store.done()))
 
             def progress(rec: TouchRecord) -> None:
@@ -425,8 +437,10 @@ def run(rig: RigConfig, nominal: Robot, gauge: Gauge, p: Plan, out: Path, *,
                 interrupted, stopped_by = True, err
             if dev.truth_writer is not None and not interrupted:
                 truth = dev.truth_writer(out)
-            if rig.twin is not None:
-                sim_time = session.clock()   # over every run of the session
+            if rig.twin is not None and not rig.emulate:
+                # over every run of the session; behind the emulators the drivers keep
+                # the host's clock (its uptime), which is no simulated cell time
+                sim_time = session.clock()
     except BaseException:
         if store is not None:
             store.close()
@@ -435,7 +449,7 @@ def run(rig: RigConfig, nominal: Robot, gauge: Gauge, p: Plan, out: Path, *,
         if logger is not None:
             logger.close()
             if logger.warning:
-                console.print(f"[yellow]warning:[/yellow] {logger.warning}")
+                console.print(f"[yellow]warning:[/yellow] {escape(logger.warning)}")
     assert store is not None
     counts = store.counts()
     wall = time.perf_counter() - t0
@@ -443,8 +457,8 @@ def run(rig: RigConfig, nominal: Robot, gauge: Gauge, p: Plan, out: Path, *,
     if stopped_by is not None:
         by = _signal_name(stopped_by) if isinstance(stopped_by, Stop) else "the operator"
         console.print(f"[yellow]stopped by {by}[/yellow]: robot halted; "
-                      f"{sum(counts.values())} touches saved in {db} "
-                      f"(continue with: {resume_cmd or '--resume ' + quoted(db)})",
+                      f"{sum(counts.values())} touches saved in {escape(str(db))} "
+                      f"(continue with: {escape(resume_cmd or '--resume ' + quoted(db))})",
                       soft_wrap=True)
     elif counts.get("ok", 0):
         n_ok = counts["ok"]
@@ -470,14 +484,16 @@ def open_session(out: Path, meta: dict[str, Any], *, resume: bool, nominal: Robo
     files are removed again before the error leaves: nothing was recorded in them, and
     a half-made session must not block the next run. A resumed file is left as it was."""
     db = out / "session.sqlite"
-    store = SessionStore(db, meta=meta)
+    store: SessionStore | None = None
     try:
+        store = SessionStore(db, meta=meta)   # a disk full while it is made: no file left
         if check is not None:
             check(store)
         logger = SessionLogger(out / "session.rrd", nominal, gauge, viewer=viewer,
                                history=store.records())
     except BaseException:
-        store.close()
+        if store is not None:
+            store.close()
         if not resume:   # hold_session saw none of these before this run made them
             for name in ("session.sqlite", "session.sqlite-wal", "session.sqlite-shm",
                          "session.rrd"):

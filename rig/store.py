@@ -72,11 +72,32 @@ class SessionStore:
         new = not self.path.exists()
         try:
             self.db = sqlite3.connect(str(self.path), isolation_level=None)
-            self.db.execute("PRAGMA journal_mode=WAL")
-            self.db.execute("PRAGMA synchronous=FULL")
-            self.db.executescript(_SCHEMA)
         except sqlite3.DatabaseError as err:
+            raise DataError(f"{self.path}: cannot open the session file ({err})") from err
+        try:
+            self._open(new, meta)
+        except sqlite3.OperationalError as err:   # full disk, locked, read-only ...
+            self.db.close()
+            raise DataError(f"{self.path}: cannot "
+                            f"{'create' if new else 'open'} the session file ({err})") from err
+        except sqlite3.DatabaseError as err:
+            self.db.close()
             raise DataError(f"{self.path}: not a dialcal session file ({err})") from err
+        except BaseException:
+            self.db.close()
+            raise
+
+    def _open(self, new: bool, meta: dict[str, Any] | None) -> None:
+        if not new:   # never write the schema into an empty or another program's file
+            tables = {str(r[0]) for r in self.db.execute(
+                "SELECT name FROM sqlite_master WHERE type = 'table'")}
+            if not {"meta", "touches"} <= tables:
+                held = f"tables {', '.join(sorted(tables))}" if tables else "an empty database"
+                raise DataError(f"{self.path}: not a dialcal session file ({held}; no meta "
+                                "and touches tables)")
+        self.db.execute("PRAGMA journal_mode=WAL")
+        self.db.execute("PRAGMA synchronous=FULL")
+        self.db.executescript(_SCHEMA)
         if new:
             with self.db:
                 self._put("schema_version", str(SCHEMA_VERSION))
@@ -104,6 +125,20 @@ class SessionStore:
             raise DataError(f"{self.path}: the session file is damaged (SQLite integrity "
                             f"check: {rows[0]}{f'; {len(rows) - 1} more' if len(rows) > 1 else ''}"
                             "); copy it aside and start a new session")
+
+    def check_writable(self, wait_s: float = 1.0) -> None:
+        """That a touch could be committed now: a write transaction begun and rolled
+        back, waiting at most ``wait_s`` s. Another program holding the file for
+        writing (an SQLite browser with unsaved changes) is a :class:`DataError` before
+        any device opens, not a touch made and then not saved (resume calls this)."""
+        self.db.execute(f"PRAGMA busy_timeout = {int(wait_s * 1000)}")
+        try:
+            self.db.execute("BEGIN IMMEDIATE")
+            self.db.execute("ROLLBACK")
+        except sqlite3.OperationalError as err:
+            raise DataError(f"{self.path}: cannot write the session file ({err}; another "
+                            "program holds it open for writing?); close that program and "
+                            "resume again") from err
 
     def add(self, rec: TouchRecord) -> None:
         """Commit one touch (a single transaction, durable before this returns)."""

@@ -35,13 +35,14 @@ from rich.console import Console
 from calib import __version__
 from calib.errors import DialcalError
 from calib.gauge import Gauge, load_gauge
-from calib.io import config_path
+from calib.io import config_path, read_text
 from calib.robot import Robot, load_robot
-from rig.cli import _Parser, count
+from rig.cli import COMPARE_FILES, _Parser, count
 from rig.cli import seed as seed_type
 from rig.config import RigConfig, load_rig
 from rig.rerun_session import VIEWER_FORM, viewer_url
 from rig.runner import (
+    SESSION_FILES,
     Held,
     exit_status,
     hold_session,
@@ -115,37 +116,62 @@ def main(argv: list[str]) -> int:
             rig = load_rig(args.rig)
             robot_path, gauge_path = _model_paths(args, rig)
             nominal, gauge = load_robot(robot_path), load_gauge(gauge_path)
+            # stored in the session file and compared on a resume
+            models = {"robot": read_text(robot_path, "robot"),
+                      "gauge": read_text(gauge_path, "gauge")}
             if args.resume:
                 if Path(args.resume).name != "session.sqlite":
                     raise DialcalError(f"{args.resume}: --resume expects a session file "
                                        "named session.sqlite (its folder holds the session)")
                 out = Path(args.resume).parent
+                if args.out and Path(args.out).resolve() != out.resolve():
+                    raise DialcalError(f"--out {args.out}: a resume writes into the session "
+                                       f"file's folder ({out}); leave --out out to resume, "
+                                       "or copy the folder first")
             else:
                 out = Path(args.out) if args.out else (
                     ROOT / "out" / "sessions" / f"{rig.name}-{time.strftime('%Y%m%d-%H%M%S')}")
             again = _resume_cmd(args, out / "session.sqlite")
+            # the closing hint calibrates into the session folder: a new session there
+            # moves that calibration aside with its session (or is refused), so an old
+            # robot_calibrated.yaml never sits next to new samples
             with hold_session(out, resume=bool(args.resume), overwrite=args.overwrite,
+                              outputs=(*SESSION_FILES, *COMPARE_FILES),
                               resume_cmd=again, console=console) as held:
                 db = held.db
                 stored, seed = None, args.seed
                 if args.resume:
-                    stored, seed = resume_plan(db, rig, args.program)
+                    stored, seed = resume_plan(db, rig, args.program, models)
+                    if not stored.strip() and not args.manual:   # what --manual stores
+                        raise DialcalError(f"{db}: a manual session (no program stored); "
+                                           "continue it with --manual")
                 if args.manual:
                     return _manual(args, rig, nominal, gauge, held, stored)
                 p = plan(nominal, gauge, program_path=args.program, stored=stored,
                          touches=args.touches, design=args.design, seed=seed,
                          force=args.force, workspace=rig.workspace, console=console,
                          accuracy=rig.accuracy, design_at=args.design_at,
-                         limits=rig.limits)
+                         limits=rig.limits, stored_from=f"{db} (its stored program)")
                 if p.refused:
                     print(p.refusal("jog_and_measure"), file=sys.stderr)
                     return 2
                 held.make_room()   # --overwrite: the old files go aside only now
                 result = run(rig, nominal, gauge, p, out, resume=bool(args.resume),
                              seed=seed, viewer=args.viewer, console=console,
-                             resume_cmd=again)
+                             resume_cmd=again, extra_meta=models)
     except DialcalError as err:  # one line, unwrapped (the robot halted if it moved)
-        print(f"jog_and_measure: error: {err}", file=sys.stderr)
+        # a session stopped part-way (faults, a lost link, a store that cannot take a
+        # touch) is resumable: say how, as a Ctrl-C does
+        hint = (f" (continue with: {again})" if db is not None and db.is_file()
+                and str(err).startswith("session stopped") else "")
+        print(f"jog_and_measure: error: {err}{hint}", file=sys.stderr)
+        return 2
+    except OSError as err:  # e.g. the disk full writing the samples or the twin's truth
+        kept = (f"; every committed touch is kept in {quoted(db)} (continue with: {again})"
+                if db is not None and db.is_file() else "")
+        where = (f"{err.filename}: " if err.filename else
+                 f"writing in {db.parent}: " if db is not None else "")
+        print(f"jog_and_measure: error: {where}{err.strerror or err}{kept}", file=sys.stderr)
         return 2
     except KeyboardInterrupt as err:  # outside the touches: planning, opening, export
         print(f"jog_and_measure: {interrupted_line(err, db, again)}", file=sys.stderr)
@@ -158,7 +184,11 @@ def main(argv: list[str]) -> int:
                       f"\nnext: {dialcal} calibrate --robot {quoted(robot_path)} --gauge "
                       f"{quoted(gauge_path)} --samples {quoted(out / 'samples.csv')} "
                       f"--out {quoted(out)}\n"
-                      f"review: {dialcal} review {quoted(out / 'session.rrd')}", soft_wrap=True)
+                      f"review: {dialcal} review {quoted(out / 'session.rrd')}", soft_wrap=True,
+                      markup=False)   # a path's "[...]" is not rich markup
+    else:   # every touch failed: say so, or the missing samples.csv is a surprise later
+        print(f"jog_and_measure: warning: no good touch in {quoted(result.store)}, so no "
+              f"samples.csv was written (the statuses are above)", file=sys.stderr)
     return 0
 
 
@@ -184,7 +214,7 @@ def _manual(args: argparse.Namespace, rig: RigConfig, nominal: Robot, gauge: Gau
     program = []
     text = stored or (read_program(args.program) if args.program else None)
     if text is not None:
-        program = load_program(args.program or "the session file", nominal, gauge,
+        program = load_program(args.program or f"{held.db} (its stored program)", nominal, gauge,
                                text=text, what="program" if stored is None
                                else "stored program").touches
     out = held.db.parent
@@ -207,7 +237,7 @@ def _manual(args: argparse.Namespace, rig: RigConfig, nominal: Robot, gauge: Gau
             logger.close()
             counts = store.counts()
             store.close()
-    console.print(f"manual session: {counts} in {out / 'session.sqlite'}")
+    console.print(f"manual session: {counts} in {out / 'session.sqlite'}", markup=False)
     return 0
 
 
