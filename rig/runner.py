@@ -420,7 +420,7 @@ def run(rig: RigConfig, nominal: Robot, gauge: Gauge, p: Plan, out: Path, *,
             faces = ", ".join(sorted({t.face for t in p.program}))
             bar.console.print(f"[bold]session[/bold] on rig '{escape(rig.name)}': "
                               f"{len(p.program)} touches on {escape(faces)}; "
-                              f"store {escape(str(db))}")
+                              f"store {escape(str(db))}", soft_wrap=True)
             task = bar.add_task("touches", total=len(p.program), completed=len(store.done()))
 
             def progress(rec: TouchRecord) -> None:
