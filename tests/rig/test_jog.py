@@ -10,7 +10,10 @@ import re
 import sqlite3
 import sys
 import termios
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pexpect
@@ -35,7 +38,10 @@ def _program(tmp: Path) -> tuple[Robot, Gauge, Program]:
                                             per_face=20)
 
 
-def test_jog_keys_move_refuse_and_capture(tmp_path: Path) -> None:
+@contextmanager
+def _started_jog(tmp_path: Path) -> Iterator[tuple[Jog, Any, SessionStore]]:
+    """A started jog on the twin rig's devices, with the planned program and a fresh
+    store: (jog, devices, store); the nominal robot and gauge are the jog's own."""
     nominal, gauge, program = _program(tmp_path)
     rig = load_rig(RIG)
     with rig_devices(rig) as dev:
@@ -43,6 +49,11 @@ def test_jog_keys_move_refuse_and_capture(tmp_path: Path) -> None:
         jog = Jog(dev.indicator, dev.robot, nominal, gauge, store, rig.limits.speed_max,
                   program=program.touches)
         jog.start()
+        yield jog, dev, store
+
+
+def test_jog_keys_move_refuse_and_capture(tmp_path: Path) -> None:
+    with _started_jog(tmp_path) as (jog, dev, store):
         q0 = dev.robot.joint_state().q
         assert "joint 2 +10 deg" in (jog.key("2"), jog.key("]"), jog.key("+"))[-1]
         np.testing.assert_allclose(dev.robot.joint_state().q - q0,
@@ -77,26 +88,20 @@ def test_jog_step_sizes_run_from_0_01_to_10_and_f_picks_the_face(tmp_path: Path)
     along the tool axis; `]` past the top stays at 10 and a step moves the flange 10 mm
     along base x. `f` goes through the gauge's faces in order and back to the first,
     and a capture is recorded against the face it chose."""
-    nominal, gauge, program = _program(tmp_path)
-    rig = load_rig(RIG)
-    with rig_devices(rig) as dev:
-        store = SessionStore(tmp_path / "s.sqlite")
-        jog = Jog(dev.indicator, dev.robot, nominal, gauge, store, rig.limits.speed_max,
-                  program=program.touches)
-        jog.start()
+    with _started_jog(tmp_path) as (jog, dev, store):
 
         def q() -> np.ndarray:
             return dev.robot.joint_state().q
 
         def xyz() -> np.ndarray:
-            return flange(nominal.kin_vector(), q()[None])[0, :3, 3] * 1e3   # mm
+            return flange(jog.nominal.kin_vector(), q()[None])[0, :3, 3] * 1e3   # mm
 
         assert [jog.key("[") for _ in range(4)][-2:] == ["step 0.01", "step 0.01"]
         q0 = q()
         assert jog.key("1") == "axis 1" and jog.key("+") == "jogged joint 1 +0.01 deg"
         np.testing.assert_allclose(np.degrees(q() - q0), [0.01, 0, 0, 0, 0, 0], atol=1e-3)
         p0 = xyz()
-        tool = flange(nominal.kin_vector(), q()[None])[0, :3, 2]
+        tool = flange(jog.nominal.kin_vector(), q()[None])[0, :3, 2]
         assert jog.key("t") == "axis t" and jog.key("+") == "jogged tool axis +0.01 mm"
         moved = xyz() - p0
         assert abs(float(moved @ tool) - 0.01) < 0.003, moved   # towards the face
@@ -106,14 +111,14 @@ def test_jog_step_sizes_run_from_0_01_to_10_and_f_picks_the_face(tmp_path: Path)
         assert jog.key("x") == "axis x" and jog.key("+") == "jogged x +10 mm"
         np.testing.assert_allclose(xyz() - p0, [10, 0, 0], atol=0.003)
 
-        assert jog.face == gauge.ids[0] and len(gauge.ids) > 2
-        seen = [jog.key("f") for _ in range(len(gauge.ids))]
-        assert seen == [f"face {f}" for f in (*gauge.ids[1:], gauge.ids[0])], seen
+        assert jog.face == jog.gauge.ids[0] and len(jog.gauge.ids) > 2
+        seen = [jog.key("f") for _ in range(len(jog.gauge.ids))]
+        assert seen == [f"face {f}" for f in (*jog.gauge.ids[1:], jog.gauge.ids[0])], seen
         jog.key("f")
         jog.key("f")
-        assert jog.face == gauge.ids[2]
-        assert jog.key(" ").startswith(f"captured m0000 on {gauge.ids[2]}: ")
-        assert [r.face for r in store.records()] == [gauge.ids[2]]
+        assert jog.face == jog.gauge.ids[2]
+        assert jog.key(" ").startswith(f"captured m0000 on {jog.gauge.ids[2]}: ")
+        assert [r.face for r in store.records()] == [jog.gauge.ids[2]]
 
 
 def _expect(child: pexpect.spawn, pattern: str) -> re.Match[str]:

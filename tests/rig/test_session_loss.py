@@ -280,6 +280,21 @@ def test_overwrite_moves_the_old_calibration_aside_with_its_session(
     assert (out / aside[0]).read_text() == "of the earlier session: robot_calibrated.yaml\n"
 
 
+def _unfinished_session(tmp_path: Path, *drop_meta: str) -> Path:
+    """A two-touch session recorded into tmp_path/o, its second touch deleted again (as
+    an interrupted run leaves it), and the meta keys ``drop_meta`` removed: the file."""
+    out = tmp_path / "o"
+    assert _main("--program", str(_program(tmp_path, TWO_TOUCHES)), "--force",
+                 "--out", str(out)) == 0
+    db = out / "session.sqlite"
+    con = sqlite3.connect(db)
+    con.execute("DELETE FROM touches WHERE program_index = 1")
+    con.executemany("DELETE FROM meta WHERE key = ?", [(k,) for k in drop_meta])
+    con.commit()
+    con.close()
+    return db
+
+
 def test_a_stored_program_that_no_longer_loads_names_the_session_file(
         tmp_path: Path, capsys: pytest.CaptureFixture[str],
         monkeypatch: pytest.MonkeyPatch) -> None:
@@ -287,17 +302,9 @@ def test_a_stored_program_that_no_longer_loads_names_the_session_file(
     line said 'the session file: touches[0]: ...', naming no file."""
     from tests.conftest import GAUGES
 
-    out = tmp_path / "o"
-    assert _main("--program", str(_program(tmp_path, TWO_TOUCHES)), "--force",
-                 "--out", str(out)) == 0
-    db = out / "session.sqlite"
-    con = sqlite3.connect(db)
-    con.execute("DELETE FROM touches WHERE program_index = 1")
     # as a file recorded before the nominal models were stored (else their comparison
     # refuses the resume first)
-    con.execute("DELETE FROM meta WHERE key IN ('robot', 'gauge')")
-    con.commit()
-    con.close()
+    db = _unfinished_session(tmp_path, "robot", "gauge")
     capsys.readouterr()
     opened = _no_devices(monkeypatch)
     assert _main("--resume", str(db), "--force", "--gauge",
@@ -313,14 +320,7 @@ def test_resume_with_another_nominal_robot_is_refused(
     with ``--robot`` a file with a 15 mm longer tool silently ran its remaining touch at
     other joint angles (a 'no contact' where the uninterrupted session had 'ok')."""
     robot = RIG.parents[1] / "robots" / "hsr_jr680_compliant.yaml"   # the rig's nominal
-    out = tmp_path / "o"
-    assert _main("--program", str(_program(tmp_path, TWO_TOUCHES)), "--force",
-                 "--out", str(out)) == 0
-    db = out / "session.sqlite"
-    con = sqlite3.connect(db)
-    con.execute("DELETE FROM touches WHERE program_index = 1")
-    con.commit()
-    con.close()
+    db = _unfinished_session(tmp_path)
     longer = tmp_path / "robot.yaml"
     longer.write_text(robot.read_text().replace("length_mm: 120.0", "length_mm: 135.0"))
     capsys.readouterr()
