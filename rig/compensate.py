@@ -73,7 +73,7 @@ import sys
 from collections.abc import Callable
 from dataclasses import dataclass, fields
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import yaml
@@ -218,11 +218,14 @@ def in_chunks(n: int, solve: Callable[[slice], Compensation]) -> Compensation:
         if n > CHUNK_ROWS:
             print(f"dialcal: compensate: {min(start + CHUNK_ROWS, n)} of {n} rows solved",
                   file=sys.stderr, flush=True)
+
     def joined(name: str) -> np.ndarray | None:
         got = [getattr(p, name) for p in parts]
         return None if any(g is None for g in got) else np.concatenate(got)
 
-    return Compensation(**{f.name: joined(f.name) for f in fields(Compensation)})  # type: ignore[arg-type]
+    # every field is an (N, ...) array, in_configuration may be None for all parts
+    return Compensation(**cast(dict[str, Any], {f.name: joined(f.name)
+                                                for f in fields(Compensation)}))
 
 
 def _rows_outcome(comp: Compensation, where: list[str], robot: Robot,
