@@ -14,6 +14,10 @@ from __future__ import annotations
 class DialcalError(Exception):
     """Root of every dialcal error."""
 
+    #: set on an error that stopped a recording session part-way (every committed touch
+    #: kept): a front end adds the resume command to its line
+    resumable: bool = False
+
 
 class DataError(DialcalError, ValueError):
     """A bad input file: CSV, YAML, or a value in one (NaN, wrong unit, unknown id)."""

@@ -21,10 +21,11 @@ from __future__ import annotations
 
 import sqlite3
 from collections.abc import Callable
+from typing import TypeVar
 
 import numpy as np
 
-from calib.errors import DataError
+from calib.errors import DataError, DialcalError
 from calib.kinematics import FloatArray
 from calib.robot import PRELOAD_WINDOW, Robot
 from drivers.base import Indicator, LinkState, RobotLink
@@ -108,9 +109,9 @@ class Session:
                     rec = self._touch(t)
                 except (DeviceError, SafetyError) as err:
                     # the link itself is gone (no joint state), or a retract was refused
-                    raise type(err)(f"session stopped at touch {t.index}: {err}; "
-                                    f"{len(self.store.done())} touches saved in "
-                                    f"{self.store.path}") from err
+                    raise _stopped(type(err)(f"session stopped at touch {t.index}: {err}; "
+                                             f"{len(self.store.done())} touches saved in "
+                                             f"{self.store.path}")) from err
                 try:
                     self.store.add(rec)  # committed before it is counted or shown
                 except sqlite3.DatabaseError as err:  # damaged, or the touch stored twice
@@ -118,23 +119,23 @@ class Session:
                         kept = f"; {len(self.store.done())} touches saved in it"
                     except sqlite3.DatabaseError:
                         kept = ""
-                    raise DataError(f"session stopped at touch {t.index}: "
-                                    f"{self.store.path}: the touch was not saved ({err})"
-                                    f"{kept}") from err
+                    raise _stopped(DataError(f"session stopped at touch {t.index}: "
+                                             f"{self.store.path}: the touch was not saved "
+                                             f"({err}){kept}")) from err
                 if self.progress is not None:
                     self.progress(rec)
                 if self._stop_after is not None:
-                    raise SafetyError(f"session stopped after touch {t.index}: the retract "
-                                      f"was refused ({self._stop_after}); "
-                                      f"{len(self.store.done())} touches saved in "
-                                      f"{self.store.path}")
+                    raise _stopped(SafetyError(
+                        f"session stopped after touch {t.index}: the retract was refused "
+                        f"({self._stop_after}); {len(self.store.done())} touches saved in "
+                        f"{self.store.path}"))
                 faults = faults + 1 if rec.status == "fault" else 0
                 if faults >= self.max_faults:
-                    raise DeviceError(
+                    raise _stopped(DeviceError(
                         f"session stopped: {faults} touches in a row ended in a device fault "
                         f"(last, touch {t.index}: {', '.join(rec.flags) or 'fault'}); "
                         f"{len(self.store.done())} touches saved in {self.store.path}; fix "
-                        "the device and resume")
+                        "the device and resume"))
         except BaseException as err:
             self.interrupted = isinstance(err, KeyboardInterrupt)
             self._halt()   # motion first: the store has every committed touch already
@@ -217,6 +218,15 @@ class Session:
                                     tol=self.stable_tol, timeout=self.settle_timeout,
                                     window=self.window)
         return self._record(t, status, value, raw)
+
+
+_E = TypeVar("_E", bound=DialcalError)
+
+
+def _stopped(err: _E) -> _E:
+    """``err`` marked as a session stopped part-way (:attr:`DialcalError.resumable`)."""
+    err.resumable = True
+    return err
 
 
 def settle(indicator: Indicator, robot: RobotLink, *, k: int, tol: float, timeout: float,

@@ -163,7 +163,7 @@ def main(argv: list[str]) -> int:
         # a session stopped part-way (faults, a lost link, a store that cannot take a
         # touch) is resumable: say how, as a Ctrl-C does
         hint = (f" (continue with: {again})" if db is not None and db.is_file()
-                and str(err).startswith("session stopped") else "")
+                and err.resumable else "")
         print(f"jog_and_measure: error: {err}{hint}", file=sys.stderr)
         return 2
     except OSError as err:  # e.g. the disk full writing the samples or the twin's truth
