@@ -312,6 +312,19 @@ class Limits:
         return acc.astype(float).copy()
 
 
+def move_time(q0: FloatArray, q1: FloatArray, speed: FloatArray, accel: FloatArray
+              ) -> FloatArray:
+    """Duration (N,) s of synchronised trapezoidal joint moves q0 -> q1 ((N, 6) or (6,)
+    rad) within per-joint ``speed`` (6,) rad/s and ``accel`` (6,) rad/s^2: every joint
+    takes the time of the slowest one's trapezoid (a triangle when the move is too short
+    to reach the speed). What the twin's controller does (:mod:`sim.trajectory`), and
+    what a program's tour is planned on (:func:`rig.program.assemble`)."""
+    dq = np.abs(np.atleast_2d(np.asarray(q1, dtype=float) - np.asarray(q0, dtype=float)))
+    t_acc = speed / accel
+    t_j = np.where(dq > speed * t_acc, dq / speed + t_acc, 2 * np.sqrt(dq / accel))
+    return np.asarray(t_j.max(axis=1) if dq.shape[1] else np.zeros(dq.shape[0]))
+
+
 def limits_from_options(options: dict[str, Any], where: str = "limits") -> Limits:
     """Limits from rig-YAML degrees: ``joint_limits_deg`` (six [min, max] pairs),
     ``speed_deg_s`` and ``accel_deg_s2`` (six each); ConfigError naming ``where``.

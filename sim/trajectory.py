@@ -8,6 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from calib.kinematics import FloatArray
+from drivers.base import move_time
 
 
 @dataclass
@@ -25,12 +26,8 @@ class Trajectory:
              accel: FloatArray) -> Trajectory:
         """The move within per-joint ``speed`` (rad/s) and ``accel`` (rad/s^2): every
         joint takes the time of the slowest one's trapezoid."""
-        dq = np.abs(q1 - q0)
-        # per joint: time of a trapezoid at its limits; all joints share the slowest
         t_acc_j = speed / accel
-        t_j = np.where(dq > speed * t_acc_j, dq / speed + t_acc_j,
-                       2 * np.sqrt(dq / accel))
-        duration = float(np.max(t_j)) if dq.size else 0.0
+        duration = float(move_time(q0, q1, speed, accel)[0]) if np.size(q0) else 0.0
         t_acc = float(min(np.max(t_acc_j), duration / 2)) if duration > 0 else 0.0
         return Trajectory(q0.copy(), q1.copy(), t0, duration, t_acc)
 
