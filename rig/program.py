@@ -3,8 +3,10 @@
 A program is planned on the NOMINAL model only (the session never sees a truth). For
 each touch: the pose where the nominal stylus just touches the nominal face, a stand-off
 10 mm back along the tool axis, an end pose 12 mm past the touch (the end of the
-approach search), a lift pose 120 mm off the face, and via poses for the travel from the
-previous touch when the direct joint move would pass too close to the fixture.
+approach search), a lift pose off the face (120 mm, or as low as 30 mm where the
+transits allow: :data:`LIFTS`), and via poses for the travel from the previous touch
+when the direct joint move would pass too close to the fixture. A generated program's
+tour and lift heights are chosen for the cell time (:func:`assemble`).
 
 Programs come from:
 
@@ -18,9 +20,10 @@ Programs come from:
   (``face``, ``at_mm: [u, v]`` from the face's point along its u and v axes,
   ``tilt_deg`` of the tool from the inward normal towards ``azimuth_deg`` (from u),
   ``spin_deg`` of the wrist; solved by IK on the nominal model), with an optional
-  ``preload_mm``. Written by :func:`save_program` or by hand; every entry is checked the
-  same way (:func:`feasible`, which the generator and the check's reference set ask
-  too) and an unreachable one is a one-line error naming it, before any motion.
+  ``preload_mm`` and ``lift_mm`` (default 120). Written by :func:`save_program` or by
+  hand; every entry is checked the same way (:func:`feasible`, which the generator and
+  the check's reference set ask too) and an unreachable one is a one-line error naming
+  it, before any motion.
 
 Clearance (m) is the surface distance of the arm's capsules (and the indicator body)
 to the fixture boxes of :mod:`calib.clearance` on the nominal model; travel asks for
@@ -53,11 +56,23 @@ from calib.report import write_text
 from calib.robot import PRELOAD_WINDOW, Robot
 from calib.samples import Samples
 from calib.targets import ik_seeds, touch_targets
+from drivers.base import move_time
 from rig.safety import Workspace
 
 STANDOFF = 0.010
 OVERTRAVEL = 0.012
 LIFT = 0.12
+"""Lift (m) off the face a touch retracts to between touches, where the program says no
+other (``lift_mm``): it clears the 100 mm gauge blocks. Candidates are checked at it."""
+LIFTS = (0.03, 0.05, 0.08, LIFT)
+"""Lift heights (m) a generated program chooses from per touch, the lowest its transits
+allow: the 110 mm each way of a 120 mm lift were 28 % of an 80-touch session's cell time."""
+LIFT_MM_RANGE = (20.0, 300.0)
+"""A program file's ``lift_mm`` bounds: clear of the 10 mm stand-off, within the reach."""
+PLAN_SPEED = np.radians([30.0] * 6)
+PLAN_ACCEL = np.radians([100.0] * 6)
+"""Joint speed (rad/s) and acceleration (rad/s^2) a tour is timed at when no rig limits
+are given (:func:`assemble`)."""
 TRAVEL_CLEARANCE = 0.015
 APPROACH_CLEARANCE = 0.005
 #: the rejection of a touch whose stand-off, end or lift pose has no IK solution
@@ -82,6 +97,8 @@ class TouchTarget:
     preload: float
     via: tuple[FloatArray, ...] = ()
     q_measure: FloatArray | None = None
+    lift: float = LIFT
+    """How far (m) ``q_lift`` is off the face, along its normal."""
 
 
 @dataclass
@@ -137,18 +154,24 @@ class _Poses:
 POSE_NAMES = ("stand-off", "end", "lift")
 
 
-def _poses(nominal: Robot, gauge: Gauge, face: np.ndarray, q: FloatArray) -> _Poses:
+def _poses(nominal: Robot, gauge: Gauge, face: np.ndarray, q: FloatArray,
+           lift: float | FloatArray = LIFT) -> _Poses:
     """The stand-off, end and lift poses of touches ``q`` (N, 6) rad on faces ``face``
     (N,), as :func:`calib.poses.standoff` and :func:`calib.poses.lift` solve them, but a
-    pose without an IK solution is marked in ``reached`` instead of raising."""
+    pose without an IK solution is marked in ``reached`` instead of raising; ``lift``
+    (m, scalar or (N,)): each lift pose's height off its face."""
     so, so_ok = moved(nominal, q, standoff_shift(nominal, q, STANDOFF))
     end, end_ok = moved(nominal, q, standoff_shift(nominal, q, -OVERTRAVEL))
-    li = np.zeros_like(q)
-    li_ok = np.zeros(q.shape[0], dtype=bool)
-    for fid in np.unique(face):
-        m = face == fid
-        li[m], li_ok[m] = moved(nominal, q[m], LIFT * gauge.faces[gauge.index(str(fid))].normal)
+    li, li_ok = _lift_poses(nominal, gauge, face, q, lift)
     return _Poses(q, so, end, li, np.stack([so_ok, end_ok, li_ok], axis=1))
+
+
+def _lift_poses(nominal: Robot, gauge: Gauge, face: np.ndarray, q: FloatArray,
+                lift: float | FloatArray) -> tuple[FloatArray, np.ndarray]:
+    """Touch poses ``q`` (N, 6) rad moved ``lift`` m (scalar or (N,)) off their faces
+    along the face normal, by IK, and which converged (N,)."""
+    normal = np.array([gauge.faces[gauge.index(str(f))].normal for f in face]).reshape(-1, 3)
+    return moved(nominal, q, np.reshape(np.asarray(lift, dtype=float), (-1, 1)) * normal)
 
 
 def measure_poses(nominal: Robot, q: FloatArray, preload: FloatArray
@@ -186,16 +209,17 @@ def _fixed_point(x: FloatArray, out: Callable[[FloatArray], FloatArray],
 
 
 def feasible(nominal: Robot, gauge: Gauge, face: np.ndarray, q: FloatArray,
-             boxes: list[Box] | None = None, workspace: Workspace | None = None
+             boxes: list[Box] | None = None, workspace: Workspace | None = None,
+             lift: float | FloatArray = LIFT
              ) -> tuple[np.ndarray, _Poses, dict[str, int]]:
     """Which touches (N,) can be made: every pose within the joint limits (and the
     workspace box, if any), the touch pose, lift -> stand-off and the approach line
-    clear of the fixture. Also the poses and the count of rejections per reason. A
-    stand-off, end or lift pose without an IK solution is a rejection (the first
-    reason), never an error: the generator, the program check's reference set and the
-    loader all ask this one function."""
+    clear of the fixture, the lift poses ``lift`` m (scalar or (N,)) off the faces. Also the
+    poses and the count of rejections per reason. A stand-off, end or lift pose without an
+    IK solution is a rejection (the first reason), never an error: the generator, the
+    program check's reference set and the loader all ask this one function."""
     boxes = boxes if boxes is not None else fixture_boxes(gauge)
-    p = _poses(nominal, gauge, face, q)
+    p = _poses(nominal, gauge, face, q, lift)
     reached = np.asarray(p.reached.all(axis=1))
     lim = (reached & nominal.within_limits(p.so) & nominal.within_limits(p.end)
            & nominal.within_limits(p.li))
@@ -251,58 +275,213 @@ def _inside(workspace: Workspace, nominal: Robot, q0: FloatArray, q1: FloatArray
     return np.asarray(ok.reshape(samples, -1).all(axis=0))
 
 
-def _order(start: FloatArray, q: FloatArray) -> list[int]:
-    """Nearest-neighbour tour in joint space (largest joint change), from ``start``."""
-    left = list(range(q.shape[0]))
-    out: list[int] = []
-    cur = start
-    while left:
-        d = np.abs(q[left] - cur).max(axis=1)
-        k = left.pop(int(np.argmin(d)))
-        out.append(k)
-        cur = q[k]
-    return out
+BLOCKED_S = 1e6
+"""The tour's cost (s) of a transit blocked even via home: never taken while another is."""
+
+
+def _two_opt(cost: FloatArray, start: list[int] | None = None) -> list[int]:
+    """An open tour from node 0 through every other node of the symmetric ``cost``
+    (M, M): ``start`` (nodes 1..M-1 in some order) or the nearest-neighbour tour, then
+    2-opt (segment reversals) until none shortens it. Returns the nodes 1..M-1 in tour
+    order."""
+    m = cost.shape[0]
+    tour: list[int] = []
+    if start is not None:
+        tour = list(start)
+    else:
+        left = list(range(1, m))
+        cur = 0
+        while left:
+            k = left.pop(int(np.argmin(cost[cur, left])))
+            tour.append(k)
+            cur = k
+    path = np.array([0, *tour])
+    better = True
+    while better:
+        better = False
+        for i in range(1, m - 1):
+            a, b = path[i - 1], path[i]
+            # reversing path[i..j]: edges (a, b) and (c, d) become (a, c) and (b, d)
+            c = path[i + 1:]
+            d = np.append(path[i + 2:], -1)
+            gain = cost[a, b] + np.where(d >= 0, cost[c, d], 0.0) \
+                - cost[a, c] - np.where(d >= 0, cost[b, d], 0.0)
+            j = int(np.argmax(gain))
+            if gain[j] > 1e-9:
+                path[i:i + j + 2] = path[i:i + j + 2][::-1].copy()
+                better = True
+    return [int(k) for k in path[1:]]
 
 
 def assemble(nominal: Robot, gauge: Gauge, face: np.ndarray, p: _Poses, preload: FloatArray,
              *, home: FloatArray | None = None, order: bool = True,
-             boxes: list[Box] | None = None, workspace: Workspace | None = None
+             boxes: list[Box] | None = None, workspace: Workspace | None = None,
+             lift: float | FloatArray = LIFT, motion: tuple[FloatArray, FloatArray] | None = None
              ) -> tuple[list[TouchTarget], int]:
     """Touch targets in travel order, with a via-home where the direct transit between
     lift poses is too close to the fixture (the arm, the indicator and its ball:
     :func:`calib.clearance.path_clearance` with ``tip``) or (with ``workspace``, the rig's
     ``limits.workspace_mm``) leaves the workspace box, as a swing between two stations
     can; touches whose transit is blocked even via home are dropped (their count
-    returned)."""
+    returned). ``p.li`` are the lift poses at ``lift`` m (scalar or (N,)) off the faces.
+
+    With ``order`` the travel is planned for time, on the synchronised trapezoid
+    (:func:`drivers.base.move_time`) at ``motion`` = (speed (6,) rad/s, accel (6,)
+    rad/s^2), the rig's limits (default :data:`PLAN_SPEED`, :data:`PLAN_ACCEL`): a tour
+    through the lift poses (nearest neighbour, then 2-opt), then each touch's lift
+    height from :data:`LIFTS`, the lowest whose lift -> stand-off line keeps clear of
+    the fixture, chosen along the tour by dynamic programming over the transit, via-home
+    and lift times (``p.li`` at ``lift`` is one of the choices, so nothing is dropped
+    that the tour at ``lift`` keeps). Without ``order`` the touches keep their order and
+    lifts (a program file's)."""
     boxes = boxes if boxes is not None else fixture_boxes(gauge)
     home = np.zeros(6) if home is None else np.asarray(home, dtype=float)
-    seq = _order(home, p.li) if order else list(range(p.q.shape[0]))
+    n = p.q.shape[0]
+    heights = np.broadcast_to(np.asarray(lift, dtype=float), (n,)).copy()
     measured, reads = measure_poses(nominal, p.q, preload)
     if not np.all(reads):
         k = int(np.argmin(reads))
         raise IKError(f"touch {k} (face {face[k]}): no pose reads the preload "
                       f"{float(preload[k]) * 1e3:g} mm (its IK does not converge)")
-    out: list[TouchTarget] = []
-    prev = home
-    dropped = 0
 
-    def clear(q0: FloatArray, q1: FloatArray) -> bool:
-        return bool(path_clearance(nominal, q0, q1, boxes, tip=True)[0] >= TRAVEL_CLEARANCE
-                    and (workspace is None or _inside(workspace, nominal, q0[None],
-                                                      q1[None])[0]))
+    def clear(q0: FloatArray, q1: FloatArray) -> np.ndarray:
+        """Which transits q0 -> q1 (both (K, 6)) are clear, (K,) bool."""
+        q0, q1 = np.atleast_2d(q0), np.atleast_2d(q1)
+        if q0.shape[0] == 0:
+            return np.zeros(0, dtype=bool)
+        ok = path_clearance(nominal, q0, q1, boxes, tip=True) >= TRAVEL_CLEARANCE
+        return ok if workspace is None else ok & _inside(workspace, nominal, q0, q1)
 
-    for k in seq:
-        via: tuple[FloatArray, ...] = ()
-        if not clear(prev, p.li[k]):
-            ok = clear(prev, home) and clear(home, p.li[k])
-            if not ok:
-                dropped += 1
-                continue
-            via = (home.copy(),)
-        out.append(TouchTarget(len(out), str(face[k]), p.q[k], p.so[k], p.end[k], p.li[k],
-                               float(preload[k]), via, q_measure=measured[k]))
-        prev = p.li[k]
+    li = p.li
+    if order and n:
+        speed, accel = motion if motion is not None else (PLAN_SPEED, PLAN_ACCEL)
+        seq, li, heights, vias = _plan_travel(nominal, gauge, face, p, heights, home, boxes,
+                                              workspace, clear, speed, accel)
+        dropped = n - len(seq)
+    else:
+        seq, vias, dropped = [], [], 0
+        prev = home
+        for k in range(n):
+            via: tuple[FloatArray, ...] = ()
+            if not clear(prev, li[k])[0]:
+                if not (clear(prev, home)[0] and clear(home, li[k])[0]):
+                    dropped += 1
+                    continue
+                via = (home.copy(),)
+            seq.append(k)
+            vias.append(via)
+            prev = li[k]
+    out = [TouchTarget(i, str(face[k]), p.q[k], p.so[k], p.end[k], li[k], float(preload[k]),
+                       via, q_measure=measured[k], lift=float(heights[k]))
+           for i, (k, via) in enumerate(zip(seq, vias, strict=True))]
     return out, dropped
+
+
+def _plan_travel(nominal: Robot, gauge: Gauge, face: np.ndarray, p: _Poses,
+                 lift: FloatArray, home: FloatArray, boxes: list[Box],
+                 workspace: Workspace | None,
+                 clear: Callable[[FloatArray, FloatArray], np.ndarray],
+                 speed: FloatArray, accel: FloatArray
+                 ) -> tuple[list[int], FloatArray, FloatArray, list[tuple[FloatArray, ...]]]:
+    """:func:`assemble`'s timed travel: the touch order (dropping the touches blocked
+    even via home), every touch's lift pose (N, 6) and height (N,) m, and each kept
+    touch's via poses."""
+    n = p.q.shape[0]
+
+    def dur(q0: FloatArray, q1: FloatArray) -> FloatArray:
+        return move_time(q0, q1, speed, accel)
+
+    # the tour, on the given lift poses (node 0 is home), timed on the direct moves; a
+    # transit is checked for clearance only once a tour uses it (a blocked one then
+    # costs its way via home), until the tour's transits are all checked
+    nodes = np.vstack([home[None], p.li])
+    i, j = np.triu_indices(n + 1, 1)
+    t = np.zeros((n + 1, n + 1))
+    t[i, j] = dur(nodes[i], nodes[j])
+    t += t.T
+    from_home = np.concatenate([[False], clear(np.repeat(home[None], n, 0), p.li)])
+    known = np.eye(n + 1, dtype=bool)
+    direct = np.zeros((n + 1, n + 1), dtype=bool)
+    via_ok = from_home[:, None] & from_home[None, :]
+    cost = t.copy()
+    tour: list[int] | None = None
+    for _ in range(50):
+        tour = _two_opt(cost, tour)
+        u, w = np.array([0, *tour[:-1]]), np.array(tour)
+        new = ~known[u, w]
+        if not new.any():
+            break
+        u, w = u[new], w[new]
+        ok = np.where(u == 0, from_home[w], clear(nodes[u], nodes[w]))
+        direct[u, w] = direct[w, u] = ok
+        known[u, w] = known[w, u] = True
+        blocked = np.where(via_ok[u, w], t[u, 0] + t[0, w], BLOCKED_S)
+        cost[u, w] = cost[w, u] = np.where(ok, t[u, w], blocked)
+    assert tour is not None
+    # drop what is blocked even via home from the touch kept before it
+    seq: list[int] = []
+    prev = 0
+    for k in tour:
+        if not known[prev, k]:
+            fine = bool(from_home[k]) if prev == 0 else bool(clear(nodes[prev], nodes[k])[0])
+            direct[prev, k] = direct[k, prev] = fine
+            known[prev, k] = known[k, prev] = True
+        if direct[prev, k] or via_ok[prev, k]:
+            seq.append(k - 1)
+            prev = k
+    # the lift heights: the given one and every lower one in LIFTS, where feasible
+    sk = np.array(seq, dtype=int)
+    m = sk.size
+    options = sorted({*(h for h in LIFTS), *lift.tolist()})
+    hs = np.array(options)
+    cand = np.zeros((hs.size, m, 6))
+    usable = np.zeros((hs.size, m), dtype=bool)
+    own = np.array([[b.face == f for b in boxes] for f in face[sk]]).reshape(m, len(boxes))
+    for a, h in enumerate(hs.tolist()):
+        given = np.isclose(lift[sk], h, rtol=0.0, atol=1e-12)
+        q_li, ok = _lift_poses(nominal, gauge, face[sk], p.q[sk], h)
+        q_li[given] = p.li[sk[given]]
+        ok = (ok | given) & nominal.within_limits(q_li)
+        if workspace is not None:
+            ok &= _inside(workspace, nominal, q_li, p.so[sk])
+        ok &= path_clearance(nominal, q_li, p.so[sk], boxes, tool_skip=own,
+                             tool_min=APPROACH_CLEARANCE) >= TRAVEL_CLEARANCE
+        ok &= (h <= lift[sk] + 1e-12)    # never higher than asked
+        ok |= given                      # the given lift stays a choice (the tour's)
+        cand[a], usable[a] = q_li, ok
+    na = hs.size
+    lift_t = np.where(usable, 2 * np.stack([dur(p.so[sk], cand[a]) for a in range(na)]),
+                      np.inf)                                    # (H, M) down and up
+    # transit costs (H, H) into each kept touch from the one before (home first)
+    home_in = clear(np.repeat(home[None], na * m, 0), cand.reshape(-1, 6)).reshape(na, m)
+    home_t = dur(home, cand.reshape(-1, 6)).reshape(na, m)
+    best = np.where(home_in[:, 0], home_t[:, 0], np.inf) + lift_t[:, 0]
+    back: list[tuple[np.ndarray, np.ndarray]] = []
+    for c in range(1, m):
+        a_i, b_i = np.meshgrid(np.arange(na), np.arange(na), indexing="ij")
+        q0, q1 = cand[a_i.ravel(), c - 1], cand[b_i.ravel(), c]
+        d_ok = clear(q0, q1).reshape(na, na)
+        v_ok = home_in[:, c - 1][:, None] & home_in[:, c][None, :]
+        step = np.where(d_ok, dur(q0, q1).reshape(na, na),
+                        np.where(v_ok, home_t[:, c - 1][:, None] + home_t[:, c][None, :],
+                                 np.inf))
+        total = best[:, None] + step
+        arg = np.argmin(total, axis=0)
+        back.append((arg, ~d_ok[arg, np.arange(na)]))
+        best = total[arg, np.arange(na)] + lift_t[:, c]
+    pick = np.zeros(m, dtype=int)
+    via_home = np.zeros(m, dtype=bool)
+    pick[-1] = int(np.argmin(best))
+    for c in range(m - 1, 0, -1):
+        arg, through_home = back[c - 1]
+        via_home[c] = bool(through_home[pick[c]])
+        pick[c - 1] = int(arg[pick[c]])
+    li = p.li.copy()
+    heights = lift.copy()
+    li[sk] = cand[pick, np.arange(m)]
+    heights[sk] = hs[pick]
+    vias: list[tuple[FloatArray, ...]] = [(home.copy(),) if v else () for v in via_home]
+    return seq, li, heights, vias
 
 
 def generate_program(nominal: Robot, gauge: Gauge, n_touches: int, seed: int = 0, *,
@@ -312,8 +491,11 @@ def generate_program(nominal: Robot, gauge: Gauge, n_touches: int, seed: int = 0
                      progress: Callable[[str], None] | None = None,
                      workspace: Workspace | None = None,
                      accuracy: AccuracyWorkspace | None = None,
-                     design_at: str = "touches", configurations: int = 1) -> Program:
+                     design_at: str = "touches", configurations: int = 1,
+                     motion: tuple[FloatArray, FloatArray] | None = None) -> Program:
     """A program of up to ``n_touches`` feasible touches (see the module docstring).
+    Its travel is planned for time at ``motion`` (speed, accel), the rig's limits
+    (:func:`assemble`).
 
     The 'aligned' design minimises the predicted aligned 3-D error after calibration
     over ``accuracy`` (the rig's ``accuracy_workspace:``; default
@@ -387,8 +569,9 @@ def generate_program(nominal: Robot, gauge: Gauge, n_touches: int, seed: int = 0
                                                 criterion=design, eval_q=eval_q).picks,
                                   dtype=int)]
         sub = pz.subset(picks)
+        say(f"planning the travel of {len(picks)} touches")
         touches, n_blocked = assemble(nominal, gauge, feas.face[picks], sub, preload[picks],
-                                      boxes=boxes, workspace=workspace)
+                                      boxes=boxes, workspace=workspace, motion=motion)
         blocked += n_blocked
         if n_blocked == 0:
             break
@@ -477,6 +660,8 @@ class _Touch(BaseModel):
     azimuth_deg: _Finite = 0.0
     spin_deg: _Finite = 0.0
     preload_mm: _Finite | None = None
+    lift_mm: float = Field(default=LIFT * 1e3, ge=LIFT_MM_RANGE[0], le=LIFT_MM_RANGE[1],
+                           allow_inf_nan=False)
 
 
 class _ProgramFile(BaseModel):
@@ -534,11 +719,13 @@ def load_program(path: str | Path, nominal: Robot, gauge: Gauge,
                               f"stylus is {off * 1e3:.1f} mm from its plane"
                               + ("" if inside else " and outside its edges")
                               + " (expected on the face, within 2 mm)")
-    ok, poses, _ = feasible(nominal, gauge, face, q, workspace=workspace)
+    lift = file_exact_mm(np.array([t.lift_mm / 1e3 for t in data.touches]))
+    ok, poses, _ = feasible(nominal, gauge, face, q, workspace=workspace, lift=lift)
     if not np.all(ok):
         k = int(np.argmin(ok))
         # the reason of touch k itself (the counts name the first reason of any touch)
-        _, _, mine = feasible(nominal, gauge, face[k:k + 1], q[k:k + 1], workspace=workspace)
+        _, _, mine = feasible(nominal, gauge, face[k:k + 1], q[k:k + 1], workspace=workspace,
+                              lift=lift[k:k + 1])
         why = next(r for r, n in mine.items() if n)
         if why == UNREACHED:
             why = (f"its {poses.unreached(k)} pose has no IK solution on the nominal model"
@@ -561,7 +748,7 @@ def load_program(path: str | Path, nominal: Robot, gauge: Gauge,
                           f"reads its preload_mm {preload[k] * 1e3:g} (the IK along the tool "
                           "axis does not converge)")
     touches, blocked = assemble(nominal, gauge, face, poses, preload, order=False,
-                                workspace=workspace)
+                                workspace=workspace, lift=lift)
     if blocked:
         raise ConfigError(f"{path}: {blocked} touches cannot be reached from the previous "
                           "one even via home without passing the fixture")
@@ -604,7 +791,8 @@ def program_yaml(program: Program) -> str:
     plans the very same poses, to the bit."""
     doc: dict[str, Any] = {"name": program.source, "touches": [
         {"face": t.face, "q_deg": [float(v) for v in np.degrees(t.q_touch)],
-         "preload_mm": float(t.preload * 1e3)} for t in program.touches]}
+         "preload_mm": float(t.preload * 1e3), "lift_mm": float(t.lift * 1e3)}
+        for t in program.touches]}
     return yaml.safe_dump(doc, sort_keys=False, default_flow_style=None, width=200)
 
 

@@ -3,9 +3,10 @@
 The program (:mod:`rig.program`) is planned on the NOMINAL model. A touch is:
 
 1. travel: via poses (if any), lift pose, stand-off (fast);
-2. approach: along the stand-off -> end line in 1 mm steps while watching the
-   indicator; at the first contact (> 0.2 mm) one move of the remaining distance to the
-   target preload (inside the window, default 3-8 mm of the 12.7 mm travel);
+2. approach: along the stand-off -> end line in 1 mm steps (:data:`APPROACH_STEP`) while
+   watching the indicator; at the first contact (> 0.2 mm) one move of the remaining
+   distance to the target preload (inside the window, default 3-8 mm of the 12.7 mm
+   travel);
 3. settle: until the robot is stationary and k consecutive readings agree within a
    tolerance (else 'unstable');
 4. record: committed to the store before it is counted; then retract (stand-off, lift).
@@ -19,6 +20,7 @@ link is re-activated. None of these stops the session.
 
 from __future__ import annotations
 
+import math
 import sqlite3
 from collections.abc import Callable
 from typing import TypeVar
@@ -34,6 +36,13 @@ from rig.program import OVERTRAVEL, STANDOFF, Program, TouchTarget, generate_pro
 from rig.safety import Workspace
 from rig.store import SessionStore, TouchRecord
 
+APPROACH_STEP = 0.001
+"""The approach's step (m) between indicator reads: at most the preload window's low end
+less the contact threshold, so the first contact reads below every preload. 2 mm saves
+0.26 s per touch, but the faster impact doubled the twin's per-touch residual on its
+geometric-only profile (0.1 -> 0.2 um after the fit; 64 touches, workspace 0.006 ->
+0.039 mm), so the default stays 1 mm."""
+
 
 class Session:
     """Run a program on an indicator and a robot link, into a store."""
@@ -46,7 +55,8 @@ class Session:
                  progress: Callable[[TouchRecord], None] | None = None,
                  begin_touch: Callable[[int], None] | None = None,
                  home: FloatArray | None = None, workspace: Workspace | None = None,
-                 nominal: Robot | None = None, max_faults: int = 3) -> None:
+                 nominal: Robot | None = None, max_faults: int = 3,
+                 approach_step: float = APPROACH_STEP) -> None:
         self.indicator = indicator
         self.robot = robot
         self.program = list(program)
@@ -55,6 +65,11 @@ class Session:
         self.approach_speed = approach_speed
         self.window = window
         self.contact = contact_mm / 1000.0
+        if not 0 < approach_step <= window[0] - self.contact:
+            raise ValueError(f"approach step {approach_step * 1e3:g} mm: expected more than 0 "
+                             f"and at most {(window[0] - self.contact) * 1e3:g} mm (the "
+                             "preload window's low end less the contact threshold)")
+        self.approach_step = approach_step
         self.stable_k = stable_k
         self.stable_tol = stable_tol
         self.settle_timeout = settle_timeout
@@ -199,7 +214,7 @@ class Session:
                                 flags=("at the stand-off",))
         path = t.q_end - t.q_standoff
         length = STANDOFF + OVERTRAVEL  # q_standoff to q_end along the tool axis
-        steps = round(length / 0.001)
+        steps = math.ceil(length / self.approach_step - 1e-9)
         for k in range(1, steps + 1):
             s = k / steps
             if not self._move(t.q_standoff + s * path, self.approach_speed):

@@ -229,6 +229,10 @@ def test_the_main_jobs_summary_names_a_review_command_that_works_anywhere(
     ({"azimuth_deg": float("inf")}, r"touches\[0\]\.azimuth_deg: expected a finite number"),
     ({"spin_deg": float("nan")}, r"touches\[0\]\.spin_deg: expected a finite number"),
     ({"preload_mm": float("nan")}, r"touches\[0\]\.preload_mm: expected a finite number"),
+    ({"lift_mm": 10}, r"touches\[0\]\.lift_mm: .*greater than or equal to 20"),
+    ({"lift_mm": 0.12}, r"touches\[0\]\.lift_mm: .*greater than or equal to 20"),
+    ({"lift_mm": 1200}, r"touches\[0\]\.lift_mm: .*less than or equal to 300"),
+    ({"lift_mm": float("inf")}, r"touches\[0\]\.lift_mm: expected a finite number"),
     ({"at_mm": [5000, 0]}, r"touches\[0\] \(face plate\): no joint configuration .* "
                            r"reaches u, v = 5000, 0 mm \(at_mm\) with tilt 20 deg"),
 ])

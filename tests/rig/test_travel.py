@@ -1,0 +1,236 @@
+"""A session's cell time: the move-time model, the tour, the lift heights a generated
+program chooses, and the approach step."""
+
+from __future__ import annotations
+
+import itertools
+from pathlib import Path
+from typing import cast
+
+import numpy as np
+import pytest
+import yaml
+
+from calib.gauge import Gauge, load_gauge
+from calib.kinematics import FloatArray, stylus
+from calib.robot import Robot, load_robot
+from drivers.base import Indicator, JointState, MoveResult, Reading, RobotLink, move_time
+from rig.config import load_rig
+from rig.program import (
+    LIFT,
+    LIFTS,
+    OVERTRAVEL,
+    STANDOFF,
+    Program,
+    TouchTarget,
+    _poses,
+    _two_opt,
+    assemble,
+    generate_program,
+    load_program,
+    program_yaml,
+)
+from rig.runner import within_rig_limits
+from rig.session import APPROACH_STEP, Session
+from rig.store import SessionStore
+from sim.trajectory import Trajectory
+from tests.conftest import ROOT
+
+RIG = ROOT / "configs" / "rigs" / "twin.yaml"
+
+
+def test_move_time_is_the_twins_trapezoid_and_triangle() -> None:
+    """The planner's time of a move is the twin controller's, and both are the
+    synchronised trapezoid: v / a + dq / v past the speed, 2 sqrt(dq / a) short of it,
+    the slowest joint's."""
+    speed, accel = np.radians([30, 30, 30, 60, 60, 90.0]), np.radians([100, 100, 100, 200,
+                                                                      200, 300.0])
+    q0 = np.zeros(6)
+    long = np.radians([0, 60, 0, 0, 0, 0.0])      # 60 deg on joint 2: cruises
+    assert move_time(q0, long, speed, accel)[0] == pytest.approx(60 / 30 + 30 / 100)
+    short = np.radians([0, 0, 0, 0, 2, 0.0])      # 2 deg on joint 5: a triangle
+    assert move_time(q0, short, speed, accel)[0] == pytest.approx(2 * np.sqrt(2 / 200))
+    rng = np.random.default_rng(3)
+    a, b = rng.uniform(-2, 2, (20, 6)), rng.uniform(-2, 2, (20, 6))
+    batch = move_time(a, b, speed, accel)
+    for k in range(20):
+        assert batch[k] == Trajectory.plan(a[k], b[k], 0.0, speed, accel).duration
+        assert batch[k] == move_time(b[k], a[k], speed, accel)[0]   # symmetric
+
+
+def _length(cost: FloatArray, tour: list[int]) -> float:
+    return float(sum(cost[a, b] for a, b in itertools.pairwise([0, *tour])))
+
+
+def test_the_tour_is_a_permutation_no_segment_reversal_shortens() -> None:
+    """2-opt from the nearest-neighbour tour: every node once, never longer than nearest
+    neighbour, and no reversal of a stretch of the open tour from node 0 shortens it
+    (checked by brute force, so a wrong gain formula or a missed last edge fails)."""
+    rng = np.random.default_rng(11)
+    for trial in range(5):
+        pts = rng.uniform(0, 1, (25, 2))
+        cost = np.linalg.norm(pts[:, None] - pts[None], axis=2)
+        tour = _two_opt(cost)
+        assert sorted(tour) == list(range(1, 25))
+        nn: list[int] = []
+        left, cur = list(range(1, 25)), 0
+        while left:
+            cur = left.pop(int(np.argmin(cost[cur, left])))
+            nn.append(cur)
+        assert _length(cost, tour) <= _length(cost, nn) + 1e-12
+        best = _length(cost, tour)
+        for i in range(len(tour)):
+            for j in range(i + 1, len(tour)):
+                flipped = tour[:i] + tour[i:j + 1][::-1] + tour[j + 1:]
+                assert _length(cost, flipped) >= best - 1e-9, (trial, i, j)
+    # a crossing nearest neighbour makes: 0 at the origin, then a zig-zag
+    pts = np.array([[0, 0], [1, 0], [1, 1], [2, 0], [2, 1.0]])
+    cost = np.linalg.norm(pts[:, None] - pts[None], axis=2)
+    assert _length(cost, _two_opt(cost, [1, 4, 2, 3])) == pytest.approx(4.0)
+
+
+@pytest.fixture(scope="module")
+def two_stations() -> tuple[Robot, Gauge, Program, tuple[FloatArray, FloatArray]]:
+    rig = load_rig(RIG)
+    assert rig.twin is not None and rig.limits is not None
+    robot = within_rig_limits(load_robot(rig.twin["robot"]), rig.limits)
+    gauge = load_gauge(rig.twin["gauge"])
+    motion = (rig.limits.speed_max, rig.limits.accel_max)
+    program = generate_program(robot, gauge, 40, seed=2, workspace=rig.workspace,
+                               accuracy=rig.accuracy, design_at="workspace", motion=motion)
+    return robot, gauge, program, motion
+
+
+def _travel_s(touches: list[TouchTarget], motion: tuple[FloatArray, FloatArray]) -> float:
+    """Planned seconds of transit, via home and lift <-> stand-off, both ways."""
+    speed, accel = motion
+    prev, total = np.zeros(6), 0.0
+    for t in touches:
+        for q in (*t.via, t.q_lift):
+            total += float(move_time(prev, q, speed, accel)[0])
+            prev = q
+        total += 2 * float(move_time(t.q_lift, t.q_standoff, speed, accel)[0])
+    return total
+
+
+def test_a_generated_program_lifts_only_as_high_as_it_must_and_tours_for_time(
+        two_stations: tuple[Robot, Gauge, Program, tuple[FloatArray, FloatArray]]) -> None:
+    """Each touch's lift pose is where its ``lift`` says (the ball that far off the face
+    along its normal, one of LIFTS); most touches need far less than the 120 mm that
+    clears the blocks; and the travel takes at most 75 % of what the same touches took
+    with 120 mm lifts in nearest-neighbour order (measured: 0.63 on the main job's seed 1
+    program)."""
+    robot, gauge, program, motion = two_stations
+    kin = robot.kin_vector()
+    lifts = np.array([t.lift for t in program.touches])
+    assert set(lifts.tolist()) <= set(LIFTS)
+    for t in program.touches:
+        face = gauge.faces[gauge.index(t.face)]
+        off = stylus(kin, np.stack([t.q_lift, t.q_touch]), np.zeros(2))
+        assert float(face.normal @ (off[0] - off[1])) == pytest.approx(t.lift, abs=1e-6)
+    assert np.mean(lifts < LIFT) >= 0.5, np.unique(lifts, return_counts=True)
+    # the same touches, 120 mm lifts, in the nearest-neighbour order of their lift poses
+    faces = np.array([t.face for t in program.touches])
+    q = np.array([t.q_touch for t in program.touches])
+    p = _poses(robot, gauge, faces, q)
+    left, cur, order = list(range(len(q))), np.zeros(6), []
+    while left:
+        k = left.pop(int(np.argmin(np.abs(p.li[left] - cur).max(axis=1))))
+        order.append(k)
+        cur = p.li[k]
+    idx = np.array(order)
+    rig = load_rig(RIG)
+    old, dropped = assemble(robot, gauge, faces[idx], p.subset(idx),
+                            np.array([t.preload for t in program.touches])[idx],
+                            order=False, workspace=rig.workspace)
+    assert dropped == 0
+    assert _travel_s(program.touches, motion) <= 0.75 * _travel_s(old, motion)
+
+
+def test_a_program_file_keeps_its_lifts_and_defaults_to_120_mm(
+        tmp_path: Path,
+        two_stations: tuple[Robot, Gauge, Program, tuple[FloatArray, FloatArray]]) -> None:
+    """The program file says each touch's ``lift_mm``; loaded, the lift poses and via
+    poses are the planned ones to the bit. A file without ``lift_mm`` (written by hand,
+    or before the planner chose lifts) lifts 120 mm."""
+    robot, gauge, program, _ = two_stations
+    rig = load_rig(RIG)
+    text = program_yaml(program)
+    entries = yaml.safe_load(text)["touches"]
+    assert [e["lift_mm"] for e in entries] == [t.lift * 1e3 for t in program.touches]
+    back = load_program(tmp_path / "p.yaml", robot, gauge, text=text, workspace=rig.workspace)
+    for a, b in zip(program.touches, back.touches, strict=True):
+        assert np.array_equal(a.q_lift, b.q_lift) and a.lift == b.lift
+        assert len(a.via) == len(b.via)
+    plain = {"touches": [{k: v for k, v in e.items() if k != "lift_mm"} for e in entries[:3]]}
+    old = load_program(tmp_path / "p.yaml", robot, gauge, text=yaml.safe_dump(plain))
+    assert [t.lift for t in old.touches] == [LIFT] * 3
+
+
+class _Line:
+    """A robot on a line and an indicator that meets the face ``contact_m`` past the
+    stand-off: records every commanded position along the approach line, in m."""
+
+    def __init__(self, t: TouchTarget, contact_m: float) -> None:
+        self.t, self.contact_m = t, contact_m
+        self.q = np.asarray(t.q_lift, dtype=float)
+        self.along: list[float] = []
+        self.time = 0.0
+
+    def _s(self) -> float:
+        path = self.t.q_end - self.t.q_standoff
+        return float((self.q - self.t.q_standoff) @ path / (path @ path)) * (STANDOFF
+                                                                            + OVERTRAVEL)
+
+    def move_to(self, q: FloatArray, speed: float | FloatArray, timeout: float = 60.0
+                ) -> MoveResult:
+        self.q = np.asarray(q, dtype=float)
+        self.time += 0.1
+        self.along.append(self._s())
+        return MoveResult("reached", self.joint_state())
+
+    def read(self, timeout: float = 1.0) -> Reading:
+        self.time += 0.01
+        return Reading(max(self._s() - self.contact_m, 0.0), self.time, b"frame")
+
+    def clock(self) -> float:
+        return self.time
+
+    def is_stationary(self, speed_tol: float = 1e-4) -> bool:
+        return True
+
+    def joint_state(self) -> JointState:
+        return JointState(self.q.copy(), np.zeros(6), self.time)
+
+
+def test_the_approach_steps_1_mm_then_moves_once_to_the_preload(
+        tmp_path: Path,
+        two_stations: tuple[Robot, Gauge, Program, tuple[FloatArray, FloatArray]]) -> None:
+    """From the stand-off the approach reads the indicator every 1 mm (or the step
+    asked for, at most: the 22 mm line in equal steps); at the first reading past 0.2
+    mm one move takes it to the preload. A step longer than the preload window's low
+    end less the contact threshold (the first contact could read past a 3 mm preload)
+    is refused when the session is made."""
+    t = replace_preload(two_stations[2].touches[0], 0.005)
+    store = SessionStore(tmp_path / "s.sqlite")
+    assert APPROACH_STEP == 0.001
+    for step, contact, reads_at in ((None, 0.0093, np.arange(1, 11) * 1e-3),
+                                    (0.002, 0.0093, [0.002, 0.004, 0.006, 0.008, 0.010]),
+                                    (0.0025, 0.0041, [0.022 / 9, 0.044 / 9])):   # 9 equal steps
+        line = _Line(t, contact_m=contact)
+        s = Session(cast(Indicator, line), cast(RobotLink, line), [t], store,
+                    speed=np.ones(6), approach_step=APPROACH_STEP if step is None else step)
+        rec = s._approach(t)
+        assert rec.status == "ok" and rec.reading == pytest.approx(0.005, abs=1e-9)
+        steps = line.along[2:]             # after the lift and stand-off moves
+        np.testing.assert_allclose(steps[:-1], reads_at, atol=1e-9)
+        assert steps[-1] == pytest.approx(contact + 0.005, abs=1e-9)   # the preload move
+    with pytest.raises(ValueError, match=r"approach step 2.9 mm: expected .* at most 2.8 mm"):
+        Session(cast(Indicator, line), cast(RobotLink, line), [t], store, speed=np.ones(6),
+                approach_step=0.0029)
+
+
+def replace_preload(t: TouchTarget, preload: float) -> TouchTarget:
+    from dataclasses import replace
+
+    return replace(t, preload=preload)
