@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import os
+import shlex
 import sys
 import time
 import warnings
@@ -24,6 +25,7 @@ from typing import Any, Literal, NoReturn
 import numpy as np
 import yaml
 from rich.console import Console
+from rich.markup import escape
 from rich.table import Table
 
 from calib import __version__
@@ -517,7 +519,7 @@ def run_calibrate(robot_path: str | Path, gauge_path: str | Path, samples_path: 
     robot, gauge, samples = _load_files(robot_path, gauge_path, samples_path)
     true_robot = load_robot(truth) if truth else None
     train, test, split_text = _split(samples, seed, samples_path)
-    console.print(f"held-out touches: {split_text}", soft_wrap=True)
+    console.print(f"held-out touches: {escape(split_text)}", soft_wrap=True)
     noise = noise_mm if noise_mm == "auto" else float(noise_mm) / 1000.0
     problem = Problem(robot, gauge, train, prior=prior_of(prior_length_mm, prior_angle_deg,
                                                           prior_gain_ppm))
@@ -570,9 +572,10 @@ def _tell(status: int, out: str | Path, report: dict[str, Any]) -> None:
     """What :func:`_write` wrote; a rejection's reason as one line on stderr."""
     rep, yml = Path(out) / "report.json", Path(out) / "robot_calibrated.yaml"
     if status == 0:
-        console.print(f"wrote {rep} and {yml}")
+        console.print(f"wrote {escape(str(rep))} and {escape(str(yml))}", soft_wrap=True)
         return
-    console.print(f"wrote {rep} (no robot_calibrated.yaml: the fit is rejected)")
+    console.print(f"wrote {escape(str(rep))} (no robot_calibrated.yaml: the fit is rejected)",
+                  soft_wrap=True)
     print(f"dialcal: rejected: {report['result']['reason']}; wrote {rep} only, no "
           "robot_calibrated.yaml", file=sys.stderr)
 
@@ -646,7 +649,7 @@ def run_compare(robot_path: str | Path, gauge_path: str | Path, samples_path: st
     robot, gauge, samples = _load_files(robot_path, gauge_path, samples_path)
     true_robot = load_robot(truth) if truth else None
     train, test, split_text = _split(samples, seed, samples_path)
-    console.print(f"held-out touches: {split_text}", soft_wrap=True)
+    console.print(f"held-out touches: {escape(split_text)}", soft_wrap=True)
     problem = Problem(robot, gauge, train, prior=prior_of(prior_length_mm, prior_angle_deg,
                                                           prior_gain_ppm),
                       noise=noise_mm / 1000.0)
@@ -697,8 +700,10 @@ def run_compare(robot_path: str | Path, gauge_path: str | Path, samples_path: st
             json_tmp.write_text(to_json(rows))
             status = _write(out, problem, outcomes[method].fit, report, method, quiet=True)
     console.print(md)
-    console.print(f"wrote {out / 'comparison.md'}, {out / 'comparison.json'} and "
-                  f"{out / 'calibration.rrd'} (open it with: rerun {out / 'calibration.rrd'})")
+    shown = escape(str(out))
+    console.print(f"wrote {shown}/comparison.md, {shown}/comparison.json and "
+                  f"{shown}/calibration.rrd (open it with: rerun "
+                  f"{escape(shlex.quote(str(Path(out) / 'calibration.rrd')))})", soft_wrap=True)
     failed = [m for m, o in outcomes.items() if not o.fit.converged]
     if failed:
         console.print(f"[yellow]not converged:[/yellow] {', '.join(failed)} (see the table)")
@@ -721,7 +726,7 @@ def cmd_devices(args: argparse.Namespace) -> int:
     # a NaN deadline is never reached: a silent port would be waited for forever
     timeout = check_timeout(args.timeout, "--timeout")
     rig = load_rig(args.rig)
-    console.print(f"[bold]rig[/bold] {rig.name} ({rig.path})"
+    console.print(f"[bold]rig[/bold] {escape(rig.name)} ({escape(str(rig.path))})"
                   + (" — emulated devices" if rig.emulate else ""))
     with rig_devices(rig) as dev:
         dev.indicator.open()

@@ -41,6 +41,7 @@ from pathlib import Path
 from typing import Any
 
 from rich.console import Console
+from rich.markup import escape
 
 from calib.errors import DialcalError
 from calib.export import export_text
@@ -156,13 +157,15 @@ def _job(args: argparse.Namespace, out: Path, held: Held, again: str) -> int:
     if result.samples is None or result.truth is None:
         console.print("[red]error:[/red] the session produced no successful touches")
         return 1
-    console.print(f"exported {len(result.samples)} touches to {out / 'samples.csv'}; "
-                  f"truth (evaluation only) in {result.truth}")
+    console.print(f"exported {len(result.samples)} touches to "
+                  f"{escape(str(out / 'samples.csv'))}; truth (evaluation only) in "
+                  f"{escape(str(result.truth))}", soft_wrap=True)
     # the physical truth: the twin as a tracker at the touches and the accuracy workspace
     positions = track_for_evaluation(rig, nominal, gauge, result.samples,
                                      out / TRUTH_POSITIONS)
     console.print(f"physical truth (twin tracker, evaluation only) at the touches and "
-                  f"{rig.accuracy.describe()}: {positions}\n", soft_wrap=True)
+                  f"{escape(rig.accuracy.describe())}: {escape(str(positions))}\n",
+                  soft_wrap=True)
     cal = run_compare(robot_path, gauge_path, out / "samples.csv", out, truth=result.truth,
                       truth_positions=positions, method=COMPARE_METHOD)
     if cal.status == 0:
@@ -246,13 +249,13 @@ def summary(cal: CompareResult, counts: dict[str, int], sim_time: float | None,
             + (f"{URDF}, calibration.rrd, validation.json, validation.md, validation.rrd, "
                "validation_program_nominal.csv, validation_program_compensated.csv"
                if validation is not None else "calibration.rrd"))
-    console.print(f"files in {out}: session.sqlite, session.rrd, samples.csv, "
+    console.print(f"files in {escape(str(out))}: session.sqlite, session.rrd, samples.csv, "
                   f"{TRUTH_POSITIONS}, {made} "
-                  f"(see: {run_script()} review {quoted(out / 'session.rrd')})",
+                  f"(see: {escape(run_script())} review {escape(quoted(out / 'session.rrd'))})",
                   soft_wrap=True)
     if validation is not None:
         console.print("the error field before and after compensation, in Rerun: "
-                      f"{run_script()} review {quoted(out / 'validation.rrd')}",
+                      f"{escape(run_script())} review {escape(quoted(out / 'validation.rrd'))}",
                       soft_wrap=True)
 
 

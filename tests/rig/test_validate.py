@@ -411,10 +411,20 @@ def test_the_main_job_ends_with_the_validation(tmp_path: Path,
     """Default profile (sag on, the geometric model): the main job's folder holds every
     file the README lists (session, samples, truth, comparison, calibrated model, URDF,
     recordings, validation and both programs), its summary has the ISO line, and the
-    compensated workspace error is the model's own prediction error there."""
-    out = tmp_path / "demo"
+    compensated workspace error is the model's own prediction error there. Every line
+    that names a file shows its path as it is: a folder named ``demo[old]`` used to be
+    printed ``demo`` (rich took ``[old]`` for markup), so the paths a user copied were
+    not the files'."""
+    out = tmp_path / "demo[old]"
     assert _main_job().main(["--touches", "64", "--seed", "1", "--out", str(out)]) == 0
     text = capsys.readouterr().out
+    flat = text.replace("\n", "")   # a long line may wrap; the path must be whole
+    for shown in (f"to {out / 'samples.csv'};", f"in {out / 'true_robot.yaml'}",
+                  f": {out / 'truth_positions.csv'}", f"wrote {out / 'comparison.md'}",
+                  f"rerun '{out / 'calibration.rrd'}'", f"wrote {out / 'report.json'} and "
+                  f"{out / 'robot_calibrated.yaml'}", f"files in {out}:",
+                  f"review '{out / 'session.rrd'}'", f"review '{out / 'validation.rrd'}'"):
+        assert shown in flat, (shown, text)
     # README (Quick start): the files the main job leaves in its folder
     made = {p.name for p in out.iterdir()}
     assert made >= {
