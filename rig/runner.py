@@ -320,8 +320,14 @@ def within_rig_limits(nominal: Robot, limits: Limits | None) -> Robot:
     return replace(nominal, joint_limits=lim)
 
 
+DEFAULT_TOUCHES = 110
+"""Touches of a generated program unless asked otherwise: on the two-station twin rig
+they take 284-297 s of cell time (seeds 1-10), what 80 took before the travel was planned for time
+(281-313 s; docs/design.md §10, "A faster touch cycle")."""
+
+
 def plan(nominal: Robot, gauge: Gauge, *, program_path: str | Path | None = None,
-         stored: str | None = None, touches: int = 80, design: str = "aligned",
+         stored: str | None = None, touches: int = DEFAULT_TOUCHES, design: str = "aligned",
          seed: int = 1, force: bool = False, console: Console | None = None,
          workspace: Workspace | None = None, accuracy: AccuracyWorkspace | None = None,
          design_at: str = "touches", tilt_max_deg: float = 40.0, per_face: int = 150,
@@ -345,7 +351,9 @@ def plan(nominal: Robot, gauge: Gauge, *, program_path: str | Path | None = None
                                    progress=status.update, workspace=workspace,
                                    accuracy=accuracy, design_at=design_at,
                                    tilt_max_deg=tilt_max_deg, per_face=per_face,
-                                   configurations=configurations)
+                                   configurations=configurations,
+                                   motion=None if limits is None else (limits.speed_max,
+                                                                       limits.accel_max))
         rejected = ", ".join(f"{k} {v}" for k, v in gen.dropped.items() if v) or "none"
         console.print(f"program: {gen.source}: {len(gen)} touches from "
                       f"{gen.n_candidates} candidates (rejected: {rejected})")

@@ -42,6 +42,7 @@ from rig.cli import seed as seed_type
 from rig.config import RigConfig, load_rig
 from rig.rerun_session import VIEWER_FORM, viewer_url
 from rig.runner import (
+    DEFAULT_TOUCHES,
     SESSION_FILES,
     Held,
     exit_status,
@@ -84,7 +85,7 @@ def main(argv: list[str]) -> int:
     ap.add_argument("--rig", required=True, help="rig YAML (configs/rigs/)")
     ap.add_argument("--program", help="program YAML (touches: face + q_deg or at_mm/tilt_deg/"
                     "azimuth_deg/spin_deg, preload_mm; see configs/programs/)")
-    ap.add_argument("--touches", type=count, default=80,
+    ap.add_argument("--touches", type=count, default=DEFAULT_TOUCHES,
                     help="touches of a generated program (>= 1; the program check refuses "
                     "too few to identify the model)")
     ap.add_argument("--design", default="aligned", choices=["aligned", "D", "random"],

@@ -52,6 +52,7 @@ from rig.cli import COMPARE_METHOD, CompareResult, _in_range, _Parser, count, ru
 from rig.cli import seed as seed_type
 from rig.config import load_rig
 from rig.runner import (
+    DEFAULT_TOUCHES,
     SESSION_FILES,
     Held,
     exit_status,
@@ -81,7 +82,7 @@ def main(argv: list[str]) -> int:
     # option values are checked here, before any file: one line, exit 2
     ap = _Parser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default=str(ROOT / "out" / "demo"), help="output folder")
-    ap.add_argument("--touches", type=count, default=80,
+    ap.add_argument("--touches", type=count, default=DEFAULT_TOUCHES,
                     help="touches in the program (>= 1; the program check refuses too few "
                     "to identify the model)")
     ap.add_argument("--design", default="aligned", choices=["aligned", "D", "random"],

@@ -20,6 +20,7 @@ import shlex
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 import yaml
 
@@ -27,6 +28,7 @@ from calib.errors import ConfigError, DialcalError
 from calib.gauge import load_gauge
 from calib.robot import load_robot
 from rig.cli import CompareResult
+from rig.config import load_rig
 from rig.program import load_program
 from tests.conftest import GAUGES, ROBOT, ROOT, forbid
 from tests.rig.test_bad_config import _no_devices, jam
@@ -114,13 +116,15 @@ def test_the_main_jobs_candidate_options_reach_the_program_generator(
         ) -> None:
     """Issue 12 (c3 study): ``--tilt-max-deg``, ``--candidates-per-face`` and
     ``--configurations`` are the candidate set the main job's program is designed from;
-    each reaches :func:`rig.program.generate_program` (defaults: 40 deg, 150, 1)."""
+    each reaches :func:`rig.program.generate_program` (defaults: 40 deg, 150, 1). So do
+    the touch count (default 110, README "Sessions") and the rig's speed and
+    acceleration limits, which the travel is timed on."""
     import rig.runner
 
     seen: list[dict[str, Any]] = []
 
-    def stop(*_a: Any, **k: Any) -> None:
-        seen.append(k)
+    def stop(*a: Any, **k: Any) -> None:
+        seen.append({**k, "n_touches": a[2]})
         raise ConfigError("stopped after planning was asked for")
 
     monkeypatch.setattr(rig.runner, "generate_program", stop)
@@ -131,6 +135,12 @@ def test_the_main_jobs_candidate_options_reach_the_program_generator(
     pick = [{k: s[k] for k in ("tilt_max_deg", "per_face", "configurations")} for s in seen]
     assert pick == [{"tilt_max_deg": 40.0, "per_face": 150, "configurations": 1},
                     {"tilt_max_deg": 30.0, "per_face": 60, "configurations": 3}]
+    assert [s["n_touches"] for s in seen] == [110, 110]
+    assert demo.main([*base, "--touches", "37"]) == 2 and seen[-1]["n_touches"] == 37
+    limits = load_rig(ROOT / "configs" / "rigs" / "twin.yaml").limits
+    assert limits is not None
+    speed, accel = seen[0]["motion"]
+    assert np.array_equal(speed, limits.speed_max) and np.array_equal(accel, limits.accel_max)
     assert "stopped after planning was asked for" in capsys.readouterr().err
 
 
