@@ -47,7 +47,7 @@ from calib.kinematics import FloatArray, geometric_jacobian  # noqa: E402
 from calib.robot import Robot, load_robot  # noqa: E402
 from calib.targets import draw_touch_targets  # noqa: E402
 from rig import program, runner  # noqa: E402
-from rig.config import load_rig  # noqa: E402
+from rig.config import RigConfig, load_rig  # noqa: E402
 from rig.safety import Workspace  # noqa: E402
 
 
@@ -128,11 +128,13 @@ def _old_path_clearance(robot: Robot, q0: FloatArray, q1: FloatArray, boxes: lis
 
 
 def _old_feasible(nominal: Robot, gauge: Gauge, face: np.ndarray, q: FloatArray,
-                  boxes: list[Box] | None = None, workspace: Workspace | None = None
+                  boxes: list[Box] | None = None, workspace: Workspace | None = None,
+                  lift: float | FloatArray = program.LIFT
                   ) -> tuple[np.ndarray, program._Poses, dict[str, int]]:
-    """Feasibility before: every check on every candidate, the workspace in a loop."""
+    """Feasibility before: every check on every candidate, the workspace in a loop (the
+    lift heights a program file now keeps taken as given)."""
     boxes = boxes if boxes is not None else fixture_boxes(gauge)
-    p = program._poses(nominal, gauge, face, q)
+    p = program._poses(nominal, gauge, face, q, lift)
     lim = (nominal.within_limits(p.so) & nominal.within_limits(p.end)
            & nominal.within_limits(p.li))
     own = np.array([[b.face == f for b in boxes] for f in face]).reshape(len(face), len(boxes))
@@ -169,7 +171,7 @@ def _timed(fn: Callable[[], program.Program], runs: int
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=3)
-    ap.add_argument("--touches", type=int, default=80)
+    ap.add_argument("--touches", type=int, default=runner.DEFAULT_TOUCHES)
     ap.add_argument("--seed", type=int, default=1)
     args = ap.parse_args(argv)
     rig = load_rig(str(ROOT / "configs" / "rigs" / "twin.yaml"))
@@ -224,7 +226,54 @@ def main(argv: list[str] | None = None) -> int:
     print(f"  before: {all_old_w:6.2f} s wall {all_old_c:6.2f} s CPU")
     print(f"  now:    {all_new_w:6.2f} s wall {all_new_c:6.2f} s CPU")
     print(f"  ratio: {all_old_w / all_new_w:.1f}x wall, {all_old_c / all_new_c:.1f}x CPU")
+    _travel(nominal, gauge, rig, args)
     return 0
+
+
+def _travel(nominal: Robot, gauge: Gauge, rig: RigConfig, args: argparse.Namespace) -> None:
+    """The travel of the main job's program planned for time against the same touches
+    with 120 mm lifts in the nearest-neighbour order of their lift poses (the planner
+    before): the planned seconds of travel, and the planning's own wall time."""
+    assert rig.limits is not None
+    motion = (rig.limits.speed_max, rig.limits.accel_max)
+    robot = runner.within_rig_limits(nominal, rig.limits)
+    prog = program.generate_program(robot, gauge, args.touches, seed=args.seed,
+                                     workspace=rig.workspace, accuracy=rig.accuracy,
+                                     design_at="workspace", motion=motion)
+    face = np.array([t.face for t in prog.touches])
+    q = np.array([t.q_touch for t in prog.touches])
+    preload = np.array([t.preload for t in prog.touches])
+    p = program._poses(robot, gauge, face, q)
+    left, cur, order = list(range(len(q))), np.zeros(6), []
+    while left:   # nearest neighbour on the largest joint change, as before
+        k = left.pop(int(np.argmin(np.abs(p.li[left] - cur).max(axis=1))))
+        order.append(k)
+        cur = p.li[k]
+    idx = np.array(order)
+
+    def planned() -> program.Program:
+        touches, _ = program.assemble(robot, gauge, face, p, preload,
+                                      workspace=rig.workspace, motion=motion)
+        return program.Program(touches, "planned")
+
+    def before() -> program.Program:
+        touches, _ = program.assemble(robot, gauge, face[idx], p.subset(idx), preload[idx],
+                                      order=False, workspace=rig.workspace)
+        return program.Program(touches, "nearest neighbour, 120 mm")
+
+    new_w, _, new_p = _timed(planned, args.runs)
+    old_w, _, old_p = _timed(before, args.runs)
+    new_s, old_s = (program.planned_travel_s(x.touches, *motion) for x in (new_p, old_p))
+    lifts = np.array([t.lift * 1e3 for t in new_p.touches])
+    print(f"travel of the main job's {len(prog)} touches (seed {args.seed}), planned on the "
+          "rig's speed and acceleration limits:")
+    print(f"  nearest neighbour, 120 mm lifts (before): {old_s:6.1f} s of travel, "
+          f"{sum(len(t.via) for t in old_p.touches)} via home; assembled in {old_w:.2f} s")
+    print(f"  tour and lifts planned for time (now):    {new_s:6.1f} s of travel, "
+          f"{sum(len(t.via) for t in new_p.touches)} via home; planned in {new_w:.2f} s")
+    print(f"  ratio: {new_s / old_s:.2f}x the travel time; lifts (mm, count): "
+          + ", ".join(f"{h:g} {n}" for h, n in zip(*np.unique(lifts, return_counts=True),
+                                                      strict=True)))
 
 
 if __name__ == "__main__":

@@ -484,6 +484,22 @@ def _plan_travel(nominal: Robot, gauge: Gauge, face: np.ndarray, p: _Poses,
     return seq, li, heights, vias
 
 
+def planned_travel_s(touches: list[TouchTarget], speed: FloatArray, accel: FloatArray,
+                     home: FloatArray | None = None) -> float:
+    """Seconds (planned, :func:`drivers.base.move_time` at ``speed`` (6,) rad/s and
+    ``accel`` (6,) rad/s^2) a program's travel takes: from ``home`` (default the zero
+    pose) through every touch's via poses to its lift pose, and its lift <-> stand-off
+    both ways. The approach, settling and reading are not in it."""
+    prev = np.zeros(6) if home is None else np.asarray(home, dtype=float)
+    total = 0.0
+    for t in touches:
+        for q in (*t.via, t.q_lift):
+            total += float(move_time(prev, q, speed, accel)[0])
+            prev = q
+        total += 2 * float(move_time(t.q_lift, t.q_standoff, speed, accel)[0])
+    return total
+
+
 def generate_program(nominal: Robot, gauge: Gauge, n_touches: int, seed: int = 0, *,
                      design: str = "aligned", faces: list[str] | None = None,
                      tilt_max_deg: float = 40.0, per_face: int = 150, noise: float = 2e-6,

@@ -28,6 +28,7 @@ from rig.program import (
     assemble,
     generate_program,
     load_program,
+    planned_travel_s,
     program_yaml,
 )
 from rig.runner import within_rig_limits
@@ -101,18 +102,6 @@ def two_stations() -> tuple[Robot, Gauge, Program, tuple[FloatArray, FloatArray]
     return robot, gauge, program, motion
 
 
-def _travel_s(touches: list[TouchTarget], motion: tuple[FloatArray, FloatArray]) -> float:
-    """Planned seconds of transit, via home and lift <-> stand-off, both ways."""
-    speed, accel = motion
-    prev, total = np.zeros(6), 0.0
-    for t in touches:
-        for q in (*t.via, t.q_lift):
-            total += float(move_time(prev, q, speed, accel)[0])
-            prev = q
-        total += 2 * float(move_time(t.q_lift, t.q_standoff, speed, accel)[0])
-    return total
-
-
 def test_a_generated_program_lifts_only_as_high_as_it_must_and_tours_for_time(
         two_stations: tuple[Robot, Gauge, Program, tuple[FloatArray, FloatArray]]) -> None:
     """Each touch's lift pose is where its ``lift`` says (the ball that far off the face
@@ -144,7 +133,13 @@ def test_a_generated_program_lifts_only_as_high_as_it_must_and_tours_for_time(
                             np.array([t.preload for t in program.touches])[idx],
                             order=False, workspace=rig.workspace)
     assert dropped == 0
-    assert _travel_s(program.touches, motion) <= 0.75 * _travel_s(old, motion)
+    assert planned_travel_s(program.touches, *motion) <= 0.75 * planned_travel_s(old, *motion)
+    # the figure itself: home -> via -> lift, then lift <-> stand-off both ways
+    t = old[0]
+    legs = list(itertools.pairwise((np.zeros(6), *t.via, t.q_lift)))
+    want = sum(float(move_time(a, b, *motion)[0]) for a, b in legs) \
+        + 2 * float(move_time(t.q_lift, t.q_standoff, *motion)[0])
+    assert planned_travel_s(old[:1], *motion) == pytest.approx(want, rel=1e-12) and want > 1.0
 
 
 def test_a_program_file_keeps_its_lifts_and_defaults_to_120_mm(
