@@ -159,8 +159,8 @@ def _args(samples: Path, out: Path) -> list[str]:
 def test_cli_is_robust_by_default_and_reports_it(tmp_path: Path, command: str,
                                                  capsys: pytest.CaptureFixture[str]) -> None:
     samples, ids = _corrupt_file(tmp_path)
-    extra = ["--methods", "lm,sckf+lm,ekf", "--method", "sckf+lm"] if command == "compare" \
-        else []
+    extra = ["--methods", "lm,sckf+lm,ekf,sa,pso,de", "--method", "sckf+lm"] \
+        if command == "compare" else []
     assert main([command, *_args(samples, tmp_path / "robust"), *extra]) == 0
     shown = " ".join(capsys.readouterr().out.split())     # rich wraps long lines
     rep = json.loads((tmp_path / "robust" / "report.json").read_text())
@@ -174,9 +174,11 @@ def test_cli_is_robust_by_default_and_reports_it(tmp_path: Path, command: str,
     entry = rep["methods"][method]
     assert entry["loss"]["name"] == "cauchy" and 0 < entry["loss"]["scale_mm"] < 0.05
     assert entry["loss"]["scale_sigmas"] == 5          # README: scale 5 robust sigmas
-    if command == "compare":   # README: EKF (as SA, PSO, DE) stays least squares, says so
-        assert rep["methods"]["ekf"]["loss"] == {"name": "linear", "scale_mm": None,
-                                                 "scale_sigmas": None, "downweighted": []}
+    if command == "compare":   # README: EKF, SA, PSO and DE stay least squares, say so
+        for quadratic in ("ekf", "sa", "pso", "de"):
+            assert rep["methods"][quadratic]["loss"] == {
+                "name": "linear", "scale_mm": None, "scale_sigmas": None,
+                "downweighted": []}, quadratic
     err = entry["true_error"]["test_touches"]["after"]["aligned_rms_mm"]
     assert err <= 0.02
     # what screening (at most 5%) did not reject, the loss down-weighted, with weights
