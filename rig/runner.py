@@ -60,6 +60,7 @@ from rig.program import (
     design_poses,
     generate_program,
     load_program,
+    planned_travel_s,
     program_check,
     program_yaml,
     reference_candidates,
@@ -366,6 +367,8 @@ def plan(nominal: Robot, gauge: Gauge, *, program_path: str | Path | None = None
                           reference=reference_candidates(nominal, gauge, seed), seed=seed,
                           workspace_q=design_poses(nominal, gauge, accuracy))
     lines = check.lines()
+    if limits is not None:
+        lines.append(travel_line(program, limits))
     for line in lines:
         console.print("  " + line)
     refused = bool(check.missing) and not force
@@ -373,6 +376,17 @@ def plan(nominal: Robot, gauge: Gauge, *, program_path: str | Path | None = None
         console.print("[red]refused[/red]: this program cannot identify what the gauge can "
                       "(see above); add touches, or --force to run it anyway")
     return Plan(program, text, lines, refused, "; ".join(check.missing))
+
+
+def travel_line(program: Program, limits: Limits) -> str:
+    """The program's planned travel (:func:`rig.program.planned_travel_s` at the rig's
+    speed and acceleration limits), in words for the program check."""
+    via = sum(len(t.via) for t in program.touches)
+    lifts = sorted({round(t.lift * 1e3) for t in program.touches})
+    return (f"travel: {planned_travel_s(program.touches, limits.speed_max, limits.accel_max):.0f}"
+            f" s planned at the rig's speed and acceleration limits (transits, {via} via "
+            f"home, lift <-> stand-off at {'/'.join(map(str, lifts))} mm); the approach and "
+            "settling come on top")
 
 
 @dataclass

@@ -229,3 +229,28 @@ def replace_preload(t: TouchTarget, preload: float) -> TouchTarget:
     from dataclasses import replace
 
     return replace(t, preload=preload)
+
+
+def test_the_program_check_says_the_planned_travel(
+        two_stations: tuple[Robot, Gauge, Program, tuple[FloatArray, FloatArray]]) -> None:
+    """The main job's program check prints the planned travel at the rig's limits: its
+    seconds, the via-home count and the lift heights used."""
+    import io
+
+    from rich.console import Console
+
+    from rig.runner import plan
+
+    robot, gauge, program, motion = two_stations
+    rig = load_rig(RIG)
+    out = io.StringIO()
+    p = plan(robot, gauge, stored=program_yaml(program), workspace=rig.workspace,
+             accuracy=rig.accuracy, limits=rig.limits, console=Console(file=out, width=400))
+    seconds = planned_travel_s(p.program.touches, *motion)
+    lifts = "/".join(str(round(h * 1e3)) for h in sorted({t.lift for t in program.touches}))
+    via = sum(len(t.via) for t in program.touches)
+    line = (f"travel: {seconds:.0f} s planned at the rig's speed and acceleration limits "
+            f"(transits, {via} via home, lift <-> stand-off at {lifts} mm)")
+    assert any(x.startswith(line) for x in p.lines), p.lines
+    assert line in out.getvalue()
+    assert seconds == pytest.approx(planned_travel_s(program.touches, *motion), rel=1e-12)
