@@ -345,7 +345,9 @@ def plan(nominal: Robot, gauge: Gauge, *, program_path: str | Path | None = None
                                    progress=status.update, workspace=workspace,
                                    accuracy=accuracy, design_at=design_at,
                                    tilt_max_deg=tilt_max_deg, per_face=per_face,
-                                   configurations=configurations)
+                                   configurations=configurations,
+                                   motion=None if limits is None else (limits.speed_max,
+                                                                       limits.accel_max))
         rejected = ", ".join(f"{k} {v}" for k, v in gen.dropped.items() if v) or "none"
         console.print(f"program: {gen.source}: {len(gen)} touches from "
                       f"{gen.n_candidates} candidates (rejected: {rejected})")

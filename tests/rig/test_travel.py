@@ -5,12 +5,13 @@ from __future__ import annotations
 
 import itertools
 from pathlib import Path
-from typing import cast
+from typing import Any, cast
 
 import numpy as np
 import pytest
 import yaml
 
+from calib.errors import ConfigError
 from calib.gauge import Gauge, load_gauge
 from calib.kinematics import FloatArray, stylus
 from calib.robot import Robot, load_robot
@@ -234,3 +235,29 @@ def replace_preload(t: TouchTarget, preload: float) -> TouchTarget:
     from dataclasses import replace
 
     return replace(t, preload=preload)
+
+
+def test_the_runner_plans_a_generated_programs_tour_at_the_rigs_speed_and_accel(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """``rig.runner.plan`` gives the generator the rig's limits as ``motion``: the twin
+    rig's wrist joints run at 60-90 deg/s and 200-300 deg/s^2, twice and more the
+    PLAN_SPEED / PLAN_ACCEL a tour is timed at without them, so a tour timed at the
+    defaults orders the touches for a cell the rig is not."""
+    import rig.runner
+
+    seen: list[Any] = []
+
+    def stop(*_a: Any, **k: Any) -> None:
+        seen.append(k.get("motion"))
+        raise ConfigError("stopped after planning was asked for")
+
+    monkeypatch.setattr(rig.runner, "generate_program", stop)
+    cfg = load_rig(RIG)
+    assert cfg.twin is not None and cfg.limits is not None
+    robot, gauge = load_robot(cfg.twin["robot"]), load_gauge(cfg.twin["gauge"])
+    with pytest.raises(ConfigError, match="stopped after planning"):
+        rig.runner.plan(robot, gauge, touches=5, workspace=cfg.workspace,
+                        limits=cfg.limits)
+    assert len(seen) == 1 and seen[0] is not None
+    np.testing.assert_array_equal(seen[0][0], cfg.limits.speed_max)
+    np.testing.assert_array_equal(seen[0][1], cfg.limits.accel_max)
