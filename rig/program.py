@@ -436,6 +436,7 @@ def _plan_travel(nominal: Robot, gauge: Gauge, face: np.ndarray, p: _Poses,
     hs = np.array(options)
     cand = np.zeros((hs.size, m, 6))
     usable = np.zeros((hs.size, m), dtype=bool)
+    given_at = np.zeros((hs.size, m), dtype=bool)
     own = np.array([[b.face == f for b in boxes] for f in face[sk]]).reshape(m, len(boxes))
     for a, h in enumerate(hs.tolist()):
         given = np.isclose(lift[sk], h, rtol=0.0, atol=1e-12)
@@ -448,12 +449,15 @@ def _plan_travel(nominal: Robot, gauge: Gauge, face: np.ndarray, p: _Poses,
                              tool_min=APPROACH_CLEARANCE) >= TRAVEL_CLEARANCE
         ok &= (h <= lift[sk] + 1e-12)    # never higher than asked
         ok |= given                      # the given lift stays a choice (the tour's)
-        cand[a], usable[a] = q_li, ok
+        cand[a], usable[a], given_at[a] = q_li, ok, given
     na = hs.size
+    home_in = clear(np.repeat(home[None], na * m, 0), cand.reshape(-1, 6)).reshape(na, m)
+    # a resumed session moves from home straight to the last stored touch's lift pose
+    # (Session.run): a lowered lift must keep that move clear too
+    usable &= home_in | given_at
     lift_t = np.where(usable, 2 * np.stack([dur(p.so[sk], cand[a]) for a in range(na)]),
                       np.inf)                                    # (H, M) down and up
     # transit costs (H, H) into each kept touch from the one before (home first)
-    home_in = clear(np.repeat(home[None], na * m, 0), cand.reshape(-1, 6)).reshape(na, m)
     home_t = dur(home, cand.reshape(-1, 6)).reshape(na, m)
     best = np.where(home_in[:, 0], home_t[:, 0], np.inf) + lift_t[:, 0]
     back: list[tuple[np.ndarray, np.ndarray]] = []

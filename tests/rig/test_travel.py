@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 import yaml
 
+from calib.clearance import fixture_boxes, path_clearance
 from calib.errors import ConfigError
 from calib.gauge import Gauge, load_gauge
 from calib.kinematics import FloatArray, stylus
@@ -22,8 +23,10 @@ from rig.program import (
     LIFTS,
     OVERTRAVEL,
     STANDOFF,
+    TRAVEL_CLEARANCE,
     Program,
     TouchTarget,
+    _inside,
     _poses,
     _two_opt,
     assemble,
@@ -261,3 +264,24 @@ def test_the_runner_plans_a_generated_programs_tour_at_the_rigs_speed_and_accel(
     assert len(seen) == 1 and seen[0] is not None
     np.testing.assert_array_equal(seen[0][0], cfg.limits.speed_max)
     np.testing.assert_array_equal(seen[0][1], cfg.limits.accel_max)
+
+
+def test_every_lowered_lift_pose_is_clear_from_home_where_a_resume_moves_to_it(
+        two_stations: tuple[Robot, Gauge, Program, tuple[FloatArray, FloatArray]]) -> None:
+    """A resumed session (a new process: the robot at home) first moves straight to the
+    lift pose of the last stored touch (``Session.run``), a move no transit check saw.
+    A lift lowered below 120 mm must keep that move clear of the fixture (arm, indicator,
+    plunger and ball) and inside the workspace: before, 3-6 of 40 lowered lifts were not
+    (down to 6 mm into a face; on the twin the resume ended in a protective stop and the
+    next touch was 'refused' with the link faulted)."""
+    robot, gauge, program, _ = two_stations
+    rig = load_rig(RIG)
+    assert rig.workspace is not None
+    low = [t for t in program.touches if t.lift < LIFT]
+    assert low
+    li = np.array([t.q_lift for t in low])
+    home = np.zeros_like(li)
+    c = path_clearance(robot, home, li, fixture_boxes(gauge), tip=True)
+    assert np.all(c >= TRAVEL_CLEARANCE), [(t.index, t.lift, float(x))
+                                           for t, x in zip(low, c, strict=True) if x < 0.015]
+    assert np.all(_inside(rig.workspace, robot, home, li))
