@@ -74,6 +74,10 @@ PLAN_ACCEL = np.radians([100.0] * 6)
 """Joint speed (rad/s) and acceleration (rad/s^2) a tour is timed at when no rig limits
 are given (:func:`assemble`)."""
 TRAVEL_CLEARANCE = 0.015
+TRANSIT_STEP = float(np.radians(0.5))
+"""The joint step (rad, on the joint that moves furthest) a transit's clearance is sampled
+at: a swing between low lifts skims the faces, and at 2 deg (up to 50 mm of the arm's far
+end between samples) one passed the check at 15 mm and went 1 mm into the fixture."""
 APPROACH_CLEARANCE = 0.005
 #: the rejection of a touch whose stand-off, end or lift pose has no IK solution
 UNREACHED = "stand-off or lift pose unreachable"
@@ -349,7 +353,7 @@ def assemble(nominal: Robot, gauge: Gauge, face: np.ndarray, p: _Poses, preload:
         q0, q1 = np.atleast_2d(q0), np.atleast_2d(q1)
         if q0.shape[0] == 0:
             return np.zeros(0, dtype=bool)
-        ok = path_clearance(nominal, q0, q1, boxes, tip=True) >= TRAVEL_CLEARANCE
+        ok = path_clearance(nominal, q0, q1, boxes, TRANSIT_STEP, tip=True) >= TRAVEL_CLEARANCE
         return ok if workspace is None else ok & _inside(workspace, nominal, q0, q1)
 
     li = p.li

@@ -285,3 +285,27 @@ def test_every_lowered_lift_pose_is_clear_from_home_where_a_resume_moves_to_it(
     assert np.all(c >= TRAVEL_CLEARANCE), [(t.index, t.lift, float(x))
                                            for t, x in zip(low, c, strict=True) if x < 0.015]
     assert np.all(_inside(rig.workspace, robot, home, li))
+
+
+def test_a_long_programs_transits_keep_clear_between_the_checked_samples() -> None:
+    """A transit's clearance is checked along the whole joint-linear move, not only at
+    samples 2 deg apart (on the joint that moves furthest): a swing between two 30 mm
+    lifts skims the faces, and 2 deg is up to 50 mm of the arm's far end. Before, the
+    110-touch seed 1 program on the two-station gauge passed the planner at 15.1 mm and
+    went 1 mm into the fixture between its samples (0.1 deg apart here)."""
+    cfg = load_rig(RIG)
+    assert cfg.twin is not None and cfg.limits is not None
+    robot = within_rig_limits(load_robot(cfg.twin["robot"]), cfg.limits)
+    gauge = load_gauge(cfg.twin["gauge"])
+    program = generate_program(robot, gauge, 110, seed=1, workspace=cfg.workspace,
+                               motion=(cfg.limits.speed_max, cfg.limits.accel_max))
+    a, b, prev = [], [], np.zeros(6)
+    for t in program.touches:
+        for q in (*t.via, t.q_lift):
+            a.append(prev)
+            b.append(q)
+            prev = q
+    c = path_clearance(robot, np.array(a), np.array(b), fixture_boxes(gauge),
+                       step=float(np.radians(0.1)), tip=True)
+    assert float(c.min()) >= TRAVEL_CLEARANCE, (int(np.argmin(c)), float(c.min()))
+
