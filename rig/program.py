@@ -758,8 +758,15 @@ def load_program(path: str | Path, nominal: Robot, gauge: Gauge,
     touches, blocked = assemble(nominal, gauge, face, poses, preload, order=False,
                                 workspace=workspace, lift=lift)
     if blocked:
-        raise ConfigError(f"{path}: {blocked} touches cannot be reached from the previous "
-                          "one even via home without passing the fixture")
+        # the first touch assemble dropped (the kept ones keep the file's order)
+        k = next((i for i, t in enumerate(touches) if not np.array_equal(t.q_touch, q[i])),
+                 len(touches))
+        at = (f"touches[{k - 1}]'s lift pose" if k else "home")
+        raise ConfigError(f"{raw.where(('touches', k))}: touches[{k}] (face {face[k]}): "
+                          f"lift_mm {lift[k] * 1e3:g}: the transit from {at} to its lift "
+                          "pose passes the fixture, even via home (a higher lift_mm here"
+                          + (" or at the touch before" if k else "") + f" may clear it; "
+                          f"{blocked} of the {len(face)} touches are blocked)")
     return Program(touches, f"file {path}", {}, len(touches), name=data.name)
 
 

@@ -4,6 +4,7 @@ program chooses, and the approach step."""
 from __future__ import annotations
 
 import itertools
+import re
 from pathlib import Path
 from typing import Any, cast
 
@@ -309,3 +310,26 @@ def test_a_long_programs_transits_keep_clear_between_the_checked_samples() -> No
                        step=float(np.radians(0.1)), tip=True)
     assert float(c.min()) >= TRAVEL_CLEARANCE, (int(np.argmin(c)), float(c.min()))
 
+
+def test_a_hand_lowered_lift_whose_transit_is_blocked_names_the_touch_and_lift_mm(
+        tmp_path: Path) -> None:
+    """A program file whose ``lift_mm`` puts a touch's lift pose where no transit reaches
+    it (from the previous touch's lift, nor via home) is refused before any motion in one
+    line naming the file and line, the touch, its face and ``lift_mm``: before, it said
+    only '1 touches cannot be reached ...', leaving the user to find which of 80."""
+    cfg = load_rig(RIG)
+    assert cfg.twin is not None and cfg.limits is not None
+    robot = within_rig_limits(load_robot(cfg.twin["robot"]), cfg.limits)
+    gauge = load_gauge(cfg.twin["gauge"])
+    shipped = ROOT / "configs" / "programs" / "jr680_two_stations_80.yaml"
+    doc = yaml.safe_load(shipped.read_text())
+    touches = doc["touches"][:4]
+    touches[2]["lift_mm"] = 20
+    path = tmp_path / "hand.yaml"
+    path.write_text(yaml.safe_dump({"touches": touches}, sort_keys=False))
+    with pytest.raises(ConfigError) as err:
+        load_program(path, robot, gauge, workspace=cfg.workspace)
+    msg = str(err.value)
+    assert "\n" not in msg
+    assert msg.startswith(f"{path} line ")
+    assert re.search(r"touches\[2\] \(face plate_hi\): lift_mm 20: .*fixture", msg), msg
