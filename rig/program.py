@@ -436,6 +436,8 @@ def _plan_travel(nominal: Robot, gauge: Gauge, face: np.ndarray, p: _Poses,
     # the lift heights: the given one and every lower one in LIFTS, where feasible
     sk = np.array(seq, dtype=int)
     m = sk.size
+    if m == 0:          # every touch blocked even via home: all dropped
+        return seq, p.li.copy(), lift.copy(), []
     options = sorted({*(h for h in LIFTS), *lift.tolist()})
     hs = np.array(options)
     cand = np.zeros((hs.size, m, 6))

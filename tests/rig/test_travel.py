@@ -333,3 +333,27 @@ def test_a_hand_lowered_lift_whose_transit_is_blocked_names_the_touch_and_lift_m
     assert "\n" not in msg
     assert msg.startswith(f"{path} line ")
     assert re.search(r"touches\[2\] \(face plate_hi\): lift_mm 20: .*fixture", msg), msg
+
+
+def test_a_tour_whose_every_touch_is_blocked_drops_them_all() -> None:
+    """Planned for time, touches none of which any transit reaches (here one touch of the
+    shipped program whose lift pose is not clear from home) are dropped and counted, as
+    the program-order planning does: before, the lift-height programme indexed the first
+    of no kept touches (IndexError), which a 1-touch generated program could hit."""
+    cfg = load_rig(RIG)
+    assert cfg.twin is not None and cfg.limits is not None
+    robot = within_rig_limits(load_robot(cfg.twin["robot"]), cfg.limits)
+    gauge = load_gauge(cfg.twin["gauge"])
+    program = load_program(ROOT / "configs" / "programs" / "jr680_two_stations_80.yaml",
+                           robot, gauge, workspace=cfg.workspace)
+    li = np.array([t.q_lift for t in program.touches])
+    c = path_clearance(robot, np.zeros_like(li), li, fixture_boxes(gauge), tip=True)
+    k = int(np.argmin(c))
+    assert c[k] < TRAVEL_CLEARANCE
+    t = program.touches[k]
+    p = _poses(robot, gauge, np.array([t.face]), t.q_touch[None])
+    for order in (False, True):
+        touches, dropped = assemble(robot, gauge, np.array([t.face]), p,
+                                    np.array([t.preload]), order=order,
+                                    workspace=cfg.workspace)
+        assert (touches, dropped) == ([], 1), order
