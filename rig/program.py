@@ -740,6 +740,8 @@ def load_program(path: str | Path, nominal: Robot, gauge: Gauge,
         if why == UNREACHED:
             why = (f"its {poses.unreached(k)} pose has no IK solution on the nominal model"
                    " (out of reach, or across the wrist singularity)")
+        if "lift_mm" in data.touches[k].model_fields_set:   # the lift the file asks for
+            why += f" (at its lift_mm {data.touches[k].lift_mm:g})"
         raise ConfigError(f"{path}: touches[{k}] (face {face[k]}): unreachable: {why}")
     mid = 0.5 * (window[0] + window[1])
     preload = np.array([mid if t.preload_mm is None else t.preload_mm / 1e3

@@ -357,3 +357,34 @@ def test_a_tour_whose_every_touch_is_blocked_drops_them_all() -> None:
                                     np.array([t.preload]), order=order,
                                     workspace=cfg.workspace)
         assert (touches, dropped) == ([], 1), order
+
+
+@pytest.mark.parametrize("lift_mm, why", [
+    (200, "lift -> stand-off near the fixture"),   # the lift line meets the block
+    (120, None),                                   # the default lift: it loads
+])
+def test_a_lift_whose_line_meets_the_fixture_is_refused_naming_lift_mm(
+        tmp_path: Path, lift_mm: float, why: str | None) -> None:
+    """A touch of angle plate a whose 200 mm lift pose puts the lift -> stand-off line
+    into the fixture is refused before any motion in one line naming the file, the touch,
+    its face, the reason and the ``lift_mm`` that made it: before, the line named the
+    reason but not the key the user had edited."""
+    cfg = load_rig(RIG)
+    assert cfg.twin is not None and cfg.limits is not None
+    robot = within_rig_limits(load_robot(cfg.twin["robot"]), cfg.limits)
+    gauge = load_gauge(cfg.twin["gauge"])
+    q_deg = [-3.49704694080862, 40.08786379099701, 22.028744117759327, -160.23797495158146,
+             10.790930618281811, 73.63758273735483]
+    path = tmp_path / "hand.yaml"
+    path.write_text(yaml.safe_dump({"touches": [{"face": "angle_a", "q_deg": q_deg,
+                                                  "lift_mm": lift_mm}]}))
+    if why is None:
+        assert [t.lift for t in load_program(path, robot, gauge, workspace=cfg.workspace)
+                ] == [lift_mm / 1e3]
+        return
+    with pytest.raises(ConfigError) as err:
+        load_program(path, robot, gauge, workspace=cfg.workspace)
+    msg = str(err.value)
+    assert "\n" not in msg and msg.startswith(str(path))
+    assert re.search(rf"touches\[0\] \(face angle_a\): unreachable: {why}.*lift_mm 200",
+                     msg), msg
