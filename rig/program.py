@@ -74,6 +74,10 @@ PLAN_ACCEL = np.radians([100.0] * 6)
 """Joint speed (rad/s) and acceleration (rad/s^2) a tour is timed at when no rig limits
 are given (:func:`assemble`)."""
 TRAVEL_CLEARANCE = 0.015
+TRANSIT_STEP = float(np.radians(0.5))
+"""The joint step (rad, on the joint that moves furthest) a transit's clearance is sampled
+at: a swing between low lifts skims the faces, and at 2 deg (up to 50 mm of the arm's far
+end between samples) one passed the check at 15 mm and went 1 mm into the fixture."""
 APPROACH_CLEARANCE = 0.005
 #: the rejection of a touch whose stand-off, end or lift pose has no IK solution
 UNREACHED = "stand-off or lift pose unreachable"
@@ -349,7 +353,7 @@ def assemble(nominal: Robot, gauge: Gauge, face: np.ndarray, p: _Poses, preload:
         q0, q1 = np.atleast_2d(q0), np.atleast_2d(q1)
         if q0.shape[0] == 0:
             return np.zeros(0, dtype=bool)
-        ok = path_clearance(nominal, q0, q1, boxes, tip=True) >= TRAVEL_CLEARANCE
+        ok = path_clearance(nominal, q0, q1, boxes, TRANSIT_STEP, tip=True) >= TRAVEL_CLEARANCE
         return ok if workspace is None else ok & _inside(workspace, nominal, q0, q1)
 
     li = p.li
@@ -432,10 +436,13 @@ def _plan_travel(nominal: Robot, gauge: Gauge, face: np.ndarray, p: _Poses,
     # the lift heights: the given one and every lower one in LIFTS, where feasible
     sk = np.array(seq, dtype=int)
     m = sk.size
+    if m == 0:          # every touch blocked even via home: all dropped
+        return seq, p.li.copy(), lift.copy(), []
     options = sorted({*(h for h in LIFTS), *lift.tolist()})
     hs = np.array(options)
     cand = np.zeros((hs.size, m, 6))
     usable = np.zeros((hs.size, m), dtype=bool)
+    given_at = np.zeros((hs.size, m), dtype=bool)
     own = np.array([[b.face == f for b in boxes] for f in face[sk]]).reshape(m, len(boxes))
     for a, h in enumerate(hs.tolist()):
         given = np.isclose(lift[sk], h, rtol=0.0, atol=1e-12)
@@ -448,12 +455,15 @@ def _plan_travel(nominal: Robot, gauge: Gauge, face: np.ndarray, p: _Poses,
                              tool_min=APPROACH_CLEARANCE) >= TRAVEL_CLEARANCE
         ok &= (h <= lift[sk] + 1e-12)    # never higher than asked
         ok |= given                      # the given lift stays a choice (the tour's)
-        cand[a], usable[a] = q_li, ok
+        cand[a], usable[a], given_at[a] = q_li, ok, given
     na = hs.size
+    home_in = clear(np.repeat(home[None], na * m, 0), cand.reshape(-1, 6)).reshape(na, m)
+    # a resumed session moves from home straight to the last stored touch's lift pose
+    # (Session.run): a lowered lift must keep that move clear too
+    usable &= home_in | given_at
     lift_t = np.where(usable, 2 * np.stack([dur(p.so[sk], cand[a]) for a in range(na)]),
                       np.inf)                                    # (H, M) down and up
     # transit costs (H, H) into each kept touch from the one before (home first)
-    home_in = clear(np.repeat(home[None], na * m, 0), cand.reshape(-1, 6)).reshape(na, m)
     home_t = dur(home, cand.reshape(-1, 6)).reshape(na, m)
     best = np.where(home_in[:, 0], home_t[:, 0], np.inf) + lift_t[:, 0]
     back: list[tuple[np.ndarray, np.ndarray]] = []
@@ -746,6 +756,8 @@ def load_program(path: str | Path, nominal: Robot, gauge: Gauge,
         if why == UNREACHED:
             why = (f"its {poses.unreached(k)} pose has no IK solution on the nominal model"
                    " (out of reach, or across the wrist singularity)")
+        if "lift_mm" in data.touches[k].model_fields_set:   # the lift the file asks for
+            why += f" (at its lift_mm {data.touches[k].lift_mm:g})"
         raise ConfigError(f"{path}: touches[{k}] (face {face[k]}): unreachable: {why}")
     mid = 0.5 * (window[0] + window[1])
     preload = np.array([mid if t.preload_mm is None else t.preload_mm / 1e3
@@ -766,8 +778,15 @@ def load_program(path: str | Path, nominal: Robot, gauge: Gauge,
     touches, blocked = assemble(nominal, gauge, face, poses, preload, order=False,
                                 workspace=workspace, lift=lift)
     if blocked:
-        raise ConfigError(f"{path}: {blocked} touches cannot be reached from the previous "
-                          "one even via home without passing the fixture")
+        # the first touch assemble dropped (the kept ones keep the file's order)
+        k = next((i for i, t in enumerate(touches) if not np.array_equal(t.q_touch, q[i])),
+                 len(touches))
+        at = (f"touches[{k - 1}]'s lift pose" if k else "home")
+        raise ConfigError(f"{raw.where(('touches', k))}: touches[{k}] (face {face[k]}): "
+                          f"lift_mm {lift[k] * 1e3:g}: the transit from {at} to its lift "
+                          "pose passes the fixture, even via home (a higher lift_mm here"
+                          + (" or at the touch before" if k else "") + f" may clear it; "
+                          f"{blocked} of the {len(face)} touches are blocked)")
     return Program(touches, f"file {path}", {}, len(touches), name=data.name)
 
 

@@ -4,13 +4,16 @@ program chooses, and the approach step."""
 from __future__ import annotations
 
 import itertools
+import re
 from pathlib import Path
-from typing import cast
+from typing import Any, cast
 
 import numpy as np
 import pytest
 import yaml
 
+from calib.clearance import fixture_boxes, path_clearance
+from calib.errors import ConfigError
 from calib.gauge import Gauge, load_gauge
 from calib.kinematics import FloatArray, stylus
 from calib.robot import Robot, load_robot
@@ -21,8 +24,10 @@ from rig.program import (
     LIFTS,
     OVERTRAVEL,
     STANDOFF,
+    TRAVEL_CLEARANCE,
     Program,
     TouchTarget,
+    _inside,
     _poses,
     _two_opt,
     assemble,
@@ -254,3 +259,152 @@ def test_the_program_check_says_the_planned_travel(
     assert any(x.startswith(line) for x in p.lines), p.lines
     assert line in out.getvalue()
     assert seconds == pytest.approx(planned_travel_s(program.touches, *motion), rel=1e-12)
+
+
+def test_the_runner_plans_a_generated_programs_tour_at_the_rigs_speed_and_accel(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """``rig.runner.plan`` gives the generator the rig's limits as ``motion``: the twin
+    rig's wrist joints run at 60-90 deg/s and 200-300 deg/s^2, twice and more the
+    PLAN_SPEED / PLAN_ACCEL a tour is timed at without them, so a tour timed at the
+    defaults orders the touches for a cell the rig is not."""
+    import rig.runner
+
+    seen: list[Any] = []
+
+    def stop(*_a: Any, **k: Any) -> None:
+        seen.append(k.get("motion"))
+        raise ConfigError("stopped after planning was asked for")
+
+    monkeypatch.setattr(rig.runner, "generate_program", stop)
+    cfg = load_rig(RIG)
+    assert cfg.twin is not None and cfg.limits is not None
+    robot, gauge = load_robot(cfg.twin["robot"]), load_gauge(cfg.twin["gauge"])
+    with pytest.raises(ConfigError, match="stopped after planning"):
+        rig.runner.plan(robot, gauge, touches=5, workspace=cfg.workspace,
+                        limits=cfg.limits)
+    assert len(seen) == 1 and seen[0] is not None
+    np.testing.assert_array_equal(seen[0][0], cfg.limits.speed_max)
+    np.testing.assert_array_equal(seen[0][1], cfg.limits.accel_max)
+
+
+def test_every_lowered_lift_pose_is_clear_from_home_where_a_resume_moves_to_it(
+        two_stations: tuple[Robot, Gauge, Program, tuple[FloatArray, FloatArray]]) -> None:
+    """A resumed session (a new process: the robot at home) first moves straight to the
+    lift pose of the last stored touch (``Session.run``), a move no transit check saw.
+    A lift lowered below 120 mm must keep that move clear of the fixture (arm, indicator,
+    plunger and ball) and inside the workspace: before, 3-6 of 40 lowered lifts were not
+    (down to 6 mm into a face; on the twin the resume ended in a protective stop and the
+    next touch was 'refused' with the link faulted)."""
+    robot, gauge, program, _ = two_stations
+    rig = load_rig(RIG)
+    assert rig.workspace is not None
+    low = [t for t in program.touches if t.lift < LIFT]
+    assert low
+    li = np.array([t.q_lift for t in low])
+    home = np.zeros_like(li)
+    c = path_clearance(robot, home, li, fixture_boxes(gauge), tip=True)
+    assert np.all(c >= TRAVEL_CLEARANCE), [(t.index, t.lift, float(x))
+                                           for t, x in zip(low, c, strict=True) if x < 0.015]
+    assert np.all(_inside(rig.workspace, robot, home, li))
+
+
+def test_a_long_programs_transits_keep_clear_between_the_checked_samples() -> None:
+    """A transit's clearance is checked along the whole joint-linear move, not only at
+    samples 2 deg apart (on the joint that moves furthest): a swing between two 30 mm
+    lifts skims the faces, and 2 deg is up to 50 mm of the arm's far end. Before, the
+    110-touch seed 1 program on the two-station gauge passed the planner at 15.1 mm and
+    went 1 mm into the fixture between its samples (0.1 deg apart here)."""
+    cfg = load_rig(RIG)
+    assert cfg.twin is not None and cfg.limits is not None
+    robot = within_rig_limits(load_robot(cfg.twin["robot"]), cfg.limits)
+    gauge = load_gauge(cfg.twin["gauge"])
+    program = generate_program(robot, gauge, 110, seed=1, workspace=cfg.workspace,
+                               motion=(cfg.limits.speed_max, cfg.limits.accel_max))
+    a, b, prev = [], [], np.zeros(6)
+    for t in program.touches:
+        for q in (*t.via, t.q_lift):
+            a.append(prev)
+            b.append(q)
+            prev = q
+    c = path_clearance(robot, np.array(a), np.array(b), fixture_boxes(gauge),
+                       step=float(np.radians(0.1)), tip=True)
+    assert float(c.min()) >= TRAVEL_CLEARANCE, (int(np.argmin(c)), float(c.min()))
+
+
+def test_a_hand_lowered_lift_whose_transit_is_blocked_names_the_touch_and_lift_mm(
+        tmp_path: Path) -> None:
+    """A program file whose ``lift_mm`` puts a touch's lift pose where no transit reaches
+    it (from the previous touch's lift, nor via home) is refused before any motion in one
+    line naming the file and line, the touch, its face and ``lift_mm``: before, it said
+    only '1 touches cannot be reached ...', leaving the user to find which of 80."""
+    cfg = load_rig(RIG)
+    assert cfg.twin is not None and cfg.limits is not None
+    robot = within_rig_limits(load_robot(cfg.twin["robot"]), cfg.limits)
+    gauge = load_gauge(cfg.twin["gauge"])
+    shipped = ROOT / "configs" / "programs" / "jr680_two_stations_80.yaml"
+    doc = yaml.safe_load(shipped.read_text())
+    touches = doc["touches"][:4]
+    touches[2]["lift_mm"] = 20
+    path = tmp_path / "hand.yaml"
+    path.write_text(yaml.safe_dump({"touches": touches}, sort_keys=False))
+    with pytest.raises(ConfigError) as err:
+        load_program(path, robot, gauge, workspace=cfg.workspace)
+    msg = str(err.value)
+    assert "\n" not in msg
+    assert msg.startswith(f"{path} line ")
+    assert re.search(r"touches\[2\] \(face plate_hi\): lift_mm 20: .*fixture", msg), msg
+
+
+def test_a_tour_whose_every_touch_is_blocked_drops_them_all() -> None:
+    """Planned for time, touches none of which any transit reaches (here one touch of the
+    shipped program whose lift pose is not clear from home) are dropped and counted, as
+    the program-order planning does: before, the lift-height programme indexed the first
+    of no kept touches (IndexError), which a 1-touch generated program could hit."""
+    cfg = load_rig(RIG)
+    assert cfg.twin is not None and cfg.limits is not None
+    robot = within_rig_limits(load_robot(cfg.twin["robot"]), cfg.limits)
+    gauge = load_gauge(cfg.twin["gauge"])
+    program = load_program(ROOT / "configs" / "programs" / "jr680_two_stations_80.yaml",
+                           robot, gauge, workspace=cfg.workspace)
+    li = np.array([t.q_lift for t in program.touches])
+    c = path_clearance(robot, np.zeros_like(li), li, fixture_boxes(gauge), tip=True)
+    k = int(np.argmin(c))
+    assert c[k] < TRAVEL_CLEARANCE
+    t = program.touches[k]
+    p = _poses(robot, gauge, np.array([t.face]), t.q_touch[None])
+    for order in (False, True):
+        touches, dropped = assemble(robot, gauge, np.array([t.face]), p,
+                                    np.array([t.preload]), order=order,
+                                    workspace=cfg.workspace)
+        assert (touches, dropped) == ([], 1), order
+
+
+@pytest.mark.parametrize("lift_mm, why", [
+    (200, "lift -> stand-off near the fixture"),   # the lift line meets the block
+    (120, None),                                   # the default lift: it loads
+])
+def test_a_lift_whose_line_meets_the_fixture_is_refused_naming_lift_mm(
+        tmp_path: Path, lift_mm: float, why: str | None) -> None:
+    """A touch of angle plate a whose 200 mm lift pose puts the lift -> stand-off line
+    into the fixture is refused before any motion in one line naming the file, the touch,
+    its face, the reason and the ``lift_mm`` that made it: before, the line named the
+    reason but not the key the user had edited."""
+    cfg = load_rig(RIG)
+    assert cfg.twin is not None and cfg.limits is not None
+    robot = within_rig_limits(load_robot(cfg.twin["robot"]), cfg.limits)
+    gauge = load_gauge(cfg.twin["gauge"])
+    q_deg = [-3.49704694080862, 40.08786379099701, 22.028744117759327, -160.23797495158146,
+             10.790930618281811, 73.63758273735483]
+    path = tmp_path / "hand.yaml"
+    path.write_text(yaml.safe_dump({"touches": [{"face": "angle_a", "q_deg": q_deg,
+                                                  "lift_mm": lift_mm}]}))
+    if why is None:
+        assert [t.lift for t in load_program(path, robot, gauge, workspace=cfg.workspace)
+                ] == [lift_mm / 1e3]
+        return
+    with pytest.raises(ConfigError) as err:
+        load_program(path, robot, gauge, workspace=cfg.workspace)
+    msg = str(err.value)
+    assert "\n" not in msg and msg.startswith(str(path))
+    assert re.search(rf"touches\[0\] \(face angle_a\): unreachable: {why}.*lift_mm 200",
+                     msg), msg
