@@ -42,6 +42,9 @@ less the contact threshold, so the first contact reads below every preload. 2 mm
 0.26 s per touch, but the faster impact doubled the twin's per-touch residual on its
 geometric-only profile (0.1 -> 0.2 um after the fit; 64 touches, workspace 0.006 ->
 0.039 mm), so the default stays 1 mm."""
+APPROACH_STEP_MIN = 0.0001
+"""The smallest approach step (m) a session takes: 0.1 mm is 220 moves along the 22 mm
+line; 1e-12 m would be 2.2e10."""
 
 
 class Session:
@@ -65,11 +68,12 @@ class Session:
         self.approach_speed = approach_speed
         self.window = window
         self.contact = contact_mm / 1000.0
-        if not 0 < approach_step <= window[0] - self.contact:
-            raise ValueError(f"approach step {approach_step * 1e3:g} mm: expected more than 0 "
-                             f"and at most {(window[0] - self.contact) * 1e3:g} mm (the "
-                             "preload window's low end less the contact threshold)")
-        self.approach_step = approach_step
+        if not APPROACH_STEP_MIN <= approach_step <= window[0] - self.contact:
+            raise ValueError(f"approach step {approach_step * 1e3:g} mm: expected "
+                             f"{APPROACH_STEP_MIN * 1e3:g} mm to "
+                             f"{(window[0] - self.contact) * 1e3:g} mm (at most the preload "
+                             "window's low end less the contact threshold)")
+        self.approach_step = float(approach_step)
         self.stable_k = stable_k
         self.stable_tol = stable_tol
         self.settle_timeout = settle_timeout

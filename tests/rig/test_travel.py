@@ -225,9 +225,11 @@ def test_the_approach_steps_1_mm_then_moves_once_to_the_preload(
         steps = line.along[2:]             # after the lift and stand-off moves
         np.testing.assert_allclose(steps[:-1], reads_at, atol=1e-9)
         assert steps[-1] == pytest.approx(contact + 0.005, abs=1e-9)   # the preload move
-    with pytest.raises(ValueError, match=r"approach step 2.9 mm: expected .* at most 2.8 mm"):
-        Session(cast(Indicator, line), cast(RobotLink, line), [t], store, speed=np.ones(6),
-                approach_step=0.0029)
+    for bad in (0.0029, 0.0, -0.001, float("nan"), float("inf"), 1e-12):
+        with pytest.raises(ValueError, match=rf"approach step {bad * 1e3:g} mm: expected "
+                                             r"0\.1 mm to 2\.8 mm \(at most the preload"):
+            Session(cast(Indicator, line), cast(RobotLink, line), [t], store,
+                    speed=np.ones(6), approach_step=bad)
 
 
 def replace_preload(t: TouchTarget, preload: float) -> TouchTarget:
