@@ -283,6 +283,25 @@ BLOCKED_S = 1e6
 """The tour's cost (s) of a transit blocked even via home: never taken while another is."""
 
 
+def transit_check(nominal: Robot, boxes: list[Box], workspace: Workspace | None = None
+                  ) -> Callable[[FloatArray, FloatArray], np.ndarray]:
+    """The planner's test of a transit, as a function: which joint-linear moves q0 -> q1
+    (both (K, 6) or (6,) rad) keep the arm and the whole indicator, plunger and ball
+    included, :data:`TRAVEL_CLEARANCE` off the fixture ``boxes`` (sampled every
+    :data:`TRANSIT_STEP`) and, with ``workspace``, the flange and the ball inside the
+    box: (K,) bool. :func:`assemble` routes with it, and a resumed session checks its
+    first move with it (:meth:`rig.session.Session.run`)."""
+
+    def clear(q0: FloatArray, q1: FloatArray) -> np.ndarray:
+        q0, q1 = np.atleast_2d(q0), np.atleast_2d(q1)
+        if q0.shape[0] == 0:
+            return np.zeros(0, dtype=bool)
+        ok = path_clearance(nominal, q0, q1, boxes, TRANSIT_STEP, tip=True) >= TRAVEL_CLEARANCE
+        return ok if workspace is None else ok & _inside(workspace, nominal, q0, q1)
+
+    return clear
+
+
 def _two_opt(cost: FloatArray, start: list[int] | None = None) -> list[int]:
     """An open tour from node 0 through every other node of the symmetric ``cost``
     (M, M): ``start`` (nodes 1..M-1 in some order) or the nearest-neighbour tour, then
@@ -348,14 +367,7 @@ def assemble(nominal: Robot, gauge: Gauge, face: np.ndarray, p: _Poses, preload:
         raise IKError(f"touch {k} (face {face[k]}): no pose reads the preload "
                       f"{float(preload[k]) * 1e3:g} mm (its IK does not converge)")
 
-    def clear(q0: FloatArray, q1: FloatArray) -> np.ndarray:
-        """Which transits q0 -> q1 (both (K, 6)) are clear, (K,) bool."""
-        q0, q1 = np.atleast_2d(q0), np.atleast_2d(q1)
-        if q0.shape[0] == 0:
-            return np.zeros(0, dtype=bool)
-        ok = path_clearance(nominal, q0, q1, boxes, TRANSIT_STEP, tip=True) >= TRAVEL_CLEARANCE
-        return ok if workspace is None else ok & _inside(workspace, nominal, q0, q1)
-
+    clear = transit_check(nominal, boxes, workspace)
     li = p.li
     if order and n:
         speed, accel = motion if motion is not None else (PLAN_SPEED, PLAN_ACCEL)

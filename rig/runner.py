@@ -45,6 +45,7 @@ from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
 from calib import __version__
+from calib.clearance import fixture_boxes
 from calib.errors import ConfigError, DataError
 from calib.fit import held_out_count
 from calib.gauge import Gauge
@@ -64,6 +65,7 @@ from rig.program import (
     program_check,
     program_yaml,
     reference_candidates,
+    transit_check,
 )
 from rig.rerun_session import SessionLogger, chained
 from rig.safety import Workspace
@@ -452,7 +454,9 @@ def run(rig: RigConfig, nominal: Robot, gauge: Gauge, p: Plan, out: Path, *,
             session = Session(dev.indicator, dev.robot, p.program, store,
                               speed=rig.limits.speed_max, progress=chained(progress, logger),
                               begin_touch=dev.begin_touch, workspace=rig.workspace,
-                              nominal=nominal)
+                              nominal=nominal,
+                              transit_clear=transit_check(nominal, fixture_boxes(gauge),
+                                                          rig.workspace))
             try:
                 session.run()
             except KeyboardInterrupt as err:   # Ctrl-C, or SIGTERM / SIGHUP (Stop)

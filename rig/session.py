@@ -59,7 +59,9 @@ class Session:
                  begin_touch: Callable[[int], None] | None = None,
                  home: FloatArray | None = None, workspace: Workspace | None = None,
                  nominal: Robot | None = None, max_faults: int = 3,
-                 approach_step: float = APPROACH_STEP) -> None:
+                 approach_step: float = APPROACH_STEP,
+                 transit_clear: Callable[[FloatArray, FloatArray], np.ndarray] | None = None
+                 ) -> None:
         self.indicator = indicator
         self.robot = robot
         self.program = list(program)
@@ -74,6 +76,7 @@ class Session:
                              f"{(window[0] - self.contact) * 1e3:g} mm (at most the preload "
                              "window's low end less the contact threshold)")
         self.approach_step = float(approach_step)
+        self.transit_clear = transit_clear
         self.stable_k = stable_k
         self.stable_tol = stable_tol
         self.settle_timeout = settle_timeout
@@ -120,7 +123,8 @@ class Session:
             if todo and done:
                 before = [t for t in self.program if t.index < todo[0].index]
                 if before:
-                    self._move(before[-1].q_lift, self.speed)
+                    for q in self.resume_route(before[-1], todo[0]):
+                        self._move(q, self.speed)
             for t in todo:
                 if self.begin_touch is not None:
                     self.begin_touch(t.index)
@@ -160,6 +164,53 @@ class Session:
             self._halt()   # motion first: the store has every committed touch already
             raise
         return self.store.counts()
+
+    def resume_route(self, last: TouchTarget, first: TouchTarget) -> list[FloatArray]:
+        """The moves (each (6,) rad) from where the robot stands to ``last``'s lift pose,
+        where a resumed session starts (``first``: the first touch to make). The robot
+        may stand anywhere an interruption left it: on a touch's approach line it first
+        retracts along that line (stand-off, lift: moves the program was checked for);
+        from there the move to ``last``'s lift pose, or else via home, must pass
+        ``transit_clear`` (the planner's transit test); else, if the move to ``first``'s
+        own first travel pose passes it, none (``first`` then travels as planned). A
+        SafetyError before any motion if none does. Without ``transit_clear`` the one
+        direct move, unchecked for the fixture (the workspace box is checked on every
+        move)."""
+        here = np.asarray(self.robot.joint_state().q, dtype=float)
+        target = np.asarray(last.q_lift, dtype=float)
+        if self.transit_clear is None:
+            return [target]
+        route: list[FloatArray] = []
+        on = self._on_approach_line(here)
+        if on is not None:
+            route, here = on, on[-1]
+        if np.allclose(here, target, rtol=0.0, atol=1e-9):
+            return route
+        for legs in ([target], [self.home, target]):
+            starts = [here, *legs[:-1]]
+            if all(bool(self.transit_clear(a, b)[0]) for a, b in zip(starts, legs, strict=True)):
+                return route + legs
+        entry = np.asarray((*first.via, first.q_lift)[0], dtype=float)
+        if bool(self.transit_clear(here, entry)[0]):
+            return route
+        raise SafetyError(
+            f"resume: the move from the robot's pose (q = "
+            f"{', '.join(f'{v:.1f}' for v in np.degrees(here))} deg) to the lift pose of "
+            f"touch {last.index} passes the fixture, directly and via home, and so does the "
+            f"move to touch {first.index}'s first travel pose; nothing was sent: jog the "
+            "robot clear (to home) and resume")
+
+    def _on_approach_line(self, q: FloatArray, tol: float = 1e-4) -> list[FloatArray] | None:
+        """If ``q`` (6,) rad lies on a touch's lift -> stand-off -> end line (joint-linear,
+        within ``tol`` rad), the retract along it: [stand-off, lift] or [lift]."""
+        for t in self.program:
+            for a, b, back in ((t.q_standoff, t.q_end, [t.q_standoff, t.q_lift]),
+                               (t.q_lift, t.q_standoff, [t.q_lift])):
+                d = b - a
+                s = float(np.clip((q - a) @ d / max(float(d @ d), 1e-30), 0.0, 1.0))
+                if np.max(np.abs(q - (a + s * d))) <= tol:
+                    return [np.asarray(v, dtype=float) for v in back]
+        return None
 
     def _halt(self) -> None:
         try:

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import itertools
 import re
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any, cast
 
@@ -410,3 +411,73 @@ def test_a_lift_whose_line_meets_the_fixture_is_refused_naming_lift_mm(
     assert "\n" not in msg and msg.startswith(str(path))
     assert re.search(rf"touches\[0\] \(face angle_a\): unreachable: {why}.*lift_mm 200",
                      msg), msg
+
+
+class _Standing:
+    """A robot link that only says where it stands (``q``, (6,) rad)."""
+
+    def __init__(self, q: FloatArray) -> None:
+        self.q = np.asarray(q, dtype=float)
+
+    def joint_state(self) -> JointState:
+        return JointState(self.q.copy(), np.zeros(6), 0.0)
+
+
+def test_a_resume_starts_with_moves_that_keep_clear_of_the_fixture(
+        tmp_path: Path,
+        two_stations: tuple[Robot, Gauge, Program, tuple[FloatArray, FloatArray]]) -> None:
+    """A resumed session used to move straight from wherever the robot stood to the lift
+    pose of the last stored touch, a move nothing had checked: from home, touch 15's
+    lift pose of the shipped 80-touch program is behind the fixture. Now that first
+    move passes the planner's transit test, or goes via home, or the session starts with
+    the first touch to make (whose travel was planned); a robot left on a touch's
+    approach line retracts along it first; and if nothing is clear, a SafetyError before
+    any motion."""
+    from calib.clearance import fixture_boxes
+    from drivers.errors import SafetyError
+    from rig.program import transit_check
+
+    robot, gauge, program, _ = two_stations
+    store = SessionStore(tmp_path / "s.sqlite")
+    t0, t1 = program.touches[0], program.touches[1]
+    home = np.zeros(6)
+    blocked: list[tuple[FloatArray, FloatArray]] = []
+
+    def clear(a: FloatArray, b: FloatArray) -> np.ndarray:
+        a, b = np.atleast_2d(a)[0], np.atleast_2d(b)[0]
+        return np.array([not any(np.allclose(a, x) and np.allclose(b, y) for x, y in blocked)])
+
+    def route(at: FloatArray, last: TouchTarget = t0, first: TouchTarget = t1,
+              check: Callable[[FloatArray, FloatArray], np.ndarray] = clear
+              ) -> list[FloatArray]:
+        s = Session(cast(Indicator, object()), cast(RobotLink, _Standing(at)),
+                    program.touches, store, speed=np.ones(6), transit_clear=check)
+        return s.resume_route(last, first)
+
+    def same(a: list[FloatArray], b: list[FloatArray]) -> bool:
+        return len(a) == len(b) and all(np.allclose(x, y) for x, y in zip(a, b, strict=True))
+
+    assert same(route(home), [t0.q_lift])                        # clear: as before
+    blocked.append((home, t0.q_lift))
+    entry = (*t1.via, t1.q_lift)[0]
+    assert same(route(home), [])                                 # touch 1 travels itself
+    blocked.append((home, entry))
+    with pytest.raises(SafetyError, match=r"resume: .* lift pose of touch 0 passes the "
+                                          r"fixture, directly and via home.*nothing was sent"):
+        route(home)
+    # left mid-approach of touch 1: back along its line, then on to touch 0's lift
+    mid = t1.q_standoff + 0.4 * (t1.q_end - t1.q_standoff)
+    assert same(route(mid), [t1.q_standoff, t1.q_lift, t0.q_lift])
+    # stopped mid-transit: the direct move blocked, via home clear
+    x = 0.5 * (t0.q_lift + home) + 0.01
+    blocked[:] = [(x, t0.q_lift)]
+    assert same(route(x), [home, t0.q_lift])
+    # the real test on the shipped program: touch 15's lift is blocked from home
+    rig = load_rig(RIG)
+    shipped = load_program(ROOT / "configs" / "programs" / "jr680_two_stations_80.yaml",
+                           robot, gauge, workspace=rig.workspace)
+    real = transit_check(robot, fixture_boxes(gauge), rig.workspace)
+    t15, t16 = shipped.touches[15], shipped.touches[16]
+    assert not real(home, t15.q_lift)[0]
+    got = route(home, t15, t16, real)
+    assert got == [] and real(home, (*t16.via, t16.q_lift)[0])[0]
