@@ -325,7 +325,7 @@ def within_rig_limits(nominal: Robot, limits: Limits | None) -> Robot:
 
 DEFAULT_TOUCHES = 110
 """Touches of a generated program unless asked otherwise: on the two-station twin rig
-they take 284-297 s of cell time (seeds 1-10), what 80 took before the travel was planned for time
+they take 288-300 s of cell time (seeds 1-10), what 80 took before the travel was planned for time
 (281-313 s; docs/design.md §10, "A faster touch cycle")."""
 
 
