@@ -75,6 +75,11 @@ PLAN_ACCEL = np.radians([100.0] * 6)
 are given (:func:`assemble`)."""
 TRAVEL_CLEARANCE = 0.015
 TRANSIT_STEP = float(np.radians(0.5))
+COARSE_STEP = float(np.radians(2.0))
+"""The sampling step (rad) the lift-height programme screens its many candidate transits
+at: a transit blocked at a sample is blocked, one clear at 2 deg may not be, so the
+transits of the answer are checked again at :data:`TRANSIT_STEP` and the programme runs
+again without any that fail (4x fewer samples for the 16 candidates per touch)."""
 """The joint step (rad, on the joint that moves furthest) a transit's clearance is sampled
 at: a swing between low lifts skims the faces, and at 2 deg (up to 50 mm of the arm's far
 end between samples) one passed the check at 15 mm and went 1 mm into the fixture."""
@@ -283,20 +288,22 @@ BLOCKED_S = 1e6
 """The tour's cost (s) of a transit blocked even via home: never taken while another is."""
 
 
-def transit_check(nominal: Robot, boxes: list[Box], workspace: Workspace | None = None
+def transit_check(nominal: Robot, boxes: list[Box], workspace: Workspace | None = None,
+                  step: float = TRANSIT_STEP
                   ) -> Callable[[FloatArray, FloatArray], np.ndarray]:
     """The planner's test of a transit, as a function: which joint-linear moves q0 -> q1
     (both (K, 6) or (6,) rad) keep the arm and the whole indicator, plunger and ball
-    included, :data:`TRAVEL_CLEARANCE` off the fixture ``boxes`` (sampled every
-    :data:`TRANSIT_STEP`) and, with ``workspace``, the flange and the ball inside the
-    box: (K,) bool. :func:`assemble` routes with it, and a resumed session checks its
-    first move with it (:meth:`rig.session.Session.run`)."""
+    included, :data:`TRAVEL_CLEARANCE` off the fixture ``boxes`` (sampled every ``step``
+    rad on the joint that moves furthest, default :data:`TRANSIT_STEP`) and, with
+    ``workspace``, the flange and the ball inside the box: (K,) bool. :func:`assemble`
+    routes with it, and a resumed session checks its first move with it
+    (:meth:`rig.session.Session.resume_route`)."""
 
     def clear(q0: FloatArray, q1: FloatArray) -> np.ndarray:
         q0, q1 = np.atleast_2d(q0), np.atleast_2d(q1)
         if q0.shape[0] == 0:
             return np.zeros(0, dtype=bool)
-        ok = path_clearance(nominal, q0, q1, boxes, TRANSIT_STEP, tip=True) >= TRAVEL_CLEARANCE
+        ok = path_clearance(nominal, q0, q1, boxes, step, tip=True) >= TRAVEL_CLEARANCE
         return ok if workspace is None else ok & _inside(workspace, nominal, q0, q1)
 
     return clear
@@ -372,7 +379,9 @@ def assemble(nominal: Robot, gauge: Gauge, face: np.ndarray, p: _Poses, preload:
     if order and n:
         speed, accel = motion if motion is not None else (PLAN_SPEED, PLAN_ACCEL)
         seq, li, heights, vias = _plan_travel(nominal, gauge, face, p, heights, home, boxes,
-                                              workspace, clear, speed, accel)
+                                              workspace, clear, speed, accel,
+                                              transit_check(nominal, boxes, workspace,
+                                                            COARSE_STEP))
         dropped = n - len(seq)
     else:
         seq, vias, dropped = [], [], 0
@@ -397,11 +406,15 @@ def _plan_travel(nominal: Robot, gauge: Gauge, face: np.ndarray, p: _Poses,
                  lift: FloatArray, home: FloatArray, boxes: list[Box],
                  workspace: Workspace | None,
                  clear: Callable[[FloatArray, FloatArray], np.ndarray],
-                 speed: FloatArray, accel: FloatArray
+                 speed: FloatArray, accel: FloatArray,
+                 coarse: Callable[[FloatArray, FloatArray], np.ndarray] | None = None
                  ) -> tuple[list[int], FloatArray, FloatArray, list[tuple[FloatArray, ...]]]:
     """:func:`assemble`'s timed travel: the touch order (dropping the touches blocked
     even via home), every touch's lift pose (N, 6) and height (N,) m, and each kept
-    touch's via poses."""
+    touch's via poses. ``clear`` is the transit test the answer passes; ``coarse`` (a
+    faster one that never passes a transit ``clear`` fails, default ``clear``) screens
+    the lift-height programme's candidates."""
+    coarse = clear if coarse is None else coarse
     n = p.q.shape[0]
 
     def dur(q0: FloatArray, q1: FloatArray) -> FloatArray:
@@ -469,28 +482,79 @@ def _plan_travel(nominal: Robot, gauge: Gauge, face: np.ndarray, p: _Poses,
         ok |= given                      # the given lift stays a choice (the tour's)
         cand[a], usable[a], given_at[a] = q_li, ok, given
     na = hs.size
-    home_in = clear(np.repeat(home[None], na * m, 0), cand.reshape(-1, 6)).reshape(na, m)
-    # a resumed session moves from home straight to the last stored touch's lift pose
-    # (Session.run): a lowered lift must keep that move clear too
-    usable &= home_in | given_at
-    lift_t = np.where(usable, 2 * np.stack([dur(p.so[sk], cand[a]) for a in range(na)]),
-                      np.inf)                                    # (H, M) down and up
-    # transit costs (H, H) into each kept touch from the one before (home first)
-    home_t = dur(home, cand.reshape(-1, 6)).reshape(na, m)
-    best = np.where(home_in[:, 0], home_t[:, 0], np.inf) + lift_t[:, 0]
-    back: list[tuple[np.ndarray, np.ndarray]] = []
+    flat = cand.reshape(-1, 6)
+    home_in = coarse(np.repeat(home[None], na * m, 0), flat).reshape(na, m)
+    lift_t = 2 * np.stack([dur(p.so[sk], cand[a]) for a in range(na)])   # down and up
+    home_t = dur(home, flat).reshape(na, m)
+    a_i, b_i = (g.ravel() for g in np.meshgrid(np.arange(na), np.arange(na), indexing="ij"))
+    d_ok = np.ones((m, na, na), dtype=bool)          # d_ok[c]: from touch c-1 into c
+    d_t = np.zeros((m, na, na))
     for c in range(1, m):
-        a_i, b_i = np.meshgrid(np.arange(na), np.arange(na), indexing="ij")
-        q0, q1 = cand[a_i.ravel(), c - 1], cand[b_i.ravel(), c]
-        d_ok = clear(q0, q1).reshape(na, na)
+        q0, q1 = cand[a_i, c - 1], cand[b_i, c]
+        d_ok[c] = coarse(q0, q1).reshape(na, na)
+        d_t[c] = dur(q0, q1).reshape(na, na)
+    # checked with ``clear``: -1 not yet, 0 blocked, 1 clear
+    home_fine = np.full((na, m), -1)
+    d_fine = np.full((m, na, na), -1)
+    for _ in range(na * m * (na + 1) + 1):
+        # a resumed session moves from home straight to the last stored touch's lift
+        # pose (Session.resume_route): a lowered lift must keep that move clear too
+        ok_lift = usable & (home_in | given_at)
+        pick, via_home = _lift_programme(ok_lift, lift_t, home_in, home_t, d_ok, d_t)
+        legs: list[tuple[str, int, int, int]] = []    # (kind, c, a, b) still unchecked
+        for c in range(m):
+            a = int(pick[c])
+            b = int(pick[c - 1]) if c else -1
+            if (c == 0 or via_home[c] or not given_at[a, c]) and home_fine[a, c] < 0:
+                legs.append(("home", c, a, a))
+            if c and via_home[c] and home_fine[b, c - 1] < 0:
+                legs.append(("home", c - 1, b, b))
+            if c and not via_home[c] and d_fine[c, b, a] < 0:
+                legs.append(("direct", c, b, a))
+        if not legs:
+            break
+        q0 = np.array([home if k == "home" else cand[a, c - 1] for k, c, a, _ in legs])
+        q1 = np.array([cand[a, c] if k == "home" else cand[b, c] for k, c, a, b in legs])
+        checked = clear(q0, q1)
+        for (kind, c, a, b), f in zip(legs, checked, strict=True):
+            if kind == "home":
+                home_fine[a, c] = int(f)
+                home_in[a, c] &= bool(f)
+            else:
+                d_fine[c, a, b] = int(f)
+                d_ok[c, a, b] &= bool(f)
+    else:  # pragma: no cover - each pass settles at least one leg
+        raise AssertionError("the lift-height programme did not settle")
+    li = p.li.copy()
+    heights = lift.copy()
+    li[sk] = cand[pick, np.arange(m)]
+    heights[sk] = hs[pick]
+    vias: list[tuple[FloatArray, ...]] = [(home.copy(),) if v else () for v in via_home]
+    return seq, li, heights, vias
+
+
+def _lift_programme(usable: np.ndarray, lift_t: FloatArray, home_in: np.ndarray,
+                    home_t: FloatArray, d_ok: np.ndarray, d_t: FloatArray
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """The cheapest lift per touch along the tour (dynamic programming): options (H, M)
+    ``usable``, each costing ``lift_t`` (H, M) s; into touch c from option a of touch
+    c-1 to option b the direct move ``d_t[c, a, b]`` where ``d_ok[c, a, b]``, else via
+    home (``home_t``, where ``home_in`` both ways), else impossible; touch 0 from home.
+    Returns the picked option per touch (M,) and which transits go via home (M,)."""
+    na, m = usable.shape
+    lift = np.where(usable, lift_t, np.inf)
+    best = np.where(home_in[:, 0], home_t[:, 0], np.inf) + lift[:, 0]
+    back: list[tuple[np.ndarray, np.ndarray]] = []
+    cols = np.arange(na)
+    for c in range(1, m):
         v_ok = home_in[:, c - 1][:, None] & home_in[:, c][None, :]
-        step = np.where(d_ok, dur(q0, q1).reshape(na, na),
+        step = np.where(d_ok[c], d_t[c],
                         np.where(v_ok, home_t[:, c - 1][:, None] + home_t[:, c][None, :],
                                  np.inf))
         total = best[:, None] + step
         arg = np.argmin(total, axis=0)
-        back.append((arg, ~d_ok[arg, np.arange(na)]))
-        best = total[arg, np.arange(na)] + lift_t[:, c]
+        back.append((arg, ~d_ok[c][arg, cols]))
+        best = total[arg, cols] + lift[:, c]
     pick = np.zeros(m, dtype=int)
     via_home = np.zeros(m, dtype=bool)
     pick[-1] = int(np.argmin(best))
@@ -498,12 +562,7 @@ def _plan_travel(nominal: Robot, gauge: Gauge, face: np.ndarray, p: _Poses,
         arg, through_home = back[c - 1]
         via_home[c] = bool(through_home[pick[c]])
         pick[c - 1] = int(arg[pick[c]])
-    li = p.li.copy()
-    heights = lift.copy()
-    li[sk] = cand[pick, np.arange(m)]
-    heights[sk] = hs[pick]
-    vias: list[tuple[FloatArray, ...]] = [(home.copy(),) if v else () for v in via_home]
-    return seq, li, heights, vias
+    return pick, via_home
 
 
 def planned_travel_s(touches: list[TouchTarget], speed: FloatArray, accel: FloatArray,

@@ -481,3 +481,40 @@ def test_a_resume_starts_with_moves_that_keep_clear_of_the_fixture(
     assert not real(home, t15.q_lift)[0]
     got = route(home, t15, t16, real)
     assert got == [] and real(home, (*t16.via, t16.q_lift)[0])[0]
+
+
+def test_the_lift_programme_screened_coarsely_answers_as_the_fine_test_would(
+        two_stations: tuple[Robot, Gauge, Program, tuple[FloatArray, FloatArray]]) -> None:
+    """The lift heights are screened with a fast transit test and the answer's transits
+    checked with the planner's own, the programme running again without any that fail.
+    Screened with a test that passes EVERY transit, the answer must still be the one the
+    fine test alone gives, and every transit it uses (and every lowered lift's move from
+    home) must pass the fine test."""
+    from calib.clearance import fixture_boxes
+    from rig.program import _plan_travel, transit_check
+
+    robot, gauge, program, (speed, accel) = two_stations
+    rig = load_rig(RIG)
+    boxes = fixture_boxes(gauge)
+    fine = transit_check(robot, boxes, rig.workspace)
+    face = np.array([t.face for t in program.touches])
+    q = np.array([t.q_touch for t in program.touches])
+    p = _poses(robot, gauge, face, q)
+    lift = np.full(len(q), LIFT)
+    home = np.zeros(6)
+
+    def everything(a: FloatArray, b: FloatArray) -> np.ndarray:
+        return np.ones(np.atleast_2d(a).shape[0], dtype=bool)
+
+    args = (robot, gauge, face, p, lift, home, boxes, rig.workspace, fine, speed, accel)
+    seq, li, heights, vias = _plan_travel(*args, coarse=fine)
+    seq2, li2, heights2, vias2 = _plan_travel(*args, coarse=everything)
+    assert seq == seq2 and np.array_equal(heights, heights2) and np.array_equal(li, li2)
+    assert [len(v) for v in vias] == [len(v) for v in vias2]
+    prev = home
+    for k, via in zip(seq2, vias2, strict=True):
+        for a, b in itertools.pairwise((prev, *via, li2[k])):
+            assert fine(a, b)[0], k
+        if heights2[k] < LIFT:
+            assert fine(home, li2[k])[0], k
+        prev = li2[k]
