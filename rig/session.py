@@ -9,7 +9,9 @@ The program (:mod:`rig.program`) is planned on the NOMINAL model. A touch is:
    travel);
 3. settle: until the robot is stationary and k consecutive readings agree within a
    tolerance (else 'unstable');
-4. record: committed to the store before it is counted; then retract (stand-off, lift).
+4. record: committed to the store before it is counted; then retract
+   (:meth:`Session.retract_moves`: back along the approach line, stand-off and lift; off
+   it, after a refusal or a fault in the travel, to the lift pose on a checked move).
 
 A reading at the stand-off (before the approach) is 'unexpected contact'.
 No contact along the whole line is 'no contact'; an over-range reading is 'saturated';
@@ -200,10 +202,12 @@ class Session:
             f"move to touch {first.index}'s first travel pose; nothing was sent: jog the "
             "robot clear (to home) and resume")
 
-    def _on_approach_line(self, q: FloatArray, tol: float = 1e-4) -> list[FloatArray] | None:
+    def _on_approach_line(self, q: FloatArray, touches: list[TouchTarget] | None = None,
+                          tol: float = 1e-4) -> list[FloatArray] | None:
         """If ``q`` (6,) rad lies on a touch's lift -> stand-off -> end line (joint-linear,
-        within ``tol`` rad), the retract along it: [stand-off, lift] or [lift]."""
-        for t in self.program:
+        within ``tol`` rad; of ``touches``, default the program's), the retract along it:
+        [stand-off, lift] or [lift]."""
+        for t in self.program if touches is None else touches:
             for a, b, back in ((t.q_standoff, t.q_end, [t.q_standoff, t.q_lift]),
                                (t.q_lift, t.q_standoff, [t.q_lift])):
                 d = b - a
@@ -250,7 +254,12 @@ class Session:
         except DeviceError as err:
             rec = self._record(t, "fault", None, flags=(type(err).__name__,))
         self._recover()
-        for q in (t.q_standoff, t.q_lift):  # retract, whatever happened
+        try:
+            retract = self.retract_moves(t)
+        except SafetyError as err:       # no checked way back: the session must stop
+            self._stop_after = err
+            return rec
+        for q in retract:  # retract, whatever happened
             try:
                 if not self._move(q, self.speed):
                     self._recover()
@@ -258,6 +267,28 @@ class Session:
                 self._stop_after = err
                 break
         return rec
+
+    def retract_moves(self, t: TouchTarget) -> list[FloatArray]:
+        """Where touch ``t``'s retract goes, whatever happened: back along its approach
+        line (stand-off, lift) if the robot stands on it; else, as after a fault or a
+        refusal in the travel, to its lift pose directly or via home, each leg passing
+        ``transit_clear``; a SafetyError (the session stops, nothing sent) if neither
+        does. Without ``transit_clear``: stand-off, lift."""
+        if self.transit_clear is None:
+            return [t.q_standoff, t.q_lift]
+        here = np.asarray(self.robot.joint_state().q, dtype=float)
+        on = self._on_approach_line(here, [t])
+        if on is not None:
+            return on
+        for legs in ([t.q_lift], [self.home, t.q_lift]):
+            starts = [here, *legs[:-1]]
+            if all(bool(self.transit_clear(a, b)[0]) for a, b in zip(starts, legs, strict=True)):
+                return [np.asarray(q, dtype=float) for q in legs]
+        raise SafetyError(
+            f"retract of touch {t.index}: the robot stands off its approach line (q = "
+            f"{', '.join(f'{v:.1f}' for v in np.degrees(here))} deg) and no move from there "
+            "to its lift pose, directly or via home, keeps clear of the fixture; nothing "
+            "was sent: jog the robot clear (to home) and resume")
 
     def _approach(self, t: TouchTarget) -> TouchRecord:
         for q in (*t.via, t.q_lift, t.q_standoff):

@@ -413,6 +413,22 @@ def test_a_lift_whose_line_meets_the_fixture_is_refused_naming_lift_mm(
                      msg), msg
 
 
+def _blocking(blocked: list[tuple[FloatArray, FloatArray]]
+              ) -> Callable[[FloatArray, FloatArray], np.ndarray]:
+    """A transit test that fails exactly the moves listed in ``blocked`` (as it is then)."""
+
+    def clear(a: FloatArray, b: FloatArray) -> np.ndarray:
+        a, b = np.atleast_2d(a)[0], np.atleast_2d(b)[0]
+        return np.array([not any(np.allclose(a, x) and np.allclose(b, y) for x, y in blocked)])
+
+    return clear
+
+
+def same(a: list[FloatArray], b: list[FloatArray]) -> bool:
+    """Two move lists with the same poses (to numpy's default tolerance)."""
+    return len(a) == len(b) and all(np.allclose(x, y) for x, y in zip(a, b, strict=True))
+
+
 class _Standing:
     """A robot link that only says where it stands (``q``, (6,) rad)."""
 
@@ -442,10 +458,7 @@ def test_a_resume_starts_with_moves_that_keep_clear_of_the_fixture(
     t0, t1 = program.touches[0], program.touches[1]
     home = np.zeros(6)
     blocked: list[tuple[FloatArray, FloatArray]] = []
-
-    def clear(a: FloatArray, b: FloatArray) -> np.ndarray:
-        a, b = np.atleast_2d(a)[0], np.atleast_2d(b)[0]
-        return np.array([not any(np.allclose(a, x) and np.allclose(b, y) for x, y in blocked)])
+    clear = _blocking(blocked)
 
     def route(at: FloatArray, last: TouchTarget = t0, first: TouchTarget = t1,
               check: Callable[[FloatArray, FloatArray], np.ndarray] = clear
@@ -454,8 +467,6 @@ def test_a_resume_starts_with_moves_that_keep_clear_of_the_fixture(
                     program.touches, store, speed=np.ones(6), transit_clear=check)
         return s.resume_route(last, first)
 
-    def same(a: list[FloatArray], b: list[FloatArray]) -> bool:
-        return len(a) == len(b) and all(np.allclose(x, y) for x, y in zip(a, b, strict=True))
 
     assert same(route(home), [t0.q_lift])                        # clear: as before
     blocked.append((home, t0.q_lift))
@@ -518,3 +529,75 @@ def test_the_lift_programme_screened_coarsely_answers_as_the_fine_test_would(
         if heights2[k] < LIFT:
             assert fine(home, li2[k])[0], k
         prev = li2[k]
+
+
+class _Mover(_Standing):
+    """A robot link that goes where it is told and records every target."""
+
+    def __init__(self, q: FloatArray) -> None:
+        super().__init__(q)
+        self.sent: list[FloatArray] = []
+        self.state = None
+
+    def move_to(self, q: FloatArray, speed: float | FloatArray, timeout: float = 60.0
+                ) -> MoveResult:
+        self.q = np.asarray(q, dtype=float)
+        self.sent.append(self.q.copy())
+        return MoveResult("reached", self.joint_state())
+
+
+def test_a_retract_goes_back_along_the_approach_line_or_on_a_checked_move(
+        tmp_path: Path,
+        two_stations: tuple[Robot, Gauge, Program, tuple[FloatArray, FloatArray]],
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """A touch's retract used to go to its stand-off and lift pose from wherever the
+    touch ended. After a refusal or a fault in the travel the robot stands between the
+    previous touch's lift pose and this one's, and that move to the stand-off, 10 mm
+    off this touch's face, was never planned. Now: on the approach line, back along it;
+    off it, to the lift pose directly or via home where the planner's transit test
+    passes; else the session stops (a SafetyError, nothing sent)."""
+    from drivers.errors import SafetyError
+
+    _, _, program, _ = two_stations
+    store = SessionStore(tmp_path / "s.sqlite")
+    t0, t1 = program.touches[0], program.touches[1]
+    home = np.zeros(6)
+    blocked: list[tuple[FloatArray, FloatArray]] = []
+    clear = _blocking(blocked)
+
+    def session(at: FloatArray) -> tuple[Session, _Mover]:
+        link = _Mover(at)
+        return Session(cast(Indicator, object()), cast(RobotLink, link), program.touches,
+                       store, speed=np.ones(6), transit_clear=clear), link
+
+
+    mid = t1.q_standoff + 0.6 * (t1.q_end - t1.q_standoff)
+    assert same(session(mid)[0].retract_moves(t1), [t1.q_standoff, t1.q_lift])
+    down = t1.q_lift + 0.5 * (t1.q_standoff - t1.q_lift)
+    assert same(session(down)[0].retract_moves(t1), [t1.q_lift])
+    assert same(session(t0.q_lift)[0].retract_moves(t1), [t1.q_lift])
+    blocked.append((t0.q_lift, t1.q_lift))
+    assert same(session(t0.q_lift)[0].retract_moves(t1), [home, t1.q_lift])
+    blocked.append((home, t1.q_lift))
+    with pytest.raises(SafetyError, match=r"retract of touch 1: the robot stands off its "
+                                          r"approach line .* nothing was sent"):
+        session(t0.q_lift)[0].retract_moves(t1)
+    # a travel refused before any motion: the robot is at touch 0's lift pose, and the
+    # retract goes to touch 1's lift pose, not to its stand-off
+    blocked.clear()
+    s, link = session(t0.q_lift)
+
+    def refuse(_t: TouchTarget) -> None:
+        raise SafetyError("session move: outside the workspace box; nothing was sent")
+
+    monkeypatch.setattr(s, "_approach", refuse)
+    monkeypatch.setattr(s, "_record", lambda t, status, reading, raw=b"", flags=(): status)
+    assert s._touch(t1) == "refused"
+    assert same(link.sent, [t1.q_lift])
+    # and with no clear way, the session is told to stop; nothing is sent
+    blocked[:] = [(t0.q_lift, t1.q_lift), (home, t1.q_lift)]
+    s, link = session(t0.q_lift)
+    monkeypatch.setattr(s, "_approach", refuse)
+    monkeypatch.setattr(s, "_record", lambda t, status, reading, raw=b"", flags=(): status)
+    assert s._touch(t1) == "refused" and link.sent == []
+    assert s._stop_after is not None and "retract of touch 1" in str(s._stop_after)
