@@ -17,7 +17,8 @@ A reading at the stand-off (before the approach) is 'unexpected contact'.
 No contact along the whole line is 'no contact'; an over-range reading is 'saturated';
 a motion the limits refuse is 'refused' (nothing was sent);
 a controller fault (e.g. the twin's protective stop on a collision) is 'fault' and the
-link is re-activated. None of these stops the session.
+link is re-activated. None of these stops the session, unless it leaves the robot where
+no checked retract leads on (then a SafetyError stops it, as a refused retract does).
 """
 
 from __future__ import annotations
