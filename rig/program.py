@@ -75,14 +75,15 @@ PLAN_ACCEL = np.radians([100.0] * 6)
 are given (:func:`assemble`)."""
 TRAVEL_CLEARANCE = 0.015
 TRANSIT_STEP = float(np.radians(0.5))
-COARSE_STEP = float(np.radians(2.0))
-"""The sampling step (rad) the lift-height programme screens its many candidate transits
-at: a transit blocked at a sample is blocked, one clear at 2 deg may not be, so the
-transits of the answer are checked again at :data:`TRANSIT_STEP` and the programme runs
-again without any that fail (4x fewer samples for the 16 candidates per touch)."""
 """The joint step (rad, on the joint that moves furthest) a transit's clearance is sampled
 at: a swing between low lifts skims the faces, and at 2 deg (up to 50 mm of the arm's far
 end between samples) one passed the check at 15 mm and went 1 mm into the fixture."""
+COARSE_STEP = float(np.radians(2.0))
+"""The sampling step (rad) the lift-height programme screens its many candidate transits
+at (4x fewer samples for the 16 candidates per touch). The screen can err either way
+(its samples are not the fine test's), so it only proposes: every leg of the answer,
+and the direct move wherever the answer goes via home, is settled by the fine test
+(:data:`TRANSIT_STEP`), and the programme runs again until the answer is the fine test's."""
 APPROACH_CLEARANCE = 0.005
 #: the rejection of a touch whose stand-off, end or lift pose has no IK solution
 UNREACHED = "stand-off or lift pose unreachable"
@@ -412,8 +413,9 @@ def _plan_travel(nominal: Robot, gauge: Gauge, face: np.ndarray, p: _Poses,
     """:func:`assemble`'s timed travel: the touch order (dropping the touches blocked
     even via home), every touch's lift pose (N, 6) and height (N,) m, and each kept
     touch's via poses. ``clear`` is the transit test the answer passes; ``coarse`` (a
-    faster one that never passes a transit ``clear`` fails, default ``clear``) screens
-    the lift-height programme's candidates."""
+    faster one, default ``clear``) screens the lift-height programme's candidates: it
+    may err either way, and every leg the answer uses (and the direct move wherever it
+    goes via home) is settled by ``clear`` before the programme answers."""
     coarse = clear if coarse is None else coarse
     n = p.q.shape[0]
 
@@ -496,6 +498,17 @@ def _plan_travel(nominal: Robot, gauge: Gauge, face: np.ndarray, p: _Poses,
     # checked with ``clear``: -1 not yet, 0 blocked, 1 clear
     home_fine = np.full((na, m), -1)
     d_fine = np.full((m, na, na), -1)
+    # the given lifts' route is the tour's, already checked with ``clear``: it stays
+    # open whatever the screen says, so the programme always has an answer
+    g = np.argmax(given_at, axis=0)                  # the given lift's option per touch
+    for c in range(m):
+        k = int(sk[c]) + 1
+        home_fine[g[c], c] = int(from_home[k])
+        home_in[g[c], c] = bool(from_home[k])
+        if c:
+            kp = int(sk[c - 1]) + 1
+            d_fine[c, g[c - 1], g[c]] = int(direct[kp, k])
+            d_ok[c, g[c - 1], g[c]] = bool(direct[kp, k])
     for _ in range(na * m * (na + 1) + 1):
         # a resumed session moves from home straight to the last stored touch's lift
         # pose (Session.resume_route): a lowered lift must keep that move clear too
@@ -509,7 +522,9 @@ def _plan_travel(nominal: Robot, gauge: Gauge, face: np.ndarray, p: _Poses,
                 legs.append(("home", c, a, a))
             if c and via_home[c] and home_fine[b, c - 1] < 0:
                 legs.append(("home", c - 1, b, b))
-            if c and not via_home[c] and d_fine[c, b, a] < 0:
+            # the direct move: the answer's, or (via home) the one the loader would take
+            # if the fine test passed it
+            if c and d_fine[c, b, a] < 0:
                 legs.append(("direct", c, b, a))
         if not legs:
             break
@@ -519,10 +534,10 @@ def _plan_travel(nominal: Robot, gauge: Gauge, face: np.ndarray, p: _Poses,
         for (kind, c, a, b), f in zip(legs, checked, strict=True):
             if kind == "home":
                 home_fine[a, c] = int(f)
-                home_in[a, c] &= bool(f)
+                home_in[a, c] = bool(f)
             else:
                 d_fine[c, a, b] = int(f)
-                d_ok[c, a, b] &= bool(f)
+                d_ok[c, a, b] = bool(f)
     else:  # pragma: no cover - each pass settles at least one leg
         raise AssertionError("the lift-height programme did not settle")
     li = p.li.copy()

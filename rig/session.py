@@ -123,11 +123,12 @@ class Session:
         todo = [t for t in self.program if t.index not in done]
         faults = 0
         try:
-            if todo and done:
+            if todo:
                 before = [t for t in self.program if t.index < todo[0].index]
-                if before:
-                    for q in self.resume_route(before[-1], todo[0]):
-                        self._move(q, self.speed)
+                route = (self.resume_route(before[-1], todo[0]) if done and before
+                         else self.start_route(todo[0]))
+                for q in route:
+                    self._move(q, self.speed)
             for t in todo:
                 if self.begin_touch is not None:
                     self.begin_touch(t.index)
@@ -202,6 +203,34 @@ class Session:
             f"touch {last.index} passes the fixture, directly and via home, and so does the "
             f"move to touch {first.index}'s first travel pose; nothing was sent: jog the "
             "robot clear (to home) and resume")
+
+    def start_route(self, first: TouchTarget) -> list[FloatArray]:
+        """The moves (each (6,) rad) before ``first``'s planned travel, which the planner
+        made from home: none from home or where the move to its first travel pose passes
+        ``transit_clear``; else back along a touch's approach line if the robot stands on
+        one, and then home if that leg and home -> the first travel pose pass; a
+        SafetyError before any motion if not. Without ``transit_clear``: none."""
+        if self.transit_clear is None:
+            return []
+        here = np.asarray(self.robot.joint_state().q, dtype=float)
+        entry = np.asarray((*first.via, first.q_lift)[0], dtype=float)
+        if np.allclose(here, self.home, rtol=0.0, atol=1e-9) or \
+                bool(self.transit_clear(here, entry)[0]):
+            return []
+        route: list[FloatArray] = []
+        on = self._on_approach_line(here)
+        if on is not None:
+            route, here = on, on[-1]
+            if bool(self.transit_clear(here, entry)[0]):
+                return route
+        if bool(self.transit_clear(here, self.home)[0]) and \
+                bool(self.transit_clear(self.home, entry)[0]):
+            return [*route, self.home.copy()]
+        raise SafetyError(
+            f"session start: the move from the robot's pose (q = "
+            f"{', '.join(f'{v:.1f}' for v in np.degrees(here))} deg) to touch "
+            f"{first.index}'s first travel pose passes the fixture, directly and via home; "
+            "nothing was sent: jog the robot clear (to home) and start again")
 
     def _on_approach_line(self, q: FloatArray, touches: list[TouchTarget] | None = None,
                           tol: float = 1e-4) -> list[FloatArray] | None:

@@ -3,6 +3,7 @@ program chooses, and the approach step."""
 
 from __future__ import annotations
 
+import io
 import itertools
 import re
 from collections.abc import Callable
@@ -12,23 +13,26 @@ from typing import Any, cast
 import numpy as np
 import pytest
 import yaml
+from rich.console import Console
 
-from calib.clearance import fixture_boxes, path_clearance
+from calib.clearance import Box, fixture_boxes, path_clearance
 from calib.errors import ConfigError
 from calib.gauge import Gauge, load_gauge
 from calib.kinematics import FloatArray, stylus
 from calib.robot import Robot, load_robot
 from drivers.base import Indicator, JointState, MoveResult, Reading, RobotLink, move_time
-from rig.config import load_rig
+from rig.config import RigConfig, load_rig
 from rig.program import (
     LIFT,
     LIFTS,
     OVERTRAVEL,
     STANDOFF,
+    TRANSIT_STEP,
     TRAVEL_CLEARANCE,
     Program,
     TouchTarget,
     _inside,
+    _Poses,
     _poses,
     _two_opt,
     assemble,
@@ -305,7 +309,8 @@ def test_every_lowered_lift_pose_is_clear_from_home_where_a_resume_moves_to_it(
     assert low
     li = np.array([t.q_lift for t in low])
     home = np.zeros_like(li)
-    c = path_clearance(robot, home, li, fixture_boxes(gauge), tip=True)
+    # at the transit test's own step (the default 2 deg misses a 1 mm intrusion)
+    c = path_clearance(robot, home, li, fixture_boxes(gauge), TRANSIT_STEP, tip=True)
     assert np.all(c >= TRAVEL_CLEARANCE), [(t.index, t.lift, float(x))
                                            for t, x in zip(low, c, strict=True) if x < 0.015]
     assert np.all(_inside(rig.workspace, robot, home, li))
@@ -424,6 +429,16 @@ def _blocking(blocked: list[tuple[FloatArray, FloatArray]]
     return clear
 
 
+def _scene(tmp_path: Path, program: Program) -> tuple[
+        SessionStore, TouchTarget, TouchTarget, FloatArray,
+        list[tuple[FloatArray, FloatArray]], Callable[[FloatArray, FloatArray], np.ndarray]]:
+    """A store, the program's first two touches, home, and a transit test that fails
+    the moves put in the (returned, still empty) blocked list."""
+    blocked: list[tuple[FloatArray, FloatArray]] = []
+    return (SessionStore(tmp_path / "s.sqlite"), program.touches[0], program.touches[1],
+            np.zeros(6), blocked, _blocking(blocked))
+
+
 def same(a: list[FloatArray], b: list[FloatArray]) -> bool:
     """Two move lists with the same poses (to numpy's default tolerance)."""
     return len(a) == len(b) and all(np.allclose(x, y) for x, y in zip(a, b, strict=True))
@@ -454,11 +469,7 @@ def test_a_resume_starts_with_moves_that_keep_clear_of_the_fixture(
     from rig.program import transit_check
 
     robot, gauge, program, _ = two_stations
-    store = SessionStore(tmp_path / "s.sqlite")
-    t0, t1 = program.touches[0], program.touches[1]
-    home = np.zeros(6)
-    blocked: list[tuple[FloatArray, FloatArray]] = []
-    clear = _blocking(blocked)
+    store, t0, t1, home, blocked, clear = _scene(tmp_path, program)
 
     def route(at: FloatArray, last: TouchTarget = t0, first: TouchTarget = t1,
               check: Callable[[FloatArray, FloatArray], np.ndarray] = clear
@@ -494,6 +505,22 @@ def test_a_resume_starts_with_moves_that_keep_clear_of_the_fixture(
     assert got == [] and real(home, (*t16.via, t16.q_lift)[0])[0]
 
 
+def _travel_inputs(robot: Robot, gauge: Gauge, program: Program) -> tuple[
+        RigConfig, list[Box], Callable[[FloatArray, FloatArray], np.ndarray], np.ndarray,
+        FloatArray, _Poses]:
+    """What :func:`rig.program._plan_travel` takes for ``program``'s touches: the rig, the
+    fixture boxes, the fine transit test, the faces, the touch poses and their poses."""
+    from calib.clearance import fixture_boxes
+    from rig.program import transit_check
+
+    rig = load_rig(RIG)
+    boxes = fixture_boxes(gauge)
+    face = np.array([t.face for t in program.touches])
+    q = np.array([t.q_touch for t in program.touches])
+    return (rig, boxes, transit_check(robot, boxes, rig.workspace), face, q,
+            _poses(robot, gauge, face, q))
+
+
 def test_the_lift_programme_screened_coarsely_answers_as_the_fine_test_would(
         two_stations: tuple[Robot, Gauge, Program, tuple[FloatArray, FloatArray]]) -> None:
     """The lift heights are screened with a fast transit test and the answer's transits
@@ -501,16 +528,10 @@ def test_the_lift_programme_screened_coarsely_answers_as_the_fine_test_would(
     Screened with a test that passes EVERY transit, the answer must still be the one the
     fine test alone gives, and every transit it uses (and every lowered lift's move from
     home) must pass the fine test."""
-    from calib.clearance import fixture_boxes
-    from rig.program import _plan_travel, transit_check
+    from rig.program import _plan_travel
 
     robot, gauge, program, (speed, accel) = two_stations
-    rig = load_rig(RIG)
-    boxes = fixture_boxes(gauge)
-    fine = transit_check(robot, boxes, rig.workspace)
-    face = np.array([t.face for t in program.touches])
-    q = np.array([t.q_touch for t in program.touches])
-    p = _poses(robot, gauge, face, q)
+    rig, boxes, fine, face, q, p = _travel_inputs(robot, gauge, program)
     lift = np.full(len(q), LIFT)
     home = np.zeros(6)
 
@@ -559,11 +580,7 @@ def test_a_retract_goes_back_along_the_approach_line_or_on_a_checked_move(
     from drivers.errors import SafetyError
 
     _, _, program, _ = two_stations
-    store = SessionStore(tmp_path / "s.sqlite")
-    t0, t1 = program.touches[0], program.touches[1]
-    home = np.zeros(6)
-    blocked: list[tuple[FloatArray, FloatArray]] = []
-    clear = _blocking(blocked)
+    store, t0, t1, home, blocked, clear = _scene(tmp_path, program)
 
     def session(at: FloatArray) -> tuple[Session, _Mover]:
         link = _Mover(at)
@@ -601,3 +618,111 @@ def test_a_retract_goes_back_along_the_approach_line_or_on_a_checked_move(
     monkeypatch.setattr(s, "_record", lambda t, status, reading, raw=b"", flags=(): status)
     assert s._touch(t1) == "refused" and link.sent == []
     assert s._stop_after is not None and "retract of touch 1" in str(s._stop_after)
+
+
+def test_a_strict_screen_cannot_make_the_lift_programme_send_an_unchecked_transit(
+        two_stations: tuple[Robot, Gauge, Program, tuple[FloatArray, FloatArray]]) -> None:
+    """The coarse screen of the lift programme can fail a transit the fine test passes
+    (its samples are not the fine test's). A screen that fails every transit into one
+    touch, or every transit at all, used to leave the programme with no finite answer,
+    which it returned anyway: all lifts 30 mm, vias whose legs the fine test fails. Now
+    the given lifts' route (checked finely by the tour) stays open, every leg of the
+    answer passes the fine test, and a transit goes via home only where the fine test
+    fails the direct move (as the loader decides)."""
+    from rig.program import _plan_travel
+
+    robot, gauge, program, (speed, accel) = two_stations
+    rig, boxes, fine, face, q, p = _travel_inputs(robot, gauge, program)
+    home = np.zeros(6)
+    into = [t.q_lift for t in program.touches[:3]]
+
+    def nothing(a: FloatArray, b: FloatArray) -> np.ndarray:
+        return np.zeros(np.atleast_2d(a).shape[0], dtype=bool)
+
+    def not_into_three(a: FloatArray, b: FloatArray) -> np.ndarray:
+        b = np.atleast_2d(b)
+        return np.array([not any(np.allclose(x, y, atol=0.05) for y in into) for x in b])
+
+    for screen in (nothing, not_into_three):
+        seq, li, heights, vias = _plan_travel(robot, gauge, face, p, np.full(len(q), LIFT),
+                                              home, boxes, rig.workspace, fine, speed,
+                                              accel, coarse=screen)
+        assert len(seq) == len(q)
+        prev = home
+        for k, via in zip(seq, vias, strict=True):
+            for a, b in itertools.pairwise((prev, *via, li[k])):
+                assert fine(a, b)[0], (screen.__name__, k)
+            assert bool(via) == (not fine(prev, li[k])[0]), (screen.__name__, k)
+            if heights[k] < LIFT:
+                assert fine(home, li[k])[0], (screen.__name__, k)
+            prev = li[k]
+    # with a screen that fails everything only the given (120 mm) lifts are left
+    assert np.all(_plan_travel(robot, gauge, face, p, np.full(len(q), LIFT), home, boxes,
+                               rig.workspace, fine, speed, accel, coarse=nothing)[2] == LIFT)
+
+
+def test_a_fresh_session_starts_with_a_checked_move_and_the_runner_checks_them(
+        tmp_path: Path,
+        two_stations: tuple[Robot, Gauge, Program, tuple[FloatArray, FloatArray]],
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """A fresh session's first travel was planned from home; a robot that stands
+    elsewhere (a session before it, a jog) used to go straight to the first travel pose.
+    Now that move must pass the transit test, or the robot goes home first (on a
+    touch's approach line it backs out along it), or a SafetyError before any motion.
+    The on-line test holds the line's ends: a pose 1 mrad off it, or past its end, is
+    not on it. And the runner gives every session the planner's transit test."""
+    from drivers.errors import SafetyError
+
+    _, _, program, _ = two_stations
+    store, t0, t1, home, blocked, clear = _scene(tmp_path, program)
+    entry = (*t0.via, t0.q_lift)[0]
+
+    def start(at: FloatArray) -> list[FloatArray]:
+        return Session(cast(Indicator, object()), cast(RobotLink, _Standing(at)),
+                       program.touches, store, speed=np.ones(6),
+                       transit_clear=clear).start_route(t0)
+
+    x = t1.q_lift + 0.02
+    assert start(home) == [] and start(x) == []
+    blocked.append((x, entry))
+    assert same(start(x), [home])
+    blocked.append((home, entry))
+    with pytest.raises(SafetyError, match=r"session start: .* touch 0's first travel pose "
+                                          r"passes the fixture.*nothing was sent"):
+        start(x)
+    blocked.clear()
+    mid = t1.q_standoff + 0.5 * (t1.q_end - t1.q_standoff)
+    blocked.append((mid, entry))
+    assert same(start(mid), [t1.q_standoff, t1.q_lift])
+    # off the line by 1 mrad, or past its end: not on it (then home, as off any line)
+    s = Session(cast(Indicator, object()), cast(RobotLink, _Standing(mid)),
+                program.touches, store, speed=np.ones(6), transit_clear=clear)
+    assert s._on_approach_line(mid + np.array([0.001, 0, 0, 0, 0, 0]), [t1]) is None
+    assert s._on_approach_line(t1.q_end + 0.5 * (t1.q_end - t1.q_standoff), [t1]) is None
+    assert s._on_approach_line(mid, [t1]) is not None
+
+    # the runner's sessions carry the planner's transit test
+    import rig.runner
+    from rig.runner import plan, run
+
+    made: list[object] = []
+
+    class Stop(Exception):
+        pass
+
+    class Seen(Session):
+        def run(self) -> dict[str, int]:
+            made.append(self.transit_clear)
+            raise Stop
+
+    monkeypatch.setattr(rig.runner, "Session", Seen)
+    rig_ = load_rig(RIG)
+    robot, gauge = two_stations[0], two_stations[1]
+    quiet = Console(file=io.StringIO())
+    p = plan(robot, gauge, stored=program_yaml(program), workspace=rig_.workspace,
+             limits=rig_.limits, console=quiet)
+    with pytest.raises(Stop):
+        run(rig_, robot, gauge, p, tmp_path / "out", seed=1, console=quiet)
+    assert len(made) == 1 and callable(made[0])
+    check = cast(Callable[[FloatArray, FloatArray], np.ndarray], made[0])
+    assert check(home, home)[0] and not check(home, t0.q_standoff)[0]
