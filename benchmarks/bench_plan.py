@@ -244,12 +244,7 @@ def _travel(nominal: Robot, gauge: Gauge, rig: RigConfig, args: argparse.Namespa
     q = np.array([t.q_touch for t in prog.touches])
     preload = np.array([t.preload for t in prog.touches])
     p = program._poses(robot, gauge, face, q)
-    left, cur, order = list(range(len(q))), np.zeros(6), []
-    while left:   # nearest neighbour on the largest joint change, as before
-        k = left.pop(int(np.argmin(np.abs(p.li[left] - cur).max(axis=1))))
-        order.append(k)
-        cur = p.li[k]
-    idx = np.array(order)
+    idx = np.array(program.nearest_neighbour_order(np.zeros(6), p.li))
 
     def planned() -> program.Program:
         touches, _ = program.assemble(robot, gauge, face, p, preload,

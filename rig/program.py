@@ -110,6 +110,11 @@ class TouchTarget:
     lift: float = LIFT
     """How far (m) ``q_lift`` is off the face, along its normal."""
 
+    @property
+    def entry(self) -> FloatArray:
+        """The first pose (6,) rad its travel goes to: the first via pose, else the lift."""
+        return np.asarray((*self.via, self.q_lift)[0], dtype=float)
+
 
 @dataclass
 class Program:
@@ -235,7 +240,7 @@ def feasible(nominal: Robot, gauge: Gauge, face: np.ndarray, q: FloatArray,
            & nominal.within_limits(p.li))
     # the indicator comes close to the face it touches by design: there it only has to
     # stay APPROACH_CLEARANCE off; everything else keeps TRAVEL_CLEARANCE
-    own = np.array([[b.face == f for b in boxes] for f in face]).reshape(len(face), len(boxes))
+    own = _own_boxes(face, boxes)
     near = APPROACH_CLEARANCE
     lim_ws = lim
     if workspace is not None:
@@ -245,14 +250,26 @@ def feasible(nominal: Robot, gauge: Gauge, face: np.ndarray, q: FloatArray,
     # each later check only on the touches still in (the counts below need no more)
     c_travel = np.zeros_like(c_touch)
     k = np.flatnonzero(lim_ws & c_touch)
-    c_travel[k] = path_clearance(nominal, p.li[k], p.so[k], boxes, tool_skip=own[k],
-                                 tool_min=near) >= TRAVEL_CLEARANCE
+    c_travel[k] = _lift_line_clear(nominal, p.li[k], p.so[k], boxes, own[k])
     c_approach = np.zeros_like(c_touch)
     k = np.flatnonzero(lim_ws & c_touch & c_travel)
     c_approach[k] = path_clearance(nominal, p.so[k], p.end[k], boxes, tool_skip=own[k],
                                    tool_min=near) >= APPROACH_CLEARANCE
     return (lim_ws & c_touch & c_travel & c_approach, p,
             rejections(lim, lim_ws, c_touch, c_travel, c_approach, reached))
+
+
+def _own_boxes(face: np.ndarray, boxes: list[Box]) -> np.ndarray:
+    """(N, B) bool: which fixture boxes are the face each touch (N,) touches."""
+    return np.array([[b.face == f for b in boxes] for f in face]).reshape(len(face), len(boxes))
+
+
+def _lift_line_clear(nominal: Robot, li: FloatArray, so: FloatArray, boxes: list[Box],
+                     own: np.ndarray) -> np.ndarray:
+    """Which lift -> stand-off lines (both (N, 6) rad) keep TRAVEL_CLEARANCE, the
+    indicator allowed APPROACH_CLEARANCE to its own face (``own`` (N, B)): (N,) bool."""
+    return np.asarray(path_clearance(nominal, li, so, boxes, tool_skip=own,
+                                     tool_min=APPROACH_CLEARANCE) >= TRAVEL_CLEARANCE)
 
 
 def rejections(lim: np.ndarray, lim_ws: np.ndarray, c_touch: np.ndarray,
@@ -310,6 +327,18 @@ def transit_check(nominal: Robot, boxes: list[Box], workspace: Workspace | None 
     return clear
 
 
+def nearest_neighbour_order(start: FloatArray, q: FloatArray) -> list[int]:
+    """The order (indices of ``q`` (N, 6) rad) a program's touches had before the travel
+    was planned for time: nearest neighbour from ``start`` (6,) rad on the largest joint
+    change, the baseline :mod:`benchmarks.bench_plan` and the tests compare with."""
+    left, cur, order = list(range(q.shape[0])), np.asarray(start, dtype=float), []
+    while left:
+        k = left.pop(int(np.argmin(np.abs(q[left] - cur).max(axis=1))))
+        order.append(k)
+        cur = q[k]
+    return order
+
+
 def _two_opt(cost: FloatArray, start: list[int] | None = None) -> list[int]:
     """An open tour from node 0 through every other node of the symmetric ``cost``
     (M, M): ``start`` (nodes 1..M-1 in some order) or the nearest-neighbour tour, then
@@ -360,9 +389,10 @@ def assemble(nominal: Robot, gauge: Gauge, face: np.ndarray, p: _Poses, preload:
     (:func:`drivers.base.move_time`) at ``motion`` = (speed (6,) rad/s, accel (6,)
     rad/s^2), the rig's limits (default :data:`PLAN_SPEED`, :data:`PLAN_ACCEL`): a tour
     through the lift poses (nearest neighbour, then 2-opt), then each touch's lift
-    height from :data:`LIFTS`, the lowest whose lift -> stand-off line keeps clear of
-    the fixture, chosen along the tour by dynamic programming over the transit, via-home
-    and lift times (``p.li`` at ``lift`` is one of the choices, so nothing is dropped
+    height from :data:`LIFTS` where its lift -> stand-off line, its transits and the
+    move from home keep clear of the fixture, the one that makes the travel quickest,
+    chosen along the tour by dynamic programming over the transit, via-home and lift
+    times (``p.li`` at ``lift`` is one of the choices, so nothing is dropped
     that the tour at ``lift`` keeps). Without ``order`` the touches keep their order and
     lifts (a program file's)."""
     boxes = boxes if boxes is not None else fixture_boxes(gauge)
@@ -470,7 +500,7 @@ def _plan_travel(nominal: Robot, gauge: Gauge, face: np.ndarray, p: _Poses,
     cand = np.zeros((hs.size, m, 6))
     usable = np.zeros((hs.size, m), dtype=bool)
     given_at = np.zeros((hs.size, m), dtype=bool)
-    own = np.array([[b.face == f for b in boxes] for f in face[sk]]).reshape(m, len(boxes))
+    own = _own_boxes(face[sk], boxes)
     for a, h in enumerate(hs.tolist()):
         given = np.isclose(lift[sk], h, rtol=0.0, atol=1e-12)
         q_li, ok = _lift_poses(nominal, gauge, face[sk], p.q[sk], h)
@@ -478,8 +508,7 @@ def _plan_travel(nominal: Robot, gauge: Gauge, face: np.ndarray, p: _Poses,
         ok = (ok | given) & nominal.within_limits(q_li)
         if workspace is not None:
             ok &= _inside(workspace, nominal, q_li, p.so[sk])
-        ok &= path_clearance(nominal, q_li, p.so[sk], boxes, tool_skip=own,
-                             tool_min=APPROACH_CLEARANCE) >= TRAVEL_CLEARANCE
+        ok &= _lift_line_clear(nominal, q_li, p.so[sk], boxes, own)
         ok &= (h <= lift[sk] + 1e-12)    # never higher than asked
         ok |= given                      # the given lift stays a choice (the tour's)
         cand[a], usable[a], given_at[a] = q_li, ok, given

@@ -23,6 +23,7 @@ no checked retract leads on (then a SafetyError stops it, as a refused retract d
 
 from __future__ import annotations
 
+import itertools
 import math
 import sqlite3
 from collections.abc import Callable
@@ -191,15 +192,12 @@ class Session:
         if np.allclose(here, target, rtol=0.0, atol=1e-9):
             return route
         for legs in ([target], [self.home, target]):
-            starts = [here, *legs[:-1]]
-            if all(bool(self.transit_clear(a, b)[0]) for a, b in zip(starts, legs, strict=True)):
+            if self._clear(here, *legs):
                 return route + legs
-        entry = np.asarray((*first.via, first.q_lift)[0], dtype=float)
-        if bool(self.transit_clear(here, entry)[0]):
+        if self._clear(here, first.entry):
             return route
         raise SafetyError(
-            f"resume: the move from the robot's pose (q = "
-            f"{', '.join(f'{v:.1f}' for v in np.degrees(here))} deg) to the lift pose of "
+            f"resume: the move from the robot's pose (q = {_deg(here)} deg) to the lift pose of "
             f"touch {last.index} passes the fixture, directly and via home, and so does the "
             f"move to touch {first.index}'s first travel pose; nothing was sent: jog the "
             "robot clear (to home) and resume")
@@ -213,24 +211,27 @@ class Session:
         if self.transit_clear is None:
             return []
         here = np.asarray(self.robot.joint_state().q, dtype=float)
-        entry = np.asarray((*first.via, first.q_lift)[0], dtype=float)
-        if np.allclose(here, self.home, rtol=0.0, atol=1e-9) or \
-                bool(self.transit_clear(here, entry)[0]):
+        if np.allclose(here, self.home, rtol=0.0, atol=1e-9) or self._clear(here, first.entry):
             return []
         route: list[FloatArray] = []
         on = self._on_approach_line(here)
         if on is not None:
             route, here = on, on[-1]
-            if bool(self.transit_clear(here, entry)[0]):
+            if self._clear(here, first.entry):
                 return route
-        if bool(self.transit_clear(here, self.home)[0]) and \
-                bool(self.transit_clear(self.home, entry)[0]):
+        if self._clear(here, self.home, first.entry):
             return [*route, self.home.copy()]
         raise SafetyError(
-            f"session start: the move from the robot's pose (q = "
-            f"{', '.join(f'{v:.1f}' for v in np.degrees(here))} deg) to touch "
+            f"session start: the move from the robot's pose (q = {_deg(here)} deg) to touch "
             f"{first.index}'s first travel pose passes the fixture, directly and via home; "
             "nothing was sent: jog the robot clear (to home) and start again")
+
+    def _clear(self, *poses: FloatArray) -> bool:
+        """Whether every move of the chain ``poses[0] -> poses[1] -> ...`` passes
+        ``transit_clear`` (each (6,) rad)."""
+        assert self.transit_clear is not None
+        return all(bool(self.transit_clear(a, b)[0])
+                   for a, b in itertools.pairwise(poses))
 
     def _on_approach_line(self, q: FloatArray, touches: list[TouchTarget] | None = None,
                           tol: float = 1e-4) -> list[FloatArray] | None:
@@ -311,14 +312,13 @@ class Session:
         if on is not None:
             return on
         for legs in ([t.q_lift], [self.home, t.q_lift]):
-            starts = [here, *legs[:-1]]
-            if all(bool(self.transit_clear(a, b)[0]) for a, b in zip(starts, legs, strict=True)):
+            if self._clear(here, *legs):
                 return [np.asarray(q, dtype=float) for q in legs]
         raise SafetyError(
             f"retract of touch {t.index}: the robot stands off its approach line (q = "
-            f"{', '.join(f'{v:.1f}' for v in np.degrees(here))} deg) and no move from there "
-            "to its lift pose, directly or via home, keeps clear of the fixture; nothing "
-            "was sent: jog the robot clear (to home) and resume")
+            f"{_deg(here)} deg) and no move from there to its lift pose, directly or via "
+            "home, keeps clear of the fixture; nothing was sent: jog the robot clear (to "
+            "home) and resume")
 
     def _approach(self, t: TouchTarget) -> TouchRecord:
         for q in (*t.via, t.q_lift, t.q_standoff):
@@ -349,6 +349,11 @@ class Session:
                                     tol=self.stable_tol, timeout=self.settle_timeout,
                                     window=self.window)
         return self._record(t, status, value, raw)
+
+
+def _deg(q: FloatArray) -> str:
+    """Joint angles (6,) rad as ``a, b, ...`` in degrees, for messages."""
+    return ", ".join(f"{v:.1f}" for v in np.degrees(q))
 
 
 _E = TypeVar("_E", bound=DialcalError)

@@ -38,6 +38,7 @@ from rig.program import (
     assemble,
     generate_program,
     load_program,
+    nearest_neighbour_order,
     planned_travel_s,
     program_yaml,
 )
@@ -132,12 +133,7 @@ def test_a_generated_program_lifts_only_as_high_as_it_must_and_tours_for_time(
     faces = np.array([t.face for t in program.touches])
     q = np.array([t.q_touch for t in program.touches])
     p = _poses(robot, gauge, faces, q)
-    left, cur, order = list(range(len(q))), np.zeros(6), []
-    while left:
-        k = left.pop(int(np.argmin(np.abs(p.li[left] - cur).max(axis=1))))
-        order.append(k)
-        cur = p.li[k]
-    idx = np.array(order)
+    idx = np.array(nearest_neighbour_order(np.zeros(6), p.li))
     rig = load_rig(RIG)
     old, dropped = assemble(robot, gauge, faces[idx], p.subset(idx),
                             np.array([t.preload for t in program.touches])[idx],
