@@ -26,8 +26,17 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from calib.compliance import gravity_torque, robot_link_angles
+from calib.configuration import configuration, matches
 from calib.ik import pose_error, solve_ik, wrap_angles, wrist_flip
-from calib.kinematics import FloatArray, chain, flange, geometric_jacobian, kin_index, tool_vector
+from calib.kinematics import (
+    FloatArray,
+    chain,
+    cross,
+    flange,
+    geometric_jacobian,
+    kin_index,
+    tool_vector,
+)
 from calib.robot import Robot
 from calib.targets import ik_seeds
 
@@ -239,7 +248,7 @@ def configuration_seeds(nominal: Robot, flange_target: FloatArray,
             frames = chain(kin, q).frames
             o4 = frames[:, 4, :3, 3]
             e = wc - o4
-            jac = np.stack([np.cross(frames[:, i, :3, 2], o4 - frames[:, i, :3, 3])
+            jac = np.stack([cross(frames[:, i, :3, 2], o4 - frames[:, i, :3, 3])
                             for i in range(3)], axis=2)
             q[:, :3] += _damped_step(jac, e, 0.3)
         for _ in range(iterations):               # joints 4-6: the orientation
@@ -302,7 +311,6 @@ def compensate_poses(calibrated: Robot, nominal: Robot, target: FloatArray,
     ``in_configuration`` says, with ``require``, which rows have their answer in it.
     Poses at or near the wrist singularity (theta5 + q5 = 0, axes 4 and 6 in line; q5 =
     +-90 deg on the JR680), which the touch planner's IK refuses, are solved too."""
-    from calib.configuration import configuration, matches
 
     target = np.asarray(target, dtype=float).reshape(-1, 4, 4)
     n = target.shape[0]
