@@ -190,9 +190,13 @@ def _reweigh(obj: MapObjective, x: FloatArray, auto: bool, done: _Rounds
     residuals show goes to ``done.sigma_hat``."""
     dof = obj.posterior(x)[1]
     if obj.loss != "linear":
-        s_new = obj.noise_estimate(x, dof) if auto else obj.noise
+        shown = obj.noise_estimate(x, dof)
+        s_new = shown if auto else obj.noise
         w_new = loss_rho(obj.residuals(x) / (s_new * obj.tuning), obj.loss)[1]
-        done.sigma_hat = s_new if auto or done.sigma_hat is None else done.sigma_hat
+        # the covariance follows the residuals' sigma even where a fixed sigma weighs
+        # them (before, a fixed 5 um weighting sigma also scaled the covariance: M6's
+        # predicted error came out twice the 2.3 um touches' on the twin)
+        done.sigma_hat = shown
         settled = (np.max(np.abs(w_new - obj.weights), initial=0.0) < IRLS_WEIGHT_TOL
                    and abs(s_new / obj.noise - 1.0) < NOISE_RTOL)
         return s_new, w_new, bool(settled)
@@ -508,6 +512,8 @@ def held_out_count(n_ok: int) -> int:
     return n_ok // 4
 
 
-def training_share(n: int, seed: int) -> NDArray[np.bool_]:
-    """(n,) mask of the training touches a session export of n good touches makes."""
-    return seeded_split(n, held_out_count(n), seed) == "train"
+def training_share(n: int, seed: int, groups: NDArray[np.integer] | None = None
+                   ) -> NDArray[np.bool_]:
+    """(n,) mask of the training touches a session export of n good touches makes
+    (``groups``: their contacts, held out whole)."""
+    return seeded_split(n, held_out_count(n), seed, groups) == "train"

@@ -40,7 +40,7 @@ METHODS: dict[str, str] = {
     "de": "M4 DE (scipy differential_evolution, vectorized, no polish)",
     "sckf": "M5 SCKF (square-root cubature Kalman filter, one pass)",
     "lm": "M6 LM (MAP Levenberg-Marquardt, analytic Jacobian)",
-    "sckf+lm": "M7 SCKF+LM (SCKF start point and prior, then LM)",
+    "sckf+lm": "M7 SCKF+LM (SCKF start point, then LM under the original prior)",
 }
 ROBUST_METHODS = frozenset({"lm", "sckf", "sckf+lm"})
 """The methods that apply a robust loss when asked (see the module docstring)."""

@@ -119,18 +119,16 @@ def test_multi_face_every_method_within_its_measured_bounds() -> None:
     assert not over, over
 
 
-def test_m7_starts_lm_at_its_sckf_estimate_and_keeps_the_sckf_prior() -> None:
-    """Issue 11 item 12: M7 without its SCKF start and prior (plain LM) passed the suite.
+def test_m7_starts_lm_at_its_sckf_estimate_under_the_original_prior() -> None:
+    """Issue 11 item 12: M7 without its SCKF start (plain LM) passed the suite.
 
     Start: M7's cost history is its SCKF pass (the same as M5's) and then LM's, which
     starts from the SCKF estimate, so no later cost exceeds the SCKF's end cost; an LM
     from the nominal model starts at the prior mean's cost (about 1e5 here).
-    Prior: the SCKF posterior already holds the touches, so M7 weights the data twice
-    against the prior and, in the directions one face identifies weakly, shrinks less
-    towards the prior mean than M6: |w| (prior sigmas) of M7 exceeds M6's (exactly so
-    for a linear model, where the filter posterior is the batch one). Measured on the
-    paper set-up, seeds 1/2/3: |w| 2.13/2.14/2.34 against M6 1.92/1.86/2.20 (+6-15 %),
-    |w7 - w6| 0.49/0.66/0.57; asserted: +5 % and 0.3 sigma (plain LM: 0 and 0)."""
+    Prior: the original one, so M7 ends at M6's maximum a posteriori. Until 2026-12 it
+    took the SCKF posterior as its prior, which holds the touches already: they counted
+    twice and M7 ended 0.49/0.66/0.57 prior sigmas from M6 (paper set-up, seeds 1/2/3);
+    asserted: within 0.01 sigma."""
     outcomes, _ = _paper()
     m5, m6, m7 = (outcomes[m].fit for m in ("sckf", "lm", "sckf+lm"))
     k = len(m5.cost_history)
@@ -140,9 +138,7 @@ def test_m7_starts_lm_at_its_sckf_estimate_and_keeps_the_sckf_prior() -> None:
     sc = scenario("single_face", 1, n_train=120, n_test=35, error_scale=0.5)
     space = Problem(sc.nominal, sc.gauge, part(sc.samples, "train")).space
     w6, w7 = space.z_from_x(m6.x), space.z_from_x(m7.x)
-    assert np.linalg.norm(w7) > 1.05 * np.linalg.norm(w6), (np.linalg.norm(w6),
-                                                             np.linalg.norm(w7))
-    assert np.linalg.norm(w7 - w6) > 0.3
+    assert np.linalg.norm(w7 - w6) < 0.01, np.linalg.norm(w7 - w6)
 
 
 def test_paper_setup_ranking_m7_m6_m5() -> None:
