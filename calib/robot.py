@@ -35,7 +35,7 @@ Every number must be a plain decimal finite number (not a YAML boolean such as `
 not ``.nan``, not YAML 1.1's ``1:30``, ``0x10`` or ``1_000``) within its physical bound
 (:data:`LINK_MAX_MM` and the constants beside it).
 A sample whose reading is outside ``tool.range_mm`` or whose joint angle is outside
-``joint_limits_deg`` is refused (:func:`calib.samples.check_against_robot`).
+``joint_limits_deg`` is refused (:func:`calib.samples.check_samples`).
 
 A joint uses Hayati's parameterisation (``beta`` estimated, ``d`` held) when its YAML
 has ``beta_deg`` or, with ``parallel_axes: auto`` (the default), when its twist is

@@ -88,13 +88,31 @@ def held_out(n: int, wanted: int = HELD_OUT) -> tuple[int, str]:
                     "that three quarters of the touches are fitted)")
 
 
-def seeded_split(n: int, n_test: int = HELD_OUT, seed: int = 0) -> NDArray[np.str_]:
+def seeded_split(n: int, n_test: int = HELD_OUT, seed: int = 0,
+                 groups: NDArray[np.integer] | None = None) -> NDArray[np.str_]:
     """A reproducible train/test split: ``n_test`` of ``n`` rows held out ('test'),
-    capped at n // 4 (see :func:`held_out`, which says so in words)."""
+    capped at n // 4 (see :func:`held_out`, which says so in words).
+
+    ``groups`` (n,): rows of one group (the stops of one contact) go to the same side,
+    so that no held-out touch has a twin in the training share: whole groups are held
+    out, drawn in a seeded order, each one that still fits within the count. Groups of
+    one row each split exactly as without."""
     count, _ = held_out(n, n_test)
     rng = np.random.default_rng(seed)
     split = np.full(n, "train", dtype="<U5")
-    split[rng.choice(n, size=count, replace=False)] = "test"
+    if groups is None or np.unique(groups).size == n:
+        split[rng.choice(n, size=count, replace=False)] = "test"
+        return split
+    groups = np.asarray(groups)
+    if groups.shape != (n,):
+        raise ValueError(f"split groups: expected {n} group ids, got shape {groups.shape}")
+    ids, size = np.unique(groups, return_counts=True)
+    held = 0
+    for k in rng.permutation(ids.size):
+        if held + size[k] > count:
+            continue
+        split[groups == ids[k]] = "test"
+        held += int(size[k])
     return split
 
 

@@ -136,6 +136,18 @@ def count(text: str) -> int:
     return _count(text, 1)
 
 
+def stops(text: str) -> int:
+    """argparse type: stops per contact, a whole number 1 to
+    :data:`rig.program.STOPS_MAX`."""
+    from rig.program import STOPS_MAX
+
+    value = _count(text, 1)
+    if value > STOPS_MAX:
+        raise argparse.ArgumentTypeError(f"expected stops per contact from 1 to {STOPS_MAX}, "
+                                         f"got {text}")
+    return value
+
+
 def _in_range(text: str, lo: float, hi: float, what: str) -> float:
     """A finite number in [lo, hi], or an ArgumentTypeError naming the range."""
     value = _number(text, f"{what} in [{lo:g}, {hi:g}]")

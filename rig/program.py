@@ -68,6 +68,8 @@ LIFTS = (0.03, 0.05, 0.08, LIFT)
 """Lift heights (m) a generated program chooses from per touch, the lowest its transits
 allow: the 110 mm each way of a 120 mm lift were 28 % of an 80-touch session's cell time."""
 LIFT_MM_RANGE = (20.0, 300.0)
+STOPS_MAX = 20
+"""Most stops per contact a generated program makes (:func:`with_stops`)."""
 """A program file's ``lift_mm`` bounds: clear of the 10 mm stand-off, within the reach."""
 PLAN_SPEED = np.radians([30.0] * 6)
 PLAN_ACCEL = np.radians([100.0] * 6)
@@ -109,6 +111,10 @@ class TouchTarget:
     q_measure: FloatArray | None = None
     lift: float = LIFT
     """How far (m) ``q_lift`` is off the face, along its normal."""
+    same_contact: bool = False
+    """A further stop of the previous touch's contact (the same face and poses, its own
+    ``preload``): where that touch read ``ok`` the session does not retract between them
+    but moves along the approach line to this preload (:data:`STOPS`)."""
 
     @property
     def entry(self) -> FloatArray:
@@ -129,6 +135,16 @@ class Program:
 
     def __len__(self) -> int:
         return len(self.touches)
+
+    def contacts(self) -> dict[int, int]:
+        """Each touch's index -> the index of the first touch of its contact (itself
+        unless ``same_contact``)."""
+        out: dict[int, int] = {}
+        head = -1
+        for t in self.touches:
+            head = head if t.same_contact and head >= 0 else t.index
+            out[t.index] = head
+        return out
 
     def __iter__(self) -> Iterator[TouchTarget]:
         return iter(self.touches)
@@ -618,6 +634,8 @@ def planned_travel_s(touches: list[TouchTarget], speed: FloatArray, accel: Float
     prev = np.zeros(6) if home is None else np.asarray(home, dtype=float)
     total = 0.0
     for t in touches:
+        if t.same_contact:   # the previous touch's contact: no travel, no lift
+            continue
         for q in (*t.via, t.q_lift):
             total += float(move_time(prev, q, speed, accel)[0])
             prev = q
@@ -633,10 +651,14 @@ def generate_program(nominal: Robot, gauge: Gauge, n_touches: int, seed: int = 0
                      workspace: Workspace | None = None,
                      accuracy: AccuracyWorkspace | None = None,
                      design_at: str = "touches", configurations: int = 1,
-                     motion: tuple[FloatArray, FloatArray] | None = None) -> Program:
+                     motion: tuple[FloatArray, FloatArray] | None = None,
+                     stops: int = 1) -> Program:
     """A program of up to ``n_touches`` feasible touches (see the module docstring).
     Its travel is planned for time at ``motion`` (speed, accel), the rig's limits
-    (:func:`assemble`).
+    (:func:`assemble`). With ``stops`` k > 1 the design picks ceil(n_touches / k)
+    contacts and each is touched k times without a retract (:func:`with_stops`): the
+    robot stops at k preloads spread over the window, ascending, each a touch of its
+    own (``same_contact``), for a fraction of a full touch's cell time.
 
     The 'aligned' design minimises the predicted aligned 3-D error after calibration
     over ``accuracy`` (the rig's ``accuracy_workspace:``; default
@@ -666,8 +688,12 @@ def generate_program(nominal: Robot, gauge: Gauge, n_touches: int, seed: int = 0
     if design_at not in DESIGN_AT:
         raise ConfigError(f"program design_at must be one of {', '.join(DESIGN_AT)}, got "
                           f"'{design_at}'")
+    if not 1 <= stops <= STOPS_MAX:
+        raise ConfigError(f"program stops: expected 1 to {STOPS_MAX} stops per contact, got "
+                          f"{stops}")
     say = progress or (lambda _msg: None)
     rng = np.random.default_rng(seed)
+    n_contacts = -(-n_touches // stops)
     say(f"planning candidates on the nominal model ({per_face} per face)")
     # touch poses where the nominal ball just meets the face (reading 0); the approach
     # line runs from the stand-off through them
@@ -701,12 +727,14 @@ def generate_program(nominal: Robot, gauge: Gauge, n_touches: int, seed: int = 0
     blocked = 0
     for _ in range(4):
         if design == "random":
-            picks = order[usable[order]][:n_touches]
+            picks = order[usable[order]][:n_contacts]
         else:
-            say(f"choosing {n_touches} touches ({design}-optimal design)")
-            prob = Problem(nominal, gauge, _empty(), noise=noise)
+            say(f"choosing {n_contacts} {'contacts' if stops > 1 else 'touches'} "
+                f"({design}-optimal design)")
+            # k stops of one contact count as k touches of independent scatter
+            prob = Problem(nominal, gauge, _empty(), noise=noise / np.sqrt(stops))
             keep = np.flatnonzero(usable)
-            picks = keep[np.array(greedy_design(prob, feas.subset(keep), n_touches,
+            picks = keep[np.array(greedy_design(prob, feas.subset(keep), n_contacts,
                                                 criterion=design, eval_q=eval_q).picks,
                                   dtype=int)]
         sub = pz.subset(picks)
@@ -719,7 +747,30 @@ def generate_program(nominal: Robot, gauge: Gauge, n_touches: int, seed: int = 0
         made = {t.q_touch.tobytes() for t in touches}
         usable[[k for k in picks if pz.q[k].tobytes() not in made]] = False
     reasons["transit blocked"] = blocked
+    if stops > 1:
+        touches = with_stops(nominal, touches, stops, window, rng)[:n_touches]
     return Program(touches, f"generated ({design}, seed {seed})", reasons, len(cand))
+
+
+def with_stops(nominal: Robot, touches: list[TouchTarget], stops: int,
+               window: tuple[float, float], rng: np.random.Generator) -> list[TouchTarget]:
+    """Each touch as ``stops`` touches of one contact: the same poses and travel, the
+    preloads (m) stratified over ``window`` less 0.5 mm at each end, ascending (each
+    stop approached the way the first was, towards the face), the further ones
+    ``same_contact``; indices renumbered in order."""
+    lo, hi = window[0] + 0.0005, window[1] - 0.0005
+    out: list[TouchTarget] = []
+    for t in touches:
+        pre = file_exact_mm(lo + (hi - lo) * (np.arange(stops) + rng.uniform(0, 1, stops))
+                            / stops)
+        q = np.repeat(t.q_touch[None], stops, axis=0)
+        measured, reads = measure_poses(nominal, q, pre)
+        for m, j in enumerate(np.flatnonzero(reads)):
+            first = m == 0
+            out.append(replace(t, index=len(out), preload=float(pre[j]),
+                               q_measure=measured[j], via=t.via if first else (),
+                               same_contact=not first))
+    return out
 
 
 def design_poses(nominal: Robot, gauge: Gauge, accuracy: AccuracyWorkspace | None,
@@ -768,7 +819,9 @@ def program_check(nominal: Robot, gauge: Gauge, program: Program, *, noise: floa
     samples = program.samples()
     check = check_program(prob, samples, ref, eval_q=workspace_q)
     n = len(samples)
-    train = samples.subset(training_share(n, seed))
+    contact = program.contacts()
+    train = samples.subset(training_share(
+        n, seed, np.array([contact[t.index] for t in program.touches])))
     # gross-error screening may then reject up to its budget of the training touches:
     # the fit must still accept what is left (the rank of the full training share
     # bounds the rank of any part of it)
@@ -803,6 +856,7 @@ class _Touch(BaseModel):
     preload_mm: _Finite | None = None
     lift_mm: float = Field(default=LIFT * 1e3, ge=LIFT_MM_RANGE[0], le=LIFT_MM_RANGE[1],
                            allow_inf_nan=False)
+    same_contact: bool = False
 
 
 class _ProgramFile(BaseModel):
@@ -833,7 +887,13 @@ def load_program(path: str | Path, nominal: Robot, gauge: Gauge,
         if str(f) not in gauge.ids:
             raise ConfigError(f"{raw.where(('touches', k, 'face'))}: touches[{k}]: "
                               f"{unknown_face(str(f), gauge)}")
-    q = np.array([_touch_pose(nominal, gauge, t, k, path) for k, t in enumerate(data.touches)])
+    poses_of: list[FloatArray] = []
+    for k, t in enumerate(data.touches):
+        # a further stop of a contact given as a target reuses its solution (the IK of
+        # another entry starts from other seeds)
+        same = k and t.same_contact and _pose_fields(t) == _pose_fields(data.touches[k - 1])
+        poses_of.append(poses_of[-1] if same else _touch_pose(nominal, gauge, t, k, path))
+    q = np.array(poses_of)
     lim = nominal.within_limits(q)
     if not np.all(lim):
         k = int(np.argmin(lim))
@@ -861,6 +921,15 @@ def load_program(path: str | Path, nominal: Robot, gauge: Gauge,
                               + ("" if inside else " and outside its edges")
                               + " (expected on the face, within 2 mm)")
     lift = file_exact_mm(np.array([t.lift_mm / 1e3 for t in data.touches]))
+    for k, t in enumerate(data.touches):
+        if t.same_contact and not (k and face[k] == face[k - 1]
+                                   and np.array_equal(q[k], q[k - 1])
+                                   and lift[k] == lift[k - 1]):
+            raise ConfigError(f"{raw.where(('touches', k, 'same_contact'))}: touches[{k}] "
+                              f"(face {face[k]}): same_contact: true needs the touch before it"
+                              " on the same face with the same pose (q_deg or at_mm, tilt, "
+                              "azimuth, spin) and lift_mm: it is a further stop of that "
+                              "touch's contact, at its own preload_mm")
     ok, poses, _ = feasible(nominal, gauge, face, q, workspace=workspace, lift=lift)
     if not np.all(ok):
         k = int(np.argmin(ok))
@@ -902,7 +971,14 @@ def load_program(path: str | Path, nominal: Robot, gauge: Gauge,
                           "pose passes the fixture, even via home (a higher lift_mm here"
                           + (" or at the touch before" if k else "") + f" may clear it; "
                           f"{blocked} of the {len(face)} touches are blocked)")
+    touches = [replace(t, same_contact=data.touches[k].same_contact)
+               for k, t in enumerate(touches)]
     return Program(touches, f"file {path}", {}, len(touches), name=data.name)
+
+
+def _pose_fields(t: _Touch) -> tuple[Any, ...]:
+    """What an entry's pose is made of (face, joints or target)."""
+    return (t.face, t.q_deg, t.at_mm, t.tilt_deg, t.azimuth_deg, t.spin_deg)
 
 
 def _touch_pose(nominal: Robot, gauge: Gauge, t: _Touch, k: int, path: Path) -> FloatArray:
@@ -941,7 +1017,8 @@ def program_yaml(program: Program) -> str:
     plans the very same poses, to the bit."""
     doc: dict[str, Any] = {"name": program.source, "touches": [
         {"face": t.face, "q_deg": [float(v) for v in np.degrees(t.q_touch)],
-         "preload_mm": float(t.preload * 1e3), "lift_mm": float(t.lift * 1e3)}
+         "preload_mm": float(t.preload * 1e3), "lift_mm": float(t.lift * 1e3),
+         **({"same_contact": True} if t.same_contact else {})}
         for t in program.touches]}
     return yaml.safe_dump(doc, sort_keys=False, default_flow_style=None, width=200)
 

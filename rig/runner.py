@@ -329,13 +329,18 @@ they take 288-300 s of cell time (seeds 1-10), what 80 took before the travel wa
 (281-313 s; docs/design.md §10, "A faster touch cycle")."""
 
 
+DEFAULT_STOPS = 1
+"""Stops per contact of a generated program unless asked otherwise
+(:func:`rig.program.with_stops`)."""
+
+
 def plan(nominal: Robot, gauge: Gauge, *, program_path: str | Path | None = None,
          stored: str | None = None, touches: int = DEFAULT_TOUCHES, design: str = "aligned",
          seed: int = 1, force: bool = False, console: Console | None = None,
          workspace: Workspace | None = None, accuracy: AccuracyWorkspace | None = None,
          design_at: str = "touches", tilt_max_deg: float = 40.0, per_face: int = 150,
          configurations: int = 1, limits: Limits | None = None,
-         stored_from: str | Path = "the session file") -> Plan:
+         stored_from: str | Path = "the session file", stops: int = DEFAULT_STOPS) -> Plan:
     """Load, generate or restore a program and check it (see the module docstring);
     ``tilt_max_deg``, ``per_face`` and ``configurations`` are the candidate set of a
     generated program (:func:`rig.program.generate_program`); ``limits`` (the rig's)
@@ -354,7 +359,7 @@ def plan(nominal: Robot, gauge: Gauge, *, program_path: str | Path | None = None
                                    progress=status.update, workspace=workspace,
                                    accuracy=accuracy, design_at=design_at,
                                    tilt_max_deg=tilt_max_deg, per_face=per_face,
-                                   configurations=configurations,
+                                   configurations=configurations, stops=stops,
                                    motion=None if limits is None else (limits.speed_max,
                                                                        limits.accel_max))
         rejected = ", ".join(f"{k} {v}" for k, v in gen.dropped.items() if v) or "none"
@@ -491,7 +496,7 @@ def run(rig: RigConfig, nominal: Robot, gauge: Gauge, p: Plan, out: Path, *,
         samples = store.export_samples(out / "samples.csv",
                                        n_test=held_out_count(n_ok) if n_test is None
                                        else n_test,
-                                       seed=seed)
+                                       seed=seed, contact=p.program.contacts())
     store.close()
     clock = f" in {sim_time:.0f} s of simulated cell time" if sim_time is not None else ""
     console.print(f"session: {json.dumps(counts)}{clock} ({wall:.1f} s wall)")

@@ -8,10 +8,18 @@ The program (:mod:`rig.program`) is planned on the NOMINAL model. A touch is:
    distance to the target preload (inside the window, default 3-8 mm of the 12.7 mm
    travel);
 3. settle: until the robot is stationary and k consecutive readings agree within a
-   tolerance (else 'unstable');
+   tolerance (else 'unstable'); a reading more than :data:`SLIP_TOL` off what the last
+   move should have made of the reading before it is 'slipped' (the ball slid over an
+   edge or something else took the load: no point on the face);
 4. record: committed to the store before it is counted; then retract
    (:meth:`Session.retract_moves`: back along the approach line, stand-off and lift; off
    it, after a refusal or a fault in the travel, to the lift pose on a checked move).
+
+A further stop of a contact (``TouchTarget.same_contact``, :func:`rig.program.with_stops`)
+after an 'ok' one skips 1-2 and the retract between them: one move along the line to its
+preload (:meth:`Session._next_stop`), then 3-4. After any other outcome it is approached
+afresh, except after a 'slipped' stop: then the contact's further stops are 'skipped'
+(no motion).
 
 A reading at the stand-off (before the approach) is 'unexpected contact'.
 No contact along the whole line is 'no contact'; an over-range reading is 'saturated';
@@ -94,6 +102,10 @@ class Session:
         self.nominal = nominal
         self.max_faults = max_faults
         self._stop_after: SafetyError | None = None
+        #: the touch whose contact the robot holds (it read ok; no retract yet)
+        self._held: TouchTarget | None = None
+        #: the last touch of a contact that slipped (its further stops are skipped)
+        self._slipped: int | None = None
         #: session time = robot clock + this, s (set by :meth:`run` on a resume)
         self.time_offset = 0.0
 
@@ -130,11 +142,14 @@ class Session:
                          else self.start_route(todo[0]))
                 for q in route:
                     self._move(q, self.speed)
-            for t in todo:
+            self._held = None
+            for i, t in enumerate(todo):
                 if self.begin_touch is not None:
                     self.begin_touch(t.index)
+                nxt = todo[i + 1] if i + 1 < len(todo) else None
                 try:
-                    rec = self._touch(t)
+                    rec = self._touch(t, hold=nxt is not None and nxt.same_contact
+                                      and nxt.index == t.index + 1)
                 except (DeviceError, SafetyError) as err:
                     # the link itself is gone (no joint state), or a retract was refused
                     raise _stopped(type(err)(f"session stopped at touch {t.index}: {err}; "
@@ -275,9 +290,19 @@ class Session:
                            timestamp=st.time + self.time_offset, raw=raw,
                            flags=tuple(sorted(set(flags) | set(st.flags))))
 
-    def _touch(self, t: TouchTarget) -> TouchRecord:
+    def _touch(self, t: TouchTarget, hold: bool = False) -> TouchRecord:
+        """One touch, recorded, then the retract; with ``hold`` (the next touch is a
+        further stop of this contact) an ``ok`` touch keeps the contact instead."""
+        held, self._held = self._held, None
+        if t.same_contact and self._slipped == t.index - 1:
+            self._slipped = t.index          # the contact is not on the face: no motion
+            return self._record(t, "skipped", None, flags=(
+                "its contact slipped at an earlier stop",))
         try:
-            rec = self._approach(t)
+            if t.same_contact and held is not None and held.index == t.index - 1:
+                rec = self._next_stop(t)
+            else:
+                rec = self._approach(t)
         except RangeError as err:
             rec = self._record(t, "saturated", None, flags=(str(err)[:80],))
         except SafetyError as err:  # refused before any motion: the program is at fault
@@ -285,6 +310,10 @@ class Session:
         except DeviceError as err:
             rec = self._record(t, "fault", None, flags=(type(err).__name__,))
         self._recover()
+        self._slipped = t.index if rec.status == "slipped" else None
+        if hold and rec.status == "ok":
+            self._held = t       # the robot stays on the approach line, in contact
+            return rec
         try:
             retract = self.retract_moves(t)
         except SafetyError as err:       # no checked way back: the session must stop
@@ -341,13 +370,43 @@ class Session:
                 s_target = min(s + (t.preload - r.value) / length, 1.0)
                 if not self._move(t.q_standoff + s_target * path, self.approach_speed):
                     return self._record(t, "fault", None, flags=("preload",))
-                return self._settle(t)
+                return self._settle(t, r.value + (s_target - s) * length)
         return self._record(t, "no contact", None)
 
-    def _settle(self, t: TouchTarget) -> TouchRecord:
+    def _next_stop(self, t: TouchTarget) -> TouchRecord:
+        """A further stop of the contact the previous touch left the robot in: one move
+        along ``t``'s approach line (the previous touch's) by the preload still to go,
+        then settle. The reading first confirms the contact; without one (or off the
+        line) the robot goes back along the line and ``t`` is approached afresh."""
+        here = np.asarray(self.robot.joint_state().q, dtype=float)
+        path = t.q_end - t.q_standoff
+        s = float((here - t.q_standoff) @ path / max(float(path @ path), 1e-30))
+        r = self.indicator.read()
+        on_line = 0.0 <= s <= 1.0 and np.max(np.abs(here - (t.q_standoff + s * path))) <= 1e-4
+        if not (on_line and r.value > self.contact):
+            for q in self.retract_moves(t):
+                if not self._move(q, self.speed):
+                    return self._record(t, "fault", None, flags=("same contact",))
+            return self._approach(t)
+        length = STANDOFF + OVERTRAVEL
+        s_target = min(s + (t.preload - r.value) / length, 1.0)
+        if not self._move(t.q_standoff + s_target * path, self.approach_speed):
+            return self._record(t, "fault", None, flags=("preload",))
+        return self._settle(t, r.value + (s_target - s) * length)
+
+    def _settle(self, t: TouchTarget, expected: float | None = None) -> TouchRecord:
+        """Settle and record; ``expected`` (m): what the reading should be if the plunger
+        followed the last move (a ball on a plane stays put while the indicator moves
+        along its axis). A settled reading off it by more than :data:`SLIP_TOL` is
+        ``slipped``: the ball slid over an edge or something else took the load, and
+        the reading is not a point on the face. Without ``expected``, no such check."""
         status, value, raw = settle(self.indicator, self.robot, k=self.stable_k,
                                     tol=self.stable_tol, timeout=self.settle_timeout,
                                     window=self.window)
+        if (status in ("ok", "out of window") and value is not None and expected is not None
+                and abs(value - expected) > SLIP_TOL):
+            return self._record(t, "slipped", value, raw, flags=(
+                f"read {value * 1e3:.3f} mm where the move made {expected * 1e3:.3f} mm",))
         return self._record(t, status, value, raw)
 
 
@@ -355,6 +414,12 @@ def _deg(q: FloatArray) -> str:
     """Joint angles (6,) rad as ``a, b, ...`` in degrees, for messages."""
     return ", ".join(f"{v:.1f}" for v in np.degrees(q))
 
+
+SLIP_TOL = 0.1e-3
+"""How far (m) a settled reading may be from what the last move along the approach line
+should make of the reading before it (:meth:`Session._settle`). On the twin (670
+touches, 67 contacts) a touch on a face is within 0.048 mm of it (99 % within 0.019);
+a ball that slid off a block top's edge read 3.3-5.1 mm off."""
 
 _E = TypeVar("_E", bound=DialcalError)
 

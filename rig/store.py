@@ -5,7 +5,8 @@ Tables:
 - ``touches``: one row per attempted touch, committed before it is counted or shown:
   program index (unique: a resumed session never repeats a committed touch), sample id,
   face, joint angles (deg), reading (mm), status ('ok', 'no contact', 'saturated',
-  'collision', 'unstable', 'fault'), sim/host time (s), raw device frames, flags.
+  'unstable', 'out of window', 'unexpected contact', 'slipped', 'skipped', 'refused',
+  'fault': :mod:`rig.session`), sim/host time (s), raw device frames, flags.
 
 Export (:meth:`SessionStore.export_samples`) writes the samples CSV of docs/design.md
 with the 'ok' touches only.
@@ -175,8 +176,11 @@ class SessionStore:
         return dict(self.db.execute(
             "SELECT status, COUNT(*) FROM touches GROUP BY status").fetchall())
 
-    def export_samples(self, path: str | Path, n_test: int = 0, seed: int = 0) -> Samples:
-        """The 'ok' touches as a samples CSV (with a seeded split if ``n_test``)."""
+    def export_samples(self, path: str | Path, n_test: int = 0, seed: int = 0,
+                       contact: dict[int, int] | None = None) -> Samples:
+        """The 'ok' touches as a samples CSV (with a seeded split if ``n_test``;
+        ``contact`` maps a program index to its contact's, so that the stops of one
+        contact are held out together: :func:`calib.samples.seeded_split`)."""
         ok = [r for r in self.records() if r.status == "ok"]
         if not ok:
             raise DataError(f"{self.path}: no successful touches to export")
@@ -186,7 +190,9 @@ class SessionStore:
                     reading=np.array([r.reading for r in ok], dtype=float),
                     timestamp=np.array([r.timestamp for r in ok]))
         if n_test:
-            s = s.with_split(seeded_split(len(s), n_test, seed))
+            groups = None if contact is None else np.array(
+                [contact.get(r.program_index, r.program_index) for r in ok])
+            s = s.with_split(seeded_split(len(s), n_test, seed, groups))
         save_samples(s, path)
         return s
 

@@ -39,9 +39,12 @@ from calib.io import config_path, read_text
 from calib.robot import Robot, load_robot
 from rig.cli import COMPARE_FILES, _Parser, count
 from rig.cli import seed as seed_type
+from rig.cli import stops as stops_type
 from rig.config import RigConfig, load_rig
+from rig.program import STOPS_MAX
 from rig.rerun_session import VIEWER_FORM, viewer_url
 from rig.runner import (
+    DEFAULT_STOPS,
     DEFAULT_TOUCHES,
     SESSION_FILES,
     Held,
@@ -94,6 +97,10 @@ def main(argv: list[str]) -> int:
     ap.add_argument("--design-at", default="touches", choices=["workspace", "touches"],
                     help="where the 'aligned' design predicts the error it minimises: at "
                     "the touch poses (default) or over the rig's accuracy_workspace")
+    ap.add_argument("--stops", type=stops_type, default=DEFAULT_STOPS,
+                    help="touches per contact of a generated program: the robot stops this "
+                    f"many times at preloads spread over the window before it retracts "
+                    f"(1 to {STOPS_MAX}; each stop a touch)")
     ap.add_argument("--seed", type=seed_type, default=1,
                     help="seed of a generated program and the split (a whole number >= 0)")
     ap.add_argument("--manual", action="store_true", help="keyboard jog mode")
@@ -152,7 +159,8 @@ def main(argv: list[str]) -> int:
                          touches=args.touches, design=args.design, seed=seed,
                          force=args.force, workspace=rig.workspace, console=console,
                          accuracy=rig.accuracy, design_at=args.design_at,
-                         limits=rig.limits, stored_from=f"{db} (its stored program)")
+                         limits=rig.limits, stored_from=f"{db} (its stored program)",
+                         stops=args.stops)
                 if p.refused:
                     print(p.refusal("jog_and_measure"), file=sys.stderr)
                     return 2

@@ -50,8 +50,11 @@ from calib.report import write_text
 from calib.robot import load_robot
 from rig.cli import COMPARE_METHOD, CompareResult, _in_range, _Parser, count, run_compare
 from rig.cli import seed as seed_type
+from rig.cli import stops as stops_type
 from rig.config import load_rig
+from rig.program import STOPS_MAX
 from rig.runner import (
+    DEFAULT_STOPS,
     DEFAULT_TOUCHES,
     SESSION_FILES,
     Held,
@@ -100,6 +103,10 @@ def main(argv: list[str]) -> int:
     ap.add_argument("--configurations", type=count, default=1,
                     help="offer each candidate touch in up to this many arm configurations "
                     "(the wrist flip and other IK branches)")
+    ap.add_argument("--stops", type=stops_type, default=DEFAULT_STOPS,
+                    help="touches per contact: the robot stops this many times at preloads "
+                    f"spread over the window before it retracts (1 to {STOPS_MAX}; each "
+                    "stop a touch)")
     ap.add_argument("--seed", type=seed_type, default=1,
                     help="seed of the program and the split (a whole number >= 0)")
     ap.add_argument("--rig", default=DEFAULT_RIG)
@@ -145,7 +152,7 @@ def _job(args: argparse.Namespace, out: Path, held: Held, again: str) -> int:
              seed=seed, force=args.force, workspace=rig.workspace, console=console,
              accuracy=rig.accuracy, design_at=args.design_at,
              tilt_max_deg=args.tilt_max_deg, per_face=args.candidates_per_face,
-             configurations=args.configurations,
+             configurations=args.configurations, stops=args.stops,
              limits=rig.limits)
     if p.refused:
         print(p.refusal("simulate_session"), file=sys.stderr)

@@ -8,6 +8,7 @@ import itertools
 import re
 from collections.abc import Callable
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Any, cast
 
 import numpy as np
@@ -604,15 +605,17 @@ def test_a_retract_goes_back_along_the_approach_line_or_on_a_checked_move(
         raise SafetyError("session move: outside the workspace box; nothing was sent")
 
     monkeypatch.setattr(s, "_approach", refuse)
-    monkeypatch.setattr(s, "_record", lambda t, status, reading, raw=b"", flags=(): status)
-    assert s._touch(t1) == "refused"
+    monkeypatch.setattr(s, "_record", lambda t, status, reading, raw=b"", flags=():
+                        SimpleNamespace(status=status))
+    assert s._touch(t1).status == "refused"
     assert same(link.sent, [t1.q_lift])
     # and with no clear way, the session is told to stop; nothing is sent
     blocked[:] = [(t0.q_lift, t1.q_lift), (home, t1.q_lift)]
     s, link = session(t0.q_lift)
     monkeypatch.setattr(s, "_approach", refuse)
-    monkeypatch.setattr(s, "_record", lambda t, status, reading, raw=b"", flags=(): status)
-    assert s._touch(t1) == "refused" and link.sent == []
+    monkeypatch.setattr(s, "_record", lambda t, status, reading, raw=b"", flags=():
+                        SimpleNamespace(status=status))
+    assert s._touch(t1).status == "refused" and link.sent == []
     assert s._stop_after is not None and "retract of touch 1" in str(s._stop_after)
 
 

@@ -1,0 +1,305 @@
+"""Several stops per contact (issue 12): a contact touched k times at preloads spread over
+the window, without a retract between them, each stop a touch of its own.
+
+Why it exists: on the twin a full touch (travel, 1 mm approach steps, retract) takes
+about 2.8 s of cell time and a further stop of the same contact about 0.2 s, while each
+stop draws the robot's scatter afresh; the main job's workspace error fell from 0.064
+to 0.031 mm (medians of seeds 1-5) in the same cell time (docs/design.md §10, "Stops
+per contact")."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+from typing import cast
+
+import numpy as np
+import pytest
+import yaml
+
+from calib.errors import ConfigError
+from calib.gauge import Gauge, load_gauge
+from calib.kinematics import FloatArray
+from calib.robot import PRELOAD_WINDOW, Robot, load_robot
+from calib.samples import seeded_split
+from drivers.base import Indicator, LinkState, Reading, RobotLink
+from rig.config import load_rig
+from rig.program import (
+    STOPS_MAX,
+    Program,
+    TouchTarget,
+    generate_program,
+    load_program,
+    planned_travel_s,
+    program_yaml,
+)
+from rig.runner import within_rig_limits
+from rig.session import Session
+from rig.store import SessionStore, TouchRecord
+from tests.conftest import ROOT
+from tests.rig.test_travel import _Line
+
+RIG = ROOT / "configs" / "rigs" / "twin.yaml"
+
+
+@pytest.fixture(scope="module")
+def cell() -> tuple[Robot, Gauge, Program, Program]:
+    """The twin rig's robot and gauge, a 12-touch program of 4 stops per contact and the
+    same design with one stop each (3 contacts)."""
+    rig = load_rig(RIG)
+    assert rig.twin is not None and rig.limits is not None
+    robot = within_rig_limits(load_robot(rig.twin["robot"]), rig.limits)
+    gauge = load_gauge(rig.twin["gauge"])
+    motion = (rig.limits.speed_max, rig.limits.accel_max)
+    def make(n: int, stops: int) -> Program:
+        return generate_program(robot, gauge, n, seed=2, workspace=rig.workspace,
+                                motion=motion, faces=["plate", "angle_a"], per_face=40,
+                                stops=stops)
+
+    return robot, gauge, make(12, 4), make(3, 1)
+
+
+def test_a_generated_contact_has_its_stops_in_a_row_at_rising_preloads(
+        cell: tuple[Robot, Gauge, Program, Program]) -> None:
+    """Each contact: k touches in a row with the first one's poses and travel, the
+    further ones ``same_contact`` with no via; preloads one per k-th of the window (less
+    0.5 mm at each end), rising (each stop reached towards the face, as the first);
+    the planned travel counts a contact once."""
+    robot, _, program, _ = cell
+    touches = program.touches
+    assert len(touches) == 12 and [t.index for t in touches] == list(range(12))
+    assert [t.same_contact for t in touches] == [False, True, True, True] * 3
+    lo, hi = PRELOAD_WINDOW[0] + 0.0005, PRELOAD_WINDOW[1] - 0.0005
+    for c in range(3):
+        stops = touches[4 * c:4 * c + 4]
+        head = stops[0]
+        for t in stops[1:]:
+            for name in ("q_touch", "q_standoff", "q_end", "q_lift"):
+                assert np.array_equal(getattr(t, name), getattr(head, name)), name
+            assert t.face == head.face and t.lift == head.lift and t.via == ()
+        pre = np.array([t.preload for t in stops])
+        assert np.all(np.diff(pre) > 0)
+        strata = np.floor((pre - lo) / (hi - lo) * 4)
+        assert strata.tolist() == [0, 1, 2, 3], pre
+        # each stop is planned where the nominal robot reads its own preload
+        measured = [t.q_measure for t in stops]
+        assert all(m is not None for m in measured)
+        assert not np.allclose(np.asarray(measured[0]), np.asarray(measured[-1]))
+    assert program.contacts() == {i: i - i % 4 for i in range(12)}
+    speed, accel = np.radians([30.0] * 6), np.radians([100.0] * 6)
+    heads = [t for t in touches if not t.same_contact]
+    assert planned_travel_s(touches, speed, accel) == planned_travel_s(heads, speed, accel)
+    with pytest.raises(ConfigError, match=f"expected 1 to {STOPS_MAX} stops per contact"):
+        generate_program(robot, cell[1], 4, stops=0)
+
+
+def test_a_program_file_keeps_its_contacts_and_refuses_a_misplaced_same_contact(
+        tmp_path: Path, cell: tuple[Robot, Gauge, Program, Program]) -> None:
+    """``same_contact: true`` survives a round trip; on an entry without the same face,
+    pose and lift before it, it is one error naming the file's line and the key."""
+    robot, gauge, program, _ = cell
+    text = program_yaml(program)
+    back = load_program(tmp_path / "p.yaml", robot, gauge, text=text)
+    assert [t.same_contact for t in back.touches] == [t.same_contact for t in program]
+    assert [t.preload for t in back.touches] == [t.preload for t in program]
+    assert back.contacts() == program.contacts()
+    entries = yaml.safe_load(text)["touches"]
+    first = dict(entries[0], same_contact=True)
+    moved = dict(entries[4], same_contact=True)            # the next contact's head
+    other_lift = dict(entries[1], lift_mm=entries[0]["lift_mm"] + 10.0)
+    for bad, k in (([first, *entries[1:4]], 0), ([*entries[:4], moved], 4),
+                   ([entries[0], other_lift], 1)):
+        path = tmp_path / "bad.yaml"
+        path.write_text(yaml.safe_dump({"touches": bad}, sort_keys=False))
+        with pytest.raises(ConfigError) as err:
+            load_program(path, robot, gauge)
+        msg = str(err.value)
+        assert msg.startswith(f"{path} line ") and f"touches[{k}]" in msg, msg
+        assert "same_contact: true needs the touch before it" in msg, msg
+
+
+class _Cell(_Line):
+    """The approach-line fake of test_travel with what ``Session.run`` also asks."""
+
+    state = LinkState.ACTIVE
+    zero_once = False
+    """The next reading shows no contact (the ball lost the face)."""
+
+    def read(self, timeout: float = 1.0) -> Reading:
+        r = super().read(timeout)
+        if self._s() > self.slip_past:
+            r = Reading(r.value - 0.003, r.host_time, r.raw)
+        if self.zero_once:
+            self.zero_once = False
+            return Reading(0.0, r.host_time, r.raw)
+        return r
+
+    slip_past: float = float("inf")
+    """Past this far (m) along the line the ball slides off the face's edge: the reading
+    drops by 3 mm."""
+
+    def _s(self) -> float:
+        return super()._s()
+
+    def s_of(self, q: FloatArray) -> float:
+        """Where (m) pose q lies along the approach line from the stand-off."""
+        here, self.q = self.q, np.asarray(q, dtype=float)
+        try:
+            return self._s()
+        finally:
+            self.q = here
+
+    def open(self) -> None:
+        pass
+
+    def activate(self) -> None:
+        pass
+
+    def stop(self) -> None:
+        pass
+
+
+def _contact(t: TouchTarget, preloads: list[float]) -> list[TouchTarget]:
+    return [replace(t, index=k, preload=p, same_contact=k > 0, via=t.via if k == 0 else ())
+            for k, p in enumerate(preloads)]
+
+
+def test_a_contact_is_touched_at_each_stop_without_a_retract(
+        tmp_path: Path, cell: tuple[Robot, Gauge, Program, Program]) -> None:
+    """After the first stop each further one is a single move along the approach line
+    by the preload still to go, with no retract in between: every commanded position
+    from the first contact to the last stop lies past the face; then one retract."""
+    head = cell[2].touches[0]
+    program = _contact(head, [0.0035, 0.0047, 0.0061, 0.0072])
+    line = _Cell(head, contact_m=0.0093)
+    store = SessionStore(tmp_path / "s.sqlite")
+    counts = Session(cast(Indicator, line), cast(RobotLink, line), program, store,
+                     speed=np.ones(6)).run()
+    assert counts == {"ok": 4}
+    recs = store.records()
+    np.testing.assert_allclose([float(r.reading or 0) for r in recs],
+                               [0.0035, 0.0047, 0.0061, 0.0072], atol=1e-9)
+    along = np.array(line.along)
+    first = int(np.argmax(along > 0.0093))          # the approach step that met the face
+    assert along[first] == pytest.approx(0.010, abs=1e-9)
+    # the preload move, three stop moves, then the one retract
+    np.testing.assert_allclose(along[first + 1:first + 5], 0.0093 + np.array(
+        [0.0035, 0.0047, 0.0061, 0.0072]), atol=1e-9)
+    np.testing.assert_allclose(along[first + 5:], [0.0, line.s_of(head.q_lift)], atol=1e-9)
+
+
+def test_a_lost_contact_or_a_failed_stop_is_approached_afresh(
+        tmp_path: Path, cell: tuple[Robot, Gauge, Program, Program]) -> None:
+    """A further stop whose contact is gone (the reading at or below the contact
+    threshold) goes back along the line and approaches from the lift pose; a stop after
+    one that did not read ``ok`` does not ride on it either."""
+    head = cell[2].touches[0]
+    program = _contact(head, [0.0035, 0.0047, 0.0061])
+    line = _Cell(head, contact_m=0.0093)
+    store = SessionStore(tmp_path / "s.sqlite")
+    session = Session(cast(Indicator, line), cast(RobotLink, line), program, store,
+                      speed=np.ones(6))
+    original = session._next_stop
+
+    def next_stop(t: TouchTarget) -> TouchRecord:
+        line.zero_once = t.index == 1
+        return original(t)
+
+    session._next_stop = next_stop  # type: ignore[method-assign]
+    assert session.run() == {"ok": 3}
+    along = np.array(line.along)
+    # touch 1: back to the stand-off and the lift, then a full approach from the lift
+    # at the lift: touch 0's approach, touch 1's retract and fresh approach, the end
+    assert np.sum(np.isclose(along, line.s_of(head.q_lift), atol=1e-9)) == 4
+    np.testing.assert_allclose([float(r.reading or 0) for r in store.records()],
+                               [0.0035, 0.0047, 0.0061], atol=1e-9)
+    # a stop after a failed one: approached afresh too
+    line2 = _Cell(head, contact_m=0.030)                       # the face out of reach
+    store2 = SessionStore(tmp_path / "s2.sqlite")
+    out = Session(cast(Indicator, line2), cast(RobotLink, line2), program, store2,
+                  speed=np.ones(6)).run()
+    assert out == {"no contact": 3}
+    assert np.sum(np.isclose(line2.along, 0.022, atol=1e-9)) == 3   # three full approaches
+
+
+def test_a_resume_between_stops_approaches_the_next_stop_afresh(
+        tmp_path: Path, cell: tuple[Robot, Gauge, Program, Program]) -> None:
+    """Interrupted after the first stop (the robot left in contact), a resumed session
+    retracts along the line and touches the rest as a fresh contact."""
+    head = cell[2].touches[0]
+    program = _contact(head, [0.0035, 0.0047, 0.0061])
+    line = _Cell(head, contact_m=0.0093)
+    store = SessionStore(tmp_path / "s.sqlite")
+    Session(cast(Indicator, line), cast(RobotLink, line), program[:1], store,
+            speed=np.ones(6)).run()
+    line.q = head.q_standoff + (0.0093 + 0.0035) / 0.022 * (head.q_end - head.q_standoff)
+    line.along.clear()
+    assert Session(cast(Indicator, line), cast(RobotLink, line), program, store,
+                   speed=np.ones(6), transit_clear=lambda a, b: np.ones(1, dtype=bool)
+                   ).run() == {"ok": 3}
+    along = np.array(line.along)
+    assert along[0] == pytest.approx(0.0, abs=1e-9)       # first back to the stand-off
+    assert np.sum(np.isclose(along, 0.001, atol=1e-9)) == 1      # one fresh approach
+    np.testing.assert_allclose([float(r.reading or 0) for r in store.records()],
+                               [0.0035, 0.0047, 0.0061], atol=1e-9)
+
+
+def test_a_split_holds_out_whole_contacts() -> None:
+    """With contacts, every stop of one is on the same side; the held-out count is
+    within n // 4 and short of it by less than one contact; one-touch contacts split as
+    without groups; a group vector of the wrong length is refused."""
+    groups = np.repeat(np.arange(30), 6)[:-2]               # the last contact lost two
+    n = groups.size
+    for seed in range(5):
+        split = seeded_split(n, n // 4, seed, groups)
+        for g in np.unique(groups):
+            assert np.unique(split[groups == g]).size == 1
+        held = int(np.sum(split == "test"))
+        assert n // 4 - 6 < held <= n // 4
+    np.testing.assert_array_equal(seeded_split(40, 10, 3, np.arange(40)),
+                                  seeded_split(40, 10, 3))
+    with pytest.raises(ValueError, match="expected 40 group ids"):
+        seeded_split(40, 10, 3, np.arange(39))
+
+
+def test_a_stop_whose_reading_does_not_follow_the_move_is_slipped_and_its_contact_ends(
+        tmp_path: Path, cell: tuple[Robot, Gauge, Program, Program]) -> None:
+    """A settled reading 3 mm off what the move along the line made of the one before it
+    (the ball slid off the edge) is recorded 'slipped', naming both; the contact's
+    further stops are 'skipped' with no motion, after one retract; the next contact is
+    touched as usual. Within the tolerance (0.1 mm) a reading is 'ok'."""
+    from rig.session import SLIP_TOL
+
+    assert SLIP_TOL == pytest.approx(1e-4)
+    head = cell[2].touches[0]
+    program = [*_contact(head, [0.0035, 0.0047, 0.0061, 0.0072]),
+               replace(head, index=4, preload=0.005)]
+    line = _Cell(head, contact_m=0.0093)
+    line.slip_past = 0.0093 + 0.0041                     # between stops 0 and 1
+    store = SessionStore(tmp_path / "s.sqlite")
+    counts = Session(cast(Indicator, line), cast(RobotLink, line), program, store,
+                     speed=np.ones(6)).run()
+    recs = store.records()
+    assert [r.status for r in recs] == ["ok", "slipped", "skipped", "skipped", "slipped"]
+    assert counts == {"ok": 1, "slipped": 2, "skipped": 2}
+    assert recs[1].reading == pytest.approx(0.0047 - 0.003, abs=1e-9)
+    assert "read 1.700 mm where the move made 4.700 mm" in recs[1].flags
+    assert recs[2].reading is None and "its contact slipped" in recs[2].flags[0]
+    # touch 1's retract, then the fresh approach of touch 4: nothing for touches 2 and 3
+    along = np.array(line.along)
+    k = int(np.argmax(np.isclose(along, 0.0093 + 0.0047, atol=1e-9)))
+    np.testing.assert_allclose(along[k + 1:k + 4], [0.0, line.s_of(head.q_lift),
+                                                    line.s_of(head.q_lift)], atol=1e-9)
+    # a slip within the tolerance is no slip
+    line = _Cell(head, contact_m=0.0093)
+    real = line.read
+
+    def off_by(timeout: float = 1.0) -> Reading:
+        r = real(timeout)
+        return Reading(r.value + 0.9 * SLIP_TOL if r.value > 0.003 else r.value,
+                       r.host_time, r.raw)
+
+    line.read = off_by  # type: ignore[method-assign]
+    store = SessionStore(tmp_path / "s2.sqlite")
+    assert Session(cast(Indicator, line), cast(RobotLink, line), program[:2], store,
+                   speed=np.ones(6)).run() == {"ok": 2}
