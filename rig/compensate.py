@@ -307,7 +307,8 @@ def compensate_program_file(cal: Robot, nominal: Robot, gauge_path: str | Path,
               "touches:"]
     for k, t in enumerate(program.touches):
         entry = {"face": t.face, "q_deg": [float(v) for v in np.degrees(comp.q[m * k])],
-                 "preload_mm": float(t.preload * 1e3), "lift_mm": float(t.lift * 1e3)}
+                 "preload_mm": float(t.preload * 1e3), "lift_mm": float(t.lift * 1e3),
+                 **({"same_contact": True} if t.same_contact else {})}
         flow = yaml.safe_dump(entry, sort_keys=False, default_flow_style=True,
                               width=100_000).strip()
         lines.append(f"- {flow}  # touches[{k}]: {status[k]}, worst residual of its "

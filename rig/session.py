@@ -17,9 +17,10 @@ The program (:mod:`rig.program`) is planned on the NOMINAL model. A touch is:
 
 A further stop of a contact (``TouchTarget.same_contact``, :func:`rig.program.with_stops`)
 after an 'ok' one skips 1-2 and the retract between them: one move along the line to its
-preload (:meth:`Session._next_stop`), then 3-4. After any other outcome it is approached
-afresh, except after a 'slipped' stop: then the contact's further stops are 'skipped'
-(no motion).
+preload (:meth:`Session._next_stop`), then 3-4. After a stop that ended its contact
+(:data:`ENDS_CONTACT`: slipped, no contact, saturated, unexpected contact, refused) the
+contact's further stops are 'skipped' (no motion); after any other outcome the next stop
+is approached afresh.
 
 A reading at the stand-off (before the approach) is 'unexpected contact'.
 No contact along the whole line is 'no contact'; an over-range reading is 'saturated';
@@ -104,8 +105,9 @@ class Session:
         self._stop_after: SafetyError | None = None
         #: the touch whose contact the robot holds (it read ok; no retract yet)
         self._held: TouchTarget | None = None
-        #: the last touch of a contact that slipped (its further stops are skipped)
-        self._slipped: int | None = None
+        #: (the last touch, the status) of a contact that ended (:data:`ENDS_CONTACT`):
+        #: its further stops are skipped
+        self._ended: tuple[int, str] | None = None
         #: session time = robot clock + this, s (set by :meth:`run` on a resume)
         self.time_offset = 0.0
 
@@ -294,10 +296,11 @@ class Session:
         """One touch, recorded, then the retract; with ``hold`` (the next touch is a
         further stop of this contact) an ``ok`` touch keeps the contact instead."""
         held, self._held = self._held, None
-        if t.same_contact and self._slipped == t.index - 1:
-            self._slipped = t.index          # the contact is not on the face: no motion
+        if t.same_contact and self._ended is not None and self._ended[0] == t.index - 1:
+            # the contact failed where it would fail again: no motion
+            self._ended = (t.index, self._ended[1])
             return self._record(t, "skipped", None, flags=(
-                "its contact slipped at an earlier stop",))
+                f"its contact ended earlier: {self._ended[1]}",))
         try:
             if t.same_contact and held is not None and held.index == t.index - 1:
                 rec = self._next_stop(t)
@@ -310,7 +313,7 @@ class Session:
         except DeviceError as err:
             rec = self._record(t, "fault", None, flags=(type(err).__name__,))
         self._recover()
-        self._slipped = t.index if rec.status == "slipped" else None
+        self._ended = (t.index, rec.status) if rec.status in ENDS_CONTACT else None
         if hold and rec.status == "ok":
             self._held = t       # the robot stays on the approach line, in contact
             return rec
@@ -420,6 +423,12 @@ SLIP_TOL = 0.1e-3
 should make of the reading before it (:meth:`Session._settle`). On the twin (670
 touches, 67 contacts) a touch on a face is within 0.048 mm of it (99 % within 0.019);
 a ball that slid off a block top's edge read 3.3-5.1 mm off."""
+
+ENDS_CONTACT = frozenset({"slipped", "no contact", "saturated", "unexpected contact",
+                          "refused"})
+"""Statuses that end a contact: its further stops would meet the same (the same line,
+the same face) and are 'skipped' with no motion. After a fault, an unstable or an
+out-of-window reading the next stop is approached afresh."""
 
 _E = TypeVar("_E", bound=DialcalError)
 

@@ -336,11 +336,13 @@ def test_a_compensated_program_loads_back_with_every_pose_corrected(tmp_path: Pa
     corrected on a rigid pair: the rig's loader reads the output on the calibrated
     model, and every pose it derives (touch, stand-off, end, lift, preload) is the
     corrected nominal one: the calibrated tool at the nominal tool frame. A touch
-    target becomes its corrected joint configuration. Via poses (home) are unchanged."""
+    target becomes its corrected joint configuration. Via poses (home) are unchanged. A
+    further stop of a contact (``same_contact``) stays one."""
     nom_path, cal_path, nominal, cal = _robots(tmp_path, compliant=False)
     gauge = load_gauge(GAUGE)
     doc = yaml.safe_load(PROGRAM.read_text())
-    doc["touches"] = [*doc["touches"][:12],
+    stop = dict(doc["touches"][0], preload_mm=7.0, same_contact=True)
+    doc["touches"] = [doc["touches"][0], stop, *doc["touches"][1:11],
                       {"face": "plate", "at_mm": [100, 50], "tilt_deg": 10, "spin_deg": 20},
                       {"face": "angle_a", "at_mm": [0, 0], "tilt_deg": 5}]
     prog = tmp_path / "p.yaml"
@@ -351,6 +353,7 @@ def test_a_compensated_program_loads_back_with_every_pose_corrected(tmp_path: Pa
     before = load_program(prog, nominal, gauge)
     after = load_program(out, cal, gauge)
     assert len(after) == len(before) == 14
+    assert after.contacts() == before.contacts() and after.contacts()[1] == 0
     text = out.read_text()
     assert "does not pin the base frame" in text and "at_mm" not in text
     assert len(yaml.safe_load(text)["touches"]) == 14

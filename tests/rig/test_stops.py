@@ -213,13 +213,24 @@ def test_a_lost_contact_or_a_failed_stop_is_approached_afresh(
     assert np.sum(np.isclose(along, line.s_of(head.q_lift), atol=1e-9)) == 4
     np.testing.assert_allclose([float(r.reading or 0) for r in store.records()],
                                [0.0035, 0.0047, 0.0061], atol=1e-9)
-    # a stop after a failed one: approached afresh too
+    # a miss ends the contact: the face is not on this line, the further stops are
+    # skipped with no motion
     line2 = _Cell(head, contact_m=0.030)                       # the face out of reach
     store2 = SessionStore(tmp_path / "s2.sqlite")
     out = Session(cast(Indicator, line2), cast(RobotLink, line2), program, store2,
                   speed=np.ones(6)).run()
-    assert out == {"no contact": 3}
-    assert np.sum(np.isclose(line2.along, 0.022, atol=1e-9)) == 3   # three full approaches
+    assert out == {"no contact": 1, "skipped": 2}
+    assert np.sum(np.isclose(line2.along, 0.022, atol=1e-9)) == 1   # one approach
+    assert store2.records()[2].flags == ("its contact ended earlier: no contact",)
+    # after an out-of-window stop (the one that fails is not the contact) the next stop
+    # is approached afresh
+    line3 = _Cell(head, contact_m=0.0093)
+    store3 = SessionStore(tmp_path / "s3.sqlite")
+    wide = [replace(program[0], preload=0.0085), program[1], program[2]]
+    out = Session(cast(Indicator, line3), cast(RobotLink, line3), wide, store3,
+                  speed=np.ones(6)).run()
+    assert out == {"out of window": 1, "ok": 2}
+    assert np.sum(np.isclose(line3.along, 0.001, atol=1e-9)) == 2   # two fresh approaches
 
 
 def test_a_resume_between_stops_approaches_the_next_stop_afresh(
@@ -284,7 +295,7 @@ def test_a_stop_whose_reading_does_not_follow_the_move_is_slipped_and_its_contac
     assert counts == {"ok": 1, "slipped": 2, "skipped": 2}
     assert recs[1].reading == pytest.approx(0.0047 - 0.003, abs=1e-9)
     assert "read 1.700 mm where the move made 4.700 mm" in recs[1].flags
-    assert recs[2].reading is None and "its contact slipped" in recs[2].flags[0]
+    assert recs[2].reading is None and "its contact ended earlier: slipped" in recs[2].flags
     # touch 1's retract, then the fresh approach of touch 4: nothing for touches 2 and 3
     along = np.array(line.along)
     k = int(np.argmax(np.isclose(along, 0.0093 + 0.0047, atol=1e-9)))
