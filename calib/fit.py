@@ -358,7 +358,9 @@ def screen_outliers(problem: Problem, *, threshold: float = 6.0,
     over a robust sigma (1.4826 MAD, floored at ``problem.noise``) and its leverage,
     ``|r| / (sigma sqrt(1 - h))`` (a leave-one-out residual: a designed program's
     touches carry high leverage and would otherwise hide their own errors), drop the
-    worst above ``threshold``, refit; at most ``max_fraction`` of the touches.
+    worst above ``threshold``, refit; at most ``max_fraction`` of the touches. Where the
+    samples carry their ``contact`` (several stops per contact), the worst touch's whole
+    contact goes, and the budget counts contacts.
 
     A touch that slipped off a small face's edge, or a gross reading error, leaves a
     residual of tenths of mm against um for the others: one such touch among 80 can
@@ -372,7 +374,10 @@ def screen_outliers(problem: Problem, *, threshold: float = 6.0,
     keep = np.ones(len(samples), dtype=bool)
     rejected: list[tuple[str, float, float]] = []
     sigma = problem.noise
-    limit = screening_budget(len(samples), max_fraction)
+    # the budget counts what is rejected: touches, or contacts where the samples say
+    units = len(samples) if samples.contact is None else np.unique(samples.contact).size
+    limit = screening_budget(units, max_fraction)
+    taken = 0
     while True:
         prob = problem.with_samples(samples.subset(keep))
         try:
@@ -391,12 +396,22 @@ def screen_outliers(problem: Problem, *, threshold: float = 6.0,
         n = len(prob.samples)
         score = np.abs(r) / (sigma * np.sqrt(np.clip(1.0 - h, 1e-6, None)))
         worst = int(np.argmax(score)) if n else 0
-        if n == 0 or score[worst] <= threshold or len(rejected) >= limit:
+        if n == 0 or score[worst] <= threshold or taken >= limit:
             break
+        taken += 1
         idx = np.flatnonzero(keep)[worst]
         rejected.append((str(samples.sample_id[idx]), float(r[worst] * 1e3),
                          float(score[worst])))
         keep[idx] = False
+        if samples.contact is not None:
+            # the other stops of its contact: the same point on the same face, a gross
+            # error there (a ball on a block's edge) repeats in every stop, and a dozen
+            # of them together drag the fit onto the good touches
+            res = dict(zip(prob.samples.sample_id.tolist(), r.tolist(), strict=True))
+            for j in np.flatnonzero(keep & (samples.contact == samples.contact[idx])):
+                rejected.append((str(samples.sample_id[j]),
+                                 float(res[str(samples.sample_id[j])] * 1e3), float("nan")))
+                keep[j] = False
     return Screening(samples.subset(keep), tuple(rejected), threshold, sigma)
 
 

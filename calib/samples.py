@@ -30,7 +30,7 @@ from calib.robot import Robot
 
 Q_COLUMNS = tuple(f"q{i + 1}_deg" for i in range(N_JOINTS))
 REQUIRED = ("sample_id", "face", *Q_COLUMNS, "reading_mm")
-OPTIONAL = ("timestamp_s", "split")
+OPTIONAL = ("timestamp_s", "split", "contact")
 SPLITS = ("train", "test")
 
 
@@ -45,6 +45,9 @@ class Samples:
         reading: (N,) indicator readings, m (positive = plunger pushed in).
         timestamp: (N,) s or None.
         split: (N,) 'train'/'test' or None (then a seeded split is drawn).
+        contact: (N,) str or None: the contact each touch is a stop of (the sample_id of
+            its first stop), where a session made several stops per contact; the
+            gross-error screening rejects a contact whole (:func:`calib.fit.screen_outliers`).
     """
 
     sample_id: NDArray[np.str_]
@@ -53,6 +56,7 @@ class Samples:
     reading: FloatArray
     timestamp: FloatArray | None = None
     split: NDArray[np.str_] | None = None
+    contact: NDArray[np.str_] | None = None
 
     def __len__(self) -> int:
         return int(self.q.shape[0])
@@ -66,6 +70,7 @@ class Samples:
             reading=self.reading[mask],
             timestamp=None if self.timestamp is None else self.timestamp[mask],
             split=None if self.split is None else self.split[mask],
+            contact=None if self.contact is None else self.contact[mask],
         )
 
     def with_split(self, split: NDArray[np.str_]) -> Samples:
@@ -195,6 +200,7 @@ def load_samples(path: str | Path, robot: Robot | None = None,
     readings: list[float] = []
     stamps: list[float] = []
     splits: list[str] = []
+    contacts: list[str] = []
     lines: list[int] = []
     try:
         for row in reader:
@@ -224,6 +230,12 @@ def load_samples(path: str | Path, robot: Robot | None = None,
                     raise DataError(f"{path} line {line_no}, column split: expected train or "
                                     f"test, got {sp!r}")
                 splits.append(sp)
+            if "contact" in col:
+                ct = row[col["contact"]].strip()
+                if not ct or len(ct.splitlines()) > 1:
+                    raise DataError(f"{path} line {line_no}, column contact: expected the "
+                                    f"sample_id of the contact's first stop, got {ct!r}")
+                contacts.append(ct)
     except csv.Error as err:
         raise DataError(f"{path} line {reader.line_num}: not valid CSV ({err})") from None
     if not ids:
@@ -236,6 +248,7 @@ def load_samples(path: str | Path, robot: Robot | None = None,
         reading=np.array(readings, dtype=float) / 1000.0,
         timestamp=np.array(stamps) if stamps else None,
         split=np.array(splits, dtype=str) if splits else None,
+        contact=np.array(contacts, dtype=str) if contacts else None,
     )
     check_samples(samples, robot, gauge, where=lambda k, c: f"{path} line {lines[k]}, column {c}")
     return samples
@@ -412,6 +425,8 @@ def save_samples(samples: Samples, path: str | Path) -> None:
         header.append("timestamp_s")
     if samples.split is not None:
         header.append("split")
+    if samples.contact is not None:
+        header.append("contact")
     q_deg = np.degrees(samples.q)
     with replacing(path) as tmp, tmp.open("w", newline="") as handle:
         w = csv.writer(handle)
@@ -424,4 +439,6 @@ def save_samples(samples: Samples, path: str | Path) -> None:
                 row.append(f"{samples.timestamp[k]:.6f}")
             if samples.split is not None:
                 row.append(str(samples.split[k]))
+            if samples.contact is not None:
+                row.append(str(samples.contact[k]))
             w.writerow(row)

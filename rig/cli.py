@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import math
 import os
 import shlex
 import sys
@@ -279,7 +280,9 @@ def _screen(reject_sigma: float, loss: str, problem: Problem, test: Samples
         sc = screen_outliers(problem, threshold=reject_sigma, loss=loss)
     clean = problem.with_samples(sc.kept)
     info["robust_sigma_mm"] = sc.sigma_m * 1e3
-    info["rejected_train"] = [{"sample_id": i, "residual_mm": r, "score": z}
+    # a contact's other stops go with its worst one (no score of their own)
+    info["rejected_train"] = [{"sample_id": i, "residual_mm": r,
+                               "score": None if math.isnan(z) else z}
                               for i, r, z in sc.rejected]
     if len(test):
         fit = fit_lm(clean, noise="auto", loss=loss)
@@ -290,10 +293,11 @@ def _screen(reject_sigma: float, loss: str, problem: Problem, test: Samples
         test = test.subset(~bad)
     for key, what in (("rejected_train", "training"), ("rejected_test", "held-out")):
         for e in info[key]:
+            why = (f"over {reject_sigma:g} robust sigma ({sc.sigma_m * 1e3:.4f} mm) — a "
+                   "gross error (e.g. off a face's edge)") if e.get("score", 0) is not None \
+                else "a stop of the same contact as the touch rejected before it"
             console.print(f"[yellow]rejected[/yellow] {what} touch {e['sample_id']}: residual "
-                          f"{e['residual_mm']:+.4f} mm, over {reject_sigma:g} robust "
-                          f"sigma ({sc.sigma_m * 1e3:.4f} mm) — a gross error (e.g. off a "
-                          "face's edge)")
+                          f"{e['residual_mm']:+.4f} mm, {why}")
     return clean, test, info
 
 

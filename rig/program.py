@@ -68,6 +68,9 @@ LIFTS = (0.03, 0.05, 0.08, LIFT)
 """Lift heights (m) a generated program chooses from per touch, the lowest its transits
 allow: the 110 mm each way of a 120 mm lift were 28 % of an 80-touch session's cell time."""
 LIFT_MM_RANGE = (20.0, 300.0)
+SMALL_FACE = 0.01
+"""A face smaller than 4 of these (m) across is small (the candidates' margin rule of
+:func:`calib.design.candidate_touches`): its contacts get one stop."""
 STOPS_MAX = 20
 """Most stops per contact a generated program makes (:func:`with_stops`)."""
 """A program file's ``lift_mm`` bounds: clear of the 10 mm stand-off, within the reach."""
@@ -748,19 +751,28 @@ def generate_program(nominal: Robot, gauge: Gauge, n_touches: int, seed: int = 0
         usable[[k for k in picks if pz.q[k].tobytes() not in made]] = False
     reasons["transit blocked"] = blocked
     if stops > 1:
-        touches = with_stops(nominal, touches, stops, window, rng)[:n_touches]
+        small = {f.id for f in gauge.faces if f.size is not None and float(np.min(f.size))
+                 < 4 * SMALL_FACE}
+        touches = with_stops(nominal, touches, stops, window, rng, single=small)[:n_touches]
     return Program(touches, f"generated ({design}, seed {seed})", reasons, len(cand))
 
 
 def with_stops(nominal: Robot, touches: list[TouchTarget], stops: int,
-               window: tuple[float, float], rng: np.random.Generator) -> list[TouchTarget]:
+               window: tuple[float, float], rng: np.random.Generator,
+               single: set[str] | None = None) -> list[TouchTarget]:
     """Each touch as ``stops`` touches of one contact: the same poses and travel, the
     preloads (m) stratified over ``window`` less 0.5 mm at each end, ascending (each
     stop approached the way the first was, towards the face), the further ones
-    ``same_contact``; indices renumbered in order."""
+    ``same_contact``; indices renumbered in order. A touch on a face in ``single`` stays
+    one touch: on a small face (a gauge block's 35 x 9 mm top) the robot's millimetres
+    of error put some balls on an edge, where every stop reads the same wrong point
+    (on the twin, 4 of 8 block-top contacts of one program, 0.035-1.9 mm off)."""
     lo, hi = window[0] + 0.0005, window[1] - 0.0005
     out: list[TouchTarget] = []
     for t in touches:
+        if t.face in (single or set()):
+            out.append(replace(t, index=len(out)))
+            continue
         pre = file_exact_mm(lo + (hi - lo) * (np.arange(stops) + rng.uniform(0, 1, stops))
                             / stops)
         q = np.repeat(t.q_touch[None], stops, axis=0)
@@ -820,12 +832,16 @@ def program_check(nominal: Robot, gauge: Gauge, program: Program, *, noise: floa
     check = check_program(prob, samples, ref, eval_q=workspace_q)
     n = len(samples)
     contact = program.contacts()
-    train = samples.subset(training_share(
-        n, seed, np.array([contact[t.index] for t in program.touches])))
-    # gross-error screening may then reject up to its budget of the training touches:
-    # the fit must still accept what is left (the rank of the full training share
-    # bounds the rank of any part of it)
-    screened = screening_budget(len(train))
+    heads = np.array([contact[t.index] for t in program.touches])
+    share = training_share(n, seed, heads)
+    train = samples.subset(share)
+    # gross-error screening may then reject up to its budget of the training touches
+    # (of their contacts, whole, where a contact has several stops): the fit must still
+    # accept what is left (the rank of the full training share bounds the rank of any
+    # part of it)
+    _, size = np.unique(heads[share], return_counts=True)
+    screened = (screening_budget(len(train)) if np.all(size == 1)
+                else screening_budget(size.size) * int(size.max(initial=1)))
     try:
         require_touches(len(train) - screened, len(prob.space.free_names),
                         analyse(prob.with_samples(train)).rank if len(train) else 0)

@@ -23,7 +23,7 @@ import fcntl
 import json
 import os
 import sqlite3
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -189,10 +189,13 @@ class SessionStore:
                     q=np.array([r.q for r in ok]),
                     reading=np.array([r.reading for r in ok], dtype=float),
                     timestamp=np.array([r.timestamp for r in ok]))
+        heads = None if contact is None else np.array(
+            [contact.get(r.program_index, r.program_index) for r in ok])
+        if heads is not None and np.unique(heads).size < heads.size:
+            # several stops per contact: the file says which (the screening needs it)
+            s = replace(s, contact=np.array([f"t{h:04d}" for h in heads]))
         if n_test:
-            groups = None if contact is None else np.array(
-                [contact.get(r.program_index, r.program_index) for r in ok])
-            s = s.with_split(seeded_split(len(s), n_test, seed, groups))
+            s = s.with_split(seeded_split(len(s), n_test, seed, heads))
         save_samples(s, path)
         return s
 

@@ -3,6 +3,8 @@ gross-error screening of a fit."""
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from calib.clearance import clearance, clearance_matrix, fixture_boxes, link_segments
@@ -157,3 +159,31 @@ def test_screening_rejects_a_touch_off_the_edge_and_nothing_else() -> None:
     got = screen_outliers(prob.with_samples(Samples(train.sample_id, train.face, train.q, bad)))
     assert [r[0] for r in got.rejected] == [str(train.sample_id[17])]
     assert len(got.kept) == len(train) - 1
+
+
+def test_screening_rejects_a_contact_whole_and_counts_its_budget_in_contacts() -> None:
+    """Samples that say their contact (several stops of one contact): a gross error
+    repeated in every stop of a contact (a ball on a block's edge reads the same wrong
+    point each time) goes with all its stops once its worst is found, the good contacts
+    stay, and the budget is 5 % of the contacts (here 2 of 40), not of the touches."""
+    sc = scenario("plate_block_angles", 3)
+    train = part(sc.samples, "train").subset(np.arange(160))
+    contact = np.array([f"c{k // 4:02d}" for k in range(160)])     # 40 contacts of 4
+    bad = train.reading.copy()
+    bad[8:12] -= 0.7e-3                  # contact c02: every stop 0.7 mm off
+    bad[100:104] += 1.9e-3               # contact c25
+    bad[41] -= 0.4e-3                    # one stop of c10: a single gross reading
+    prob = Problem(sc.nominal, sc.gauge, replace(train, reading=bad, contact=contact))
+    ids = train.sample_id
+    got = screen_outliers(prob, max_fraction=0.075)          # 3 of 40 contacts
+    gone = {r[0] for r in got.rejected}
+    assert gone == {str(i) for i in (*ids[8:12], *ids[100:104], *ids[40:44])}, sorted(gone)
+    # the worst touch of each contact has its score, its mates none (NaN)
+    scored = [r for r in got.rejected if not np.isnan(r[2])]
+    assert len(scored) == 3 and all(r[2] > 6 for r in scored)
+    # the default budget, 5 % of 40 contacts = 2: the worst two contacts, whole
+    got = screen_outliers(prob)
+    assert {r[0] for r in got.rejected} == {str(i) for i in (*ids[8:12], *ids[100:104])}
+    # without the contact column each touch counts: 5 % of 160 = 8 touches, one at a time
+    flat = screen_outliers(prob.with_samples(replace(train, reading=bad)))
+    assert len(flat.rejected) == 8 and all(not np.isnan(r[2]) for r in flat.rejected)

@@ -17,11 +17,11 @@ import numpy as np
 import pytest
 import yaml
 
-from calib.errors import ConfigError
+from calib.errors import ConfigError, DataError
 from calib.gauge import Gauge, load_gauge
 from calib.kinematics import FloatArray
 from calib.robot import PRELOAD_WINDOW, Robot, load_robot
-from calib.samples import seeded_split
+from calib.samples import load_samples, seeded_split
 from drivers.base import Indicator, LinkState, Reading, RobotLink
 from rig.config import load_rig
 from rig.program import (
@@ -32,6 +32,7 @@ from rig.program import (
     load_program,
     planned_travel_s,
     program_yaml,
+    with_stops,
 )
 from rig.runner import within_rig_limits
 from rig.session import Session
@@ -89,6 +90,14 @@ def test_a_generated_contact_has_its_stops_in_a_row_at_rising_preloads(
     speed, accel = np.radians([30.0] * 6), np.radians([100.0] * 6)
     heads = [t for t in touches if not t.same_contact]
     assert planned_travel_s(touches, speed, accel) == planned_travel_s(heads, speed, accel)
+    # a touch on a small face (a block top) stays one touch
+    block = replace(touches[0], face="block_top")
+    kept = with_stops(robot, [block, touches[0]], 3, PRELOAD_WINDOW,
+                      np.random.default_rng(0), single={"block_top"})
+    f = touches[0].face
+    assert [(t.face, t.same_contact, t.index) for t in kept] == [
+        ("block_top", False, 0), (f, False, 1), (f, True, 2), (f, True, 3)]
+    assert kept[0].preload == block.preload
     with pytest.raises(ConfigError, match=f"expected 1 to {STOPS_MAX} stops per contact"):
         generate_program(robot, cell[1], 4, stops=0)
 
@@ -314,3 +323,38 @@ def test_a_stop_whose_reading_does_not_follow_the_move_is_slipped_and_its_contac
     store = SessionStore(tmp_path / "s2.sqlite")
     assert Session(cast(Indicator, line), cast(RobotLink, line), program[:2], store,
                    speed=np.ones(6)).run() == {"ok": 2}
+
+
+def test_the_export_says_each_touchs_contact_and_holds_out_contacts_whole(
+        tmp_path: Path, cell: tuple[Robot, Gauge, Program, Program]) -> None:
+    """samples.csv gets a ``contact`` column (the sample_id of the contact's first stop)
+    when a contact has several stops, which the loader reads back (an empty cell is an
+    error naming the line); one-stop programs keep the old columns."""
+    head = cell[2].touches[0]
+    program = Program([replace(t, index=t.index + 3 * c) for c in range(4)
+                       for t in _contact(head, [0.0035, 0.0047, 0.0061])], "test")
+    line = _Cell(head, contact_m=0.0093)
+    store = SessionStore(tmp_path / "s.sqlite")
+    assert Session(cast(Indicator, line), cast(RobotLink, line), program, store,
+                   speed=np.ones(6)).run() == {"ok": 12}
+    path = tmp_path / "samples.csv"
+    s = store.export_samples(path, n_test=2, seed=0, contact=program.contacts())
+    back = load_samples(path)
+    assert back.contact is not None and s.contact is not None
+    assert back.contact.tolist() == [f"t{3 * (k // 3):04d}" for k in range(12)]
+    # 2 is less than a contact: nothing can be held out whole
+    assert back.split is not None and set(back.split.tolist()) == {"train"}
+    store.export_samples(path, n_test=3, seed=0, contact=program.contacts())
+    split = load_samples(path).split
+    assert split is not None and sorted(split.tolist()) == ["test"] * 3 + ["train"] * 9
+    assert all(len(set(split[3 * c:3 * c + 3].tolist())) == 1 for c in range(4))
+    single = {k: k for k in range(12)}
+    store.export_samples(path, contact=single)
+    assert "contact" not in path.read_text().splitlines()[0]
+    text = (tmp_path / "samples.csv")
+    store.export_samples(text, contact=program.contacts())
+    rows = text.read_text().splitlines()
+    rows[2] = rows[2].rsplit(",", 1)[0] + ","
+    text.write_text("\n".join(rows) + "\n")
+    with pytest.raises(DataError, match=r"line 3, column contact: expected the sample_id"):
+        load_samples(text)
