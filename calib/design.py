@@ -118,7 +118,8 @@ class Design:
 def greedy_design(problem: Problem, candidates: Candidates, n: int, *,
                   criterion: str = "aligned", eval_q: FloatArray | None = None,
                   eval_reading: FloatArray | None = None,
-                  required: list[int] | None = None, exchange: int = 400) -> Design:
+                  required: list[int] | None = None, exchange: int = 400,
+                  weight: FloatArray | None = None) -> Design:
     """Pick ``n`` candidates greedily (a candidate at most once).
 
     ``problem`` gives the parameter space, prior, noise and constraint rows (its own
@@ -129,6 +130,8 @@ def greedy_design(problem: Problem, candidates: Candidates, n: int, *,
     'aligned' the predicted aligned RMS error over the evaluation poses (mm), for 'D'
     the log-determinant of the posterior information per prior sigma. The 'aligned'
     design starts from the D-optimal greedy and improves it by up to ``exchange`` swaps.
+    ``weight`` (C,): each candidate's information relative to the problem's noise (a
+    contact of fewer stops than the others carries less).
     """
     if criterion not in CRITERIA:
         raise ValueError(f"criterion must be one of {CRITERIA}, got '{criterion}'")
@@ -136,6 +139,8 @@ def greedy_design(problem: Problem, candidates: Candidates, n: int, *,
     x0 = problem.space.nominal
     obj = MapObjective(consistent(cand, x0))                 # all free coordinates
     j, jc = obj.rows(x0)                                      # (C, n), (K, n) per sigma
+    if weight is not None:
+        j = j * np.sqrt(np.asarray(weight, dtype=float))[:, None]
     n_c = len(candidates)
     p = spd_inverse(np.eye(j.shape[1]) + jc.T @ jc, "design: prior and constraint rows")
     if criterion == "aligned":

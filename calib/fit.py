@@ -52,7 +52,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
@@ -527,8 +527,8 @@ def held_out_count(n_ok: int) -> int:
     return n_ok // 4
 
 
-def training_share(n: int, seed: int, groups: NDArray[np.integer] | None = None
-                   ) -> NDArray[np.bool_]:
+def training_share(n: int, seed: int, groups: NDArray[Any] | None = None,
+                   faces: NDArray[Any] | None = None) -> NDArray[np.bool_]:
     """(n,) mask of the training touches a session export of n good touches makes
-    (``groups``: their contacts, held out whole)."""
-    return seeded_split(n, held_out_count(n), seed, groups) == "train"
+    (``groups``: their contacts, held out whole, a share of each of their ``faces``)."""
+    return seeded_split(n, held_out_count(n), seed, groups, faces) == "train"

@@ -94,14 +94,20 @@ def held_out(n: int, wanted: int = HELD_OUT) -> tuple[int, str]:
 
 
 def seeded_split(n: int, n_test: int = HELD_OUT, seed: int = 0,
-                 groups: NDArray[np.integer] | None = None) -> NDArray[np.str_]:
+                 groups: NDArray[Any] | None = None,
+                 strata: NDArray[Any] | None = None) -> NDArray[np.str_]:
     """A reproducible train/test split: ``n_test`` of ``n`` rows held out ('test'),
     capped at n // 4 (see :func:`held_out`, which says so in words).
 
     ``groups`` (n,): rows of one group (the stops of one contact) go to the same side,
     so that no held-out touch has a twin in the training share: whole groups are held
-    out, drawn in a seeded order, each one that still fits within the count. Groups of
-    one row each split exactly as without."""
+    out, drawn in a seeded order, until the next would not fit within the count (so a
+    group's chance does not depend on its size: taking any that still fits would fill
+    the end with one-row groups, and on the twin that held out every touch of both
+    gauge-block tops, which are one-stop contacts). With ``strata`` (n,) (the faces,
+    one per group) each stratum holds out its share, floor(its rows x n_test / n), so
+    that no face loses more than its quarter (a face of 2 contacts keeps both). Groups
+    of one row each split exactly as without (strata then unused)."""
     count, _ = held_out(n, n_test)
     rng = np.random.default_rng(seed)
     split = np.full(n, "train", dtype="<U5")
@@ -111,13 +117,19 @@ def seeded_split(n: int, n_test: int = HELD_OUT, seed: int = 0,
     groups = np.asarray(groups)
     if groups.shape != (n,):
         raise ValueError(f"split groups: expected {n} group ids, got shape {groups.shape}")
-    ids, size = np.unique(groups, return_counts=True)
-    held = 0
-    for k in rng.permutation(ids.size):
-        if held + size[k] > count:
-            continue
-        split[groups == ids[k]] = "test"
-        held += int(size[k])
+    ids, first, size = np.unique(groups, return_index=True, return_counts=True)
+    order = rng.permutation(ids.size)
+    layer = np.zeros(ids.size, dtype=int) if strata is None else np.unique(
+        np.asarray(strata)[first], return_inverse=True)[1]
+    for s_k in np.unique(layer):
+        mine = order[layer[order] == s_k]
+        quota = count if strata is None else int(size[mine].sum()) * count // n
+        held = 0
+        for k in mine:
+            if held + size[k] > quota:
+                break
+            split[groups == ids[k]] = "test"
+            held += int(size[k])
     return split
 
 

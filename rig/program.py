@@ -697,6 +697,8 @@ def generate_program(nominal: Robot, gauge: Gauge, n_touches: int, seed: int = 0
     say = progress or (lambda _msg: None)
     rng = np.random.default_rng(seed)
     n_contacts = -(-n_touches // stops)
+    small = {f.id for f in gauge.faces if f.size is not None and float(np.min(f.size))
+             < 4 * SMALL_FACE} if stops > 1 else set()
     say(f"planning candidates on the nominal model ({per_face} per face)")
     # touch poses where the nominal ball just meets the face (reading 0); the approach
     # line runs from the stand-off through them
@@ -734,12 +736,14 @@ def generate_program(nominal: Robot, gauge: Gauge, n_touches: int, seed: int = 0
         else:
             say(f"choosing {n_contacts} {'contacts' if stops > 1 else 'touches'} "
                 f"({design}-optimal design)")
-            # k stops of one contact count as k touches of independent scatter
+            # k stops of one contact count as k touches of independent scatter; a
+            # contact on a small face makes one stop (with_stops)
             prob = Problem(nominal, gauge, _empty(), noise=noise / np.sqrt(stops))
             keep = np.flatnonzero(usable)
+            weight = np.where(np.isin(feas.face[keep], sorted(small)), 1.0 / stops, 1.0)
             picks = keep[np.array(greedy_design(prob, feas.subset(keep), n_contacts,
-                                                criterion=design, eval_q=eval_q).picks,
-                                  dtype=int)]
+                                                criterion=design, eval_q=eval_q,
+                                                weight=weight).picks, dtype=int)]
         sub = pz.subset(picks)
         say(f"planning the travel of {len(picks)} touches")
         touches, n_blocked = assemble(nominal, gauge, feas.face[picks], sub, preload[picks],
@@ -751,8 +755,6 @@ def generate_program(nominal: Robot, gauge: Gauge, n_touches: int, seed: int = 0
         usable[[k for k in picks if pz.q[k].tobytes() not in made]] = False
     reasons["transit blocked"] = blocked
     if stops > 1:
-        small = {f.id for f in gauge.faces if f.size is not None and float(np.min(f.size))
-                 < 4 * SMALL_FACE}
         touches = with_stops(nominal, touches, stops, window, rng, single=small)[:n_touches]
     return Program(touches, f"generated ({design}, seed {seed})", reasons, len(cand))
 
@@ -833,7 +835,7 @@ def program_check(nominal: Robot, gauge: Gauge, program: Program, *, noise: floa
     n = len(samples)
     contact = program.contacts()
     heads = np.array([contact[t.index] for t in program.touches])
-    share = training_share(n, seed, heads)
+    share = training_share(n, seed, heads, np.array([t.face for t in program.touches]))
     train = samples.subset(share)
     # gross-error screening may then reject up to its budget of the training touches
     # (of their contacts, whole, where a contact has several stops): the fit must still

@@ -195,7 +195,7 @@ class SessionStore:
             # several stops per contact: the file says which (the screening needs it)
             s = replace(s, contact=np.array([f"t{h:04d}" for h in heads]))
         if n_test:
-            s = s.with_split(seeded_split(len(s), n_test, seed, heads))
+            s = s.with_split(seeded_split(len(s), n_test, seed, heads, s.face))
         save_samples(s, path)
         return s
 

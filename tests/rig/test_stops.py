@@ -278,6 +278,13 @@ def test_a_split_holds_out_whole_contacts() -> None:
         assert n // 4 - 6 < held <= n // 4
     np.testing.assert_array_equal(seeded_split(40, 10, 3, np.arange(40)),
                                   seeded_split(40, 10, 3))
+    # a one-touch contact (a block top's) is held out no more often than a ten-stop one:
+    # taking whatever still fits would fill the count with them (every block-top touch
+    # of two twin sessions was held out that way)
+    mixed = np.concatenate([np.repeat(np.arange(12), 10), 100 + np.arange(8)])
+    singles = [np.mean(seeded_split(mixed.size, mixed.size // 4, seed, mixed)[120:] == "test")
+               for seed in range(200)]
+    assert 0.1 < float(np.mean(singles)) < 0.4, np.mean(singles)
     with pytest.raises(ValueError, match="expected 40 group ids"):
         seeded_split(40, 10, 3, np.arange(39))
 
@@ -358,3 +365,18 @@ def test_the_export_says_each_touchs_contact_and_holds_out_contacts_whole(
     text.write_text("\n".join(rows) + "\n")
     with pytest.raises(DataError, match=r"line 3, column contact: expected the sample_id"):
         load_samples(text)
+
+
+def test_a_split_by_face_keeps_three_quarters_of_every_face() -> None:
+    """With the faces as strata each face holds out at most its quarter, so a face of
+    few one-stop contacts (a block top) is never held out whole."""
+    faces = np.array(["plate"] * 200 + ["block_top"] * 3 + ["angle_a"] * 100)
+    groups = np.concatenate([np.repeat(np.arange(20), 10), 50 + np.arange(3),
+                             np.repeat(100 + np.arange(10), 10)])
+    for seed in range(50):
+        split = seeded_split(faces.size, faces.size // 4, seed, groups, faces)
+        for f, n_f in (("plate", 200), ("block_top", 3), ("angle_a", 100)):
+            held = int(np.sum((faces == f) & (split == "test")))
+            assert held <= n_f // 4, (seed, f, held)
+        assert np.sum(split[200:203] == "test") == 0
+        assert int(np.sum(split == "test")) == 40 + 20     # 4 of 20 plate, 2 of 10 angle
