@@ -145,6 +145,7 @@ class Session:
                 for q in route:
                     self._move(q, self.speed)
             self._held = None
+            self._ended = self._ended_before(todo[0]) if todo else None
             for i, t in enumerate(todo):
                 if self.begin_touch is not None:
                     self.begin_touch(t.index)
@@ -186,6 +187,24 @@ class Session:
             self._halt()   # motion first: the store has every committed touch already
             raise
         return self.store.counts()
+
+    def _ended_before(self, first: TouchTarget) -> tuple[int, str] | None:
+        """On a resume, whether the stored touch before ``first`` ended ``first``'s
+        contact (:data:`ENDS_CONTACT`, or it was itself skipped for that): then ``first``
+        and the contact's further stops are skipped, as without the interruption."""
+        if not first.same_contact:
+            return None
+        prev = next((r for r in self.store.records() if r.program_index == first.index - 1),
+                    None)
+        if prev is None:
+            return None
+        if prev.status in ENDS_CONTACT:
+            return (prev.program_index, prev.status)
+        if prev.status == "skipped":
+            why = [f.removeprefix(SKIPPED_FLAG) for f in prev.flags
+                   if f.startswith(SKIPPED_FLAG)]
+            return (prev.program_index, why[0] if why else "skipped")
+        return None
 
     def resume_route(self, last: TouchTarget, first: TouchTarget) -> list[FloatArray]:
         """The moves (each (6,) rad) from where the robot stands to ``last``'s lift pose,
@@ -299,8 +318,7 @@ class Session:
         if t.same_contact and self._ended is not None and self._ended[0] == t.index - 1:
             # the contact failed where it would fail again: no motion
             self._ended = (t.index, self._ended[1])
-            return self._record(t, "skipped", None, flags=(
-                f"its contact ended earlier: {self._ended[1]}",))
+            return self._record(t, "skipped", None, flags=(SKIPPED_FLAG + self._ended[1],))
         try:
             if t.same_contact and held is not None and held.index == t.index - 1:
                 rec = self._next_stop(t)
@@ -423,6 +441,9 @@ SLIP_TOL = 0.1e-3
 should make of the reading before it (:meth:`Session._settle`). On the twin (670
 touches, 67 contacts) a touch on a face is within 0.048 mm of it (99 % within 0.019);
 a ball that slid off a block top's edge read 3.3-5.1 mm off."""
+
+SKIPPED_FLAG = "its contact ended earlier: "
+"""A 'skipped' touch's flag, before the status that ended its contact."""
 
 ENDS_CONTACT = frozenset({"slipped", "no contact", "saturated", "unexpected contact",
                           "refused"})

@@ -314,3 +314,24 @@ def test_a_stop_whose_reading_does_not_follow_the_move_is_slipped_and_its_contac
     store = SessionStore(tmp_path / "s2.sqlite")
     assert Session(cast(Indicator, line), cast(RobotLink, line), program[:2], store,
                    speed=np.ones(6)).run() == {"ok": 2}
+
+
+def test_a_resumed_session_still_skips_the_stops_of_a_contact_that_ended(
+        tmp_path: Path, cell: tuple[Robot, Gauge, Program, Program]) -> None:
+    """Interrupted right after a stop that ended its contact (or after one of the stops
+    it skipped), a resumed session skips the contact's remaining stops with no motion,
+    as the uninterrupted session does: the rule must not depend on where Ctrl-C came."""
+    head = cell[2].touches[0]
+    program = _contact(head, [0.0035, 0.0047, 0.0061, 0.0072])
+    for first_run in (1, 2):
+        line = _Cell(head, contact_m=0.030)                    # the face out of reach
+        store = SessionStore(tmp_path / f"s{first_run}.sqlite")
+        Session(cast(Indicator, line), cast(RobotLink, line), program[:first_run], store,
+                speed=np.ones(6)).run()
+        line.along.clear()
+        counts = Session(cast(Indicator, line), cast(RobotLink, line), program, store,
+                         speed=np.ones(6)).run()
+        assert counts == {"no contact": 1, "skipped": 3}
+        assert not np.any(np.isclose(line.along, 0.022, atol=1e-9))   # no approach
+        assert store.records()[3].flags == ("its contact ended earlier: no contact",)
+
