@@ -105,6 +105,8 @@ class Session:
         self._stop_after: SafetyError | None = None
         #: the touch whose contact the robot holds (it read ok; no retract yet)
         self._held: TouchTarget | None = None
+        #: its settled reading (m): the reading before the next stop's move must match
+        self._held_reading: float | None = None
         #: (the last touch, the status) of a contact that ended (:data:`ENDS_CONTACT`):
         #: its further stops are skipped
         self._ended: tuple[int, str] | None = None
@@ -315,6 +317,8 @@ class Session:
         """One touch, recorded, then the retract; with ``hold`` (the next touch is a
         further stop of this contact) an ``ok`` touch keeps the contact instead."""
         held, self._held = self._held, None
+        if held is None:
+            self._held_reading = None
         if t.same_contact and self._ended is not None and self._ended[0] == t.index - 1:
             # the contact failed where it would fail again: no motion
             self._ended = (t.index, self._ended[1])
@@ -334,6 +338,7 @@ class Session:
         self._ended = (t.index, rec.status) if rec.status in ENDS_CONTACT else None
         if hold and rec.status == "ok":
             self._held = t       # the robot stays on the approach line, in contact
+            self._held_reading = rec.reading
             return rec
         try:
             retract = self.retract_moves(t)
@@ -409,6 +414,13 @@ class Session:
                 if not self._move(q, self.speed):
                     return self._record(t, "fault", None, flags=("same contact",))
             return self._approach(t)
+        held = self._held_reading
+        if held is not None and abs(r.value - held) > SLIP_TOL:
+            # in contact still, but not where the held stop settled: the ball slid while
+            # held; measuring on from here would take a point off the face for one on it
+            return self._record(t, "slipped", r.value, r.raw, flags=(
+                f"read {r.value * 1e3:.3f} mm where the held stop settled at "
+                f"{held * 1e3:.3f} mm",))
         length = STANDOFF + OVERTRAVEL
         s_target = min(s + (t.preload - r.value) / length, 1.0)
         if not self._move(t.q_standoff + s_target * path, self.approach_speed):

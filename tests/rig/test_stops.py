@@ -335,3 +335,30 @@ def test_a_resumed_session_still_skips_the_stops_of_a_contact_that_ended(
         assert not np.any(np.isclose(line.along, 0.022, atol=1e-9))   # no approach
         assert store.records()[3].flags == ("its contact ended earlier: no contact",)
 
+
+def test_a_reading_that_changed_while_the_contact_was_held_is_slipped(
+        tmp_path: Path, cell: tuple[Robot, Gauge, Program, Program]) -> None:
+    """The ball slides off between stops (after the settle, before the next move) and
+    still reads past the contact threshold: the next stop must not measure from the
+    changed reading as if nothing happened (it would read 'ok', 3 mm off the face). The
+    reading before the move is compared with the held stop's: 'slipped', and the
+    contact's further stops are skipped."""
+    head = cell[2].touches[0]
+    program = _contact(head, [0.0047, 0.0061, 0.0072])
+    line = _Cell(head, contact_m=0.0093)
+    store = SessionStore(tmp_path / "s.sqlite")
+    session = Session(cast(Indicator, line), cast(RobotLink, line), program, store,
+                      speed=np.ones(6))
+    original = session._next_stop
+
+    def next_stop(t: TouchTarget) -> TouchRecord:
+        if t.index == 1:
+            line.slip_past = line._s() - 1e-6           # it slid while held: -3 mm
+        return original(t)
+
+    session._next_stop = next_stop  # type: ignore[method-assign]
+    assert session.run() == {"ok": 1, "slipped": 1, "skipped": 1}
+    recs = store.records()
+    assert recs[1].reading == pytest.approx(0.0017, abs=1e-9)
+    # no move past the held stop: the slip was seen before the move
+    assert max(line.along) == pytest.approx(0.0093 + 0.0047, abs=1e-9)
