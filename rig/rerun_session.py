@@ -8,7 +8,8 @@ Entity paths (timeline ``touch`` = program index):
   recorded joint angles; ``session/robot/arm``: the arm's collision capsules (links and
   indicator body, :mod:`calib.clearance`) at the same angles.
 - ``session/robot/stylus``: the stylus-ball centre (nominal model, recorded reading).
-- ``session/touches/<status>``: every touch point so far, one colour per status.
+- ``session/touches/<status>``: every touch point so far, one colour per status (none
+  for a 'skipped' stop, which made no touch).
 - ``session/reading_mm``, ``session/joints/q<k>_deg``: time series.
 
 The recording carries a blueprint (:func:`session_blueprint`), sent first: the viewer
@@ -71,7 +72,10 @@ def viewer_url(text: str) -> str:
 
 COLOURS = {"ok": (40, 180, 60), "no contact": (120, 120, 120), "saturated": (220, 40, 40),
            "fault": (230, 140, 20), "refused": (150, 60, 200), "unstable": (230, 200, 30),
-           "out of window": (60, 120, 230), "unexpected contact": (200, 0, 120)}
+           "out of window": (60, 120, 230), "unexpected contact": (200, 0, 120),
+           "slipped": (140, 70, 20), "skipped": (200, 200, 200)}
+NO_TOUCH = frozenset({"skipped"})
+"""Statuses of a touch that was not made (no motion): no touch point is drawn."""
 
 
 def session_blueprint() -> Any:
@@ -122,12 +126,13 @@ class SessionLogger:
         reading = 0.0 if rec.reading is None else rec.reading
         tip = log_arm(self.rec, "session/robot", self.nominal, np.asarray(rec.q, dtype=float),
                       reading)
-        self.points.setdefault(rec.status, []).append(tip)
-        colour = COLOURS.get(rec.status, (0, 0, 0))
-        key = rec.status.replace(" ", "_")
-        self.rec.log(f"session/touches/{key}",
-                     rr.Points3D(np.array(self.points[rec.status]), colors=[colour],
-                                 radii=0.003))
+        if rec.status not in NO_TOUCH:   # a skipped stop's pose is where it waited
+            self.points.setdefault(rec.status, []).append(tip)
+            colour = COLOURS.get(rec.status, (0, 0, 0))
+            key = rec.status.replace(" ", "_")
+            self.rec.log(f"session/touches/{key}",
+                         rr.Points3D(np.array(self.points[rec.status]), colors=[colour],
+                                     radii=0.003))
         if rec.reading is not None:
             self.rec.log("session/reading_mm", rr.Scalars(rec.reading * 1e3))
         for k, v in enumerate(np.degrees(rec.q)):

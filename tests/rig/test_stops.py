@@ -362,3 +362,29 @@ def test_a_reading_that_changed_while_the_contact_was_held_is_slipped(
     assert recs[1].reading == pytest.approx(0.0017, abs=1e-9)
     # no move past the held stop: the slip was seen before the move
     assert max(line.along) == pytest.approx(0.0093 + 0.0047, abs=1e-9)
+
+
+def test_the_recording_draws_no_touch_point_for_a_skipped_stop(tmp_path: Path) -> None:
+    """A 'skipped' stop made no motion and no touch: session.rrd must not draw a touch
+    point for it (its recorded pose is the lift pose, the tip in the air); 'slipped' and
+    'skipped' have colours of their own like every other status (not the fallback
+    black)."""
+    from calib.gauge import load_gauge
+    from rig.cli import review_rrd
+    from rig.rerun_session import COLOURS, SessionLogger
+    from rig.session import ENDS_CONTACT
+    from tests.conftest import GAUGES, ROBOT
+
+    assert ENDS_CONTACT | {"ok", "skipped", "fault", "unstable", "out of window"} <= set(
+        COLOURS)
+    nominal, gauge = load_robot(ROBOT), load_gauge(GAUGES / "plate_block_angles.yaml")
+    logger = SessionLogger(tmp_path / "s.rrd", nominal, gauge)
+    q = np.radians([0, 20, 30, 0, -50, 0])
+    for k, (status, reading) in enumerate((("ok", 0.004), ("slipped", 0.0017),
+                                          ("skipped", None), ("skipped", None))):
+        logger(TouchRecord(k, f"t{k:04d}", "plate", q, reading, status, float(k), b"", ()))
+    logger.close()
+    rows, _ = review_rrd(tmp_path / "s.rrd")
+    assert rows["/session/touches/ok"] == 1 and rows["/session/touches/slipped"] == 1
+    assert "/session/touches/skipped" not in rows
+    assert rows["/session/joints/q1_deg"] == 4        # the timeline still has every touch
