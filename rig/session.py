@@ -393,7 +393,7 @@ class Session:
             r = self.indicator.read()
             if r.value > self.contact:
                 # one move of the remaining distance to the target preload
-                s_target = min(s + (t.preload - r.value) / length, 1.0)
+                s_target = _on_segment(s + (t.preload - r.value) / length)
                 if not self._move(t.q_standoff + s_target * path, self.approach_speed):
                     return self._record(t, "fault", None, flags=("preload",))
                 return self._settle(t, r.value + (s_target - s) * length)
@@ -422,7 +422,7 @@ class Session:
                 f"read {r.value * 1e3:.3f} mm where the held stop settled at "
                 f"{held * 1e3:.3f} mm",))
         length = STANDOFF + OVERTRAVEL
-        s_target = min(s + (t.preload - r.value) / length, 1.0)
+        s_target = _on_segment(s + (t.preload - r.value) / length)
         if not self._move(t.q_standoff + s_target * path, self.approach_speed):
             return self._record(t, "fault", None, flags=("preload",))
         return self._settle(t, r.value + (s_target - s) * length)
@@ -441,6 +441,15 @@ class Session:
             return self._record(t, "slipped", value, raw, flags=(
                 f"read {value * 1e3:.3f} mm where the move made {expected * 1e3:.3f} mm",))
         return self._record(t, status, value, raw)
+
+
+def _on_segment(s: float) -> float:
+    """A fraction ``s`` of the stand-off -> end line clipped to it: the move to a preload
+    is computed from a reading, and a spurious one (far above the preload) must not send
+    the robot behind the stand-off, nor past the end, off the segment the program was
+    checked for. The settled reading then misses what the move should have made of it
+    (:data:`SLIP_TOL`)."""
+    return min(max(s, 0.0), 1.0)
 
 
 def _deg(q: FloatArray) -> str:

@@ -388,3 +388,28 @@ def test_the_recording_draws_no_touch_point_for_a_skipped_stop(tmp_path: Path) -
     assert rows["/session/touches/ok"] == 1 and rows["/session/touches/slipped"] == 1
     assert "/session/touches/skipped" not in rows
     assert rows["/session/joints/q1_deg"] == 4        # the timeline still has every touch
+
+
+def test_a_spurious_reading_never_moves_the_robot_off_the_checked_approach_line(
+        tmp_path: Path, cell: tuple[Robot, Gauge, Program, Program]) -> None:
+    """The one move to the preload is computed from a reading: a glitch (a frame that
+    reads 12 mm at the first contact, 1 mm past the stand-off) must not send the robot
+    back past the stand-off, off the stand-off -> end segment the program was checked
+    for (the line's extension behind the stand-off is not the lift leg)."""
+    head = cell[2].touches[0]
+    line = _Cell(head, contact_m=0.0005)            # the face 0.5 mm past the stand-off
+    real = line.read
+
+    def glitch(timeout: float = 1.0) -> Reading:
+        r = real(timeout)
+        return Reading(0.012, r.host_time, r.raw) if r.value > 0.0002 else r
+
+    line.read = glitch  # type: ignore[method-assign]
+    store = SessionStore(tmp_path / "s.sqlite")
+    session = Session(cast(Indicator, line), cast(RobotLink, line), [replace(
+        head, index=0, preload=0.004)], store, speed=np.ones(6))
+    line.q = np.asarray(head.q_standoff, dtype=float)
+    rec = session._approach(head)
+    assert rec.status == "slipped"            # the settled reading is not the glitch's
+    on_line = np.array(line.along[1:])                      # after the stand-off move
+    assert np.all(on_line >= -1e-12) and np.all(on_line <= 0.022 + 1e-12), on_line
