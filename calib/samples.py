@@ -100,12 +100,14 @@ def seeded_split(n: int, n_test: int = HELD_OUT, seed: int = 0,
     count, _ = held_out(n, n_test)
     rng = np.random.default_rng(seed)
     split = np.full(n, "train", dtype="<U5")
+    if groups is not None:
+        groups = np.asarray(groups)
+        if groups.shape != (n,):
+            raise ValueError(f"split groups: expected {n} group ids, got shape "
+                             f"{groups.shape}")
     if groups is None or np.unique(groups).size == n:
         split[rng.choice(n, size=count, replace=False)] = "test"
         return split
-    groups = np.asarray(groups)
-    if groups.shape != (n,):
-        raise ValueError(f"split groups: expected {n} group ids, got shape {groups.shape}")
     ids, size = np.unique(groups, return_counts=True)
     held = 0
     for k in rng.permutation(ids.size):

@@ -413,3 +413,13 @@ def test_a_spurious_reading_never_moves_the_robot_off_the_checked_approach_line(
     assert rec.status == "slipped"            # the settled reading is not the glitch's
     on_line = np.array(line.along[1:])                      # after the stand-off move
     assert np.all(on_line >= -1e-12) and np.all(on_line <= 0.022 + 1e-12), on_line
+
+
+def test_a_split_refuses_groups_of_the_wrong_length_whatever_their_values() -> None:
+    """A group vector that does not match the rows is a caller's mix-up (another
+    session's contacts, an off-by-one): refused even when it happens to hold n distinct
+    ids (the one-row-per-group shortcut must not look at the values first)."""
+    with pytest.raises(ValueError, match="expected 40 group ids"):
+        seeded_split(40, 10, 3, np.r_[np.arange(40), 0])
+    with pytest.raises(ValueError, match="expected 40 group ids"):
+        seeded_split(40, 10, 3, np.arange(40).reshape(2, 20))
