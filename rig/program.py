@@ -872,7 +872,8 @@ def load_program(path: str | Path, nominal: Robot, gauge: Gauge,
     pose where the nominal ball just meets the face) checked like a generated one; the
     first unreachable entry is a one-line ConfigError. With ``text`` the YAML is that
     text and ``path`` only names it in messages (e.g. a session file's stored program:
-    then ``what`` = "stored program" says so).
+    then ``what`` = "stored program" says so). An entry with ``same_contact: true`` is a
+    further stop of the entry before: the same face, pose and lift_mm, a higher preload.
     """
     path = Path(path)
     text = read_text(path, what) if text is None else text
@@ -953,6 +954,16 @@ def load_program(path: str | Path, nominal: Robot, gauge: Gauge,
         raise ConfigError(f"{path}: touches[{k}] (face {face[k]}): preload_mm {given!r} is "
                           f"outside the window {window[0] * 1e3:g}-{window[1] * 1e3:g} mm")
     preload = file_exact_mm(preload)
+    for k, t in enumerate(data.touches):
+        # k >= 1: a first entry with same_contact was refused above
+        if t.same_contact and not preload[k] > preload[k - 1]:
+            key = "preload_mm" if t.preload_mm is not None else "same_contact"
+            raise ConfigError(
+                f"{raw.where(('touches', k, key))}: touches[{k}] (face {face[k]}): "
+                f"same_contact with preload_mm {preload[k] * 1e3:g}: a further stop needs "
+                f"a preload above the stop before's, {preload[k - 1] * 1e3:g} mm (the "
+                "session moves on from it towards the face, as the first stop was "
+                "approached; at the same preload it would re-read the same pose)")
     _, reads = measure_poses(nominal, q, preload)
     if not np.all(reads):
         k = int(np.argmin(reads))

@@ -423,3 +423,25 @@ def test_a_split_refuses_groups_of_the_wrong_length_whatever_their_values() -> N
         seeded_split(40, 10, 3, np.r_[np.arange(40), 0])
     with pytest.raises(ValueError, match="expected 40 group ids"):
         seeded_split(40, 10, 3, np.arange(40).reshape(2, 20))
+
+
+def test_a_program_file_refuses_a_further_stop_that_does_not_rise(
+        tmp_path: Path, cell: tuple[Robot, Gauge, Program, Program]) -> None:
+    """The session moves a further stop from the stop before along the line: a preload
+    below it is approached away from the face (the plunger's other hysteresis branch,
+    unlike the first stop's), one equal to it re-reads the same pose without moving (no
+    fresh draw of the robot's scatter, yet counted as a touch of its own). Either is
+    one error naming the file's line, the entry and both preloads."""
+    robot, gauge, program, _ = cell
+    entries = yaml.safe_load(program_yaml(program))["touches"][:2]
+    assert entries[1]["same_contact"] and entries[1]["preload_mm"] > entries[0]["preload_mm"]
+    for pre in (entries[0]["preload_mm"] - 0.5, entries[0]["preload_mm"]):
+        path = tmp_path / "fall.yaml"
+        path.write_text(yaml.safe_dump({"touches": [entries[0], dict(entries[1],
+                                                                     preload_mm=pre)]},
+                                       sort_keys=False))
+        with pytest.raises(ConfigError) as err:
+            load_program(path, robot, gauge)
+        msg = str(err.value)
+        assert msg.startswith(f"{path} line ") and "touches[1]" in msg, msg
+        assert f"preload_mm {pre:g}" in msg and f"{entries[0]['preload_mm']:g} mm" in msg, msg
