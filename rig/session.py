@@ -403,7 +403,9 @@ class Session:
         """A further stop of the contact the previous touch left the robot in: one move
         along ``t``'s approach line (the previous touch's) by the preload still to go,
         then settle. The reading first confirms the contact; without one (or off the
-        line) the robot goes back along the line and ``t`` is approached afresh."""
+        line) the robot goes back along the line and ``t`` is approached afresh; one more
+        than :data:`SLIP_TOL` off the held stop's settled reading is 'slipped' (the ball
+        slid while held), with no move."""
         here = np.asarray(self.robot.joint_state().q, dtype=float)
         path = t.q_end - t.q_standoff
         s = float((here - t.q_standoff) @ path / max(float(path @ path), 1e-30))
@@ -459,7 +461,8 @@ def _deg(q: FloatArray) -> str:
 
 SLIP_TOL = 0.1e-3
 """How far (m) a settled reading may be from what the last move along the approach line
-should make of the reading before it (:meth:`Session._settle`). On the twin (670
+should make of the reading before it (:meth:`Session._settle`), and the reading a
+further stop starts from may be from the held stop's settled one. On the twin (670
 touches, 67 contacts) a touch on a face is within 0.048 mm of it (99 % within 0.019);
 a ball that slid off a block top's edge read 3.3-5.1 mm off."""
 
