@@ -111,12 +111,14 @@ def seeded_split(n: int, n_test: int = HELD_OUT, seed: int = 0,
     count, _ = held_out(n, n_test)
     rng = np.random.default_rng(seed)
     split = np.full(n, "train", dtype="<U5")
+    if groups is not None:
+        groups = np.asarray(groups)
+        if groups.shape != (n,):
+            raise ValueError(f"split groups: expected {n} group ids, got shape "
+                             f"{groups.shape}")
     if groups is None or np.unique(groups).size == n:
         split[rng.choice(n, size=count, replace=False)] = "test"
         return split
-    groups = np.asarray(groups)
-    if groups.shape != (n,):
-        raise ValueError(f"split groups: expected {n} group ids, got shape {groups.shape}")
     ids, first, size = np.unique(groups, return_index=True, return_counts=True)
     order = rng.permutation(ids.size)
     layer = np.zeros(ids.size, dtype=int) if strata is None else np.unique(

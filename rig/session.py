@@ -105,6 +105,8 @@ class Session:
         self._stop_after: SafetyError | None = None
         #: the touch whose contact the robot holds (it read ok; no retract yet)
         self._held: TouchTarget | None = None
+        #: its settled reading (m): the reading before the next stop's move must match
+        self._held_reading: float | None = None
         #: (the last touch, the status) of a contact that ended (:data:`ENDS_CONTACT`):
         #: its further stops are skipped
         self._ended: tuple[int, str] | None = None
@@ -145,6 +147,7 @@ class Session:
                 for q in route:
                     self._move(q, self.speed)
             self._held = None
+            self._ended = self._ended_before(todo[0]) if todo else None
             for i, t in enumerate(todo):
                 if self.begin_touch is not None:
                     self.begin_touch(t.index)
@@ -186,6 +189,24 @@ class Session:
             self._halt()   # motion first: the store has every committed touch already
             raise
         return self.store.counts()
+
+    def _ended_before(self, first: TouchTarget) -> tuple[int, str] | None:
+        """On a resume, whether the stored touch before ``first`` ended ``first``'s
+        contact (:data:`ENDS_CONTACT`, or it was itself skipped for that): then ``first``
+        and the contact's further stops are skipped, as without the interruption."""
+        if not first.same_contact:
+            return None
+        prev = next((r for r in self.store.records() if r.program_index == first.index - 1),
+                    None)
+        if prev is None:
+            return None
+        if prev.status in ENDS_CONTACT:
+            return (prev.program_index, prev.status)
+        if prev.status == "skipped":
+            why = [f.removeprefix(SKIPPED_FLAG) for f in prev.flags
+                   if f.startswith(SKIPPED_FLAG)]
+            return (prev.program_index, why[0] if why else "skipped")
+        return None
 
     def resume_route(self, last: TouchTarget, first: TouchTarget) -> list[FloatArray]:
         """The moves (each (6,) rad) from where the robot stands to ``last``'s lift pose,
@@ -296,11 +317,12 @@ class Session:
         """One touch, recorded, then the retract; with ``hold`` (the next touch is a
         further stop of this contact) an ``ok`` touch keeps the contact instead."""
         held, self._held = self._held, None
+        if held is None:
+            self._held_reading = None
         if t.same_contact and self._ended is not None and self._ended[0] == t.index - 1:
             # the contact failed where it would fail again: no motion
             self._ended = (t.index, self._ended[1])
-            return self._record(t, "skipped", None, flags=(
-                f"its contact ended earlier: {self._ended[1]}",))
+            return self._record(t, "skipped", None, flags=(SKIPPED_FLAG + self._ended[1],))
         try:
             if t.same_contact and held is not None and held.index == t.index - 1:
                 rec = self._next_stop(t)
@@ -316,6 +338,7 @@ class Session:
         self._ended = (t.index, rec.status) if rec.status in ENDS_CONTACT else None
         if hold and rec.status == "ok":
             self._held = t       # the robot stays on the approach line, in contact
+            self._held_reading = rec.reading
             return rec
         try:
             retract = self.retract_moves(t)
@@ -370,7 +393,7 @@ class Session:
             r = self.indicator.read()
             if r.value > self.contact:
                 # one move of the remaining distance to the target preload
-                s_target = min(s + (t.preload - r.value) / length, 1.0)
+                s_target = _on_segment(s + (t.preload - r.value) / length)
                 if not self._move(t.q_standoff + s_target * path, self.approach_speed):
                     return self._record(t, "fault", None, flags=("preload",))
                 return self._settle(t, r.value + (s_target - s) * length)
@@ -380,7 +403,9 @@ class Session:
         """A further stop of the contact the previous touch left the robot in: one move
         along ``t``'s approach line (the previous touch's) by the preload still to go,
         then settle. The reading first confirms the contact; without one (or off the
-        line) the robot goes back along the line and ``t`` is approached afresh."""
+        line) the robot goes back along the line and ``t`` is approached afresh; one more
+        than :data:`SLIP_TOL` off the held stop's settled reading is 'slipped' (the ball
+        slid while held), with no move."""
         here = np.asarray(self.robot.joint_state().q, dtype=float)
         path = t.q_end - t.q_standoff
         s = float((here - t.q_standoff) @ path / max(float(path @ path), 1e-30))
@@ -391,8 +416,15 @@ class Session:
                 if not self._move(q, self.speed):
                     return self._record(t, "fault", None, flags=("same contact",))
             return self._approach(t)
+        held = self._held_reading
+        if held is not None and abs(r.value - held) > SLIP_TOL:
+            # in contact still, but not where the held stop settled: the ball slid while
+            # held; measuring on from here would take a point off the face for one on it
+            return self._record(t, "slipped", r.value, r.raw, flags=(
+                f"read {r.value * 1e3:.3f} mm where the held stop settled at "
+                f"{held * 1e3:.3f} mm",))
         length = STANDOFF + OVERTRAVEL
-        s_target = min(s + (t.preload - r.value) / length, 1.0)
+        s_target = _on_segment(s + (t.preload - r.value) / length)
         if not self._move(t.q_standoff + s_target * path, self.approach_speed):
             return self._record(t, "fault", None, flags=("preload",))
         return self._settle(t, r.value + (s_target - s) * length)
@@ -413,6 +445,15 @@ class Session:
         return self._record(t, status, value, raw)
 
 
+def _on_segment(s: float) -> float:
+    """A fraction ``s`` of the stand-off -> end line clipped to it: the move to a preload
+    is computed from a reading, and a spurious one (far above the preload) must not send
+    the robot behind the stand-off, nor past the end, off the segment the program was
+    checked for. The settled reading then misses what the move should have made of it
+    (:data:`SLIP_TOL`)."""
+    return min(max(s, 0.0), 1.0)
+
+
 def _deg(q: FloatArray) -> str:
     """Joint angles (6,) rad as ``a, b, ...`` in degrees, for messages."""
     return ", ".join(f"{v:.1f}" for v in np.degrees(q))
@@ -420,9 +461,13 @@ def _deg(q: FloatArray) -> str:
 
 SLIP_TOL = 0.1e-3
 """How far (m) a settled reading may be from what the last move along the approach line
-should make of the reading before it (:meth:`Session._settle`). On the twin (670
+should make of the reading before it (:meth:`Session._settle`), and the reading a
+further stop starts from may be from the held stop's settled one. On the twin (670
 touches, 67 contacts) a touch on a face is within 0.048 mm of it (99 % within 0.019);
 a ball that slid off a block top's edge read 3.3-5.1 mm off."""
+
+SKIPPED_FLAG = "its contact ended earlier: "
+"""A 'skipped' touch's flag, before the status that ended its contact."""
 
 ENDS_CONTACT = frozenset({"slipped", "no contact", "saturated", "unexpected contact",
                           "refused"})
