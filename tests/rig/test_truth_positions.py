@@ -192,28 +192,33 @@ def test_truth_positions_in_another_unit_are_refused(
 
 
 def test_compare_writes_the_robot_of_its_method_not_the_first_or_the_default(
-        synthetic: Path, tmp_path: Path) -> None:
+        tmp_path: Path) -> None:
     """README (Commands, compare): ``robot_calibrated.yaml`` comes from ``--method``. With
     two methods run and the second chosen, the file's ``calibration.method`` is it; with
-    the first chosen, it is that one, and the two files hold different estimates."""
+    the first chosen, it is that one, and the two files hold different estimates. The
+    two are SCKF (one pass: converged on 400 touches) and SCKF+LM (LM and SCKF+LM end at
+    the same MAP estimate, so they could not tell the files apart)."""
     import json
 
     import yaml
 
+    from calib.robot import load_robot
+
+    data = tmp_path / "synth"
+    assert main(["synth", *IO, "--out", str(data), "--n-train", "400", "--n-test", "40",
+                 "--seed", "4"]) == 0
     out = tmp_path / "c"
-    assert main(["compare", *IO, "--samples", str(synthetic / "samples.csv"), "--methods",
-                 "lm,sckf+lm", "--method", "sckf+lm", "--out", str(out)]) == 0
+    assert main(["compare", *IO, "--samples", str(data / "samples.csv"), "--methods",
+                 "sckf,sckf+lm", "--method", "sckf+lm", "--out", str(out)]) == 0
     cal = yaml.safe_load((out / "robot_calibrated.yaml").read_text())
     assert cal["calibration"]["method"] == "sckf+lm"
     rows = json.loads((out / "comparison.json").read_text())
-    assert {r["method"] for r in rows} == {"before", "lm", "sckf+lm"}
-    from calib.robot import load_robot
-
+    assert {r["method"] for r in rows} == {"before", "sckf", "sckf+lm"}
     got = load_robot(out / "robot_calibrated.yaml").kin_vector()
-    lm_file = tmp_path / "lm"
-    assert main(["compare", *IO, "--samples", str(synthetic / "samples.csv"), "--methods",
-                 "lm,sckf+lm", "--method", "lm", "--out", str(lm_file)]) == 0
-    other = load_robot(lm_file / "robot_calibrated.yaml").kin_vector()
-    assert yaml.safe_load((lm_file / "robot_calibrated.yaml").read_text())[
-        "calibration"]["method"] == "lm"
+    first = tmp_path / "sckf"
+    assert main(["compare", *IO, "--samples", str(data / "samples.csv"), "--methods",
+                 "sckf,sckf+lm", "--method", "sckf", "--out", str(first)]) == 0
+    other = load_robot(first / "robot_calibrated.yaml").kin_vector()
+    assert yaml.safe_load((first / "robot_calibrated.yaml").read_text())[
+        "calibration"]["method"] == "sckf"
     assert abs(got - other).max() > 1e-7     # two estimates, one file each
