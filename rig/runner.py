@@ -323,15 +323,16 @@ def within_rig_limits(nominal: Robot, limits: Limits | None) -> Robot:
     return replace(nominal, joint_limits=lim)
 
 
-DEFAULT_TOUCHES = 110
-"""Touches of a generated program unless asked otherwise: on the two-station twin rig
-they take 288-300 s of cell time (seeds 1-10), what 80 took before the travel was planned for time
-(281-313 s; docs/design.md §10, "A faster touch cycle")."""
+DEFAULT_TOUCHES = 800
+"""Touches of a generated program unless asked otherwise: with :data:`DEFAULT_STOPS`, 80
+contacts (the block tops' one touch each, so about 730 touches); on the two-station twin
+rig 312-320 s of cell time (seeds 1-5), within issue 12's 1.25 x 268 s (docs/design.md
+§10, "Stops per contact"). 110 single touches took 290-300 s."""
 
 
-DEFAULT_STOPS = 1
+DEFAULT_STOPS = 10
 """Stops per contact of a generated program unless asked otherwise
-(:func:`rig.program.with_stops`)."""
+(:func:`rig.program.with_stops`): ten preloads a contact, no retract between them."""
 
 
 def plan(nominal: Robot, gauge: Gauge, *, program_path: str | Path | None = None,

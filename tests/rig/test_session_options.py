@@ -117,8 +117,8 @@ def test_the_main_jobs_candidate_options_reach_the_program_generator(
     """Issue 12 (c3 study): ``--tilt-max-deg``, ``--candidates-per-face`` and
     ``--configurations`` are the candidate set the main job's program is designed from;
     each reaches :func:`rig.program.generate_program` (defaults: 40 deg, 150, 1). So do
-    the touch count (default 110, README "Sessions") and the rig's speed and
-    acceleration limits, which the travel is timed on."""
+    the touch count and the stops per contact (defaults 800 and 10, README "Quick
+    start") and the rig's speed and acceleration limits, which the travel is timed on."""
     import rig.runner
 
     seen: list[dict[str, Any]] = []
@@ -135,8 +135,9 @@ def test_the_main_jobs_candidate_options_reach_the_program_generator(
     pick = [{k: s[k] for k in ("tilt_max_deg", "per_face", "configurations")} for s in seen]
     assert pick == [{"tilt_max_deg": 40.0, "per_face": 150, "configurations": 1},
                     {"tilt_max_deg": 30.0, "per_face": 60, "configurations": 3}]
-    assert [s["n_touches"] for s in seen] == [110, 110]
-    assert demo.main([*base, "--touches", "37"]) == 2 and seen[-1]["n_touches"] == 37
+    assert [(s["n_touches"], s["stops"]) for s in seen] == [(800, 10), (800, 10)]
+    assert demo.main([*base, "--touches", "37", "--stops", "3"]) == 2
+    assert (seen[-1]["n_touches"], seen[-1]["stops"]) == (37, 3)
     limits = load_rig(ROOT / "configs" / "rigs" / "twin.yaml").limits
     assert limits is not None
     speed, accel = seen[0]["motion"]
