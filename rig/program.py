@@ -71,6 +71,8 @@ LIFT_MM_RANGE = (20.0, 300.0)
 SMALL_FACE = 0.01
 """A face smaller than 4 of these (m) across is small (the candidates' margin rule of
 :func:`calib.design.candidate_touches`): its contacts get one stop."""
+SMALL_FACE_TOUCHES = 4
+"""Touches a program with stops makes on each small face at least (:func:`with_stops`)."""
 STOPS_MAX = 20
 """Most stops per contact a generated program makes (:func:`with_stops`)."""
 """A program file's ``lift_mm`` bounds: clear of the 10 mm stand-off, within the reach."""
@@ -744,6 +746,7 @@ def generate_program(nominal: Robot, gauge: Gauge, n_touches: int, seed: int = 0
             picks = keep[np.array(greedy_design(prob, feas.subset(keep), n_contacts,
                                                 criterion=design, eval_q=eval_q,
                                                 weight=weight).picks, dtype=int)]
+            picks = _with_small_faces(prob, feas, keep, weight, picks, small)
         sub = pz.subset(picks)
         say(f"planning the travel of {len(picks)} touches")
         touches, n_blocked = assemble(nominal, gauge, feas.face[picks], sub, preload[picks],
@@ -757,6 +760,27 @@ def generate_program(nominal: Robot, gauge: Gauge, n_touches: int, seed: int = 0
     if stops > 1:
         touches = with_stops(nominal, touches, stops, window, rng, single=small)[:n_touches]
     return Program(touches, f"generated ({design}, seed {seed})", reasons, len(cand))
+
+
+def _with_small_faces(prob: Problem, feas: Candidates, keep: np.ndarray, weight: FloatArray,
+                      picks: np.ndarray, small: set[str]) -> np.ndarray:
+    """``picks`` (indices into ``feas``) with at least :data:`SMALL_FACE_TOUCHES` on each
+    face of ``small`` (the one-stop faces of a program with stops), the further ones
+    chosen D-optimally among that face's candidates in ``keep``: the design, which sees
+    them as a tenth of a contact, picked one or two a block top, and a block's scale then
+    rested on a touch the hold-out or the screening could take (40 contacts of 5 stops,
+    seed 1: both block tops one touch each, 0.92 mm over the workspace)."""
+    for f in sorted(small):
+        need = SMALL_FACE_TOUCHES - int(np.sum(feas.face[picks] == f))
+        pool = np.union1d(picks, keep[feas.face[keep] == f])
+        if need <= 0 or pool.size == picks.size:
+            continue
+        w = weight[np.searchsorted(keep, pool)]
+        req = [int(i) for i in np.searchsorted(pool, picks)]
+        more = greedy_design(prob, feas.subset(pool), min(picks.size + need, pool.size),
+                             criterion="D", required=req, weight=w).picks
+        picks = np.concatenate([picks, pool[np.array(more[len(req):], dtype=int)]])
+    return picks
 
 
 def with_stops(nominal: Robot, touches: list[TouchTarget], stops: int,

@@ -341,7 +341,7 @@ def plan(nominal: Robot, gauge: Gauge, *, program_path: str | Path | None = None
          workspace: Workspace | None = None, accuracy: AccuracyWorkspace | None = None,
          design_at: str = "touches", tilt_max_deg: float = 40.0, per_face: int = 150,
          configurations: int = 1, limits: Limits | None = None,
-         stored_from: str | Path = "the session file", stops: int = DEFAULT_STOPS) -> Plan:
+         stored_from: str | Path = "the session file", stops: int = 1) -> Plan:
     """Load, generate or restore a program and check it (see the module docstring);
     ``tilt_max_deg``, ``per_face`` and ``configurations`` are the candidate set of a
     generated program (:func:`rig.program.generate_program`); ``limits`` (the rig's)

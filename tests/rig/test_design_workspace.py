@@ -180,7 +180,7 @@ def test_the_twin_agrees_in_direction_on_the_main_job(tmp_path: Path) -> None:
     ws: dict[str, float] = {}
     for at in ("workspace", "touches"):
         out = tmp_path / at
-        assert _job.main(["--touches", "80", "--seed", "1", "--design-at", at,
+        assert _job.main(["--touches", "80", "--stops", "1", "--seed", "1", "--design-at", at,
                           "--out", str(out)]) == 0
         report = json.loads((out / "report.json").read_text())
         m = report["methods"]["sckf+lm"]

@@ -141,8 +141,8 @@ def session(tmp_path: Path, compliance: bool, seed: int = 3) -> dict[str, Any]:
     out = tmp_path / "out"
     if compliance:
         # the README's main job itself, shortened: session -> export -> tracker -> compare
-        assert main_job(["--rig", str(rig_path), "--touches", "64", "--seed", str(seed),
-                         "--out", str(out)]) == 0
+        assert main_job(["--rig", str(rig_path), "--touches", "64", "--stops", "1",
+                         "--seed", str(seed), "--out", str(out)]) == 0
         report = json.loads((out / "report.json").read_text())
         planned = json.loads(SessionStore(out / "session.sqlite").meta()["touches"])
         assert planned >= 60

@@ -198,7 +198,8 @@ def test_a_contact_is_touched_at_each_stop_without_a_retract(
 
 
 def test_a_lost_contact_or_a_failed_stop_is_approached_afresh(
-        tmp_path: Path, cell: tuple[Robot, Gauge, Program, Program]) -> None:
+        tmp_path: Path, cell: tuple[Robot, Gauge, Program, Program],
+        monkeypatch: pytest.MonkeyPatch) -> None:
     """A further stop whose contact is gone (the reading at or below the contact
     threshold) goes back along the line and approaches from the lift pose; a stop after
     one that did not read ``ok`` does not ride on it either."""
@@ -214,7 +215,7 @@ def test_a_lost_contact_or_a_failed_stop_is_approached_afresh(
         line.zero_once = t.index == 1
         return original(t)
 
-    session._next_stop = next_stop  # type: ignore[method-assign]
+    monkeypatch.setattr(session, "_next_stop", next_stop)
     assert session.run() == {"ok": 3}
     along = np.array(line.along)
     # touch 1: back to the stand-off and the lift, then a full approach from the lift
@@ -290,7 +291,8 @@ def test_a_split_holds_out_whole_contacts() -> None:
 
 
 def test_a_stop_whose_reading_does_not_follow_the_move_is_slipped_and_its_contact_ends(
-        tmp_path: Path, cell: tuple[Robot, Gauge, Program, Program]) -> None:
+        tmp_path: Path, cell: tuple[Robot, Gauge, Program, Program],
+        monkeypatch: pytest.MonkeyPatch) -> None:
     """A settled reading 3 mm off what the move along the line made of the one before it
     (the ball slid off the edge) is recorded 'slipped', naming both; the contact's
     further stops are 'skipped' with no motion, after one retract; the next contact is
@@ -326,7 +328,7 @@ def test_a_stop_whose_reading_does_not_follow_the_move_is_slipped_and_its_contac
         return Reading(r.value + 0.9 * SLIP_TOL if r.value > 0.003 else r.value,
                        r.host_time, r.raw)
 
-    line.read = off_by  # type: ignore[method-assign]
+    monkeypatch.setattr(line, "read", off_by)
     store = SessionStore(tmp_path / "s2.sqlite")
     assert Session(cast(Indicator, line), cast(RobotLink, line), program[:2], store,
                    speed=np.ones(6)).run() == {"ok": 2}

@@ -48,7 +48,8 @@ def test_a_resumed_session_still_skips_the_stops_of_a_contact_that_ended(
 
 
 def test_a_reading_that_changed_while_the_contact_was_held_is_slipped(
-        tmp_path: Path, cell: tuple[Robot, Gauge, Program, Program]) -> None:
+        tmp_path: Path, cell: tuple[Robot, Gauge, Program, Program],
+        monkeypatch: pytest.MonkeyPatch) -> None:
     """The ball slides off between stops (after the settle, before the next move) and
     still reads past the contact threshold: the next stop must not measure from the
     changed reading as if nothing happened (it would read 'ok', 3 mm off the face). The
@@ -67,7 +68,7 @@ def test_a_reading_that_changed_while_the_contact_was_held_is_slipped(
             line.slip_past = line._s() - 1e-6           # it slid while held: -3 mm
         return original(t)
 
-    session._next_stop = next_stop  # type: ignore[method-assign]
+    monkeypatch.setattr(session, "_next_stop", next_stop)
     assert session.run() == {"ok": 1, "slipped": 1, "skipped": 1}
     recs = store.records()
     assert recs[1].reading == pytest.approx(0.0017, abs=1e-9)
@@ -102,7 +103,8 @@ def test_the_recording_draws_no_touch_point_for_a_skipped_stop(tmp_path: Path) -
 
 
 def test_a_spurious_reading_never_moves_the_robot_off_the_checked_approach_line(
-        tmp_path: Path, cell: tuple[Robot, Gauge, Program, Program]) -> None:
+        tmp_path: Path, cell: tuple[Robot, Gauge, Program, Program],
+        monkeypatch: pytest.MonkeyPatch) -> None:
     """The one move to the preload is computed from a reading: a glitch (a frame that
     reads 12 mm at the first contact, 1 mm past the stand-off) must not send the robot
     back past the stand-off, off the stand-off -> end segment the program was checked
@@ -115,7 +117,7 @@ def test_a_spurious_reading_never_moves_the_robot_off_the_checked_approach_line(
         r = real(timeout)
         return Reading(0.012, r.host_time, r.raw) if r.value > 0.0002 else r
 
-    line.read = glitch  # type: ignore[method-assign]
+    monkeypatch.setattr(line, "read", glitch)
     store = SessionStore(tmp_path / "s.sqlite")
     session = Session(cast(Indicator, line), cast(RobotLink, line), [replace(
         head, index=0, preload=0.004)], store, speed=np.ones(6))

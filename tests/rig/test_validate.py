@@ -416,7 +416,8 @@ def test_the_main_job_ends_with_the_validation(tmp_path: Path,
     printed ``demo`` (rich took ``[old]`` for markup), so the paths a user copied were
     not the files'."""
     out = tmp_path / "demo[old]"
-    assert _main_job().main(["--touches", "64", "--seed", "1", "--out", str(out)]) == 0
+    assert _main_job().main(["--touches", "200", "--stops", "5", "--seed", "1",
+                             "--out", str(out)]) == 0
     text = capsys.readouterr().out
     flat = text.replace("\n", "")   # a long line may wrap; the path must be whole
     for shown in (f"to {out / 'samples.csv'};", f"in {out / 'true_robot.yaml'}",
@@ -447,14 +448,16 @@ def test_the_main_job_ends_with_the_validation(tmp_path: Path,
     assert a["rms_mm"] <= 0.28 and a["rms_mm"] < b["rms_mm"] / 12
     assert "robot_calibrated.urdf" in text and "validation.rrd" in text
     # a second run in the folder is refused: the validation files are the job's outputs
-    assert _main_job().main(["--touches", "64", "--seed", "1", "--out", str(out)]) == 2
+    assert _main_job().main(["--touches", "64", "--stops", "1", "--seed", "1",
+                             "--out", str(out)]) == 2
     assert yaml.safe_load((out / "robot_calibrated.yaml").read_text())["calibration"]
     # ... and so is a run into a folder that holds only the URDF or only validation.rrd
     for name in ("robot_calibrated.urdf", "validation.rrd"):
         other = tmp_path / f"only_{name}"
         other.mkdir()
         (other / name).write_text("x")
-        assert _main_job().main(["--touches", "64", "--out", str(other)]) == 2, name
+        assert _main_job().main(["--touches", "64", "--stops", "1", "--out",
+                                 str(other)]) == 2, name
         assert sorted(p.name for p in other.iterdir()) == [name]
     # the calibrated model as URDF, read by an independent parser (yourdfpy): its
     # stylus_ball is dialcal's prediction of the calibrated model. The URDF holds the
