@@ -1,6 +1,6 @@
 """Planning time of the main job's program: today's batched IK against the loop before it.
 
-    .venv/bin/python benchmarks/bench_plan.py [--runs 3] [--touches 80] [--seed 1]
+    .venv/bin/python benchmarks/bench_plan.py [--runs 3] [--touches 800] [--stops 10] [--seed 1]
 
 Times :func:`rig.program.generate_program` on the twin rig (JR680, the shipped gauge and
 workspace) as the main job calls it, in one process: once as it is, once with the
@@ -172,6 +172,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=3)
     ap.add_argument("--touches", type=int, default=runner.DEFAULT_TOUCHES)
+    ap.add_argument("--stops", type=int, default=runner.DEFAULT_STOPS)
     ap.add_argument("--seed", type=int, default=1)
     args = ap.parse_args(argv)
     rig = load_rig(str(ROOT / "configs" / "rigs" / "twin.yaml"))
@@ -181,18 +182,19 @@ def main(argv: list[str] | None = None) -> int:
 
     def run() -> program.Program:
         return program.generate_program(nominal, gauge, args.touches, seed=args.seed,
-                                        workspace=rig.workspace, accuracy=rig.accuracy)
+                                        workspace=rig.workspace, accuracy=rig.accuracy,
+                                        stops=args.stops)
 
     def at_touches() -> program.Program:
         """The design before issue 12 item 7: at the touch poses, one arm per target."""
         return program.generate_program(nominal, gauge, args.touches, seed=args.seed,
                                         workspace=rig.workspace, design_at="touches",
-                                        configurations=1)
+                                        configurations=1, stops=args.stops)
 
     def whole() -> program.Program:
         """What the main job does before the session: generate, reload, check."""
         runner.plan(nominal, gauge, touches=args.touches, seed=args.seed,
-                    workspace=rig.workspace, accuracy=rig.accuracy,
+                    workspace=rig.workspace, accuracy=rig.accuracy, stops=args.stops,
                     console=Console(file=io.StringIO()))
         return program.Program([], "")
 

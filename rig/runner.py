@@ -326,7 +326,7 @@ def within_rig_limits(nominal: Robot, limits: Limits | None) -> Robot:
 DEFAULT_TOUCHES = 800
 """Touches of a generated program unless asked otherwise: with :data:`DEFAULT_STOPS`, 80
 contacts (the block tops' one touch each, so about 730 touches); on the two-station twin
-rig 312-320 s of cell time (seeds 1-5), within issue 12's 1.25 x 268 s (docs/design.md
+rig 312-324 s of cell time (seeds 1-5), within issue 12's 1.25 x 268 s (docs/design.md
 §10, "Stops per contact"). 110 single touches took 290-300 s."""
 
 
