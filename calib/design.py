@@ -28,7 +28,7 @@ import numpy as np
 
 from calib.errors import ProblemError
 from calib.gauge import Gauge
-from calib.identifiability import Identifiability, analyse, consistent
+from calib.identifiability import Identifiability, analyse, compliance_warnings, consistent
 from calib.ik import solve_touch_ik, touch_configurations
 from calib.kinematics import FloatArray
 from calib.objective import MapObjective, spd_inverse
@@ -235,6 +235,9 @@ class ProgramCheck:
     #: predicted aligned RMS error (mm) over the evaluation poses given (the accuracy
     #: workspace), None without them
     predicted_workspace_mm: float | None = None
+    #: how well the touches determine each estimated joint compliance, in words
+    #: (:func:`calib.identifiability.compliance_warnings`)
+    compliance: tuple[str, ...] = ()
 
     def lines(self) -> list[str]:
         """Human-readable summary (units in the text)."""
@@ -251,6 +254,7 @@ class ProgramCheck:
             out.append(f"predicted 3-D error over the accuracy workspace after calibration: "
                        f"{self.predicted_workspace_mm:.4f} mm RMS after the best rigid "
                        "alignment (geometric errors only)")
+        out.extend(self.compliance)
         if self.missing:
             out.append("LOST compared with the whole candidate set: " + "; ".join(self.missing))
         return out
@@ -280,4 +284,5 @@ def check_program(problem: Problem, samples: Samples, reference: Identifiability
         ref = set(reference.combinations)
         missing = tuple(c for c in ident.combinations if c not in ref) or (
             f"rank {ident.rank} < {reference.rank}",)
-    return ProgramCheck(ident, aligned, raw, problem.noise * 1e3, e, missing, ws)
+    return ProgramCheck(ident, aligned, raw, problem.noise * 1e3, e, missing, ws,
+                        tuple(compliance_warnings(prob, ident)))

@@ -407,6 +407,10 @@ def warnings_for(problem: Problem, ident: Identifiability) -> list[str]:
     return out
 
 
+COMPLIANCE_LOOSE = 0.1
+"""An estimated c_i whose posterior sigma (nominal model, the check's noise) is above
+this share of its prior sigma, and at most :data:`COMPLIANCE_WEAK`, is named with how
+well the touches determine it (the twin's default program: c3 at 14-20 %, c2 at 4 %)."""
 COMPLIANCE_WEAK = 0.5
 """A joint compliance whose posterior sigma (at nominal, the problem's noise) is above
 this share of its prior sigma is named as poorly separated by the touches."""
@@ -440,6 +444,13 @@ def compliance_warnings(problem: Problem, ident: Identifiability) -> list[str]:
                        "(estimate: false in the robot file)")
             continue
         share = sd[i] / sp.sigma[i]
+        if COMPLIANCE_LOOSE < share <= COMPLIANCE_WEAK:
+            out.append(
+                f"{name} is determined only to +-{sd[i] * 1e6:.3g} urad/(N m) by these "
+                f"touches (1 std, {share:.0%} of its prior sigma): the torque about joint "
+                f"{j + 1} varies {span:.0f} N m over them (from {t.min():.0f} to "
+                f"{t.max():.0f}); expect {name} within about that, not to a few per cent")
+            continue
         if share <= COMPLIANCE_WEAK:
             continue
         others = [k for k in idx if k != i]

@@ -273,13 +273,21 @@ def _ident() -> Identifiability:
 def test_identifiability_names_the_compliance_the_touches_cannot_separate() -> None:
     """Issue 12 item 5: on the reference fixture program the joint-3 torque varies
     little, so c3 trades with the geometry: the warnings name c3, its partner and what to
-    add; c2, which the touches determine (posterior sigma ~10% of its prior), is not
-    named. An estimated c1 (vertical axis: zero torque) is named as not identifiable."""
+    add; c2, which the touches determine to 21 % of its prior sigma (above
+    COMPLIANCE_LOOSE, 10 %), is named with that figure, not as poorly separated. An
+    estimated c1 (vertical axis: zero torque) is named as not identifiable."""
+    from calib.identifiability import COMPLIANCE_LOOSE
+
+    assert COMPLIANCE_LOOSE == 0.1
     sc = _compliant()
     pb = Problem(sc.nominal, sc.gauge, part(sc.samples, "train"))
     words = [w for w in warnings_for(pb, analyse(pb)) if w.startswith("c")]
-    assert len(words) == 1 and words[0].startswith("c3 is poorly separated"), words
-    assert "trades with theta3" in words[0] and "vary q2 and q3" in words[0], words
+    assert len(words) == 2, words
+    c2, c3 = sorted(words)
+    assert c3.startswith("c3 is poorly separated"), words
+    assert "trades with theta3" in c3 and "vary q2 and q3" in c3, words
+    assert c2.startswith("c2 is determined only to +-0.0212 urad/(N m) by these touches "
+                         "(1 std, 21% of its prior sigma)"), c2
     comp = sc.nominal.compliance
     assert comp is not None
     with_c1 = replace(sc.nominal, compliance=replace(

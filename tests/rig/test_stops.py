@@ -31,6 +31,7 @@ from rig.program import (
     generate_program,
     load_program,
     planned_travel_s,
+    program_check,
     program_yaml,
     with_stops,
 )
@@ -382,3 +383,15 @@ def test_a_split_by_face_keeps_three_quarters_of_every_face() -> None:
             assert held <= n_f // 4, (seed, f, held)
         assert np.sum(split[200:203] == "test") == 0
         assert int(np.sum(split == "test")) == 40 + 20     # 4 of 20 plate, 2 of 10 angle
+
+
+def test_the_program_check_says_how_well_the_touches_determine_each_compliance(
+        cell: tuple[Robot, Gauge, Program, Program]) -> None:
+    """The program check, printed before any motion, names an estimated compliance the
+    touches determine only loosely (12 touches on two faces: c2 and c3 both), in the
+    words of :func:`calib.identifiability.compliance_warnings`."""
+    robot, gauge, program, _ = cell
+    lines = program_check(robot, gauge, program).lines()
+    named = [ln for ln in lines if ln.startswith(("c2 is", "c3 is"))]
+    assert {ln[:2] for ln in named} == {"c2", "c3"}, lines
+    assert all("urad/(N m)" in ln or "poorly separated" in ln for ln in named), named
