@@ -223,3 +223,18 @@ def test_a_robust_scale_that_jumps_between_two_values_still_settles(
     assert "robust scale held" in f.message, f.message
     agree = abs(f.noise_estimated_m / f.noise_m - 1.0) < NOISE_RTOL
     assert f.noise_settled == agree, (f.noise_settled, f.noise_estimated_m, f.noise_m)
+
+
+def test_a_robust_fit_at_a_fixed_sigma_takes_its_covariance_from_the_residuals() -> None:
+    """Under a robust loss with a fixed weighting sigma the covariance follows the sigma
+    the residuals show, not the one assumed (before, a 5 um assumption scaled M6's
+    predicted error to twice the twin's 2.3 um touches'): assuming 5 or 20 um changes
+    the covariance by what the weights change, not by the 16x the assumption would (in
+    the coordinates the touches determine; the prior holds the others either way)."""
+    sc = scenario("plate_block_angles", 3)
+    prob = Problem(sc.nominal, sc.gauge, part(sc.samples, "train"))
+    f5, f20 = (fit_lm(prob, noise=s, loss="cauchy") for s in (5e-6, 20e-6))
+    assert f5.noise_estimated_m < 0.5 * 5e-6, f5.noise_estimated_m
+    d5, d20 = np.diag(f5.cov), np.diag(f20.cov)
+    ratio = float(np.max(d20[d5 > 0] / d5[d5 > 0]))
+    assert ratio < 1.3, ratio            # 1.10 here; 15.6 with the assumed sigma
