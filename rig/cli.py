@@ -260,10 +260,15 @@ def _split(samples: Samples, seed: int, path: str | Path = "samples"
         n_test = int(np.sum(samples.split == "test"))
         return (samples.subset(samples.split == "train"), samples.subset(samples.split == "test"),
                 f"split column of the samples file: {n_test} of {len(samples)} held out")
-    split = seeded_split(len(samples), HELD_OUT, seed)
+    # several stops per contact (column contact): whole contacts, a share of each face,
+    # as the session export draws them, so no held-out touch has a twin in training
+    split = seeded_split(len(samples), HELD_OUT, seed, samples.contact,
+                         None if samples.contact is None else samples.face)
     s = samples.with_split(split)
+    why = held_out(len(samples))[1] if samples.contact is None else (
+        f"{int(np.sum(split == 'test'))} of {len(samples)} held out, whole contacts")
     return (s.subset(split == "train"), s.subset(split == "test"),
-            f"seeded (seed {seed}): {held_out(len(samples))[1]}")
+            f"seeded (seed {seed}): {why}")
 
 
 def _screen(reject_sigma: float, loss: str, problem: Problem, test: Samples

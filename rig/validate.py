@@ -323,7 +323,8 @@ def training_rows(fit: Samples, inputs: dict[str, Any]) -> np.ndarray:
     found = re.match(r"seeded \(seed (\d+)\)", str(inputs.get("split", "")))
     if found is None:
         return np.ones(len(fit), dtype=bool)
-    return np.asarray(seeded_split(len(fit), HELD_OUT, int(found.group(1))) == "train")
+    return np.asarray(seeded_split(len(fit), HELD_OUT, int(found.group(1)), fit.contact,
+                                   None if fit.contact is None else fit.face) == "train")
 
 
 def require_unseen(samples: Samples, samples_path: str | Path, robot_path: str | Path,

@@ -158,3 +158,24 @@ def test_a_program_file_refuses_a_further_stop_that_does_not_rise(
         msg = str(err.value)
         assert msg.startswith(f"{path} line ") and "touches[1]" in msg, msg
         assert f"preload_mm {pre:g}" in msg and f"{entries[0]['preload_mm']:g} mm" in msg, msg
+
+
+def test_a_samples_file_with_contacts_and_no_split_is_split_by_contact() -> None:
+    """``dialcal calibrate`` on a samples file that says each touch's contact but has no
+    split column (dropped, or an export without a hold-out) draws its seeded split by
+    contact, as the export does; before, it split the rows one by one and every contact
+    had stops on both sides (held-out touches with twins in training). The verification
+    check of a fit's training rows draws the same split."""
+    from calib.samples import Samples
+    from rig.cli import _split
+    from rig.validate import training_rows
+
+    n = 120
+    s = Samples(np.array([f"t{k:04d}" for k in range(n)]), np.array(["plate"] * n),
+                np.zeros((n, 6)), np.full(n, 0.005))
+    s = replace(s, contact=np.array([f"t{10 * (k // 10):04d}" for k in range(n)]))
+    train, test, why = _split(s, 1)
+    assert len(test) and not set(train.contact.tolist()) & set(test.contact.tolist()), why
+    assert "whole contacts" in why, why
+    rows = training_rows(s, {"split": why})
+    assert set(s.sample_id[rows].tolist()) == set(train.sample_id.tolist())
