@@ -175,7 +175,60 @@ def test_a_samples_file_with_contacts_and_no_split_is_split_by_contact() -> None
                 np.zeros((n, 6)), np.full(n, 0.005))
     s = replace(s, contact=np.array([f"t{10 * (k // 10):04d}" for k in range(n)]))
     train, test, why = _split(s, 1)
+    assert train.contact is not None and test.contact is not None
     assert len(test) and not set(train.contact.tolist()) & set(test.contact.tolist()), why
     assert "whole contacts" in why, why
     rows = training_rows(s, {"split": why})
     assert set(s.sample_id[rows].tolist()) == set(train.sample_id.tolist())
+
+
+def test_a_program_with_stops_makes_its_minimum_of_touches_on_each_small_face() -> None:
+    """The design sees a block top's one-stop contact as a fifth of a contact here and
+    picks two or none a top (seeds 1, 2: 2 on one top, 0 on the other); each small face
+    gets SMALL_FACE_TOUCHES one-stop contacts all the same (``_with_small_faces``), so a
+    station's scale does not rest on a touch the hold-out or the screening could take.
+    No test failed with ``_with_small_faces`` left out before this one."""
+    from collections import Counter
+
+    from calib.gauge import load_gauge
+    from rig.config import load_rig
+    from rig.program import SMALL_FACE_TOUCHES, generate_program
+    from rig.runner import within_rig_limits
+    from tests.rig.test_stops import RIG
+
+    rig = load_rig(RIG)
+    assert rig.twin is not None and rig.limits is not None
+    robot = within_rig_limits(load_robot(rig.twin["robot"]), rig.limits)
+    gauge = load_gauge(rig.twin["gauge"])
+    for seed in (1, 2):
+        p = generate_program(robot, gauge, 60, seed=seed, workspace=rig.workspace,
+                             motion=(rig.limits.speed_max, rig.limits.accel_max),
+                             per_face=30, stops=5)
+        heads = Counter(t.face for t in p.touches if not t.same_contact)
+        for top in ("block_top", "block_top_hi"):
+            assert heads[top] >= SMALL_FACE_TOUCHES, (seed, heads)
+            assert not any(t.same_contact for t in p.touches if t.face == top)
+
+
+def test_the_export_holds_out_at_most_a_quarter_of_each_face(tmp_path: Path) -> None:
+    """The session export stratifies its held-out contacts by face: a block top's three
+    one-stop contacts beside 20 ten-stop contacts on the plate are never held out (its
+    quarter is under one touch). Drawn without the faces (the export's ``s.face``
+    left out) a block-top touch is held out on some seeds; no test saw that."""
+    store = SessionStore(tmp_path / "s.sqlite")
+    contact: dict[int, int] = {}
+    k = 0
+    for c in range(23):
+        face, stops = ("plate", 10) if c < 20 else ("block_top", 1)
+        for _ in range(stops):
+            contact[k] = k - k % 10 if face == "plate" else k
+            store.add(TouchRecord(program_index=k, sample_id=f"t{k:04d}", face=face,
+                                  q=np.zeros(6), reading=0.005, status="ok",
+                                  timestamp=float(k), raw=b"", flags=()))
+            k += 1
+    for seed in range(20):
+        s = store.export_samples(tmp_path / "samples.csv", n_test=k // 4, seed=seed,
+                                 contact=contact)
+        assert s.split is not None
+        assert not np.any(s.split[s.face == "block_top"] == "test"), seed
+        assert int(np.sum(s.split == "test")) == 40     # the plate: 4 contacts in its 49
