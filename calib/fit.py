@@ -345,9 +345,14 @@ SCREEN_MAX_FRACTION = 0.05
 """The largest share of the training touches gross-error screening may reject."""
 
 
-def screening_budget(n_train: int, max_fraction: float = SCREEN_MAX_FRACTION) -> int:
-    """How many of ``n_train`` training touches screening may reject at most."""
-    return int(np.floor(max_fraction * n_train))
+def screening_budget(n_train: int, max_fraction: float = SCREEN_MAX_FRACTION,
+                     contacts: bool = False) -> int:
+    """How many of ``n_train`` training touches screening may reject at most; with
+    ``contacts`` (``n_train`` counts contacts of several stops) at least one: 5 % of
+    the 16 contacts of a 160-touch session is none, and a contact on a block's edge,
+    10 gross errors, stayed in the fit without a word."""
+    budget = int(np.floor(max_fraction * n_train))
+    return max(budget, 1) if contacts and n_train > 1 else budget
 
 
 def screen_outliers(problem: Problem, *, threshold: float = 6.0,
@@ -376,7 +381,7 @@ def screen_outliers(problem: Problem, *, threshold: float = 6.0,
     sigma = problem.noise
     # the budget counts what is rejected: touches, or contacts where the samples say
     units = len(samples) if samples.contact is None else np.unique(samples.contact).size
-    limit = screening_budget(units, max_fraction)
+    limit = screening_budget(units, max_fraction, contacts=samples.contact is not None)
     taken = 0
     while True:
         prob = problem.with_samples(samples.subset(keep))

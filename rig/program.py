@@ -867,7 +867,7 @@ def program_check(nominal: Robot, gauge: Gauge, program: Program, *, noise: floa
     # part of it)
     _, size = np.unique(heads[share], return_counts=True)
     screened = (screening_budget(len(train)) if np.all(size == 1)
-                else screening_budget(size.size) * int(size.max(initial=1)))
+                else screening_budget(size.size, contacts=True) * int(size.max(initial=1)))
     try:
         require_touches(len(train) - screened, len(prob.space.free_names),
                         analyse(prob.with_samples(train)).rank if len(train) else 0)

@@ -187,3 +187,17 @@ def test_screening_rejects_a_contact_whole_and_counts_its_budget_in_contacts() -
     # without the contact column each touch counts: 5 % of 160 = 8 touches, one at a time
     flat = screen_outliers(prob.with_samples(replace(train, reading=bad)))
     assert len(flat.rejected) == 8 and all(not np.isnan(r[2]) for r in flat.rejected)
+
+
+def test_screening_of_few_contacts_may_still_reject_one() -> None:
+    """16 contacts of 10 stops (a 160-touch session): 5 % of the contacts is none, so a
+    contact 0.7 mm off in every stop (a ball on a block's edge) stayed in the fit and
+    nothing said so; the budget of a screening by contact is at least one contact."""
+    sc = scenario("plate_block_angles", 3)
+    train = part(sc.samples, "train").subset(np.arange(160))
+    contact = np.array([f"c{k // 10:02d}" for k in range(160)])
+    bad = train.reading.copy()
+    bad[20:30] -= 0.7e-3
+    got = screen_outliers(Problem(sc.nominal, sc.gauge,
+                                  replace(train, reading=bad, contact=contact)))
+    assert {r[0] for r in got.rejected} == {str(i) for i in train.sample_id[20:30]}
