@@ -68,14 +68,15 @@ LIFTS = (0.03, 0.05, 0.08, LIFT)
 """Lift heights (m) a generated program chooses from per touch, the lowest its transits
 allow: the 110 mm each way of a 120 mm lift were 28 % of an 80-touch session's cell time."""
 LIFT_MM_RANGE = (20.0, 300.0)
+"""A program file's ``lift_mm`` bounds: clear of the 10 mm stand-off, within the reach."""
 SMALL_FACE = 0.01
 """A face smaller than 4 of these (m) across is small (the candidates' margin rule of
 :func:`calib.design.candidate_touches`): its contacts get one stop."""
 SMALL_FACE_TOUCHES = 4
-"""Touches a program with stops makes on each small face at least (:func:`with_stops`)."""
+"""Touches a program with stops makes on each small face at least
+(:func:`_with_small_faces`)."""
 STOPS_MAX = 20
 """Most stops per contact a generated program makes (:func:`with_stops`)."""
-"""A program file's ``lift_mm`` bounds: clear of the 10 mm stand-off, within the reach."""
 PLAN_SPEED = np.radians([30.0] * 6)
 PLAN_ACCEL = np.radians([100.0] * 6)
 """Joint speed (rad/s) and acceleration (rad/s^2) a tour is timed at when no rig limits
@@ -119,7 +120,7 @@ class TouchTarget:
     same_contact: bool = False
     """A further stop of the previous touch's contact (the same face and poses, its own
     ``preload``): where that touch read ``ok`` the session does not retract between them
-    but moves along the approach line to this preload (:data:`STOPS`)."""
+    but moves along the approach line to this preload (:func:`with_stops`)."""
 
     @property
     def entry(self) -> FloatArray:

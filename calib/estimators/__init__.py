@@ -13,8 +13,9 @@
 ``sckf``   M5 square-root cubature Kalman filter (NOTES.md): one pass; the 2n
            cubature points of a touch are evaluated in one batched call.
 ``lm``     M6 Levenberg-Marquardt MAP fit (:func:`calib.fit.fit_lm`).
-``sckf+lm`` M7 the paper's method: one SCKF pass gives LM its start point and its
-           prior (mean and covariance).
+``sckf+lm`` M7 the paper's method: one SCKF pass gives LM its start point; LM then
+           runs under the original prior (not the SCKF posterior, which would count
+           the touches twice).
 =========  ==================================================================
 
 All of them estimate the same thing: the identifiable subspace ``w`` of the
