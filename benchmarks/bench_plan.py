@@ -241,10 +241,12 @@ def _travel(nominal: Robot, gauge: Gauge, rig: RigConfig, args: argparse.Namespa
     robot = runner.within_rig_limits(nominal, rig.limits)
     prog = program.generate_program(robot, gauge, args.touches, seed=args.seed,
                                      workspace=rig.workspace, accuracy=rig.accuracy,
-                                     design_at="workspace", motion=motion)
-    face = np.array([t.face for t in prog.touches])
-    q = np.array([t.q_touch for t in prog.touches])
-    preload = np.array([t.preload for t in prog.touches])
+                                     design_at="workspace", motion=motion, stops=args.stops)
+    # the travel is the contacts': a further stop of one has none
+    heads = [t for t in prog.touches if not t.same_contact]
+    face = np.array([t.face for t in heads])
+    q = np.array([t.q_touch for t in heads])
+    preload = np.array([t.preload for t in heads])
     p = program._poses(robot, gauge, face, q)
     idx = np.array(program.nearest_neighbour_order(np.zeros(6), p.li))
 
@@ -262,7 +264,8 @@ def _travel(nominal: Robot, gauge: Gauge, rig: RigConfig, args: argparse.Namespa
     old_w, _, old_p = _timed(before, args.runs)
     new_s, old_s = (program.planned_travel_s(x.touches, *motion) for x in (new_p, old_p))
     lifts = np.array([t.lift * 1e3 for t in new_p.touches])
-    print(f"travel of the main job's {len(prog)} touches (seed {args.seed}), planned on the "
+    print(f"travel of the main job's {len(heads)} contacts ({len(prog)} touches, seed "
+          f"{args.seed}), planned on the "
           "rig's speed and acceleration limits:")
     print(f"  nearest neighbour, 120 mm lifts (before): {old_s:6.1f} s of travel, "
           f"{sum(len(t.via) for t in old_p.touches)} via home; assembled in {old_w:.2f} s")

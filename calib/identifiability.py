@@ -410,7 +410,7 @@ def warnings_for(problem: Problem, ident: Identifiability) -> list[str]:
 COMPLIANCE_LOOSE = 0.1
 """An estimated c_i whose posterior sigma (nominal model, the check's noise) is above
 this share of its prior sigma, and at most :data:`COMPLIANCE_WEAK`, is named with how
-well the touches determine it (the twin's default program: c3 at 14-20 %, c2 at 4 %)."""
+well the touches determine it (the twin's default program: c3 at 13 %, c2 below 10 %)."""
 COMPLIANCE_WEAK = 0.5
 """A joint compliance whose posterior sigma (at nominal, the problem's noise) is above
 this share of its prior sigma is named as poorly separated by the touches."""

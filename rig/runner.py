@@ -325,9 +325,10 @@ def within_rig_limits(nominal: Robot, limits: Limits | None) -> Robot:
 
 DEFAULT_TOUCHES = 800
 """Touches of a generated program unless asked otherwise: with :data:`DEFAULT_STOPS`, 80
-contacts (the block tops' one touch each, so about 730 touches); on the two-station twin
-rig 312-324 s of cell time (seeds 1-5), within issue 12's 1.25 x 268 s (docs/design.md
-§10, "Stops per contact"). 110 single touches took 290-300 s."""
+contacts (a block top's contacts one touch each, at least 4 a top: about 720 touches in
+81 contacts); on the two-station twin rig 312-324 s of cell time (seeds 1-5), within
+issue 12's 1.25 x 268 s (docs/design.md §10, "Stops per contact"). 110 single touches
+took 290-300 s."""
 
 
 DEFAULT_STOPS = 10
@@ -341,7 +342,7 @@ def plan(nominal: Robot, gauge: Gauge, *, program_path: str | Path | None = None
          workspace: Workspace | None = None, accuracy: AccuracyWorkspace | None = None,
          design_at: str = "touches", tilt_max_deg: float = 40.0, per_face: int = 150,
          configurations: int = 1, limits: Limits | None = None,
-         stored_from: str | Path = "the session file", stops: int = 1) -> Plan:
+         stored_from: str | Path = "the session file", stops: int = DEFAULT_STOPS) -> Plan:
     """Load, generate or restore a program and check it (see the module docstring);
     ``tilt_max_deg``, ``per_face`` and ``configurations`` are the candidate set of a
     generated program (:func:`rig.program.generate_program`); ``limits`` (the rig's)
@@ -375,6 +376,12 @@ def plan(nominal: Robot, gauge: Gauge, *, program_path: str | Path | None = None
                           reference=reference_candidates(nominal, gauge, seed), seed=seed,
                           workspace_q=design_poses(nominal, gauge, accuracy))
     lines = check.lines()
+    heads = set(program.contacts().values())
+    if len(heads) < len(program):
+        lines.append(f"stops: {len(program)} touches in {len(heads)} contacts; the prediction "
+                     "counts each stop as a fresh draw of the robot's scatter, as the twin "
+                     "makes it: on a real arm measure that first (docs/design.md §10, "
+                     "\"Stops per contact\")")
     if limits is not None:
         lines.append(travel_line(program, limits))
     for line in lines:

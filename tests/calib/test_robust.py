@@ -235,6 +235,7 @@ def test_a_robust_fit_at_a_fixed_sigma_takes_its_covariance_from_the_residuals()
     prob = Problem(sc.nominal, sc.gauge, part(sc.samples, "train"))
     f5, f20 = (fit_lm(prob, noise=s, loss="cauchy") for s in (5e-6, 20e-6))
     assert f5.noise_estimated_m < 0.5 * 5e-6, f5.noise_estimated_m
+    assert f5.cov is not None and f20.cov is not None
     d5, d20 = np.diag(f5.cov), np.diag(f20.cov)
     ratio = float(np.max(d20[d5 > 0] / d5[d5 > 0]))
     assert ratio < 1.3, ratio            # 1.10 here; 15.6 with the assumed sigma

@@ -124,7 +124,7 @@ def test_the_design_evaluates_the_rigs_own_workspace(tmp_path: Path) -> None:
     assert e_own <= 0.9 * e_default
     log = tmp_path / "plan.txt"
     with open(log, "w") as fh:
-        p = plan(nominal, gauge, touches=80, seed=2, accuracy=rig.accuracy,
+        p = plan(nominal, gauge, touches=80, stops=1, seed=2, accuracy=rig.accuracy,
                  design_at="workspace", console=Console(file=fh, width=200))
     assert not p.refused
     text = log.read_text()

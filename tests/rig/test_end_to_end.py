@@ -149,7 +149,7 @@ def session(tmp_path: Path, compliance: bool, seed: int = 3) -> dict[str, Any]:
     else:
         # the same through the runner, the tracker and 'dialcal calibrate'
         console = Console(file=open(tmp_path / "log.txt", "w"), width=120)
-        p = plan(nominal, gauge, touches=64, seed=seed, console=console)
+        p = plan(nominal, gauge, touches=64, stops=1, seed=seed, console=console)
         assert not p.refused and len(p.program) >= 60
         res = run(rig, nominal, gauge, p, out, seed=seed, console=console, n_test=16)
         assert res.counts.get("ok", 0) >= 60, res.counts

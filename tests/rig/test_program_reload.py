@@ -119,7 +119,7 @@ def test_planning_on_the_raised_angle_plates_variant_seed_3(jr680: Robot,
     path.write_text(yaml.safe_dump(doc, sort_keys=False))
     gauge = load_gauge(path)
     rig = load_rig(TWIN_RIG)
-    p = plan(jr680, gauge, touches=12, design="random", seed=3, per_face=20,
+    p = plan(jr680, gauge, touches=12, stops=1, design="random", seed=3, per_face=20,
              workspace=rig.workspace, accuracy=rig.accuracy, force=True,
              console=Console(quiet=True))
     assert len(p.program) == 12
@@ -135,7 +135,7 @@ def test_the_main_jobs_planning_on_the_shipped_gauge(jr680: Robot, seed: int) ->
     singularity."""
     gauge = load_gauge(GAUGES / "two_stations.yaml")
     rig = load_rig(TWIN_RIG)
-    p = plan(jr680, gauge, touches=12, design="random", seed=seed, per_face=20,
+    p = plan(jr680, gauge, touches=12, stops=1, design="random", seed=seed, per_face=20,
              workspace=rig.workspace, accuracy=rig.accuracy, force=True,
              console=Console(quiet=True))
     assert len(p.program) == 12

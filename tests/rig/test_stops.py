@@ -9,6 +9,7 @@ per contact")."""
 
 from __future__ import annotations
 
+import io
 from dataclasses import replace
 from pathlib import Path
 from typing import cast
@@ -16,6 +17,7 @@ from typing import cast
 import numpy as np
 import pytest
 import yaml
+from rich.console import Console
 
 from calib.errors import ConfigError, DataError
 from calib.gauge import Gauge, load_gauge
@@ -385,13 +387,22 @@ def test_a_split_by_face_keeps_three_quarters_of_every_face() -> None:
         assert int(np.sum(split == "test")) == 40 + 20     # 4 of 20 plate, 2 of 10 angle
 
 
-def test_the_program_check_says_how_well_the_touches_determine_each_compliance(
+def test_the_program_check_prints_the_compliance_words_and_the_stops_caveat(
         cell: tuple[Robot, Gauge, Program, Program]) -> None:
-    """The program check, printed before any motion, names an estimated compliance the
-    touches determine only loosely (12 touches on two faces: c2 and c3 both), in the
-    words of :func:`calib.identifiability.compliance_warnings`."""
-    robot, gauge, program, _ = cell
+    """The program check, printed before any motion, carries the words of
+    :func:`calib.identifiability.compliance_warnings` (12 touches on two faces: c2 and c3
+    poorly separated; the 10-50 % tier's wording is tested in test_compliance.py), and a
+    program with stops says what its prediction assumes of them."""
+    from rig.runner import plan
+
+    robot, gauge, program, single = cell
     lines = program_check(robot, gauge, program).lines()
     named = [ln for ln in lines if ln.startswith(("c2 is", "c3 is"))]
     assert {ln[:2] for ln in named} == {"c2", "c3"}, lines
-    assert all("urad/(N m)" in ln or "poorly separated" in ln for ln in named), named
+    assert all("poorly separated" in ln for ln in named), named
+    quiet = Console(file=io.StringIO())
+    got = plan(robot, gauge, stored=program_yaml(program), force=True, console=quiet).lines
+    assert any(ln.startswith("stops: 12 touches in 3 contacts; the prediction counts each "
+                             "stop as a fresh draw") for ln in got), got
+    got = plan(robot, gauge, stored=program_yaml(single), force=True, console=quiet).lines
+    assert not any(ln.startswith("stops:") for ln in got), got

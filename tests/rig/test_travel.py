@@ -284,7 +284,7 @@ def test_the_runner_plans_a_generated_programs_tour_at_the_rigs_speed_and_accel(
     assert cfg.twin is not None and cfg.limits is not None
     robot, gauge = load_robot(cfg.twin["robot"]), load_gauge(cfg.twin["gauge"])
     with pytest.raises(ConfigError, match="stopped after planning"):
-        rig.runner.plan(robot, gauge, touches=5, workspace=cfg.workspace,
+        rig.runner.plan(robot, gauge, touches=5, stops=1, workspace=cfg.workspace,
                         limits=cfg.limits)
     assert len(seen) == 1 and seen[0] is not None
     np.testing.assert_array_equal(seen[0][0], cfg.limits.speed_max)

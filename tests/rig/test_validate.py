@@ -87,7 +87,7 @@ def geometric(tmp_path_factory: pytest.TempPathFactory) -> Path:
     rig = load_rig(rig_path)
     nominal, gauge = load_robot(NOMINAL), load_gauge(GAUGE)
     console = Console(file=open(d / "log.txt", "w"), width=120)
-    p = plan(nominal, gauge, touches=64, seed=1, console=console)
+    p = plan(nominal, gauge, touches=64, stops=1, seed=1, console=console)
     res = run(rig, nominal, gauge, p, d, seed=1, console=console, n_test=16)
     assert res.samples is not None
     positions = track_for_evaluation(rig, nominal, gauge, res.samples, d / "T.csv")
