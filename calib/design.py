@@ -38,6 +38,9 @@ from calib.samples import Samples
 from calib.targets import TargetError, draw_touch_targets
 
 CRITERIA = ("aligned", "D")
+FACE_MARGIN = 0.01
+"""How far (m) inside a face's edges :func:`candidate_touches` draws its touch points; a
+face smaller than 4 of these across is small and uses ``small_face_margin``."""
 
 
 @dataclass(frozen=True)
@@ -63,7 +66,7 @@ class Candidates:
 
 
 def candidate_touches(nominal: Robot, gauge: Gauge, per_face: int, rng: np.random.Generator,
-                      *, tilt_max: float = float(np.radians(40)), margin: float = 0.01,
+                      *, tilt_max: float = float(np.radians(40)), margin: float = FACE_MARGIN,
                       small_face_margin: float = 0.003,
                       preload: tuple[float, float] = (0.0, 0.0),
                       faces: list[str] | None = None, configurations: int = 1

@@ -42,7 +42,14 @@ import yaml
 from pydantic import BaseModel, ConfigDict, Field
 
 from calib.clearance import Box, clearance, fixture_boxes, path_clearance
-from calib.design import Candidates, ProgramCheck, candidate_touches, check_program, greedy_design
+from calib.design import (
+    FACE_MARGIN,
+    Candidates,
+    ProgramCheck,
+    candidate_touches,
+    check_program,
+    greedy_design,
+)
 from calib.errors import ConfigError, ProblemError
 from calib.fit import require_touches, screening_budget, training_share
 from calib.gauge import Gauge, unknown_face
@@ -69,9 +76,6 @@ LIFTS = (0.03, 0.05, 0.08, LIFT)
 allow: the 110 mm each way of a 120 mm lift were 28 % of an 80-touch session's cell time."""
 LIFT_MM_RANGE = (20.0, 300.0)
 """A program file's ``lift_mm`` bounds: clear of the 10 mm stand-off, within the reach."""
-SMALL_FACE = 0.01
-"""A face smaller than 4 of these (m) across is small (the candidates' margin rule of
-:func:`calib.design.candidate_touches`): its contacts get one stop."""
 SMALL_FACE_TOUCHES = 4
 """Touches a program with stops makes on each small face at least
 (:func:`_with_small_faces`)."""
@@ -701,7 +705,7 @@ def generate_program(nominal: Robot, gauge: Gauge, n_touches: int, seed: int = 0
     rng = np.random.default_rng(seed)
     n_contacts = -(-n_touches // stops)
     small = {f.id for f in gauge.faces if f.size is not None and float(np.min(f.size))
-             < 4 * SMALL_FACE} if stops > 1 else set()
+             < 4 * FACE_MARGIN} if stops > 1 else set()
     say(f"planning candidates on the nominal model ({per_face} per face)")
     # touch poses where the nominal ball just meets the face (reading 0); the approach
     # line runs from the stand-off through them

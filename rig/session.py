@@ -392,12 +392,19 @@ class Session:
                 return self._record(t, "fault", None, flags=("approach",))
             r = self.indicator.read()
             if r.value > self.contact:
-                # one move of the remaining distance to the target preload
-                s_target = _on_segment(s + (t.preload - r.value) / length)
-                if not self._move(t.q_standoff + s_target * path, self.approach_speed):
-                    return self._record(t, "fault", None, flags=("preload",))
-                return self._settle(t, r.value + (s_target - s) * length)
+                return self._to_preload(t, s, r.value)
         return self._record(t, "no contact", None)
+
+    def _to_preload(self, t: TouchTarget, s: float, reading: float) -> TouchRecord:
+        """From ``s`` along ``t``'s stand-off -> end line, where the indicator reads
+        ``reading`` (m), one move of the rest of the way to ``t.preload`` (clipped to
+        the line), then settle, checking the reading follows the move."""
+        length = STANDOFF + OVERTRAVEL  # q_standoff to q_end along the tool axis
+        s_target = _on_segment(s + (t.preload - reading) / length)
+        if not self._move(t.q_standoff + s_target * (t.q_end - t.q_standoff),
+                          self.approach_speed):
+            return self._record(t, "fault", None, flags=("preload",))
+        return self._settle(t, reading + (s_target - s) * length)
 
     def _next_stop(self, t: TouchTarget) -> TouchRecord:
         """A further stop of the contact the previous touch left the robot in: one move
@@ -423,11 +430,7 @@ class Session:
             return self._record(t, "slipped", r.value, r.raw, flags=(
                 f"read {r.value * 1e3:.3f} mm where the held stop settled at "
                 f"{held * 1e3:.3f} mm",))
-        length = STANDOFF + OVERTRAVEL
-        s_target = _on_segment(s + (t.preload - r.value) / length)
-        if not self._move(t.q_standoff + s_target * path, self.approach_speed):
-            return self._record(t, "fault", None, flags=("preload",))
-        return self._settle(t, r.value + (s_target - s) * length)
+        return self._to_preload(t, s, r.value)
 
     def _settle(self, t: TouchTarget, expected: float | None = None) -> TouchRecord:
         """Settle and record; ``expected`` (m): what the reading should be if the plunger
