@@ -10,6 +10,7 @@ per contact")."""
 from __future__ import annotations
 
 import io
+from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
 from typing import cast
@@ -176,6 +177,26 @@ def _contact(t: TouchTarget, preloads: list[float]) -> list[TouchTarget]:
             for k, p in enumerate(preloads)]
 
 
+def _hooked(tmp_path: Path, head: TouchTarget, preloads: list[float],
+            before_stop: Callable[[_Cell, TouchTarget], None],
+            monkeypatch: pytest.MonkeyPatch) -> tuple[Session, _Cell, SessionStore]:
+    """A session on one contact of ``preloads`` (the face 9.3 mm past the stand-off)
+    whose further stops first call ``before_stop(line, t)``: what a test does to the
+    fake between two stops."""
+    line = _Cell(head, contact_m=0.0093)
+    store = SessionStore(tmp_path / "s.sqlite")
+    session = Session(cast(Indicator, line), cast(RobotLink, line), _contact(head, preloads),
+                      store, speed=np.ones(6))
+    original = session._next_stop
+
+    def next_stop(t: TouchTarget) -> TouchRecord:
+        before_stop(line, t)
+        return original(t)
+
+    monkeypatch.setattr(session, "_next_stop", next_stop)
+    return session, line, store
+
+
 def test_a_contact_is_touched_at_each_stop_without_a_retract(
         tmp_path: Path, cell: tuple[Robot, Gauge, Program, Program]) -> None:
     """After the first stop each further one is a single move along the approach line
@@ -208,17 +229,12 @@ def test_a_lost_contact_or_a_failed_stop_is_approached_afresh(
     one that did not read ``ok`` does not ride on it either."""
     head = cell[2].touches[0]
     program = _contact(head, [0.0035, 0.0047, 0.0061])
-    line = _Cell(head, contact_m=0.0093)
-    store = SessionStore(tmp_path / "s.sqlite")
-    session = Session(cast(Indicator, line), cast(RobotLink, line), program, store,
-                      speed=np.ones(6))
-    original = session._next_stop
 
-    def next_stop(t: TouchTarget) -> TouchRecord:
+    def lose_contact(line: _Cell, t: TouchTarget) -> None:
         line.zero_once = t.index == 1
-        return original(t)
 
-    monkeypatch.setattr(session, "_next_stop", next_stop)
+    session, line, store = _hooked(tmp_path, head, [0.0035, 0.0047, 0.0061], lose_contact,
+                                   monkeypatch)
     assert session.run() == {"ok": 3}
     along = np.array(line.along)
     # touch 1: back to the stand-off and the lift, then a full approach from the lift

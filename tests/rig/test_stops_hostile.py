@@ -22,7 +22,7 @@ from drivers.base import Indicator, Reading, RobotLink
 from rig.program import Program, TouchTarget, load_program, program_yaml
 from rig.session import Session
 from rig.store import SessionStore, TouchRecord
-from tests.rig.test_stops import _Cell, _contact, cell
+from tests.rig.test_stops import _Cell, _contact, _hooked, cell
 
 __all__ = ["cell"]   # the module-scoped fixture, shared with test_stops.py
 
@@ -56,19 +56,13 @@ def test_a_reading_that_changed_while_the_contact_was_held_is_slipped(
     reading before the move is compared with the held stop's: 'slipped', and the
     contact's further stops are skipped."""
     head = cell[2].touches[0]
-    program = _contact(head, [0.0047, 0.0061, 0.0072])
-    line = _Cell(head, contact_m=0.0093)
-    store = SessionStore(tmp_path / "s.sqlite")
-    session = Session(cast(Indicator, line), cast(RobotLink, line), program, store,
-                      speed=np.ones(6))
-    original = session._next_stop
 
-    def next_stop(t: TouchTarget) -> TouchRecord:
+    def slide(line: _Cell, t: TouchTarget) -> None:
         if t.index == 1:
             line.slip_past = line._s() - 1e-6           # it slid while held: -3 mm
-        return original(t)
 
-    monkeypatch.setattr(session, "_next_stop", next_stop)
+    session, line, store = _hooked(tmp_path, head, [0.0047, 0.0061, 0.0072], slide,
+                                   monkeypatch)
     assert session.run() == {"ok": 1, "slipped": 1, "skipped": 1}
     recs = store.records()
     assert recs[1].reading == pytest.approx(0.0017, abs=1e-9)
