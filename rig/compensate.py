@@ -281,7 +281,7 @@ def compensate_program_file(cal: Robot, nominal: Robot, gauge_path: str | Path,
     """``--program``: P.yaml on the nominal model and the gauge -> OUT (a program YAML
     of corrected touch poses; see the module for what the loader derives)."""
     from calib.gauge import load_gauge
-    from rig.program import load_program
+    from rig.program import load_program, program_entry
 
     gauge = load_gauge(gauge_path)
     program = load_program(path, nominal, gauge)
@@ -306,9 +306,7 @@ def compensate_program_file(cal: Robot, nominal: Robot, gauge_path: str | Path,
     lines += [yaml.safe_dump({"name": f"{name} (compensated)"}, sort_keys=False).strip(),
               "touches:"]
     for k, t in enumerate(program.touches):
-        entry = {"face": t.face, "q_deg": [float(v) for v in np.degrees(comp.q[m * k])],
-                 "preload_mm": float(t.preload * 1e3), "lift_mm": float(t.lift * 1e3),
-                 **({"same_contact": True} if t.same_contact else {})}
+        entry = program_entry(t, comp.q[m * k])
         flow = yaml.safe_dump(entry, sort_keys=False, default_flow_style=True,
                               width=100_000).strip()
         lines.append(f"- {flow}  # touches[{k}]: {status[k]}, worst residual of its "

@@ -1068,16 +1068,22 @@ def _touch_pose(nominal: Robot, gauge: Gauge, t: _Touch, k: int, path: Path) -> 
     return np.asarray(q[0])
 
 
+def program_entry(t: TouchTarget, q: FloatArray | None = None) -> dict[str, Any]:
+    """One touch as a program file's entry (degrees, mm): its touch pose, or ``q`` (6,)
+    rad in its place (a compensated program's)."""
+    return {"face": t.face,
+            "q_deg": [float(v) for v in np.degrees(t.q_touch if q is None else q)],
+            "preload_mm": float(t.preload * 1e3), "lift_mm": float(t.lift * 1e3),
+            **({"same_contact": True} if t.same_contact else {})}
+
+
 def program_yaml(program: Program) -> str:
     """A program as YAML text (degrees, mm), loadable by :func:`load_program`. The
     joint angles and preloads are written in full (repr) precision and were planned at
     values those convert back to exactly (:func:`file_exact`), so a loaded program
     plans the very same poses, to the bit."""
-    doc: dict[str, Any] = {"name": program.source, "touches": [
-        {"face": t.face, "q_deg": [float(v) for v in np.degrees(t.q_touch)],
-         "preload_mm": float(t.preload * 1e3), "lift_mm": float(t.lift * 1e3),
-         **({"same_contact": True} if t.same_contact else {})}
-        for t in program.touches]}
+    doc: dict[str, Any] = {"name": program.source,
+                           "touches": [program_entry(t) for t in program.touches]}
     return yaml.safe_dump(doc, sort_keys=False, default_flow_style=None, width=200)
 
 
