@@ -103,10 +103,9 @@ class Session:
         self.nominal = nominal
         self.max_faults = max_faults
         self._stop_after: SafetyError | None = None
-        #: the touch whose contact the robot holds (it read ok; no retract yet)
-        self._held: TouchTarget | None = None
-        #: its settled reading (m): the reading before the next stop's move must match
-        self._held_reading: float | None = None
+        #: the record of the touch whose contact the robot holds (it read ok; no retract
+        #: yet): its settled reading is what the next stop must start from
+        self._held: TouchRecord | None = None
         #: (the last touch, the status) of a contact that ended (:data:`ENDS_CONTACT`):
         #: its further stops are skipped
         self._ended: tuple[int, str] | None = None
@@ -317,15 +316,13 @@ class Session:
         """One touch, recorded, then the retract; with ``hold`` (the next touch is a
         further stop of this contact) an ``ok`` touch keeps the contact instead."""
         held, self._held = self._held, None
-        if held is None:
-            self._held_reading = None
         if t.same_contact and self._ended is not None and self._ended[0] == t.index - 1:
             # the contact failed where it would fail again: no motion
             self._ended = (t.index, self._ended[1])
             return self._record(t, "skipped", None, flags=(SKIPPED_FLAG + self._ended[1],))
         try:
-            if t.same_contact and held is not None and held.index == t.index - 1:
-                rec = self._next_stop(t)
+            if t.same_contact and held is not None and held.program_index == t.index - 1:
+                rec = self._next_stop(t, held.reading)
             else:
                 rec = self._approach(t)
         except RangeError as err:
@@ -337,8 +334,7 @@ class Session:
         self._recover()
         self._ended = (t.index, rec.status) if rec.status in ENDS_CONTACT else None
         if hold and rec.status == "ok":
-            self._held = t       # the robot stays on the approach line, in contact
-            self._held_reading = rec.reading
+            self._held = rec     # the robot stays on the approach line, in contact
             return rec
         try:
             retract = self.retract_moves(t)
@@ -406,8 +402,9 @@ class Session:
             return self._record(t, "fault", None, flags=("preload",))
         return self._settle(t, reading + (s_target - s) * length)
 
-    def _next_stop(self, t: TouchTarget) -> TouchRecord:
-        """A further stop of the contact the previous touch left the robot in: one move
+    def _next_stop(self, t: TouchTarget, held: float | None) -> TouchRecord:
+        """A further stop of the contact the previous touch left the robot in (its
+        settled reading ``held``, m): one move
         along ``t``'s approach line (the previous touch's) by the preload still to go,
         then settle. The reading first confirms the contact; without one (or off the
         line) the robot goes back along the line and ``t`` is approached afresh; one more
@@ -423,7 +420,6 @@ class Session:
                 if not self._move(q, self.speed):
                     return self._record(t, "fault", None, flags=("same contact",))
             return self._approach(t)
-        held = self._held_reading
         if held is not None and abs(r.value - held) > SLIP_TOL:
             # in contact still, but not where the held stop settled: the ball slid while
             # held; measuring on from here would take a point off the face for one on it

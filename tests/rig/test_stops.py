@@ -189,9 +189,9 @@ def _hooked(tmp_path: Path, head: TouchTarget, preloads: list[float],
                       store, speed=np.ones(6))
     original = session._next_stop
 
-    def next_stop(t: TouchTarget) -> TouchRecord:
+    def next_stop(t: TouchTarget, held: float | None) -> TouchRecord:
         before_stop(line, t)
-        return original(t)
+        return original(t, held)
 
     monkeypatch.setattr(session, "_next_stop", next_stop)
     return session, line, store
