@@ -81,6 +81,9 @@ def no_planning(monkeypatch: pytest.MonkeyPatch) -> list[str]:
         (["--touches", "0"], "argument --touches: expected a whole number >= 1, got 0"),
         (["--touches", "-5"], "argument --touches: expected a whole number >= 1, got -5"),
         (["--touches", "many"], "argument --touches: expected a whole number >= 1"),
+        (["--stops", "0"], "argument --stops: expected a whole number >= 1, got 0"),
+        (["--stops", "21"], "argument --stops: expected stops per contact from 1 to 20, "
+                            "got 21"),
     )),
     ("simulate_session", ["--tilt-max-deg", "90"],
      "argument --tilt-max-deg: expected a tilt in degrees in [0, 80], got 90"),
