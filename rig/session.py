@@ -405,10 +405,10 @@ class Session:
     def _next_stop(self, t: TouchTarget, held: float | None) -> TouchRecord:
         """A further stop of the contact the previous touch left the robot in (its
         settled reading ``held``, m): one move along ``t``'s approach line (the previous
-        touch's) by the preload still to go, then settle. The reading first confirms the contact; without one (or off the
-        line) the robot goes back along the line and ``t`` is approached afresh; one more
-        than :data:`SLIP_TOL` off the held stop's settled reading is 'slipped' (the ball
-        slid while held), with no move."""
+        touch's) by the preload still to go, then settle. The reading first confirms the
+        contact; without one (or off the line) the robot goes back along the line and
+        ``t`` is approached afresh; one more than :data:`SLIP_TOL` off the held stop's
+        settled reading is 'slipped' (the ball slid while held), with no move."""
         here = np.asarray(self.robot.joint_state().q, dtype=float)
         path = t.q_end - t.q_standoff
         s = float((here - t.q_standoff) @ path / max(float(path @ path), 1e-30))
